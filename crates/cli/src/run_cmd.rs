@@ -1,0 +1,156 @@
+//! `coadapt run`: one co-adaptation experiment, with a progress bar.
+
+use coadapt::session::{self, Session};
+use coadapt::{Config, DesignRecord, Observer, RunError};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `coadapt run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Config file, or the name of a shipped preset (paper, cpu, smoke).
+    #[arg(long, default_value = "cpu")]
+    config: String,
+    /// Seed of the run; overrides the config's `seed`.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Run directory to create.
+    #[arg(long, default_value = "runs/cpu-seed0")]
+    out: PathBuf,
+    /// Continue the unfinished run in this directory from its newest checkpoint.
+    #[arg(long, conflicts_with = "out")]
+    resume: Option<PathBuf>,
+    /// With --resume: continue even if --config/--seed differ from the run's own config.
+    #[arg(long, requires = "resume")]
+    force: bool,
+    /// No progress bar (logs one line per design instead).
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// A failed command: usage errors exit with 2, failures while running with 1.
+#[derive(Debug)]
+pub enum CliError {
+    /// What the user asked cannot be done as asked.
+    Usage(anyhow::Error),
+    /// Something failed while running.
+    Runtime(anyhow::Error),
+}
+
+impl CliError {
+    /// The process exit code.
+    pub fn exit_code(&self) -> ExitCode {
+        match self {
+            Self::Usage(_) => ExitCode::from(2),
+            Self::Runtime(_) => ExitCode::from(1),
+        }
+    }
+}
+
+impl std::fmt::Display for CliError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Usage(e) | Self::Runtime(e) => write!(f, "{e:#}"),
+        }
+    }
+}
+
+impl CliError {
+    /// Classifies an `env` subcommand's error: a rejected design or argument is a usage error.
+    pub fn from_env(e: anyhow::Error) -> Self {
+        if e.downcast_ref::<coadapt_env::EnvError>().is_some() { Self::Usage(e) } else { Self::Runtime(e) }
+    }
+}
+
+impl From<RunError> for CliError {
+    fn from(e: RunError) -> Self {
+        if e.is_usage() { Self::Usage(e.into()) } else { Self::Runtime(e.into()) }
+    }
+}
+
+/// Runs `coadapt run`.
+pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
+    let session = open_session(args)?;
+    let mut progress = Progress::new(&session, args.quiet);
+    let Session { cfg, mut dir, state } = session;
+    let final_state = coadapt::run(&cfg, &mut dir, state, &mut progress)?;
+    progress.finish();
+    if let Some(best) = &final_state.best {
+        println!(
+            "best design #{} ({}) eval return {:.2}; policy in {}",
+            best.index,
+            best.xi.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(","),
+            best.eval_return,
+            dir.path("best/policy.safetensors").display()
+        );
+    }
+    println!("run directory: {}", dir.root().display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn open_session(args: &RunArgs) -> Result<Session, CliError> {
+    let requested = if args.resume.is_some() && args.config == "cpu" && args.seed.is_none() {
+        None
+    } else {
+        let mut cfg = Config::load(&args.config).map_err(|e| CliError::Usage(e.into()))?;
+        if let Some(seed) = args.seed {
+            cfg.seed = seed;
+        }
+        Some(cfg)
+    };
+    Ok(match &args.resume {
+        Some(dir) => session::resume(dir, requested, args.force)?,
+        None => session::start(requested.expect("a config without --resume"), &args.out)?,
+    })
+}
+
+/// Progress bar over all training episodes of the run.
+struct Progress {
+    bar: ProgressBar,
+    total_designs: usize,
+    quiet: bool,
+}
+
+impl Progress {
+    fn new(session: &Session, quiet: bool) -> Self {
+        let budget = &session.cfg.designs;
+        let total: usize = (0..budget.total).map(|i| budget.episodes_for(i)).sum();
+        let done: usize = session.state.history.iter().map(|r| r.returns.len()).sum();
+        let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(total as u64) };
+        bar.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} episodes, ETA {eta} | {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        bar.set_position(done as u64);
+        Self { bar, total_designs: budget.total, quiet }
+    }
+
+    fn finish(&self) {
+        self.bar.finish();
+    }
+}
+
+impl Observer for Progress {
+    fn design_started(&mut self, record: &DesignRecord, episodes: usize, episode: usize) {
+        let xi: Vec<String> = record.xi.iter().map(|x| format!("{x:.2}")).collect();
+        self.bar.set_prefix(format!("design {}/{} ({})", record.index + 1, self.total_designs, record.kind.as_str()));
+        let line = format!(
+            "design {}/{} {} [{}] by {}: {} episodes{}",
+            record.index + 1,
+            self.total_designs,
+            record.kind.as_str(),
+            xi.join(","),
+            record.objective,
+            episodes,
+            if episode > 0 { format!(", resuming at {episode}") } else { String::new() }
+        );
+        if self.quiet { eprintln!("{line}") } else { self.bar.println(line) }
+    }
+
+    fn episode_finished(&mut self, _design: usize, _episode: usize, eval_return: f32) {
+        self.bar.inc(1);
+        self.bar.set_message(format!("eval return {eval_return:.1}"));
+    }
+}

@@ -1,0 +1,249 @@
+//! The typed run configuration (TOML), its presets and its validation.
+//!
+//! linfa style: [`Config`] is what a file says; [`Config::check`] validates every field and is
+//! the only way to get a [`ValidConfig`], which is what [`crate::run`] takes. Every error names
+//! the field, its value and the allowed range.
+
+use coadapt_design::{Selection, SelectionParams};
+use coadapt_env::EnvKind;
+use coadapt_sac::{ReplayParams, SacParams, Valid};
+use serde::{Deserialize, Serialize};
+
+/// A whole co-adaptation run: one body, one method, one seed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Seed of every random stream of the run (env resets, exploration, batches, design search).
+    pub seed: u64,
+    /// The body whose morphology is co-adapted.
+    pub env: EnvKind,
+    /// How many designs are tried and how long each is trained (Alg. 2's outer loop).
+    pub designs: DesignBudget,
+    /// Soft Actor-Critic settings shared by population and individual networks.
+    pub sac: SacParams,
+    /// Replay buffer sizes and batch composition.
+    pub buffers: ReplayParams,
+    /// How designs after the presets are chosen: uncertainty source, objectives, schedule,
+    /// start states and the particle swarm.
+    pub method: SelectionParams,
+    /// When checkpoints are written and how many are kept.
+    pub checkpoint: CheckpointParams,
+}
+
+/// Design budget and the episode schedule within each design.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DesignBudget {
+    /// Designs evaluated in the run, presets included. At least 1.
+    pub total: usize,
+    /// How many of the body's preset designs open the run (0 to the number of presets).
+    pub presets: usize,
+    /// Training episodes on each preset design (reference: 300). At least 1.
+    pub episodes_init: usize,
+    /// Training episodes on each chosen design (reference: 100). At least 1.
+    pub episodes: usize,
+    /// First episodes of every design that only collect data, with no updates (reference: 3).
+    pub initial_episodes: usize,
+    /// Environment steps per episode (reference: 1000). At least 1.
+    pub steps_per_episode: usize,
+    /// Individual SAC updates after each training episode (reference: 1000).
+    pub ind_updates: usize,
+    /// Population SAC updates after each training episode (reference: 250).
+    pub pop_updates: usize,
+}
+
+/// Checkpointing.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckpointParams {
+    /// Also checkpoint every this many episodes inside a design; 0 = only at design boundaries.
+    pub every_episodes: usize,
+    /// Checkpoints kept on disk, the newest ones (at least 1; 2 survives a torn newest one).
+    pub keep: usize,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            env: EnvKind::HalfCheetah,
+            designs: DesignBudget::default(),
+            sac: SacParams::default(),
+            buffers: ReplayParams::default(),
+            method: SelectionParams::default(),
+            checkpoint: CheckpointParams::default(),
+        }
+    }
+}
+
+impl Default for DesignBudget {
+    /// The reference budget (Luck et al. 2019).
+    fn default() -> Self {
+        Self {
+            total: 50,
+            presets: 5,
+            episodes_init: 300,
+            episodes: 100,
+            initial_episodes: 3,
+            steps_per_episode: 1000,
+            ind_updates: 1000,
+            pop_updates: 250,
+        }
+    }
+}
+
+impl Default for CheckpointParams {
+    fn default() -> Self {
+        Self { every_episodes: 0, keep: 2 }
+    }
+}
+
+/// A config field that is out of its allowed range, or a file that is not a config.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The TOML does not parse or does not match the schema (unknown key, wrong type).
+    #[error("{0}")]
+    Parse(String),
+    /// A field's value is outside its allowed range.
+    #[error("{field} = {value}: {allowed}")]
+    Range {
+        /// Dotted path of the field, as in the file.
+        field: String,
+        /// The rejected value.
+        value: String,
+        /// The allowed range, in words.
+        allowed: String,
+    },
+    /// A nested part's own validation failed (SAC, PSO, method).
+    #[error("{0}")]
+    Nested(String),
+    /// `--config NAME` names neither a file nor a shipped preset.
+    #[error("no config file or preset named '{0}' (presets: {presets})", presets = PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", "))]
+    UnknownPreset(String),
+}
+
+/// A config whose every field was checked: the only input [`crate::run`] accepts. It carries
+/// the validated parts that the lower crates take.
+#[derive(Clone, Debug)]
+pub struct ValidConfig {
+    config: Config,
+    sac: Valid<SacParams>,
+    replay: Valid<ReplayParams>,
+    selection: Selection,
+}
+
+impl ValidConfig {
+    /// The checked config.
+    pub fn get(&self) -> &Config {
+        &self.config
+    }
+
+    /// The checked SAC settings.
+    pub fn sac(&self) -> &Valid<SacParams> {
+        &self.sac
+    }
+
+    /// The checked buffer settings.
+    pub fn replay(&self) -> &Valid<ReplayParams> {
+        &self.replay
+    }
+
+    /// The checked design selection.
+    pub fn selection(&self) -> &Selection {
+        &self.selection
+    }
+}
+
+impl std::ops::Deref for ValidConfig {
+    type Target = Config;
+    fn deref(&self) -> &Config {
+        &self.config
+    }
+}
+
+/// The configs shipped in `configs/`, loadable by name.
+pub const PRESETS: &[(&str, &str)] = &[
+    ("paper", include_str!("../../../configs/paper.toml")),
+    ("cpu", include_str!("../../../configs/cpu.toml")),
+    ("smoke", include_str!("../../../configs/smoke.toml")),
+];
+
+impl Config {
+    /// Parses a TOML config; absent fields take their defaults (the reference values).
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string().trim_end().to_string()))
+    }
+
+    /// Loads `name_or_path`: a file if one exists there, else a shipped preset of that name.
+    pub fn load(name_or_path: &str) -> Result<Self, ConfigError> {
+        let path = std::path::Path::new(name_or_path);
+        if path.is_file() {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| ConfigError::Parse(format!("{}: {e}", path.display())))?;
+            return Self::from_toml(&text)
+                .map_err(|e| ConfigError::Parse(format!("{}: {e}", path.display())));
+        }
+        PRESETS
+            .iter()
+            .find(|(name, _)| *name == name_or_path)
+            .map(|(_, text)| Self::from_toml(text))
+            .unwrap_or_else(|| Err(ConfigError::UnknownPreset(name_or_path.to_string())))
+    }
+
+    /// The config as TOML, every field written out (the run directory's `config.toml`).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a Config always serializes")
+    }
+
+    /// Validates every field.
+    pub fn check(self) -> Result<ValidConfig, ConfigError> {
+        self.designs.check(self.env.presets().len())?;
+        self.checkpoint.check()?;
+        let replay = self.buffers.clone().check().map_err(|e| ConfigError::Nested(format!("buffers.{e}")))?;
+        let sac = self.sac.clone().check().map_err(|e| ConfigError::Nested(format!("sac.{e}")))?;
+        let selection = self.method.check().map_err(|e| ConfigError::Nested(format!("method.{e}")))?;
+        Ok(ValidConfig { config: self, sac, replay, selection })
+    }
+}
+
+fn at_least(field: &str, value: usize, min: usize) -> Result<(), ConfigError> {
+    if value >= min {
+        return Ok(());
+    }
+    Err(ConfigError::Range { field: field.into(), value: value.to_string(), allowed: format!("must be at least {min}") })
+}
+
+fn at_most(field: &str, value: usize, max: usize, why: &str) -> Result<(), ConfigError> {
+    if value <= max {
+        return Ok(());
+    }
+    Err(ConfigError::Range { field: field.into(), value: value.to_string(), allowed: format!("must be at most {max} ({why})") })
+}
+
+impl DesignBudget {
+    fn check(&self, n_presets: usize) -> Result<(), ConfigError> {
+        at_least("designs.total", self.total, 1)?;
+        at_most("designs.presets", self.presets, n_presets, "the body's preset designs")?;
+        at_most("designs.presets", self.presets, self.total, "designs.total")?;
+        at_least("designs.episodes_init", self.episodes_init, 1)?;
+        at_least("designs.episodes", self.episodes, 1)?;
+        at_least("designs.steps_per_episode", self.steps_per_episode, 1)?;
+        at_most(
+            "designs.initial_episodes",
+            self.initial_episodes,
+            self.episodes.min(self.episodes_init),
+            "episodes per design",
+        )
+    }
+
+    /// Training episodes on the design at `index` (presets first).
+    pub fn episodes_for(&self, index: usize) -> usize {
+        if index < self.presets { self.episodes_init } else { self.episodes }
+    }
+}
+
+impl CheckpointParams {
+    fn check(&self) -> Result<(), ConfigError> {
+        at_least("checkpoint.keep", self.keep, 1)
+    }
+}

@@ -1,0 +1,91 @@
+//! coadapt: co-adaptation of robot morphology and controller (Luck, Ben Amor, Calandra 2019)
+//! with uncertainty-aware design selection.
+//!
+//! - [`config`]: the typed, validated run configuration and its shipped presets;
+//! - [`run()`]: the loop of Alg. 2/4 in one function;
+//! - [`state`] and [`checkpoint`]: everything a run needs to continue exactly after a stop;
+//! - [`rundir`]: the files a run writes.
+
+pub mod checkpoint;
+pub mod config;
+mod fsio;
+mod run;
+pub mod rundir;
+pub mod session;
+pub mod state;
+mod tensorboard;
+
+pub use config::{Config, ConfigError, ValidConfig};
+pub use run::{run, EpisodeLosses, Observer};
+pub use rundir::{DesignKind, DesignRecord, RunDir};
+pub use state::RunState;
+
+use std::path::{Path, PathBuf};
+
+/// Why a run stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The config is invalid (a usage error: exit code 2).
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// Resuming with a config that differs from the run's own.
+    #[error("the config differs from the one the run in {dir} was started with:\n{diff}\n(pass --force to resume anyway)")]
+    ConfigChanged {
+        /// The run directory.
+        dir: PathBuf,
+        /// The lines that differ.
+        diff: String,
+    },
+    /// The run directory cannot be used.
+    #[error(transparent)]
+    RunDir(#[from] rundir::RunDirError),
+    /// The body or design was rejected by the env.
+    #[error(transparent)]
+    Env(#[from] coadapt_env::EnvError),
+    /// A buffer or SAC operation failed.
+    #[error(transparent)]
+    Sac(#[from] coadapt_sac::SacError),
+    /// Network I/O failed.
+    #[error(transparent)]
+    Nn(#[from] coadapt_nn::NnError),
+    /// The design search could not run.
+    #[error(transparent)]
+    Select(#[from] coadapt_design::SelectError),
+    /// The networks do not fit the design search.
+    #[error(transparent)]
+    PolicyQ(#[from] coadapt_design::PolicyQError),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A file exists but does not hold what it should.
+    #[error("{path}: corrupt: {reason}")]
+    Corrupt {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Every checkpoint of the run is damaged.
+    #[error("no usable checkpoint: {0}")]
+    NoUsableCheckpoint(String),
+}
+
+impl RunError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        Self::Io { path: path.to_path_buf(), source }
+    }
+
+    pub(crate) fn corrupt(path: &Path, reason: impl ToString) -> Self {
+        Self::Corrupt { path: path.to_path_buf(), reason: reason.to_string() }
+    }
+
+    /// True for errors in what the user asked (exit code 2), false for failures while running.
+    pub fn is_usage(&self) -> bool {
+        matches!(self, Self::Config(_) | Self::ConfigChanged { .. } | Self::RunDir(rundir::RunDirError::Finished(_) | rundir::RunDirError::Unfinished(_)))
+    }
+}

@@ -1,0 +1,310 @@
+//! The co-adaptation loop: Alg. 2 (Luck et al. 2019) and Alg. 4 (Q′) of the seed, in one function.
+
+use crate::checkpoint;
+use crate::config::ValidConfig;
+use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
+use crate::state::{RunState, Streams};
+use crate::RunError;
+use coadapt_design::{DesignChoice, DeterministicQ, Objective, Phase, PolicyQ};
+use coadapt_env::Env;
+use coadapt_nn::Matrix;
+use coadapt_sac::{Batch, Losses, PolicySample, ReplayBuffers, Sac, Transition};
+use rand::RngCore;
+use std::time::Instant;
+
+/// What the loop reports while it runs (progress bars, logs); `()` ignores everything.
+pub trait Observer {
+    /// A design was chosen and training on it starts (or resumes at `episode`).
+    fn design_started(&mut self, _record: &DesignRecord, _episodes: usize, _episode: usize) {}
+    /// One training episode and its evaluation finished.
+    fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {}
+}
+
+impl Observer for () {}
+
+/// Runs (or continues) the experiment described by `cfg` in `dir` until every design has been
+/// trained, checkpointing at each design boundary. Returns the final state.
+pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn Observer) -> Result<RunState, RunError> {
+    let mut env = cfg.env.build();
+    let mut batches = Batches::default();
+    let mut acting = Acting::default();
+    loop {
+        // Alg. 2 line 3: a new design once the current one has had all its episodes.
+        if s.design_finished(cfg) {
+            if s.history.len() == cfg.designs.total {
+                break;
+            }
+            let choice = choose_next_design(cfg, &mut s, env.as_ref())?;
+            start_design(cfg, &mut s, choice)?; // Alg. 4 lines 5–8
+        }
+        let index = s.history.len() - 1;
+        env.set_design(&s.history[index].xi)?;
+        let episodes = cfg.designs.episodes_for(index);
+        obs.design_started(&s.history[index], episodes, s.episode);
+        while s.episode < episodes {
+            let t0 = Instant::now();
+            let steps = collect_episode(cfg, env.as_mut(), &s.ind, &mut s.buffers, &mut s.streams, &mut acting)?; // lines 10–13
+            let losses = if s.episode >= cfg.designs.initial_episodes {
+                Some(train(cfg, &mut s, &mut batches)?) // lines 14–15
+            } else {
+                None
+            };
+            let eval_return = evaluate(cfg, env.as_mut(), &s.ind, &mut s.streams, &mut acting)?;
+            let sps = steps as f32 / t0.elapsed().as_secs_f32();
+            record_episode(dir, &mut s, eval_return, losses, sps, env.instabilities())?;
+            obs.episode_finished(index, s.episode - 1, eval_return);
+            if cfg.checkpoint.every_episodes > 0 && s.episode % cfg.checkpoint.every_episodes == 0 && s.episode < episodes {
+                checkpoint::save(dir, cfg, &mut s)?;
+            }
+        }
+        checkpoint::save(dir, cfg, &mut s)?; // a design boundary
+    }
+    dir.finish()?;
+    Ok(s)
+}
+
+/// The design at position `history.len()`: a preset, else the method's choice (Alg. 2 line 16:
+/// PSO on Q_pop for exploitation, a random design for exploration; Alg. 4: μ ± σ of Q′).
+fn choose_next_design(cfg: &ValidConfig, s: &mut RunState, env: &dyn Env) -> Result<DesignChoiceRecord, RunError> {
+    let index = s.history.len();
+    if index < cfg.designs.presets {
+        let xi = cfg.env.presets()[index].to_vec();
+        return Ok(DesignChoiceRecord { kind: DesignKind::Preset, objective: "preset".into(), xi, mu: None, sigma: None });
+    }
+    let space = env.design_space();
+    let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
+    let pool = start_state_pool(&s.buffers);
+    let policy_q = PolicyQ::new(&s.pop.policy.net, &s.pop.q1, env.action_dim())?;
+    let mut source = DeterministicQ::new(policy_q);
+    let step = index - cfg.designs.presets;
+    let choice: DesignChoice = cfg.selection().select_design(step, &mut source, &bounds, &pool, &mut s.streams.design)?;
+    Ok(DesignChoiceRecord {
+        kind: match choice.phase {
+            Phase::Explore => DesignKind::Explore,
+            Phase::Exploit => DesignKind::Exploit,
+        },
+        objective: objective_name(choice.objective),
+        mu: Some(choice.mu),
+        sigma: Some(choice.sigma),
+        xi: choice.xi,
+    })
+}
+
+/// The objective as `designs.csv` names it.
+fn objective_name(objective: Objective) -> String {
+    match objective {
+        Objective::Mean => "mean".into(),
+        Objective::Ucb { lambda } => format!("ucb({lambda})"),
+        Objective::Lcb { lambda } => format!("lcb({lambda})"),
+        Objective::Random => "random".into(),
+    }
+}
+
+/// A chosen design with what the run directory logs about its choice.
+struct DesignChoiceRecord {
+    kind: DesignKind,
+    objective: String,
+    xi: Vec<f32>,
+    mu: Option<f32>,
+    sigma: Option<f32>,
+}
+
+/// Alg. 4 lines 5–8: the individual networks start as copies of the population ones (with
+/// fresh optimisers), and the individual buffer is emptied for the new design.
+fn start_design(cfg: &ValidConfig, s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunError> {
+    let _ = cfg;
+    s.ind.copy_from(&s.pop);
+    s.buffers.start_design(&choice.xi)?;
+    s.history.push(DesignRecord {
+        index: s.history.len(),
+        kind: choice.kind,
+        objective: choice.objective,
+        xi: choice.xi,
+        mu: choice.mu,
+        sigma: choice.sigma,
+        returns: Vec::new(),
+    });
+    s.episode = 0;
+    Ok(())
+}
+
+/// Every start state seen so far, one per row.
+fn start_state_pool(buffers: &ReplayBuffers) -> Matrix {
+    let states = buffers.start_states();
+    let mut pool = Matrix::zeros(states.len(), states.obs_dim());
+    for i in 0..states.len() {
+        let (obs, _) = states.get(i).expect("index below len");
+        pool.row_mut(i).copy_from_slice(obs);
+    }
+    pool
+}
+
+/// Scratch of single-observation policy passes during rollouts.
+#[derive(Default)]
+struct Acting {
+    obs: Matrix,
+    actions: Matrix,
+    sample: PolicySample,
+}
+
+impl Acting {
+    /// The policy's action at `obs`: a sample (exploration) or tanh(mean) (evaluation).
+    fn act(&mut self, policy: &coadapt_sac::Policy, obs: &[f32], deterministic: bool, rng: &mut rand_chacha::ChaCha8Rng) -> &[f32] {
+        self.obs.resize(1, obs.len());
+        self.obs.data.copy_from_slice(obs);
+        if deterministic {
+            policy.deterministic(&self.obs, &mut self.actions, &mut self.sample);
+            &self.actions.data
+        } else {
+            policy.act(&self.obs, rng, &mut self.sample);
+            &self.sample.actions.data
+        }
+    }
+}
+
+/// Alg. 2 lines 10–13: one episode with the stochastic individual policy; every transition
+/// goes to the individual and population buffers, the first state to the start states.
+/// Returns the number of steps taken.
+fn collect_episode(
+    cfg: &ValidConfig,
+    env: &mut dyn Env,
+    ind: &Sac,
+    buffers: &mut ReplayBuffers,
+    streams: &mut Streams,
+    acting: &mut Acting,
+) -> Result<usize, RunError> {
+    let mut obs = env.reset(streams.env.next_u64());
+    buffers.push_start_state(&obs)?;
+    let mut next_obs = vec![0.0; obs.len()];
+    let mut steps = 0;
+    while steps < cfg.designs.steps_per_episode {
+        let action = acting.act(&ind.policy, &obs, false, &mut streams.explore);
+        let t = env.step_into(action, &mut next_obs)?;
+        buffers.push(&Transition { obs: &obs, action, reward: t.reward, next_obs: &next_obs, terminal: t.terminated })?;
+        steps += 1;
+        std::mem::swap(&mut obs, &mut next_obs);
+        if t.done() {
+            break;
+        }
+    }
+    Ok(steps)
+}
+
+/// Losses averaged over one episode's updates.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EpisodeLosses {
+    /// Individual networks.
+    pub ind: Losses,
+    /// Population networks.
+    pub pop: Losses,
+}
+
+/// Reused batch buffers of the individual and population updates.
+#[derive(Default)]
+struct Batches {
+    ind: Batch,
+    pop: Batch,
+}
+
+/// Alg. 2 lines 14–15: `ind_updates` individual and `pop_updates` population SAC updates. They
+/// touch disjoint networks and read the same buffers, so they run on two cores at once, each
+/// with its own random stream (the result does not depend on thread timing).
+fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<EpisodeLosses, RunError> {
+    let buffers = &s.buffers;
+    let (ind, pop) = rayon::join(
+        || {
+            updates(cfg.designs.ind_updates, &mut s.ind, &mut batches.ind, &mut s.streams.ind, |rng, batch| {
+                buffers.individual_batch(rng, batch)
+            })
+        },
+        || {
+            updates(cfg.designs.pop_updates, &mut s.pop, &mut batches.pop, &mut s.streams.pop, |rng, batch| {
+                buffers.population_batch(rng, batch)
+            })
+        },
+    );
+    Ok(EpisodeLosses { ind: ind?, pop: pop? })
+}
+
+/// `n` SAC updates of `sac` on batches drawn by `sample`; returns the mean losses.
+fn updates(
+    n: usize,
+    sac: &mut Sac,
+    batch: &mut Batch,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    mut sample: impl FnMut(&mut rand_chacha::ChaCha8Rng, &mut Batch) -> Result<(), coadapt_sac::SacError>,
+) -> Result<Losses, RunError> {
+    let mut sum = Losses::default();
+    for _ in 0..n {
+        sample(rng, batch)?;
+        let l = sac.update(batch, rng);
+        (sum.q1, sum.q2, sum.policy) = (sum.q1 + l.q1, sum.q2 + l.q2, sum.policy + l.policy);
+    }
+    let k = n.max(1) as f32;
+    Ok(Losses { q1: sum.q1 / k, q2: sum.q2 / k, policy: sum.policy / k, ..Losses::default() })
+}
+
+/// One deterministic episode of the individual policy; its return is the figure logged. Nothing
+/// is stored in the buffers.
+fn evaluate(cfg: &ValidConfig, env: &mut dyn Env, ind: &Sac, streams: &mut Streams, acting: &mut Acting) -> Result<f32, RunError> {
+    let mut obs = env.reset(streams.env.next_u64());
+    let mut total = 0.0;
+    for _ in 0..cfg.designs.steps_per_episode {
+        let action = acting.act(&ind.policy, &obs, true, &mut streams.explore);
+        let t = env.step_into(action, &mut obs)?;
+        total += t.reward;
+        if t.done() {
+            break;
+        }
+    }
+    Ok(total)
+}
+
+/// Logs an episode: its return in the design's history, metrics, and the best policy so far.
+fn record_episode(
+    dir: &mut RunDir,
+    s: &mut RunState,
+    eval_return: f32,
+    losses: Option<EpisodeLosses>,
+    sps: f32,
+    instabilities: u64,
+) -> Result<(), RunError> {
+    let index = s.history.len() - 1;
+    let record = &mut s.history[index];
+    record.returns.push(eval_return);
+    let episode = s.episode;
+    s.episode += 1;
+    s.global_episode += 1;
+    let mut metrics = vec![
+        ("charts/eval_return", eval_return),
+        ("charts/sps", sps),
+        ("charts/design", index as f32),
+        ("charts/instabilities", instabilities as f32),
+    ];
+    if let Some(l) = losses {
+        metrics.extend([
+            ("losses/q1", l.ind.q1),
+            ("losses/q2", l.ind.q2),
+            ("losses/policy", l.ind.policy),
+            ("losses/pop_q1", l.pop.q1),
+            ("losses/pop_q2", l.pop.q2),
+            ("losses/pop_policy", l.pop.policy),
+        ]);
+    }
+    dir.log_metrics(s.global_episode, &metrics)?;
+    dir.write_designs(&s.history)?;
+    let improved = s.best.as_ref().is_none_or(|b| eval_return > b.eval_return);
+    if improved {
+        let best = BestDesign { index, episode, eval_return, xi: s.history[index].xi.clone() };
+        checkpoint::save_best(dir, &best, &s.ind)?;
+        s.best = Some(best);
+    }
+    Ok(())
+}
+
+impl RunState {
+    /// True when the current design has had all its episodes (or no design started yet).
+    fn design_finished(&self, cfg: &ValidConfig) -> bool {
+        self.history.is_empty() || self.episode >= cfg.designs.episodes_for(self.history.len() - 1)
+    }
+}

@@ -1,0 +1,293 @@
+//! The run directory: everything a run writes, laid out for people and for `coadapt report`.
+//!
+//! ```text
+//! DIR/config.toml          the resolved config (every field)
+//! DIR/designs.csv          one row per design: kind, ξ, μ/σ at selection, eval returns, best
+//! DIR/metrics.jsonl        one JSON object per episode (losses/*, charts/*, design/*)
+//! DIR/tb/                  TensorBoard scalars
+//! DIR/best/                the best design so far (design.json) and its policy (policy.safetensors)
+//! DIR/checkpoints/         resumable state, see crate::checkpoint
+//! DIR/DONE                 written last: the run finished
+//! ```
+
+use crate::fsio::write_atomic;
+use crate::tensorboard::SummaryWriter;
+use serde::{Deserialize, Serialize};
+use std::fs::{File, OpenOptions};
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+/// How a design was chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DesignKind {
+    /// One of the body's preset designs (Alg. 2's initial designs).
+    Preset,
+    /// Chosen to learn: random (baseline) or optimistic.
+    Explore,
+    /// Chosen to perform: argmax of the predicted return (or pessimistic).
+    Exploit,
+}
+
+impl DesignKind {
+    /// The name written to `designs.csv`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Preset => "preset",
+            Self::Explore => "explore",
+            Self::Exploit => "exploit",
+        }
+    }
+}
+
+/// One design of the run and what it achieved.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DesignRecord {
+    /// Position in the run, presets first (0-based).
+    pub index: usize,
+    /// How it was chosen.
+    pub kind: DesignKind,
+    /// The objective that chose it ("preset", "random", "mean", "ucb(1)", …).
+    pub objective: String,
+    /// The design vector ξ.
+    pub xi: Vec<f32>,
+    /// Predicted μ at selection (absent for presets and random draws).
+    pub mu: Option<f32>,
+    /// Predicted σ at selection.
+    pub sigma: Option<f32>,
+    /// Deterministic evaluation return after each training episode.
+    pub returns: Vec<f32>,
+}
+
+impl DesignRecord {
+    /// Best evaluation return on this design (NaN before the first episode).
+    pub fn best(&self) -> f32 {
+        self.returns.iter().copied().fold(f32::NAN, f32::max)
+    }
+}
+
+/// The best design of the run so far, as written to `best/design.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BestDesign {
+    /// Index of the design in `designs.csv`.
+    pub index: usize,
+    /// Episode (within that design) whose policy is saved.
+    pub episode: usize,
+    /// Its evaluation return.
+    pub eval_return: f32,
+    /// The design vector ξ.
+    pub xi: Vec<f32>,
+}
+
+/// An open run directory.
+pub struct RunDir {
+    root: PathBuf,
+    metrics: File,
+    tb: SummaryWriter,
+}
+
+/// Why a run directory cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum RunDirError {
+    /// The directory holds a finished run; refusing to overwrite it.
+    #[error("{0} holds a finished run (DONE exists); choose another --out or delete it")]
+    Finished(PathBuf),
+    /// The directory holds a run that has not finished; it should be resumed, not restarted.
+    #[error("{0} holds an unfinished run; continue it with `coadapt run --resume {0}`")]
+    Unfinished(PathBuf),
+    /// An I/O error, with the path it concerns.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What the OS said.
+        source: io::Error,
+    },
+}
+
+fn io_at(path: &Path) -> impl FnOnce(io::Error) -> RunDirError + '_ {
+    move |source| RunDirError::Io { path: path.to_path_buf(), source }
+}
+
+impl RunDir {
+    /// Creates a fresh run directory (it may exist, but must hold no run).
+    pub fn create(root: &Path) -> Result<Self, RunDirError> {
+        if root.join("DONE").exists() {
+            return Err(RunDirError::Finished(root.to_path_buf()));
+        }
+        if root.join("config.toml").exists() {
+            return Err(RunDirError::Unfinished(root.to_path_buf()));
+        }
+        std::fs::create_dir_all(root).map_err(io_at(root))?;
+        Self::open(root)
+    }
+
+    /// Opens an existing run directory for resuming.
+    pub fn open(root: &Path) -> Result<Self, RunDirError> {
+        if root.join("DONE").exists() {
+            return Err(RunDirError::Finished(root.to_path_buf()));
+        }
+        let metrics_path = root.join("metrics.jsonl");
+        let metrics = OpenOptions::new().create(true).append(true).open(&metrics_path).map_err(io_at(&metrics_path))?;
+        let best_dir = root.join("best");
+        std::fs::create_dir_all(&best_dir).map_err(io_at(&best_dir))?;
+        let tb_dir = root.join("tb");
+        let tb = SummaryWriter::open(&tb_dir).map_err(io_at(&tb_dir))?;
+        Ok(Self { root: root.to_path_buf(), metrics, tb })
+    }
+
+    /// The directory.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Path of a file inside the run directory.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.root.join(name)
+    }
+
+    /// Writes `name` atomically.
+    pub fn write(&self, name: &str, bytes: &[u8]) -> Result<(), RunDirError> {
+        let path = self.path(name);
+        write_atomic(&path, bytes).map_err(io_at(&path))
+    }
+
+    /// Appends one episode's metrics to `metrics.jsonl` and TensorBoard.
+    pub fn log_metrics(&mut self, step: u64, metrics: &[(&str, f32)]) -> Result<(), RunDirError> {
+        let mut line = serde_json::Map::new();
+        line.insert("step".into(), step.into());
+        for &(key, value) in metrics {
+            line.insert(key.into(), json_number(value));
+            self.tb.add_scalar(key, value, step).map_err(io_at(self.tb.path()))?;
+        }
+        let mut text = serde_json::Value::Object(line).to_string();
+        text.push('\n');
+        let path = self.root.join("metrics.jsonl");
+        self.metrics.write_all(text.as_bytes()).map_err(io_at(&path))
+    }
+
+    /// Flushes the append-only logs and returns their lengths, which a checkpoint records so
+    /// that a resume can cut off what was logged after it.
+    pub fn sync_logs(&mut self) -> Result<LogLengths, RunDirError> {
+        let metrics_path = self.root.join("metrics.jsonl");
+        self.metrics.sync_all().map_err(io_at(&metrics_path))?;
+        self.tb.flush().map_err(io_at(self.tb.path()))?;
+        Ok(LogLengths { metrics: file_len(&metrics_path)?, tensorboard: file_len(self.tb.path())? })
+    }
+
+    /// Cuts the logs back to the lengths a checkpoint recorded (resume).
+    pub fn truncate_logs(&mut self, lengths: &LogLengths) -> Result<(), RunDirError> {
+        let metrics_path = self.root.join("metrics.jsonl");
+        truncate(&metrics_path, lengths.metrics)?;
+        truncate(self.tb.path(), lengths.tensorboard)?;
+        *self = Self::open(&self.root.clone())?;
+        Ok(())
+    }
+
+    /// Rewrites `designs.csv` from the run's history.
+    pub fn write_designs(&self, history: &[DesignRecord]) -> Result<(), RunDirError> {
+        self.write("designs.csv", designs_csv(history).as_bytes())
+    }
+
+    /// Marks the run finished.
+    pub fn finish(&self) -> Result<(), RunDirError> {
+        self.write("DONE", b"")
+    }
+}
+
+/// Lengths of the append-only logs at a checkpoint.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LogLengths {
+    /// Bytes of `metrics.jsonl`.
+    pub metrics: u64,
+    /// Bytes of the TensorBoard event file.
+    pub tensorboard: u64,
+}
+
+fn file_len(path: &Path) -> Result<u64, RunDirError> {
+    std::fs::metadata(path).map(|m| m.len()).map_err(io_at(path))
+}
+
+fn truncate(path: &Path, len: u64) -> Result<(), RunDirError> {
+    let file = OpenOptions::new().write(true).open(path).map_err(io_at(path))?;
+    file.set_len(len).map_err(io_at(path))?;
+    file.sync_all().map_err(io_at(path))
+}
+
+/// JSON has no NaN: a non-finite metric is written as null (and stays visible as a gap).
+fn json_number(value: f32) -> serde_json::Value {
+    serde_json::Number::from_f64(f64::from(value)).map_or(serde_json::Value::Null, serde_json::Value::Number)
+}
+
+/// `designs.csv`: one row per design; `returns` holds every evaluation, `;`-separated.
+pub fn designs_csv(history: &[DesignRecord]) -> String {
+    let dim = history.first().map_or(0, |r| r.xi.len());
+    let mut out = String::from("index,kind,objective");
+    for i in 0..dim {
+        out.push_str(&format!(",xi_{i}"));
+    }
+    out.push_str(",mu,sigma,episodes,best_return,final_return,returns\n");
+    for r in history {
+        let xi: String = r.xi.iter().map(|x| format!(",{x}")).collect();
+        let opt = |v: Option<f32>| v.map_or(String::new(), |v| v.to_string());
+        let last = r.returns.last().map_or(String::new(), |v| v.to_string());
+        let returns: Vec<String> = r.returns.iter().map(|v| v.to_string()).collect();
+        out.push_str(&format!(
+            "{},{},{}{xi},{},{},{},{},{last},{}\n",
+            r.index,
+            r.kind.as_str(),
+            r.objective,
+            opt(r.mu),
+            opt(r.sigma),
+            r.returns.len(),
+            if r.returns.is_empty() { String::new() } else { r.best().to_string() },
+            returns.join(";"),
+        ));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_finished_run_is_never_reopened() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = RunDir::create(dir.path()).unwrap();
+        run.finish().unwrap();
+        assert!(matches!(RunDir::create(dir.path()), Err(RunDirError::Finished(_))));
+        assert!(matches!(RunDir::open(dir.path()), Err(RunDirError::Finished(_))));
+    }
+
+    #[test]
+    fn truncating_logs_drops_what_came_after_a_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut run = RunDir::create(dir.path()).unwrap();
+        run.log_metrics(0, &[("charts/eval_return", 1.0)]).unwrap();
+        let mark = run.sync_logs().unwrap();
+        run.log_metrics(1, &[("charts/eval_return", f32::NAN)]).unwrap();
+        run.truncate_logs(&mark).unwrap();
+        let text = std::fs::read_to_string(run.path("metrics.jsonl")).unwrap();
+        assert_eq!(text, "{\"charts/eval_return\":1.0,\"step\":0}\n");
+    }
+
+    #[test]
+    fn designs_csv_has_one_row_per_design() {
+        let rec = DesignRecord {
+            index: 0,
+            kind: DesignKind::Preset,
+            objective: "preset".into(),
+            xi: vec![1.0, 1.5],
+            mu: None,
+            sigma: None,
+            returns: vec![1.0, 3.0, 2.0],
+        };
+        let csv = designs_csv(&[rec]);
+        assert_eq!(
+            csv,
+            "index,kind,objective,xi_0,xi_1,mu,sigma,episodes,best_return,final_return,returns\n\
+             0,preset,preset,1,1.5,,,3,3,2,1;3;2\n"
+        );
+    }
+}

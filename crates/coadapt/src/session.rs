@@ -1,0 +1,88 @@
+//! Starting a run in a fresh directory, or picking one up from its newest checkpoint.
+
+use crate::checkpoint;
+use crate::config::{Config, ValidConfig};
+use crate::rundir::{LogLengths, RunDir};
+use crate::state::RunState;
+use crate::RunError;
+use std::path::Path;
+
+/// A run ready to go: its checked config, its directory and the state to continue from.
+pub struct Session {
+    /// The run's config.
+    pub cfg: ValidConfig,
+    /// Its directory.
+    pub dir: RunDir,
+    /// Where it stands.
+    pub state: RunState,
+}
+
+/// Starts a new run of `cfg` in `out`, writing the resolved config first.
+pub fn start(cfg: Config, out: &Path) -> Result<Session, RunError> {
+    let cfg = cfg.check()?;
+    let dir = RunDir::create(out)?;
+    dir.write("config.toml", cfg.to_toml().as_bytes())?;
+    let state = RunState::new(&cfg);
+    Ok(Session { cfg, dir, state })
+}
+
+/// Resumes the run in `run_dir` from its newest usable checkpoint (or from the start, when it
+/// stopped before the first one). `requested` is the config the user passed, if any: it must
+/// equal the run's own unless `force`.
+pub fn resume(run_dir: &Path, requested: Option<Config>, force: bool) -> Result<Session, RunError> {
+    let path = run_dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
+    let saved = Config::from_toml(&text)?;
+    let cfg = match requested {
+        Some(req) if req != saved && !force => {
+            return Err(RunError::ConfigChanged { dir: run_dir.to_path_buf(), diff: config_diff(&saved, &req) });
+        }
+        Some(req) => {
+            let cfg = req.check()?;
+            std::fs::write(&path, cfg.to_toml()).map_err(|e| RunError::io(&path, e))?;
+            cfg
+        }
+        None => saved.check()?,
+    };
+    let mut dir = RunDir::open(run_dir)?;
+    let state = match checkpoint::load_latest(&mut dir, &cfg)? {
+        Some(state) => state,
+        None => {
+            dir.truncate_logs(&LogLengths::default())?;
+            RunState::new(&cfg)
+        }
+    };
+    Ok(Session { cfg, dir, state })
+}
+
+/// Every field that differs between the two configs, as `field: old -> new` lines.
+pub fn config_diff(old: &Config, new: &Config) -> String {
+    let (a, b) = (flatten(old), flatten(new));
+    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    let missing = || "(absent)".to_string();
+    keys.into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .map(|k| format!("  {k}: {} -> {}", a.get(k).cloned().unwrap_or_else(missing), b.get(k).cloned().unwrap_or_else(missing)))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The config as `dotted.field -> value` pairs.
+fn flatten(cfg: &Config) -> std::collections::BTreeMap<String, String> {
+    fn walk(prefix: &str, value: &toml::Value, out: &mut std::collections::BTreeMap<String, String>) {
+        match value {
+            toml::Value::Table(table) => {
+                for (key, v) in table {
+                    let path = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
+                    walk(&path, v, out);
+                }
+            }
+            other => {
+                out.insert(prefix.to_string(), other.to_string());
+            }
+        }
+    }
+    let mut out = std::collections::BTreeMap::new();
+    walk("", &toml::Value::try_from(cfg).expect("a Config always serializes"), &mut out);
+    out
+}

@@ -1,0 +1,82 @@
+//! Everything that changes during a run. A checkpoint is exactly a [`RunState`], so a resumed
+//! run continues as if it had never stopped.
+
+use crate::config::ValidConfig;
+use crate::rundir::{BestDesign, DesignRecord};
+use coadapt_sac::{Dims, ReplayBuffers, Sac};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// The run's random streams, all derived from the one seed. Separate streams keep each part
+/// reproducible on its own: the individual and population updates run on two threads, and a
+/// change to the evaluation does not shift the training noise.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Streams {
+    /// Reset seeds of training and evaluation episodes.
+    pub env: ChaCha8Rng,
+    /// Exploration noise of the stochastic policy while collecting.
+    pub explore: ChaCha8Rng,
+    /// Batches and reparameterisation noise of the individual updates.
+    pub ind: ChaCha8Rng,
+    /// Batches and noise of the population updates.
+    pub pop: ChaCha8Rng,
+    /// Design selection: random designs, start-state samples, the swarm.
+    pub design: ChaCha8Rng,
+}
+
+/// One stream of the run's seed.
+fn stream(seed: u64, id: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(id);
+    rng
+}
+
+impl Streams {
+    /// The streams of `seed` (stream 0 initialises the networks).
+    pub fn new(seed: u64) -> Self {
+        Self { env: stream(seed, 1), explore: stream(seed, 2), ind: stream(seed, 3), pop: stream(seed, 4), design: stream(seed, 5) }
+    }
+}
+
+/// The state of a run between two episodes.
+pub struct RunState {
+    /// Population networks: trained on every design's data (Q_pop, π_pop).
+    pub pop: Sac,
+    /// Individual networks of the current design (Q_ind, π_ind).
+    pub ind: Sac,
+    /// Individual, population and start-state buffers.
+    pub buffers: ReplayBuffers,
+    /// Every random stream.
+    pub streams: Streams,
+    /// Designs so far, the current one last.
+    pub history: Vec<DesignRecord>,
+    /// Training episodes done on the current design.
+    pub episode: usize,
+    /// Training episodes done in the whole run (the x axis of the metrics).
+    pub global_episode: u64,
+    /// Best evaluation so far.
+    pub best: Option<BestDesign>,
+}
+
+impl RunState {
+    /// The state before the first design: fresh networks and empty buffers.
+    pub fn new(cfg: &ValidConfig) -> Self {
+        let env = cfg.env.build();
+        let (obs, action, design) = (env.obs_dim(), env.action_dim(), env.design_space().dim());
+        let dims = Dims { robot_obs: obs - design, design, action };
+        let mut init = stream(cfg.seed, 0);
+        let pop = Sac::new(cfg.sac(), obs, action, &mut init);
+        let ind = pop.clone();
+        Self {
+            pop,
+            ind,
+            buffers: ReplayBuffers::new(dims, cfg.replay()),
+            streams: Streams::new(cfg.seed),
+            history: Vec::new(),
+            episode: 0,
+            global_episode: 0,
+            best: None,
+        }
+    }
+}

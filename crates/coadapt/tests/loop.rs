@@ -1,0 +1,105 @@
+//! The co-adaptation loop end to end on the `smoke` budget: it completes, it is deterministic,
+//! and a resumed run continues exactly.
+
+use coadapt::session;
+use coadapt::Config;
+use std::path::Path;
+
+fn smoke(seed: u64) -> Config {
+    let mut cfg = Config::load("smoke").unwrap();
+    cfg.seed = seed;
+    cfg
+}
+
+fn run_to_end(cfg: Config, out: &Path) -> coadapt::RunState {
+    let s = session::start(cfg, out).unwrap();
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap()
+}
+
+fn read(dir: &Path, name: &str) -> Vec<u8> {
+    std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// metrics.jsonl without `charts/sps`, the one wall-clock figure.
+fn metrics_without_timing(dir: &Path) -> Vec<serde_json::Value> {
+    let text = String::from_utf8(read(dir, "metrics.jsonl")).unwrap();
+    text.lines()
+        .map(|line| {
+            let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
+            v.as_object_mut().unwrap().remove("charts/sps");
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn a_smoke_run_writes_every_result_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = smoke(0);
+    let total = cfg.designs.total;
+    let state = run_to_end(cfg, tmp.path());
+    assert_eq!(state.history.len(), total);
+    for name in ["config.toml", "designs.csv", "metrics.jsonl", "DONE", "best/design.json", "best/policy.safetensors"] {
+        assert!(tmp.path().join(name).is_file(), "{name} missing");
+    }
+    let csv = String::from_utf8(read(tmp.path(), "designs.csv")).unwrap();
+    assert_eq!(csv.lines().count(), total + 1, "{csv}");
+    let kinds: Vec<&str> = csv.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
+    assert_eq!(kinds, ["preset", "exploit", "explore"], "presets first, then exploit at even steps");
+    let resolved = Config::from_toml(&String::from_utf8(read(tmp.path(), "config.toml")).unwrap()).unwrap();
+    assert_eq!(resolved, smoke(0), "the resolved config reads back as the config that ran");
+    let metrics = String::from_utf8(read(tmp.path(), "metrics.jsonl")).unwrap();
+    let episodes: usize = state.history.iter().map(|r| r.returns.len()).sum();
+    assert_eq!(metrics.lines().count(), episodes);
+    assert!(metrics.contains("\"losses/q1\"") && metrics.contains("\"charts/eval_return\""));
+}
+
+#[test]
+fn one_seed_gives_an_identical_run() {
+    let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    run_to_end(smoke(3), a.path());
+    run_to_end(smoke(3), b.path());
+    run_to_end(smoke(4), c.path());
+    assert_eq!(read(a.path(), "designs.csv"), read(b.path(), "designs.csv"));
+    assert_eq!(read(a.path(), "best/policy.safetensors"), read(b.path(), "best/policy.safetensors"));
+    assert_ne!(read(a.path(), "designs.csv"), read(c.path(), "designs.csv"), "the seed must matter");
+}
+
+/// Stopping after any design boundary and resuming gives the same results, bit for bit.
+#[test]
+fn resume_from_a_design_boundary_is_exact() {
+    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    run_to_end(smoke(5), full.path());
+
+    let mut cfg = smoke(5);
+    let total = cfg.designs.total;
+    cfg.designs.total = 2;
+    run_to_end(cfg, cut.path());
+    // Pretend the run was cut off after design 2 of 3: drop DONE and restore the real budget.
+    std::fs::remove_file(cut.path().join("DONE")).unwrap();
+    let mut resumed_cfg = smoke(5);
+    resumed_cfg.designs.total = total;
+    let s = session::resume(cut.path(), Some(resumed_cfg), true).unwrap();
+    assert_eq!(s.state.history.len(), 2);
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
+
+    for name in ["designs.csv", "best/policy.safetensors", "best/design.json"] {
+        assert_eq!(read(full.path(), name), read(cut.path(), name), "{name} differs after resume");
+    }
+    assert_eq!(metrics_without_timing(full.path()), metrics_without_timing(cut.path()));
+}
+
+#[test]
+fn resuming_with_a_changed_config_is_refused_with_a_diff() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = smoke(0);
+    cfg.designs.total = 1;
+    run_to_end(cfg, tmp.path());
+    std::fs::remove_file(tmp.path().join("DONE")).unwrap();
+    let err = session::resume(tmp.path(), Some(smoke(9)), false).err().expect("must refuse");
+    let text = err.to_string();
+    assert!(text.contains("seed: 0 -> 9"), "{text}");
+    assert!(err.is_usage());
+}

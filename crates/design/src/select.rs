@@ -1,0 +1,271 @@
+//! Design selection: a schedule picks the phase, the phase picks an objective, and the PSO
+//! maximises that objective over a source's (μ, σ), or a uniform draw stands in for the search.
+
+use crate::objective::{Objective, Phase, Schedule};
+use crate::pso::{BoundsError, Pso, PsoParams, PsoParamsError, PsoResult, check_bounds, uniform};
+use crate::sources::Uncertainty;
+use coadapt_nn::Matrix;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Which uncertainty source a method uses (the loop builds it from the population nets).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SourceKind {
+    /// μ = mean over start states of Q_pop1(s, π_pop(s, ξ), ξ), σ = 0 (the baseline).
+    #[default]
+    DeterministicQ,
+}
+
+/// How designs after the presets are chosen: a method. The default is the baseline
+/// (deterministic Q_pop, explore by a random design, exploit μ, alternate 1:1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, rename_all = "kebab-case", deny_unknown_fields)]
+pub struct SelectionParams {
+    /// Where μ and σ come from.
+    pub source: SourceKind,
+    /// Objective of exploration designs (baseline: `"random"`).
+    pub explore: Objective,
+    /// Objective of exploitation designs (baseline: `"mean"`).
+    pub exploit: Objective,
+    /// Phase of each design after the presets (baseline: `"alternate"`).
+    pub schedule: Schedule,
+    /// Start states sampled, with replacement, from the start-state buffer for each choice
+    /// (reference: 32). At least 1.
+    pub start_states: usize,
+    /// The search for every objective but `random`.
+    pub pso: PsoParams,
+}
+
+impl Default for SelectionParams {
+    fn default() -> Self {
+        Self {
+            source: SourceKind::DeterministicQ,
+            explore: Objective::Random,
+            exploit: Objective::Mean,
+            schedule: Schedule::Alternate,
+            start_states: 32,
+            pso: PsoParams::default(),
+        }
+    }
+}
+
+/// An invalid [`SelectionParams`] field, named as in the config, with its allowed range.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SelectionParamsError {
+    /// λ of `explore` or `exploit` is negative or not finite.
+    #[error("{field}.lambda = {value}: must be finite and >= 0")]
+    Lambda {
+        /// `"explore"` or `"exploit"`.
+        field: &'static str,
+        /// The rejected λ.
+        value: f32,
+    },
+    /// `schedule.ratio.explore` is 0.
+    #[error("schedule.ratio.explore = {0}: must be at least 1")]
+    Ratio(usize),
+    /// `start-states` is 0.
+    #[error("start-states = {0}: must be at least 1")]
+    StartStates(usize),
+    /// A field of `pso`.
+    #[error(transparent)]
+    Pso(#[from] PsoParamsError),
+}
+
+impl SelectionParams {
+    /// Validates every field (linfa style): the only way to get a [`Selection`].
+    pub fn check(&self) -> Result<Selection, SelectionParamsError> {
+        for (field, objective) in [("explore", self.explore), ("exploit", self.exploit)] {
+            if let Some(value) = objective.lambda().filter(|l| !(l.is_finite() && *l >= 0.0)) {
+                return Err(SelectionParamsError::Lambda { field, value });
+            }
+        }
+        if let Schedule::Ratio { explore: 0 } = self.schedule {
+            return Err(SelectionParamsError::Ratio(0));
+        }
+        if self.start_states == 0 {
+            return Err(SelectionParamsError::StartStates(0));
+        }
+        Ok(Selection { pso: self.pso.check()?, params: self.clone() })
+    }
+}
+
+/// Inputs a selection cannot work with.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SelectError {
+    /// The design bounds.
+    #[error(transparent)]
+    Bounds(#[from] BoundsError),
+    /// The start-state buffer is empty.
+    #[error("no start states to evaluate designs on")]
+    NoStartStates,
+    /// Start states too narrow to end with a design.
+    #[error("start states have {state_cols} columns, fewer than the {design_dim} design values they must end with")]
+    StateWidth {
+        /// Columns of a start state.
+        state_cols: usize,
+        /// Dimensions of the design.
+        design_dim: usize,
+    },
+    /// Every candidate scored NaN or −∞: the source has diverged.
+    #[error("every candidate design scored NaN or -inf: the uncertainty source has diverged")]
+    NoScore,
+}
+
+/// One design decision, everything the run directory logs about it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DesignChoice {
+    /// The chosen design ξ.
+    pub xi: Vec<f32>,
+    /// The phase the schedule gave.
+    pub phase: Phase,
+    /// The objective it was chosen by.
+    pub objective: Objective,
+    /// μ at ξ on `start_states`.
+    pub mu: f32,
+    /// σ at ξ on `start_states`.
+    pub sigma: f32,
+    /// The start states sampled for this choice: evaluate ξ on them again after training to see
+    /// what training did to μ and σ, free of sampling noise.
+    pub start_states: Matrix,
+    /// The search that found ξ; `None` for [`Objective::Random`].
+    pub search: Option<PsoResult>,
+}
+
+/// A validated [`SelectionParams`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Selection {
+    params: SelectionParams,
+    pso: Pso,
+}
+
+impl Selection {
+    /// The settings it runs with.
+    pub fn params(&self) -> &SelectionParams {
+        &self.params
+    }
+
+    /// The phase of the design at `step` (0 = first design after the presets).
+    pub fn phase(&self, step: usize) -> Phase {
+        self.params.schedule.phase(step)
+    }
+
+    /// The objective used in `phase`.
+    pub fn objective(&self, phase: Phase) -> Objective {
+        match phase {
+            Phase::Explore => self.params.explore,
+            Phase::Exploit => self.params.exploit,
+        }
+    }
+
+    /// Chooses the design at `step` (0 = first after the presets).
+    ///
+    /// - `source`: gives (μ, σ) of candidates; one `estimate` call scores the whole swarm.
+    /// - `bounds`: `(lower, upper)` per design dimension.
+    /// - `start_state_pool`: every start state seen (full observations ending with ξ);
+    ///   `start-states` of them are drawn with replacement, as rlkit's `random_batch`.
+    /// - `rng`: the only randomness (the source gets a stream forked from it).
+    pub fn select_design(
+        &self,
+        step: usize,
+        source: &mut dyn Uncertainty,
+        bounds: &[(f32, f32)],
+        start_state_pool: &Matrix,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<DesignChoice, SelectError> {
+        check_bounds(bounds)?;
+        if start_state_pool.rows == 0 {
+            return Err(SelectError::NoStartStates);
+        }
+        if start_state_pool.cols < bounds.len() {
+            return Err(SelectError::StateWidth { state_cols: start_state_pool.cols, design_dim: bounds.len() });
+        }
+        let phase = self.phase(step);
+        let objective = self.objective(phase);
+        let start_states = sample_rows(start_state_pool, self.params.start_states, rng);
+        let mut source_rng = ChaCha8Rng::from_rng(rng);
+        let (xi, mu, sigma, search) = if objective == Objective::Random {
+            let xi = random_design(bounds, rng);
+            let (mu, sigma) = estimate_at(source, &xi, &start_states, &mut source_rng);
+            (xi, mu, sigma, None)
+        } else {
+            let (best, search) = self.search(objective, source, bounds, &start_states, &mut source_rng, rng)?;
+            (best.xi, best.mu, best.sigma, Some(search))
+        };
+        Ok(DesignChoice { xi, phase, objective, mu, sigma, start_states, search })
+    }
+
+    /// PSO over `objective(source.estimate(·))`, recording μ and σ of the best candidate as the
+    /// swarm scores it (the PSO keeps the first strict maximum, and so does [`Chosen::observe`]).
+    fn search(
+        &self,
+        objective: Objective,
+        source: &mut dyn Uncertainty,
+        bounds: &[(f32, f32)],
+        states: &Matrix,
+        source_rng: &mut ChaCha8Rng,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Chosen, PsoResult), SelectError> {
+        let (mut mu, mut sigma) = (Vec::new(), Vec::new());
+        let mut chosen = Chosen { score: f32::NEG_INFINITY, mu: f32::NAN, sigma: f32::NAN, xi: Vec::new() };
+        let mut score_swarm = |particles: &Matrix, scores: &mut Vec<f32>| {
+            source.estimate(particles, states, source_rng, &mut mu, &mut sigma);
+            // `objective` is not Random here, so every candidate gets a score.
+            scores.extend(mu.iter().zip(&sigma).filter_map(|(&m, &s)| objective.score(m, s)));
+            chosen.observe(particles, scores, &mu, &sigma);
+        };
+        let search = self.pso.maximize(bounds, &mut score_swarm, rng)?;
+        if chosen.xi.is_empty() {
+            return Err(SelectError::NoScore);
+        }
+        Ok((chosen, search))
+    }
+}
+
+/// The best candidate scored so far, with the μ and σ behind its score.
+struct Chosen {
+    score: f32,
+    mu: f32,
+    sigma: f32,
+    xi: Vec<f32>,
+}
+
+impl Chosen {
+    /// Keeps the first candidate whose score strictly beats the best so far.
+    fn observe(&mut self, particles: &Matrix, scores: &[f32], mu: &[f32], sigma: &[f32]) {
+        for (i, &score) in scores.iter().enumerate() {
+            if score > self.score {
+                self.score = score;
+                (self.mu, self.sigma) = (mu[i], sigma[i]);
+                self.xi.clear();
+                self.xi.extend_from_slice(particles.row(i));
+            }
+        }
+    }
+}
+
+/// A design drawn uniformly in `bounds`, one coordinate at a time.
+pub fn random_design(bounds: &[(f32, f32)], rng: &mut impl Rng) -> Vec<f32> {
+    bounds.iter().map(|&(lo, hi)| uniform(lo, hi, rng)).collect()
+}
+
+/// μ and σ of the single design `xi` on `states`.
+pub fn estimate_at(source: &mut dyn Uncertainty, xi: &[f32], states: &Matrix, rng: &mut ChaCha8Rng) -> (f32, f32) {
+    let design = Matrix::from_vec(1, xi.len(), xi.to_vec());
+    let (mut mu, mut sigma) = (Vec::with_capacity(1), Vec::with_capacity(1));
+    source.estimate(&design, states, rng, &mut mu, &mut sigma);
+    (mu[0], sigma[0])
+}
+
+/// `n` rows of `pool` drawn uniformly with replacement.
+///
+/// # Panics
+/// If `pool` has no rows.
+pub fn sample_rows(pool: &Matrix, n: usize, rng: &mut impl Rng) -> Matrix {
+    let mut out = Matrix::zeros(n, pool.cols);
+    for row in out.data.chunks_exact_mut(pool.cols.max(1)) {
+        row.copy_from_slice(pool.row(rng.random_range(0..pool.rows)));
+    }
+    out
+}

@@ -1,0 +1,34 @@
+//! coadapt-env: design-parametrised MuJoCo bodies for co-adaptation.
+//!
+//! - [`DesignSpace`]: names and bounds of the limb scale factors ξ.
+//! - [`Env`]: Gymnasium-style `reset`/`step`/`set_design`, observations ending with ξ.
+//! - [`HalfCheetah`], [`Walker2d`]: MuJoCo models rebuilt from a templated MJCF per design.
+//! - [`VecEnv`]: N envs stepped together, in parallel.
+//! - [`rollout`]: run a policy closure and keep frames and returns; [`render`] draws them as
+//!   SVG, animated SVG, GIF or PNG without OpenGL.
+//!
+//! Timing (both bodies): one step = 4 MuJoCo substeps of 0.004125 s = 0.0165 s, episodes of
+//! 1000 steps. Observation (17 + 6): 6 joint angles scaled to [-1, 1] between their limits,
+//! 6 joint speeds × 0.1, torso x-velocity, pitch rate, torso z-velocity, pitch, torso height,
+//! then ξ. Reward: max(torso x-velocity / 10, 0) (the walker: only while healthy).
+
+mod design;
+mod env;
+mod error;
+pub mod half_cheetah;
+mod kind;
+pub mod planar;
+pub mod render;
+mod rollout;
+mod vec_env;
+pub mod walker2d;
+
+pub use design::DesignSpace;
+pub use env::{Capsule, Env, Frame, Step, Transition};
+pub use error::EnvError;
+pub use half_cheetah::HalfCheetah;
+pub use kind::EnvKind;
+pub use planar::PlanarEnv;
+pub use rollout::{Rollout, random_policy, rollout};
+pub use vec_env::VecEnv;
+pub use walker2d::Walker2d;

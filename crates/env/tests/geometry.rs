@@ -1,0 +1,158 @@
+//! The compiled MuJoCo models have the geometry and mass the design asks for.
+
+use coadapt_env::{Env, HalfCheetah, Walker2d, half_cheetah, walker2d};
+use mujoco_rs::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn id(model: &MjModel, kind: MjtObjBase, name: &str) -> usize {
+    model
+        .name_to_id(kind, name)
+        .unwrap_or_else(|| panic!("{name} not in model"))
+}
+
+/// Corners of the box, plus random interior designs.
+fn designs(lower: f32, upper: f32) -> Vec<Vec<f32>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let space = coadapt_env::DesignSpace::uniform(&["a"; 6], lower, upper, lower).unwrap();
+    let mut all = space.corners();
+    all.extend((0..20).map(|_| space.sample(&mut rng)));
+    all
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-9
+}
+
+#[test]
+fn cheetah_limbs_are_base_times_xi() {
+    // Base geometry of MuJoCo's half_cheetah.xml, as listed in the issue.
+    let half = [0.145, 0.15, 0.094, 0.133, 0.106, 0.07];
+    let geom_pos = [
+        [0.1, -0.13],
+        [-0.14, -0.07],
+        [0.03, -0.097],
+        [-0.07, -0.12],
+        [0.065, -0.09],
+        [0.045, -0.07],
+    ];
+    let children = [
+        ("bshin", 0, [0.16, -0.25]),
+        ("bfoot", 1, [-0.28, -0.14]),
+        ("fshin", 3, [-0.14, -0.24]),
+        ("ffoot", 4, [0.13, -0.18]),
+    ];
+    for xi in designs(0.8, 2.0) {
+        let env = HalfCheetah::new(&xi).unwrap();
+        let m = env.model();
+        for (i, name) in half_cheetah::LIMBS.iter().enumerate() {
+            let g = id(m, MjtObjBase::mjOBJ_GEOM, name);
+            let s = xi[i] as f64;
+            assert!(
+                close(m.geom_size()[g][1], half[i] * s),
+                "{name} half-length at {xi:?}"
+            );
+            assert!(close(m.geom_size()[g][0], 0.046), "{name} radius");
+            assert!(
+                close(m.geom_pos()[g][0], geom_pos[i][0] * s)
+                    && close(m.geom_pos()[g][2], geom_pos[i][1] * s),
+                "{name} pos"
+            );
+        }
+        for (name, parent, pos) in children {
+            let b = id(m, MjtObjBase::mjOBJ_BODY, name);
+            let s = xi[parent] as f64;
+            assert!(
+                close(m.body_pos()[b][0], pos[0] * s) && close(m.body_pos()[b][2], pos[1] * s),
+                "{name} body pos at {xi:?}"
+            );
+        }
+        // Torso and head stay fixed.
+        let torso = id(m, MjtObjBase::mjOBJ_GEOM, "torso");
+        let head = id(m, MjtObjBase::mjOBJ_GEOM, "head");
+        assert!(close(m.geom_size()[torso][1], 0.5) && close(m.geom_size()[head][1], 0.15));
+    }
+}
+
+#[test]
+fn walker_limbs_are_base_times_xi() {
+    let half = [0.225, 0.25, 0.1];
+    for xi in designs(0.5, 1.5) {
+        let env = Walker2d::new(&xi).unwrap();
+        let m = env.model();
+        for (side, suffix) in ["", "_left"].iter().enumerate() {
+            let s: [f64; 3] = std::array::from_fn(|k| xi[3 * side + k] as f64);
+            for (k, limb) in ["thigh", "leg", "foot"].iter().enumerate() {
+                let g = id(m, MjtObjBase::mjOBJ_GEOM, &format!("{limb}{suffix}_geom"));
+                assert!(
+                    close(m.geom_size()[g][1], half[k] * s[k]),
+                    "{limb}{suffix} half-length at {xi:?}"
+                );
+                // Thigh and leg hang straight down from their joint, the foot points forward.
+                let along = if k == 2 {
+                    m.geom_pos()[g][0]
+                } else {
+                    -m.geom_pos()[g][2]
+                };
+                assert!(close(along, half[k] * s[k]), "{limb}{suffix} geom pos");
+            }
+            let leg = id(m, MjtObjBase::mjOBJ_BODY, &format!("leg{suffix}"));
+            let foot = id(m, MjtObjBase::mjOBJ_BODY, &format!("foot{suffix}"));
+            assert!(close(m.body_pos()[leg][2], -0.45 * s[0]), "knee at {xi:?}");
+            assert!(close(m.body_pos()[foot][2], -0.5 * s[1]), "ankle at {xi:?}");
+        }
+        let torso = id(m, MjtObjBase::mjOBJ_GEOM, "torso_geom");
+        assert!(close(m.geom_size()[torso][1], 0.2));
+    }
+}
+
+#[test]
+fn cheetah_masses_match_the_reference() {
+    // Reference totals: 21.2 kg at ξ = 1, 19.3 at 0.8, 30.5 at 2 (density 1000, capsule volumes).
+    for (x, kg) in [(1.0, 21.2), (0.8, 19.3), (2.0, 30.5)] {
+        let m = HalfCheetah::new(&[x; 6]).unwrap().total_mass();
+        assert!((m - kg).abs() < 0.05, "ξ = {x}: {m} kg, reference {kg}");
+    }
+}
+
+#[test]
+fn mass_grows_with_every_limb() {
+    let check = |lower: f32, upper: f32, mass: &dyn Fn(&[f32]) -> f64| {
+        let base = vec![lower; 6];
+        for i in 0..6 {
+            let mut bigger = base.clone();
+            bigger[i] = upper;
+            assert!(mass(&bigger) > mass(&base) + 0.1, "limb {i}");
+        }
+    };
+    check(0.8, 2.0, &|xi| HalfCheetah::new(xi).unwrap().total_mass());
+    check(0.5, 1.5, &|xi| Walker2d::new(xi).unwrap().total_mass());
+}
+
+#[test]
+fn torques_and_joint_limits_are_the_specified_ones() {
+    let env = HalfCheetah::new(&[1.0; 6]).unwrap();
+    let gear: Vec<f64> = env.model().actuator_gear().iter().map(|g| g[0]).collect();
+    assert_eq!(gear, [108.0, 81.0, 54.0, 81.0, 54.0, 27.0]);
+    assert_eq!(
+        env.joint_ranges(),
+        [
+            [-0.52, 1.05],
+            [-0.785, 0.785],
+            [-0.4, 0.785],
+            [-1.0, 0.7],
+            [-1.2, 0.87],
+            [-0.5, 0.5]
+        ]
+    );
+    let walker = Walker2d::new(&[1.0; 6]).unwrap();
+    let gear: Vec<f64> = walker
+        .model()
+        .actuator_gear()
+        .iter()
+        .map(|g| g[0])
+        .collect();
+    assert_eq!(gear, [90.0, 45.0, 18.0, 90.0, 45.0, 18.0]);
+    assert_eq!(walker2d::TORQUES.to_vec(), gear);
+    assert!((walker.dt() - 0.0165).abs() < 1e-7 && (env.dt() - 0.0165).abs() < 1e-7);
+}

@@ -1,0 +1,509 @@
+//! Dense ReLU stacks: forward with a tape, hand-derived backward, chunked inference.
+//!
+//! Per hidden layer `l`: `h_l = relu(h_{l-1} · W_lᵀ + b_l) ⊙ m_l`, where the dropout mask `m_l`
+//! holds 0 or `1/(1-p)`. The output layer is linear. Since every kept unit is scaled by the same
+//! `s = 1/(1-p)`, backward needs only the stored `h_l`: `dz_l = dh_l · s` where `h_l > 0`, else 0
+//! (a dropped unit or a non-positive pre-activation both give `h_l = 0`).
+
+use std::mem;
+use std::ops::Range;
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::dropout::DropoutMasks;
+use crate::error::NnError;
+use crate::gemm::{View, matmul};
+use crate::io::{NamedTensor, TensorMap};
+use crate::matrix::Matrix;
+
+/// Rows per block in [`Mlp::predict`]: big enough for efficient matmuls, small enough that a
+/// block's activations stay in L2 cache.
+const PREDICT_CHUNK: usize = 512;
+
+/// Shape and initialisation of an MLP (rlkit): hidden ReLU layers, linear output.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MlpSpec {
+    /// Input width (features per sample).
+    pub input: usize,
+    /// Width of each hidden ReLU layer, first to last.
+    pub hidden: Vec<usize>,
+    /// Output width.
+    pub output: usize,
+    /// Initial value of every hidden bias (rlkit: 0.1).
+    pub hidden_bias: f32,
+    /// Final-layer weights and biases are drawn uniformly in `±last_init` (rlkit: 3e-3 for Q,
+    /// 1e-3 for the policy).
+    pub last_init: f32,
+}
+
+impl MlpSpec {
+    /// rlkit's defaults for a net of the given shape (hidden bias 0.1, `last_init` 3e-3).
+    pub fn rlkit(input: usize, hidden: Vec<usize>, output: usize) -> Self {
+        Self { input, hidden, output, hidden_bias: 0.1, last_init: 3e-3 }
+    }
+
+    /// Checks that every width is positive and the init values are finite, `last_init >= 0`.
+    pub fn check(&self) -> Result<(), NnError> {
+        let invalid = |field, value: String, allowed| Err(NnError::Invalid { field, value, allowed });
+        if self.input == 0 {
+            return invalid("mlp.input", self.input.to_string(), ">= 1");
+        }
+        if self.output == 0 {
+            return invalid("mlp.output", self.output.to_string(), ">= 1");
+        }
+        if self.hidden.contains(&0) {
+            return invalid("mlp.hidden", format!("{:?}", self.hidden), "widths >= 1");
+        }
+        if !self.hidden_bias.is_finite() {
+            return invalid("mlp.hidden_bias", self.hidden_bias.to_string(), "finite values");
+        }
+        if !(self.last_init.is_finite() && self.last_init >= 0.0) {
+            return invalid("mlp.last_init", self.last_init.to_string(), "[0, inf)");
+        }
+        Ok(())
+    }
+}
+
+/// One dense layer; `weight` is `[out, in]` row-major (as torch), so checkpoint keys and shapes
+/// match torch's `nn.Linear`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Linear {
+    /// `[out, in]` weight matrix.
+    pub weight: Matrix,
+    /// `out` biases.
+    pub bias: Vec<f32>,
+}
+
+impl Linear {
+    /// A layer of zeros mapping `input` to `output` features.
+    pub fn zeros(input: usize, output: usize) -> Self {
+        Self { weight: Matrix::zeros(output, input), bias: vec![0.0; output] }
+    }
+
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.weight.cols
+    }
+
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        self.weight.rows
+    }
+
+    /// Weight and bias values, in checkpoint order.
+    pub(crate) fn params(&self) -> [&[f32]; 2] {
+        [&self.weight.data, &self.bias]
+    }
+
+    /// Weight and bias values, mutable, in checkpoint order.
+    pub(crate) fn params_mut(&mut self) -> [&mut [f32]; 2] {
+        [&mut self.weight.data, &mut self.bias]
+    }
+
+    /// `out = act(x · Wᵀ + b)` for the rows of `x`; `out` is contiguous `x.rows × out`.
+    fn apply(&self, x: View<'_>, out: &mut [f32], act: Act<'_>) {
+        matmul(x, View::of(&self.weight).t(), 0.0, out);
+        epilogue(out, &self.bias, act);
+    }
+}
+
+/// What follows the matmul of a layer.
+#[derive(Clone, Copy)]
+enum Act<'m> {
+    /// Output layer: add the bias only.
+    Linear,
+    /// Hidden layer: bias, ReLU, then the dropout mask when there is one.
+    Relu(Option<GroupMask<'m>>),
+}
+
+/// A dropout mask seen from a block of rows: row `i` of the block is batch row `first_row + i`,
+/// which belongs to group `(first_row + i) / group_rows`.
+#[derive(Clone, Copy)]
+struct GroupMask<'m> {
+    mask: &'m Matrix,
+    group_rows: usize,
+    first_row: usize,
+}
+
+/// ReLU that keeps NaN (torch does), so a diverging net shows up instead of being silenced.
+#[inline(always)]
+fn relu(v: f32) -> f32 {
+    if v < 0.0 { 0.0 } else { v }
+}
+
+/// Bias + activation (+ mask) in one pass over the matmul output, while it is still in cache.
+fn epilogue(out: &mut [f32], bias: &[f32], act: Act<'_>) {
+    let rows = out.chunks_exact_mut(bias.len());
+    match act {
+        Act::Linear => rows.for_each(|row| row.iter_mut().zip(bias).for_each(|(v, b)| *v += b)),
+        Act::Relu(None) => {
+            rows.for_each(|row| row.iter_mut().zip(bias).for_each(|(v, b)| *v = relu(*v + b)))
+        }
+        Act::Relu(Some(g)) => {
+            for (i, row) in rows.enumerate() {
+                let m = g.mask.row((g.first_row + i) / g.group_rows);
+                row.iter_mut().zip(bias).zip(m).for_each(|((v, b), m)| *v = relu(*v + b) * m);
+            }
+        }
+    }
+}
+
+/// Backprop through ReLU and dropout in place (`dh` becomes `dz`), adding `dz`'s column sums
+/// to the bias gradient in the same pass.
+fn relu_backward(dh: &mut Matrix, h: &Matrix, scale: f32, bias_grad: &mut [f32]) {
+    let n = dh.cols;
+    for (d_row, h_row) in dh.data.chunks_exact_mut(n).zip(h.data.chunks_exact(n)) {
+        for ((d, &h), g) in d_row.iter_mut().zip(h_row).zip(bias_grad.iter_mut()) {
+            *d = if h > 0.0 { *d * scale } else { 0.0 };
+            *g += *d;
+        }
+    }
+}
+
+/// Adds the column sums of `m` to `acc`.
+fn add_col_sums(m: &Matrix, acc: &mut [f32]) {
+    for row in m.data.chunks_exact(m.cols) {
+        acc.iter_mut().zip(row).for_each(|(a, v)| *a += v);
+    }
+}
+
+/// Uniform in `±bound`, as torch's `uniform_(-bound, bound)`.
+fn uniform(rng: &mut impl Rng, bound: f32) -> f32 {
+    (2.0 * rng.random::<f32>() - 1.0) * bound
+}
+
+/// Activations kept by [`Mlp::forward`] for [`Mlp::backward`], plus scratch space for
+/// [`Mlp::predict`]. Reused between calls: no allocation in steady state.
+#[derive(Clone, Debug, Default)]
+pub struct Tape {
+    /// Copy of the forward input (the first layer's weight gradient needs it).
+    input: Matrix,
+    /// Post-activation (after ReLU and mask) of every hidden layer.
+    hidden: Vec<Matrix>,
+    /// Scale of the kept units of every hidden layer (1 without dropout).
+    scales: Vec<f32>,
+    /// Output of the last forward pass.
+    output: Matrix,
+    /// Ping-pong blocks for chunked inference.
+    blocks: [Matrix; 2],
+}
+
+impl Tape {
+    /// An empty tape; buffers grow on first use.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The output of the last [`Mlp::forward`].
+    pub fn output(&self) -> &Matrix {
+        &self.output
+    }
+}
+
+/// Gradients, same shapes as the [`Mlp`]'s parameters (`layers[i]` matches `net.layers[i]`).
+#[derive(Clone, Debug)]
+pub struct Grads {
+    /// d loss / d parameter of each layer.
+    pub layers: Vec<Linear>,
+    /// Ping-pong buffers for d loss / d hidden activation during backward.
+    scratch: [Matrix; 2],
+}
+
+impl Grads {
+    /// Zero gradients shaped like `net`.
+    pub fn zeros_like(net: &Mlp) -> Self {
+        let layers = net.layers.iter().map(|l| Linear::zeros(l.input_dim(), l.output_dim())).collect();
+        Self { layers, scratch: Default::default() }
+    }
+
+    /// Sets every gradient to zero (before accumulating a new batch).
+    pub fn zero(&mut self) {
+        self.values_mut().for_each(|v| v.fill(0.0));
+    }
+
+    /// Clamps every gradient elementwise to `[-limit, limit]` (rlkit's gradient clipping).
+    pub fn clamp(&mut self, limit: f32) {
+        self.values_mut().for_each(|v| v.iter_mut().for_each(|g| *g = g.clamp(-limit, limit)));
+    }
+
+    /// Multiplies every gradient by `s` (e.g. `1/U` after summing U stochastic passes).
+    pub fn scale(&mut self, s: f32) {
+        self.values_mut().for_each(|v| v.iter_mut().for_each(|g| *g *= s));
+    }
+
+    /// Every gradient slice, in checkpoint order.
+    pub(crate) fn values(&self) -> impl Iterator<Item = &[f32]> {
+        self.layers.iter().flat_map(Linear::params)
+    }
+
+    fn values_mut(&mut self) -> impl Iterator<Item = &mut [f32]> {
+        self.layers.iter_mut().flat_map(Linear::params_mut)
+    }
+}
+
+/// A multilayer perceptron: ReLU hidden layers, linear output (rlkit's `Mlp`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mlp {
+    /// Hidden layers, then the output layer (`hidden.len() + 1` in all).
+    pub layers: Vec<Linear>,
+}
+
+impl Mlp {
+    /// A net initialised as rlkit does.
+    ///
+    /// Hidden weights are uniform in `±1/sqrt(fan)` with rlkit's `fanin_init`, which takes
+    /// `fan = weight.size(0)`, i.e. the layer's OUTPUT width (a quirk of rlkit kept on purpose,
+    /// since the reference's nets start this way); hidden biases are `spec.hidden_bias`; the
+    /// output weights and biases are uniform in `±spec.last_init`. Values are drawn layer by
+    /// layer, weights (row-major) before biases.
+    pub fn new(spec: &MlpSpec, rng: &mut impl Rng) -> Self {
+        let widths: Vec<usize> =
+            std::iter::once(spec.input).chain(spec.hidden.iter().copied()).chain([spec.output]).collect();
+        let last = widths.len() - 2;
+        let layers = widths
+            .windows(2)
+            .enumerate()
+            .map(|(l, w)| {
+                let mut layer = Linear::zeros(w[0], w[1]);
+                let (bound, bias) = if l == last {
+                    (spec.last_init, None)
+                } else {
+                    (1.0 / (w[1] as f32).sqrt(), Some(spec.hidden_bias))
+                };
+                layer.weight.data.iter_mut().for_each(|v| *v = uniform(rng, bound));
+                layer.bias.iter_mut().for_each(|v| *v = bias.unwrap_or_else(|| uniform(rng, bound)));
+                layer
+            })
+            .collect();
+        Self { layers }
+    }
+
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.layers[0].input_dim()
+    }
+
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        self.layers[self.layers.len() - 1].output_dim()
+    }
+
+    /// Widths of the hidden layers, first to last.
+    pub fn hidden_dims(&self) -> Vec<usize> {
+        self.layers[..self.layers.len() - 1].iter().map(Linear::output_dim).collect()
+    }
+
+    /// Number of parameters (weights and biases).
+    pub fn param_count(&self) -> usize {
+        self.layers.iter().map(|l| l.weight.len() + l.bias.len()).sum()
+    }
+
+    /// Forward pass that records activations in `tape`; returns `tape.output()`.
+    ///
+    /// `dropout`, when given, must come from [`DropoutMasks::sample`] for this net, with a group
+    /// count that divides `x.rows`.
+    ///
+    /// # Panics
+    /// On shape mismatches (programmer errors): `x.cols != input_dim()`, masks for another net,
+    /// or a batch not divisible into the masks' groups.
+    pub fn forward<'t>(&self, x: &Matrix, dropout: Option<&DropoutMasks>, tape: &'t mut Tape) -> &'t Matrix {
+        self.check_input(x, dropout);
+        let n_hidden = self.layers.len() - 1;
+        tape.input.resize(x.rows, x.cols);
+        tape.input.data.copy_from_slice(&x.data);
+        tape.hidden.resize_with(n_hidden, Matrix::default);
+        tape.scales.clear();
+        for l in 0..n_hidden {
+            let (done, rest) = tape.hidden.split_at_mut(l);
+            let input = if l == 0 { &tape.input } else { &done[l - 1] };
+            let out = &mut rest[0];
+            out.resize(x.rows, self.layers[l].output_dim());
+            let mask = group_mask(dropout, l, x.rows, 0);
+            self.layers[l].apply(View::of(input), &mut out.data, Act::Relu(mask));
+            tape.scales.push(mask.map_or(1.0, |_| dropout.map_or(1.0, DropoutMasks::scale)));
+        }
+        let input = if n_hidden == 0 { &tape.input } else { &tape.hidden[n_hidden - 1] };
+        tape.output.resize(x.rows, self.output_dim());
+        self.layers[n_hidden].apply(View::of(input), &mut tape.output.data, Act::Linear);
+        &tape.output
+    }
+
+    /// Backprops `grad_out` (d loss / d output, same shape as the output) through the pass
+    /// recorded in `tape`.
+    ///
+    /// ACCUMULATES parameter gradients into `grads` (so U stochastic passes can sum); writes
+    /// d loss / d input into `grad_input` when given (resized to the input's shape).
+    ///
+    /// # Panics
+    /// When `tape` was not recorded by this net or `grad_out`/`grads` have other shapes.
+    pub fn backward(&self, tape: &Tape, grad_out: &Matrix, grads: &mut Grads, grad_input: Option<&mut Matrix>) {
+        let n_layers = self.layers.len();
+        let rows = tape.input.rows;
+        assert_eq!(tape.hidden.len() + 1, n_layers, "backward: tape was recorded by another net");
+        assert_eq!(tape.input.cols, self.input_dim(), "backward: tape was recorded by another net");
+        assert_eq!(grad_out.shape(), tape.output.shape(), "backward: grad_out must match the output's shape");
+        assert_eq!(grads.layers.len(), n_layers, "backward: grads belong to another net");
+        let [mut dz, mut dh] = mem::take(&mut grads.scratch);
+        add_col_sums(grad_out, &mut grads.layers[n_layers - 1].bias);
+        let mut grad_input = grad_input;
+        for l in (0..n_layers).rev() {
+            let dz_view = if l == n_layers - 1 { View::of(grad_out) } else { View::of(&dz) };
+            let a_prev = if l == 0 { &tape.input } else { &tape.hidden[l - 1] };
+            let weight = &self.layers[l].weight;
+            assert_eq!(grads.layers[l].weight.shape(), weight.shape(), "backward: grads belong to another net");
+            matmul(dz_view.t(), View::of(a_prev), 1.0, &mut grads.layers[l].weight.data);
+            if l > 0 {
+                dh.resize(rows, weight.cols);
+                matmul(dz_view, View::of(weight), 0.0, &mut dh.data);
+                relu_backward(&mut dh, a_prev, tape.scales[l - 1], &mut grads.layers[l - 1].bias);
+                mem::swap(&mut dz, &mut dh);
+            } else if let Some(gi) = grad_input.as_deref_mut() {
+                gi.resize(rows, weight.cols);
+                matmul(dz_view, View::of(weight), 0.0, &mut gi.data);
+            }
+        }
+        grads.scratch = [dz, dh];
+    }
+
+    /// Inference without keeping what backward needs: `out` becomes `x.rows × output_dim()`.
+    ///
+    /// Rows go through all layers in blocks that stay in cache, so batches of 10⁵ rows need only
+    /// a few hundred kB of scratch. Same results as [`Mlp::forward`] (same kernels).
+    ///
+    /// # Panics
+    /// As [`Mlp::forward`].
+    pub fn predict(&self, x: &Matrix, dropout: Option<&DropoutMasks>, out: &mut Matrix, scratch: &mut Tape) {
+        self.check_input(x, dropout);
+        out.resize(x.rows, self.output_dim());
+        self.predict_rows(x, 0..x.rows, dropout, &mut out.data, &mut scratch.blocks);
+    }
+
+    /// [`Mlp::predict`] for `rows` of `x` only, into `out` (those rows' outputs).
+    fn predict_rows(
+        &self,
+        x: &Matrix,
+        rows: Range<usize>,
+        dropout: Option<&DropoutMasks>,
+        out: &mut [f32],
+        blocks: &mut [Matrix; 2],
+    ) {
+        let n_layers = self.layers.len();
+        let out_dim = self.output_dim();
+        let [cur, next] = blocks;
+        for start in rows.clone().step_by(PREDICT_CHUNK) {
+            let end = (start + PREDICT_CHUNK).min(rows.end);
+            let n = end - start;
+            let block_in = View::new(&x.data[start * x.cols..end * x.cols], n, x.cols);
+            for (l, layer) in self.layers.iter().enumerate() {
+                let input = if l == 0 { block_in } else { View::of(cur) };
+                if l == n_layers - 1 {
+                    let o = (start - rows.start) * out_dim;
+                    layer.apply(input, &mut out[o..o + n * out_dim], Act::Linear);
+                } else {
+                    next.resize(n, layer.output_dim());
+                    let mask = group_mask(dropout, l, x.rows, start);
+                    layer.apply(input, &mut next.data, Act::Relu(mask));
+                    mem::swap(cur, next);
+                }
+            }
+        }
+    }
+
+    /// Exact copy of `src`'s parameters into `self`, reusing `self`'s allocations.
+    pub fn copy_from(&mut self, src: &Mlp) {
+        self.layers.clone_from(&src.layers);
+    }
+
+    /// Polyak averaging, as rlkit: `theta <- tau * src + (1 - tau) * theta`.
+    ///
+    /// # Panics
+    /// When the two nets have different shapes.
+    pub fn soft_update_from(&mut self, src: &Mlp, tau: f32) {
+        let keep = (1.0 - f64::from(tau)) as f32;
+        for (dst, src) in self.layers.iter_mut().zip(&src.layers) {
+            assert_eq!(dst.weight.shape(), src.weight.shape(), "soft_update_from: nets differ in shape");
+            for (d, s) in dst.params_mut().into_iter().zip(src.params()) {
+                d.iter_mut().zip(s).for_each(|(d, s)| *d = *d * keep + s * tau);
+            }
+        }
+    }
+
+    /// Tensors named for checkpoints (rlkit's names): `"{prefix}.fc{i}.weight"`/`".bias"` for
+    /// hidden layer `i`, `"{prefix}.last_fc.weight"`/`".bias"` for the output layer.
+    pub fn named_tensors(&self, prefix: &str) -> Vec<NamedTensor<'_>> {
+        linear_tensors(&self.layers, prefix)
+    }
+
+    /// Loads parameters named as by [`Mlp::named_tensors`]; every shape is checked before any
+    /// value is written, so on error the net is unchanged.
+    pub fn load_named(&mut self, prefix: &str, tensors: &TensorMap) -> Result<(), NnError> {
+        load_linears(&mut self.layers, prefix, tensors)
+    }
+
+    fn check_input(&self, x: &Matrix, dropout: Option<&DropoutMasks>) {
+        assert_eq!(x.cols, self.input_dim(), "Mlp: input has {} columns, net takes {}", x.cols, self.input_dim());
+        if let Some(d) = dropout {
+            assert_eq!(d.layer_count(), self.layers.len() - 1, "Mlp: dropout masks were sampled for another net");
+            assert!(x.rows.is_multiple_of(d.groups()), "Mlp: {} rows do not split into {} mask groups", x.rows, d.groups());
+            for (l, layer) in self.layers.iter().take(self.layers.len() - 1).enumerate() {
+                if let Some(m) = d.layer(l) {
+                    assert_eq!(m.cols, layer.output_dim(), "Mlp: dropout masks were sampled for another net");
+                }
+            }
+        }
+    }
+}
+
+/// The mask of hidden layer `l` for a block starting at batch row `first_row`.
+fn group_mask(dropout: Option<&DropoutMasks>, l: usize, batch_rows: usize, first_row: usize) -> Option<GroupMask<'_>> {
+    let d = dropout?;
+    let mask = d.layer(l)?;
+    Some(GroupMask { mask, group_rows: (batch_rows / d.groups()).max(1), first_row })
+}
+
+/// Checkpoint name of layer `l` of `n`: rlkit's `fc{l}` for hidden layers, `last_fc` at the end.
+fn layer_name(l: usize, n: usize) -> String {
+    if l + 1 == n { "last_fc".to_owned() } else { format!("fc{l}") }
+}
+
+/// `prefix.name`, or `name` alone for an empty prefix.
+pub(crate) fn join_key(prefix: &str, name: &str) -> String {
+    if prefix.is_empty() { name.to_owned() } else { format!("{prefix}.{name}") }
+}
+
+/// Named weight/bias tensors of a layer stack (shared by [`Mlp`] and Adam's moments).
+pub(crate) fn linear_tensors<'a>(layers: &'a [Linear], prefix: &str) -> Vec<NamedTensor<'a>> {
+    let n = layers.len();
+    layers
+        .iter()
+        .enumerate()
+        .flat_map(|(l, layer)| {
+            let base = join_key(prefix, &layer_name(l, n));
+            [
+                NamedTensor { name: format!("{base}.weight"), shape: layer.weight.shape().to_vec(), data: &layer.weight.data },
+                NamedTensor { name: format!("{base}.bias"), shape: vec![layer.bias.len()], data: &layer.bias },
+            ]
+        })
+        .collect()
+}
+
+/// Loads a layer stack named as by [`linear_tensors`], checking all shapes first.
+pub(crate) fn load_linears(layers: &mut [Linear], prefix: &str, tensors: &TensorMap) -> Result<(), NnError> {
+    let found: Vec<&[f32]> = linear_tensors(layers, prefix)
+        .iter()
+        .map(|t| lookup(tensors, &t.name, &t.shape))
+        .collect::<Result<_, _>>()?;
+    let dst = layers.iter_mut().flat_map(Linear::params_mut);
+    dst.zip(found).for_each(|(d, s)| d.copy_from_slice(s));
+    Ok(())
+}
+
+/// The values of tensor `name`, which must have `shape`.
+pub(crate) fn lookup<'m>(tensors: &'m TensorMap, name: &str, shape: &[usize]) -> Result<&'m [f32], NnError> {
+    let (found, data) = tensors.get(name).ok_or_else(|| NnError::Missing { name: name.to_owned() })?;
+    if found != shape || data.len() != shape.iter().product::<usize>() {
+        return Err(NnError::Shape { name: name.to_owned(), expected: shape.to_vec(), found: found.clone() });
+    }
+    Ok(data)
+}

@@ -1,0 +1,71 @@
+//! Shared test helpers: random inputs and an independent f64 reference of the MLP.
+#![allow(dead_code)]
+
+use coadapt_nn::{DropoutMasks, Matrix, Mlp, MlpSpec};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Seeded RNG for tests.
+pub fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// A `rows × cols` matrix of uniform values in `±scale`.
+pub fn random_matrix(rows: usize, cols: usize, scale: f32, rng: &mut impl Rng) -> Matrix {
+    Matrix::from_vec(rows, cols, (0..rows * cols).map(|_| (2.0 * rng.random::<f32>() - 1.0) * scale).collect())
+}
+
+/// A small net whose last layer is not tiny, so gradients through it are well-scaled.
+pub fn small_net(input: usize, hidden: &[usize], output: usize, seed: u64) -> Mlp {
+    let spec = MlpSpec { input, hidden: hidden.to_vec(), output, hidden_bias: 0.1, last_init: 0.3 };
+    Mlp::new(&spec, &mut rng(seed))
+}
+
+/// Parameters of a net in f64, layer by layer: (weight [out][in], bias [out]).
+pub type Params64 = Vec<(Vec<Vec<f64>>, Vec<f64>)>;
+
+/// The net's parameters widened to f64.
+pub fn params64(net: &Mlp) -> Params64 {
+    net.layers
+        .iter()
+        .map(|l| {
+            let w = (0..l.weight.rows).map(|r| l.weight.row(r).iter().map(|&v| f64::from(v)).collect()).collect();
+            (w, l.bias.iter().map(|&v| f64::from(v)).collect())
+        })
+        .collect()
+}
+
+/// Independent f64 forward pass, written from the definition (loops, no shared code with the
+/// engine): h = relu(W h + b) * mask[group(row)] for hidden layers, linear output.
+pub fn forward64(p: &Params64, x: &[Vec<f64>], masks: Option<&DropoutMasks>) -> Vec<Vec<f64>> {
+    let rows = x.len();
+    let group_rows = masks.map_or(rows, |m| rows / m.groups());
+    x.iter()
+        .enumerate()
+        .map(|(r, xr)| {
+            let mut h = xr.clone();
+            for (l, (w, b)) in p.iter().enumerate() {
+                let mut z: Vec<f64> = w.iter().zip(b).map(|(wr, bi)| wr.iter().zip(&h).map(|(a, c)| a * c).sum::<f64>() + bi).collect();
+                if l + 1 < p.len() {
+                    z.iter_mut().for_each(|v| *v = v.max(0.0));
+                    if let Some(m) = masks.and_then(|m| m.layer(l)) {
+                        let mrow = m.row(r / group_rows);
+                        z.iter_mut().zip(mrow).for_each(|(v, &k)| *v *= f64::from(k));
+                    }
+                }
+                h = z;
+            }
+            h
+        })
+        .collect()
+}
+
+/// Rows of a matrix as f64 vectors.
+pub fn rows64(m: &Matrix) -> Vec<Vec<f64>> {
+    (0..m.rows).map(|r| m.row(r).iter().map(|&v| f64::from(v)).collect()).collect()
+}
+
+/// loss = sum(output ⊙ weights), in f64.
+pub fn weighted_sum(out: &[Vec<f64>], weights: &Matrix) -> f64 {
+    out.iter().enumerate().map(|(r, o)| o.iter().zip(weights.row(r)).map(|(a, &b)| a * f64::from(b)).sum::<f64>()).sum()
+}

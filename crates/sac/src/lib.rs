@@ -1,0 +1,24 @@
+//! coadapt-sac: design-conditioned Soft Actor-Critic as Luck et al. (2019) use it through rlkit.
+//!
+//! - [`buffer`]: the individual, population and start-state buffers; the population buffer
+//!   stores each design vector ξ once and rebuilds observations (robot ++ ξ) at sample time.
+//! - [`policy`]: the tanh-Gaussian policy.
+//! - [`loss`]: the soft Bellman target, critic and policy losses as small functions, shared by
+//!   SAC and its uncertainty variants.
+//! - [`sac`]: twin-Q SAC with target nets, its settings ([`SacParams`]) and checkpoints.
+
+pub mod buffer;
+mod codec;
+mod error;
+pub mod loss;
+mod params;
+pub mod policy;
+pub mod sac;
+
+pub use buffer::{
+    Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams, StartStates, Transition,
+};
+pub use error::SacError;
+pub use params::Valid;
+pub use policy::{Policy, PolicySample};
+pub use sac::{Losses, Noise, Sac, SacParams};

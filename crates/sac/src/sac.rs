@@ -1,0 +1,469 @@
+//! Twin-Q Soft Actor-Critic with target nets, exactly as rlkit's `SoftActorCritic` used by
+//! Luck et al. (2019): fixed entropy temperature α, MSE critic losses, Adam, elementwise
+//! gradient clamping, Polyak-averaged targets after every update.
+
+use std::path::Path;
+
+use coadapt_nn::{Adam, Grads, Matrix, Mlp, MlpSpec, NamedTensor, Tape, TensorMap};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::buffer::Batch;
+use crate::loss::{action_grads, critic_loss, min_value, policy_loss, q_input, soft_targets};
+use crate::params::{Valid, require};
+use crate::policy::{Policy, PolicySample, fill_normal};
+use crate::SacError;
+
+/// SAC settings; the defaults are rlkit's as the reference (Luck et al. 2019) uses them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacParams {
+    /// Hidden ReLU layer widths of each Q network.
+    pub q_hidden: Vec<usize>,
+    /// Hidden ReLU layer widths of the policy network.
+    pub policy_hidden: Vec<usize>,
+    /// Adam learning rate of the Q networks.
+    pub q_lr: f32,
+    /// Adam learning rate of the policy.
+    pub policy_lr: f32,
+    /// Discount γ of the soft Bellman target.
+    pub discount: f32,
+    /// Factor on the rewards in the target.
+    pub reward_scale: f32,
+    /// Fixed entropy temperature α (no automatic tuning).
+    pub alpha: f32,
+    /// Polyak coefficient τ of the soft target update, done after every update.
+    pub tau: f32,
+    /// Gradients are clamped elementwise to `[-grad_clamp, grad_clamp]` before each Adam step.
+    pub grad_clamp: f32,
+    /// Initial value of every hidden bias (rlkit: 0.1).
+    pub hidden_bias_init: f32,
+    /// Q output weights and bias start uniform in `±q_last_init` (rlkit: 3e-3).
+    pub q_last_init: f32,
+    /// Policy output weights and bias start uniform in `±policy_last_init` (rlkit: 1e-3).
+    pub policy_last_init: f32,
+}
+
+impl Default for SacParams {
+    fn default() -> Self {
+        Self {
+            q_hidden: vec![200; 3],
+            policy_hidden: vec![200; 3],
+            q_lr: 3e-4,
+            policy_lr: 3e-4,
+            discount: 0.99,
+            reward_scale: 1.0,
+            alpha: 0.01,
+            tau: 0.005,
+            grad_clamp: 1.0,
+            hidden_bias_init: 0.1,
+            q_last_init: 3e-3,
+            policy_last_init: 1e-3,
+        }
+    }
+}
+
+impl SacParams {
+    /// Checks every field; the error names the first field out of range.
+    pub fn check(self) -> Result<Valid<Self>, SacError> {
+        let widths_ok = |w: &[usize]| w.iter().all(|&n| n >= 1);
+        require(widths_ok(&self.q_hidden), "q_hidden", format!("{:?}", self.q_hidden), "widths >= 1")?;
+        require(widths_ok(&self.policy_hidden), "policy_hidden", format!("{:?}", self.policy_hidden), "widths >= 1")?;
+        let positive = |v: f32| v.is_finite() && v > 0.0;
+        require(positive(self.q_lr), "q_lr", self.q_lr, "finite and > 0")?;
+        require(positive(self.policy_lr), "policy_lr", self.policy_lr, "finite and > 0")?;
+        require((0.0..=1.0).contains(&self.discount), "discount", self.discount, "in [0, 1]")?;
+        require(self.reward_scale.is_finite(), "reward_scale", self.reward_scale, "finite")?;
+        require(self.alpha.is_finite() && self.alpha >= 0.0, "alpha", self.alpha, "finite and >= 0")?;
+        require(self.tau > 0.0 && self.tau <= 1.0, "tau", self.tau, "in (0, 1]")?;
+        require(self.grad_clamp > 0.0, "grad_clamp", self.grad_clamp, "> 0 (inf: no clamping)")?;
+        require(self.hidden_bias_init.is_finite(), "hidden_bias_init", self.hidden_bias_init, "finite")?;
+        let init_ok = |v: f32| v.is_finite() && v >= 0.0;
+        require(init_ok(self.q_last_init), "q_last_init", self.q_last_init, "finite and >= 0")?;
+        require(init_ok(self.policy_last_init), "policy_last_init", self.policy_last_init, "finite and >= 0")?;
+        Ok(Valid::checked(self))
+    }
+}
+
+/// What one update reports (means over the batch).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Losses {
+    /// Q1's MSE to the soft Bellman target (`losses/q1`).
+    pub q1: f32,
+    /// Q2's MSE to the soft Bellman target (`losses/q2`).
+    pub q2: f32,
+    /// mean(α log π(ã|s) − min(Q1, Q2)(s, ã)) (`losses/policy`).
+    pub policy: f32,
+    /// Mean Q1(s, a) over the batch: a drifting value shows a diverging critic.
+    pub q1_mean: f32,
+    /// Mean log π(ã|s), the negative entropy estimate.
+    pub log_pi: f32,
+}
+
+/// The reparameterisation noise of one update: ε for π(·|s) and for π(·|s′), `rows × act`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Noise {
+    /// ε of the policy pass on the batch observations (the policy loss).
+    pub obs: Matrix,
+    /// ε of the policy pass on the next observations (the targets).
+    pub next_obs: Matrix,
+}
+
+impl Noise {
+    /// Draws N(0, 1) noise for `rows` transitions: first `obs` (row-major), then `next_obs`.
+    pub fn fill(&mut self, rows: usize, act_dim: usize, rng: &mut impl Rng) {
+        fill_normal(&mut self.obs, rows, act_dim, rng);
+        fill_normal(&mut self.next_obs, rows, act_dim, rng);
+    }
+}
+
+/// Adam state of every trained net (target nets have none).
+#[derive(Clone, Debug, PartialEq)]
+struct Optimizers {
+    q1: Adam,
+    q2: Adam,
+    policy: Adam,
+}
+
+/// Per-critic scratch of an update.
+#[derive(Clone, Debug)]
+struct CriticScratch {
+    /// Q(s, a) on the batch actions.
+    tape: Tape,
+    /// Q(s, ã) on the policy's actions.
+    tape_new: Tape,
+    /// Q̄(s′, a′) of this critic's target net.
+    target: Matrix,
+    target_scratch: Tape,
+    /// d critic loss / d Q(s, a).
+    grad_q: Matrix,
+    /// d policy loss / d Q(s, ã).
+    grad_q_new: Matrix,
+    /// d policy loss / d (s, ã).
+    grad_input: Matrix,
+    /// d critic loss / d parameters.
+    grads: Grads,
+    /// Parameter gradients of the policy-loss pass, which rlkit discards (zero_grad before the
+    /// critic step); `Mlp::backward` always computes them.
+    discarded: Grads,
+}
+
+impl CriticScratch {
+    fn new(net: &Mlp) -> Self {
+        Self {
+            tape: Tape::new(),
+            tape_new: Tape::new(),
+            target: Matrix::default(),
+            target_scratch: Tape::new(),
+            grad_q: Matrix::default(),
+            grad_q_new: Matrix::default(),
+            grad_input: Matrix::default(),
+            grads: Grads::zeros_like(net),
+            discarded: Grads::zeros_like(net),
+        }
+    }
+}
+
+/// Buffers of an update, kept between updates so that steady state allocates nothing.
+#[derive(Clone, Debug)]
+struct Workspace {
+    q_in: Matrix,
+    q_in_new: Matrix,
+    q_in_next: Matrix,
+    pi: PolicySample,
+    pi_next: PolicySample,
+    c1: CriticScratch,
+    c2: CriticScratch,
+    next_value: Vec<f32>,
+    targets: Vec<f32>,
+    grad_actions: Matrix,
+    grad_log_prob: Vec<f32>,
+    policy_grads: Grads,
+}
+
+/// Twin-Q SAC: Q networks `q1`, `q2`, their targets, the policy, and an Adam per trained net.
+///
+/// Field names are checkpoint prefixes: `q1.fc0.weight`, `q1_target.last_fc.bias`,
+/// `policy.fc2.weight`, `adam.q1.exp_avg.fc0.weight`, `adam.policy.step`, ….
+/// Q nets take `obs ++ action` (the observation already ends with ξ).
+#[derive(Clone, Debug)]
+pub struct Sac {
+    params: SacParams,
+    /// First critic Q1(s, a); the design search scores with it.
+    pub q1: Mlp,
+    /// Second critic Q2(s, a).
+    pub q2: Mlp,
+    /// Polyak-averaged copy of Q1 for the targets.
+    pub q1_target: Mlp,
+    /// Polyak-averaged copy of Q2 for the targets.
+    pub q2_target: Mlp,
+    /// The tanh-Gaussian policy.
+    pub policy: Policy,
+    adam: Optimizers,
+    noise: Noise,
+    ws: Workspace,
+}
+
+impl Sac {
+    /// Fresh nets for `obs_dim` observations and `act_dim` actions, drawn from `rng` in the
+    /// reference's order: q1, q2, q1_target, q2_target, policy. As in rlkit, the targets start
+    /// from their own random weights, not as copies of q1 and q2.
+    pub fn new(params: &Valid<SacParams>, obs_dim: usize, act_dim: usize, rng: &mut impl Rng) -> Self {
+        let q_spec = MlpSpec {
+            input: obs_dim + act_dim,
+            hidden: params.q_hidden.clone(),
+            output: 1,
+            hidden_bias: params.hidden_bias_init,
+            last_init: params.q_last_init,
+        };
+        let [q1, q2, q1_target, q2_target] = std::array::from_fn(|_| Mlp::new(&q_spec, rng));
+        let policy = Policy::new(
+            obs_dim,
+            act_dim,
+            params.policy_hidden.clone(),
+            params.hidden_bias_init,
+            params.policy_last_init,
+            rng,
+        );
+        let adam = Optimizers {
+            q1: Adam::new(&q1, params.q_lr),
+            q2: Adam::new(&q2, params.q_lr),
+            policy: Adam::new(&policy.net, params.policy_lr),
+        };
+        let ws = Workspace {
+            q_in: Matrix::default(),
+            q_in_new: Matrix::default(),
+            q_in_next: Matrix::default(),
+            pi: PolicySample::default(),
+            pi_next: PolicySample::default(),
+            c1: CriticScratch::new(&q1),
+            c2: CriticScratch::new(&q2),
+            next_value: Vec::new(),
+            targets: Vec::new(),
+            grad_actions: Matrix::default(),
+            grad_log_prob: Vec::new(),
+            policy_grads: Grads::zeros_like(&policy.net),
+        };
+        Self { params: (**params).clone(), q1, q2, q1_target, q2_target, policy, adam, noise: Noise::default(), ws }
+    }
+
+    /// The settings it was made with.
+    pub fn params(&self) -> &SacParams {
+        &self.params
+    }
+
+    /// Observation dimension (robot ++ ξ).
+    pub fn obs_dim(&self) -> usize {
+        self.policy.obs_dim()
+    }
+
+    /// Action dimension.
+    pub fn act_dim(&self) -> usize {
+        self.policy.act_dim()
+    }
+
+    /// Updates completed since creation or the last [`Sac::copy_from`].
+    pub fn updates(&self) -> u64 {
+        self.adam.policy.step_count()
+    }
+
+    /// One SAC update on `batch`, with reparameterisation noise drawn from `rng` as
+    /// [`Noise::fill`] does. See [`Sac::update_with_noise`].
+    pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> Losses {
+        let mut noise = std::mem::take(&mut self.noise);
+        noise.fill(batch.len(), self.act_dim(), rng);
+        let losses = self.update_with_noise(batch, &noise);
+        self.noise = noise;
+        losses
+    }
+
+    /// One SAC update on `batch` with the given noise (injectable, for exact comparisons).
+    ///
+    /// As in rlkit's `SoftActorCritic.train_from_torch` (policy step, then Q1, then Q2, then the
+    /// targets), all three losses and their gradients are computed from the same pre-update
+    /// networks, and only then are the optimisers stepped:
+    ///
+    /// - policy loss `mean(α log π(ã|s) − min(Q1, Q2)(s, ã))`, ã ~ π(·|s) reparameterised with
+    ///   `noise.obs`: its gradient reaches the policy parameters only, through ã and log π and
+    ///   through the pre-update Q1, Q2 (whose own parameter gradients from this loss are
+    ///   discarded, as rlkit's `zero_grad` does);
+    /// - Q_k loss `mean((Q_k(s, a) − y)²)` with
+    ///   `y = reward_scale·r + (1 − terminal)·γ·(min(Q̄1, Q̄2)(s′, a′) − α log π(a′|s′))`,
+    ///   a′ ~ π(·|s′) with `noise.next_obs`: y is a constant (detached), computed from the
+    ///   pre-update policy and target nets; Q_k's gradient reaches Q_k's parameters only;
+    /// - every gradient is clamped elementwise to `±grad_clamp` and stepped with its net's Adam;
+    /// - then `Q̄_k ← τ Q_k + (1 − τ) Q̄_k` with the updated Q_k.
+    ///
+    /// Independent passes run in pairs on two threads (`rayon::join`): policy(s′) ∥ policy(s),
+    /// the Q1 passes ∥ the Q2 passes, the policy gradient ∥ the critic gradients, then the two
+    /// critics' steps. Results do not depend on the thread count.
+    ///
+    /// # Panics
+    /// When the batch or the noise is shaped for other dimensions.
+    pub fn update_with_noise(&mut self, batch: &Batch, noise: &Noise) -> Losses {
+        let n = batch.len();
+        assert_eq!(batch.obs.shape(), [n, self.obs_dim()], "Sac::update: obs has the wrong shape");
+        assert_eq!(batch.actions.shape(), [n, self.act_dim()], "Sac::update: actions have the wrong shape");
+        assert_eq!(batch.next_obs.shape(), [n, self.obs_dim()], "Sac::update: next_obs has the wrong shape");
+        assert_eq!(batch.terminals.len(), n, "Sac::update: one terminal per row");
+        let p = &self.params;
+        let ws = &mut self.ws;
+        let (q1, q2, q1_target, q2_target, policy) = (&self.q1, &self.q2, &self.q1_target, &self.q2_target, &self.policy);
+        q_input(&batch.obs, &batch.actions, &mut ws.q_in);
+
+        // Passes that need no loss yet: the policy on s′ and on s, the critics on (s, a).
+        rayon::join(
+            || {
+                policy.sample_no_grad(&batch.next_obs, &noise.next_obs, &mut ws.pi_next);
+                q_input(&batch.next_obs, &ws.pi_next.actions, &mut ws.q_in_next);
+                q1.forward(&ws.q_in, None, &mut ws.c1.tape);
+            },
+            || {
+                policy.sample(&batch.obs, &noise.obs, &mut ws.pi);
+                q_input(&batch.obs, &ws.pi.actions, &mut ws.q_in_new);
+                q2.forward(&ws.q_in, None, &mut ws.c2.tape);
+            },
+        );
+        // The targets on (s′, a′) and the critics on the policy's actions (s, ã).
+        rayon::join(
+            || {
+                q1_target.predict(&ws.q_in_next, None, &mut ws.c1.target, &mut ws.c1.target_scratch);
+                q1.forward(&ws.q_in_new, None, &mut ws.c1.tape_new);
+            },
+            || {
+                q2_target.predict(&ws.q_in_next, None, &mut ws.c2.target, &mut ws.c2.target_scratch);
+                q2.forward(&ws.q_in_new, None, &mut ws.c2.tape_new);
+            },
+        );
+
+        min_value(&ws.c1.target, &ws.c2.target, &mut ws.next_value);
+        soft_targets(
+            &batch.rewards,
+            &batch.terminals,
+            &ws.next_value,
+            &ws.pi_next.log_prob,
+            p.discount,
+            p.alpha,
+            p.reward_scale,
+            &mut ws.targets,
+        );
+        let losses = Losses {
+            q1: critic_loss(ws.c1.tape.output(), &ws.targets, &mut ws.c1.grad_q),
+            q2: critic_loss(ws.c2.tape.output(), &ws.targets, &mut ws.c2.grad_q),
+            policy: policy_loss(
+                &ws.pi.log_prob,
+                ws.c1.tape_new.output(),
+                ws.c2.tape_new.output(),
+                p.alpha,
+                &mut ws.c1.grad_q_new,
+                &mut ws.c2.grad_q_new,
+                &mut ws.grad_log_prob,
+            ),
+            q1_mean: mean(&ws.c1.tape.output().data),
+            log_pi: mean(&ws.pi.log_prob),
+        };
+
+        // Gradients, all at the pre-update parameters: the policy's through Q1, Q2 (and its
+        // step, since nothing else reads the policy now) ∥ the critics'.
+        let (policy, policy_adam, obs_dim) = (&mut self.policy, &mut self.adam.policy, batch.obs.cols);
+        rayon::join(
+            || {
+                q1.backward(&ws.c1.tape_new, &ws.c1.grad_q_new, &mut ws.c1.discarded, Some(&mut ws.c1.grad_input));
+                q2.backward(&ws.c2.tape_new, &ws.c2.grad_q_new, &mut ws.c2.discarded, Some(&mut ws.c2.grad_input));
+                action_grads([&ws.c1.grad_input, &ws.c2.grad_input], obs_dim, &mut ws.grad_actions);
+                ws.policy_grads.zero();
+                policy.backward(&mut ws.pi, &ws.grad_actions, &ws.grad_log_prob, &mut ws.policy_grads);
+                ws.policy_grads.clamp(p.grad_clamp);
+                policy_adam.step(&mut policy.net, &ws.policy_grads);
+            },
+            || {
+                ws.c1.grads.zero();
+                q1.backward(&ws.c1.tape, &ws.c1.grad_q, &mut ws.c1.grads, None);
+                ws.c2.grads.zero();
+                q2.backward(&ws.c2.tape, &ws.c2.grad_q, &mut ws.c2.grads, None);
+            },
+        );
+        // `discarded` is only ever written: keep it from growing without bound.
+        ws.c1.discarded.zero();
+        ws.c2.discarded.zero();
+
+        let tau = p.tau;
+        let clamp = p.grad_clamp;
+        rayon::join(
+            || step_critic(&mut self.q1, &mut self.q1_target, &mut self.adam.q1, &mut ws.c1.grads, clamp, tau),
+            || step_critic(&mut self.q2, &mut self.q2_target, &mut self.adam.q2, &mut ws.c2.grads, clamp, tau),
+        );
+        losses
+    }
+
+    /// Makes `self` an exact copy of `pop`'s networks (Q1, Q2, both targets, policy) and resets
+    /// its optimisers (Alg. 4 lines 6–7: π_ind, Q_ind ← π_pop, Q_pop at each new design).
+    ///
+    /// # Panics
+    /// When the two were built with other network shapes.
+    pub fn copy_from(&mut self, pop: &Sac) {
+        assert!(
+            self.q1.layers.len() == pop.q1.layers.len() && self.policy.net.layers.len() == pop.policy.net.layers.len(),
+            "Sac::copy_from: networks of other shapes"
+        );
+        self.q1.copy_from(&pop.q1);
+        self.q2.copy_from(&pop.q2);
+        self.q1_target.copy_from(&pop.q1_target);
+        self.q2_target.copy_from(&pop.q2_target);
+        self.policy.net.copy_from(&pop.policy.net);
+        self.adam.q1.reset();
+        self.adam.q2.reset();
+        self.adam.policy.reset();
+    }
+
+    /// Every network and optimiser tensor, for checkpoints: `q1.*`, `q2.*`, `q1_target.*`,
+    /// `q2_target.*`, `policy.*`, `adam.q1.*`, `adam.q2.*`, `adam.policy.*` (moments and step
+    /// counts). The settings are not included: they come from the config.
+    pub fn named_tensors(&self) -> Vec<NamedTensor<'_>> {
+        let mut t = self.q1.named_tensors("q1");
+        t.extend(self.q2.named_tensors("q2"));
+        t.extend(self.q1_target.named_tensors("q1_target"));
+        t.extend(self.q2_target.named_tensors("q2_target"));
+        t.extend(self.policy.named_tensors("policy"));
+        t.extend(self.adam.q1.named_tensors("adam.q1"));
+        t.extend(self.adam.q2.named_tensors("adam.q2"));
+        t.extend(self.adam.policy.named_tensors("adam.policy"));
+        t
+    }
+
+    /// Loads what [`Sac::named_tensors`] wrote, all or nothing: on error `self` is unchanged.
+    pub fn load_named(&mut self, tensors: &TensorMap) -> Result<(), SacError> {
+        let (mut q1, mut q2, mut q1_target, mut q2_target) =
+            (self.q1.clone(), self.q2.clone(), self.q1_target.clone(), self.q2_target.clone());
+        let mut policy = self.policy.clone();
+        let mut adam = self.adam.clone();
+        q1.load_named("q1", tensors)?;
+        q2.load_named("q2", tensors)?;
+        q1_target.load_named("q1_target", tensors)?;
+        q2_target.load_named("q2_target", tensors)?;
+        policy.load_named("policy", tensors)?;
+        adam.q1.load_named("adam.q1", tensors)?;
+        adam.q2.load_named("adam.q2", tensors)?;
+        adam.policy.load_named("adam.policy", tensors)?;
+        (self.q1, self.q2, self.q1_target, self.q2_target, self.policy, self.adam) =
+            (q1, q2, q1_target, q2_target, policy, adam);
+        Ok(())
+    }
+
+    /// Saves the policy and the design it was trained for as safetensors (`policy.*` and
+    /// `design`), atomically; [`Policy::load`] reads it back.
+    pub fn save_policy(&self, path: &Path, xi: &[f32]) -> Result<(), SacError> {
+        self.policy.save(path, xi)
+    }
+}
+
+/// Clamps `grads`, steps `net` with Adam, then Polyak-updates its target.
+fn step_critic(net: &mut Mlp, target: &mut Mlp, adam: &mut Adam, grads: &mut Grads, clamp: f32, tau: f32) {
+    grads.clamp(clamp);
+    adam.step(net, grads);
+    target.soft_update_from(net, tau);
+}
+
+fn mean(v: &[f32]) -> f32 {
+    v.iter().sum::<f32>() / v.len() as f32
+}
