@@ -17,7 +17,7 @@ use crate::fsio::{crc32c, sync_dir, write_atomic};
 use crate::rundir::{BestDesign, DesignRecord, LogLengths, RunDir};
 use crate::state::{RunState, Streams};
 use crate::RunError;
-use coadapt_nn::{from_safetensors_bytes, to_safetensors_bytes};
+use coadapt_nn::{from_safetensors_bytes, to_safetensors_bytes, Matrix};
 use coadapt_sac::{ReplayBuffers, Sac};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -32,6 +32,7 @@ struct Progress {
     episode: usize,
     global_episode: u64,
     best: Option<BestDesign>,
+    design_states: Matrix,
     logs: LogLengths,
 }
 
@@ -58,6 +59,7 @@ fn encode(s: &RunState, logs: LogLengths) -> Result<Vec<(&'static str, Vec<u8>)>
         episode: s.episode,
         global_episode: s.global_episode,
         best: s.best.clone(),
+        design_states: s.design_states.clone(),
         logs,
     };
     let state = serde_json::to_vec_pretty(&progress).expect("progress always serializes");
@@ -147,6 +149,7 @@ fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunErr
     state.episode = progress.episode;
     state.global_episode = progress.global_episode;
     state.best = progress.best;
+    state.design_states = progress.design_states;
     Ok((state, progress.logs))
 }
 

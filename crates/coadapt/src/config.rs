@@ -13,6 +13,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
+    /// Name of the method in reports and sweeps (e.g. "baseline", "qprime-p0.2").
+    pub name: String,
     /// Seed of every random stream of the run (env resets, exploration, batches, design search).
     pub seed: u64,
     /// The body whose morphology is co-adapted.
@@ -65,6 +67,7 @@ pub struct CheckpointParams {
 impl Default for Config {
     fn default() -> Self {
         Self {
+            name: "baseline".into(),
             seed: 0,
             env: EnvKind::HalfCheetah,
             designs: DesignBudget::default(),

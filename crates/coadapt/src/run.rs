@@ -5,7 +5,7 @@ use crate::config::ValidConfig;
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
 use crate::state::{RunState, Streams};
 use crate::RunError;
-use coadapt_design::{DesignChoice, DeterministicQ, Objective, Phase, PolicyQ};
+use coadapt_design::{estimate_at, sample_rows, DesignChoice, DeterministicQ, Objective, Phase, PolicyQ};
 use coadapt_env::Env;
 use coadapt_nn::Matrix;
 use coadapt_sac::{Batch, Losses, PolicySample, ReplayBuffers, Sac, Transition};
@@ -35,7 +35,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
                 break;
             }
             let choice = choose_next_design(cfg, &mut s, env.as_ref())?;
-            start_design(cfg, &mut s, choice)?; // Alg. 4 lines 5–8
+            start_design(&mut s, choice)?; // Alg. 4 lines 5–8
         }
         let index = s.history.len() - 1;
         env.set_design(&s.history[index].xi)?;
@@ -57,6 +57,8 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
                 checkpoint::save(dir, cfg, &mut s)?;
             }
         }
+        assess_trained_design(&mut s, env.as_ref())?;
+        dir.write_designs(&s.history)?;
         checkpoint::save(dir, cfg, &mut s)?; // a design boundary
     }
     dir.finish()?;
@@ -67,15 +69,22 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
 /// PSO on Q_pop for exploitation, a random design for exploration; Alg. 4: μ ± σ of Q′).
 fn choose_next_design(cfg: &ValidConfig, s: &mut RunState, env: &dyn Env) -> Result<DesignChoiceRecord, RunError> {
     let index = s.history.len();
+    let pool = start_state_pool(&s.buffers);
+    let mut source = uncertainty_source(&s.pop, env)?;
     if index < cfg.designs.presets {
         let xi = cfg.env.presets()[index].to_vec();
-        return Ok(DesignChoiceRecord { kind: DesignKind::Preset, objective: "preset".into(), xi, mu: None, sigma: None });
+        // μ, σ of a preset, for the before/after comparison (none before the first episode).
+        let (states, mu, sigma) = if pool.rows == 0 {
+            (Matrix::default(), None, None)
+        } else {
+            let states = sample_rows(&pool, cfg.selection().params().start_states, &mut s.streams.design);
+            let (mu, sigma) = estimate_at(&mut source, &xi, &states, &mut s.streams.design);
+            (states, Some(mu), Some(sigma))
+        };
+        return Ok(DesignChoiceRecord { kind: DesignKind::Preset, objective: "preset".into(), xi, mu, sigma, states });
     }
     let space = env.design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
-    let pool = start_state_pool(&s.buffers);
-    let policy_q = PolicyQ::new(&s.pop.policy.net, &s.pop.q1, env.action_dim())?;
-    let mut source = DeterministicQ::new(policy_q);
     let step = index - cfg.designs.presets;
     let choice: DesignChoice = cfg.selection().select_design(step, &mut source, &bounds, &pool, &mut s.streams.design)?;
     Ok(DesignChoiceRecord {
@@ -87,7 +96,26 @@ fn choose_next_design(cfg: &ValidConfig, s: &mut RunState, env: &dyn Env) -> Res
         mu: Some(choice.mu),
         sigma: Some(choice.sigma),
         xi: choice.xi,
+        states: choice.start_states,
     })
+}
+
+/// The method's design-uncertainty source over the population networks.
+fn uncertainty_source<'a>(pop: &'a Sac, env: &dyn Env) -> Result<DeterministicQ<PolicyQ<'a>>, RunError> {
+    Ok(DeterministicQ::new(PolicyQ::new(&pop.policy.net, &pop.q1, env.action_dim())?))
+}
+
+/// μ and σ of the design just trained on, on the start states it was chosen with: did training
+/// on it shrink its uncertainty (the seed's Fig. 4.13)?
+fn assess_trained_design(s: &mut RunState, env: &dyn Env) -> Result<(), RunError> {
+    if s.design_states.rows == 0 {
+        return Ok(());
+    }
+    let record = s.history.last_mut().expect("a design was trained");
+    let mut source = uncertainty_source(&s.pop, env)?;
+    let (mu, sigma) = estimate_at(&mut source, &record.xi, &s.design_states, &mut s.streams.design);
+    (record.mu_after, record.sigma_after) = (Some(mu), Some(sigma));
+    Ok(())
 }
 
 /// The objective as `designs.csv` names it.
@@ -107,12 +135,13 @@ struct DesignChoiceRecord {
     xi: Vec<f32>,
     mu: Option<f32>,
     sigma: Option<f32>,
+    /// The start states μ and σ were computed on (none before the first episode).
+    states: Matrix,
 }
 
 /// Alg. 4 lines 5–8: the individual networks start as copies of the population ones (with
 /// fresh optimisers), and the individual buffer is emptied for the new design.
-fn start_design(cfg: &ValidConfig, s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunError> {
-    let _ = cfg;
+fn start_design(s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunError> {
     s.ind.copy_from(&s.pop);
     s.buffers.start_design(&choice.xi)?;
     s.history.push(DesignRecord {
@@ -122,8 +151,11 @@ fn start_design(cfg: &ValidConfig, s: &mut RunState, choice: DesignChoiceRecord)
         xi: choice.xi,
         mu: choice.mu,
         sigma: choice.sigma,
+        mu_after: None,
+        sigma_after: None,
         returns: Vec::new(),
     });
+    s.design_states = choice.states;
     s.episode = 0;
     Ok(())
 }

@@ -55,6 +55,10 @@ pub struct DesignRecord {
     pub mu: Option<f32>,
     /// Predicted σ at selection.
     pub sigma: Option<f32>,
+    /// μ of the same design on the same start states after it was trained on.
+    pub mu_after: Option<f32>,
+    /// σ after it was trained on (did training on it shrink its uncertainty?).
+    pub sigma_after: Option<f32>,
     /// Deterministic evaluation return after each training episode.
     pub returns: Vec<f32>,
 }
@@ -226,19 +230,21 @@ pub fn designs_csv(history: &[DesignRecord]) -> String {
     for i in 0..dim {
         out.push_str(&format!(",xi_{i}"));
     }
-    out.push_str(",mu,sigma,episodes,best_return,final_return,returns\n");
+    out.push_str(",mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n");
     for r in history {
         let xi: String = r.xi.iter().map(|x| format!(",{x}")).collect();
         let opt = |v: Option<f32>| v.map_or(String::new(), |v| v.to_string());
         let last = r.returns.last().map_or(String::new(), |v| v.to_string());
         let returns: Vec<String> = r.returns.iter().map(|v| v.to_string()).collect();
         out.push_str(&format!(
-            "{},{},{}{xi},{},{},{},{},{last},{}\n",
+            "{},{},{}{xi},{},{},{},{},{},{},{last},{}\n",
             r.index,
             r.kind.as_str(),
             r.objective,
             opt(r.mu),
             opt(r.sigma),
+            opt(r.mu_after),
+            opt(r.sigma_after),
             r.returns.len(),
             if r.returns.is_empty() { String::new() } else { r.best().to_string() },
             returns.join(";"),
@@ -281,13 +287,15 @@ mod tests {
             xi: vec![1.0, 1.5],
             mu: None,
             sigma: None,
+            mu_after: Some(0.5),
+            sigma_after: None,
             returns: vec![1.0, 3.0, 2.0],
         };
         let csv = designs_csv(&[rec]);
         assert_eq!(
             csv,
-            "index,kind,objective,xi_0,xi_1,mu,sigma,episodes,best_return,final_return,returns\n\
-             0,preset,preset,1,1.5,,,3,3,2,1;3;2\n"
+            "index,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
+             0,preset,preset,1,1.5,,,0.5,,3,3,2,1;3;2\n"
         );
     }
 }

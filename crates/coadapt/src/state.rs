@@ -3,6 +3,7 @@
 
 use crate::config::ValidConfig;
 use crate::rundir::{BestDesign, DesignRecord};
+use coadapt_nn::Matrix;
 use coadapt_sac::{Dims, ReplayBuffers, Sac};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -57,6 +58,9 @@ pub struct RunState {
     pub global_episode: u64,
     /// Best evaluation so far.
     pub best: Option<BestDesign>,
+    /// Start states the current design's μ and σ were computed on, to compute them again after
+    /// training on it.
+    pub design_states: Matrix,
 }
 
 impl RunState {
@@ -77,6 +81,7 @@ impl RunState {
             episode: 0,
             global_episode: 0,
             best: None,
+            design_states: Matrix::default(),
         }
     }
 }

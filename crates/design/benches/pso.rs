@@ -104,7 +104,7 @@ fn estimate(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let (policy, q) = nets(&mut rng);
     let states = coadapt_design::sample_rows(&start_states(&mut rng), 32, &mut rng);
-    let designs = Matrix::from_vec(700, DESIGN, coadapt_design::random_design(&[(0.5, 2.0); 700 * DESIGN], &mut rng));
+    let designs = random_designs(&mut rng);
     let mut source = DeterministicQ::new(PolicyQ::new(&policy, &q, ACTION).expect("matching nets"));
     let (mut mu, mut sigma) = (Vec::new(), Vec::new());
     c.bench_function("deterministic_q/estimate/700x32", |b| {
@@ -122,27 +122,32 @@ fn search_once(selection: &Selection, policy: &Mlp, q: &Mlp, pool: &Matrix, seed
     (choice.mu, search.iterations, start.elapsed().as_secs_f64())
 }
 
-/// Prints what the early stop saves and loses against the full budget, over a few seeds, and μ at
-/// the landscape's optimum for scale.
+/// Prints what the early stop saves and loses against the full budget, over a few seeds. The
+/// loss is also given as a share of the gain of a full search over the average random design.
 fn report_early_stop(policy: &Mlp, q: &Mlp, pool: &Matrix) {
     let (full, early) = (selection(None), selection(Some(EARLY_STOP)));
     let mut source = DeterministicQ::new(PolicyQ::new(policy, q, ACTION).expect("matching nets"));
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let states = coadapt_design::sample_rows(pool, 32, &mut rng);
-    eprintln!(
-        "mu at the fitted landscape's optimum: {:.5}",
-        coadapt_design::estimate_at(&mut source, &OPTIMUM, &states, &mut rng).0
-    );
+    let (mut mu, mut sigma) = (Vec::new(), Vec::new());
+    source.estimate(&random_designs(&mut rng), &states, &mut rng, &mut mu, &mut sigma);
+    let mu_random = mu.iter().sum::<f32>() / mu.len() as f32;
+    eprintln!("mean mu of 700 random designs: {mu_random:.5}");
     for seed in 0..3 {
         let (mu_full, _, t_full) = search_once(&full, policy, q, pool, seed);
         let (mu_early, iterations, t_early) = search_once(&early, policy, q, pool, seed);
         eprintln!(
             "seed {seed}: full mu {mu_full:.5} in {t_full:.2} s; early stop mu {mu_early:.5} after {iterations} \
-             iterations in {t_early:.2} s (lost {:.5}, {:.3}% of |mu|)",
+             iterations in {t_early:.2} s (lost {:.5} = {:.2}% of the full search's gain over random)",
             mu_full - mu_early,
-            100.0 * (mu_full - mu_early) / mu_full.abs()
+            100.0 * (mu_full - mu_early) / (mu_full - mu_random)
         );
     }
+}
+
+/// 700 designs uniform in [`BOUNDS`].
+fn random_designs(rng: &mut ChaCha8Rng) -> Matrix {
+    Matrix::from_vec(700, DESIGN, (0..700 * DESIGN).map(|_| rng.random_range(0.5..2.0)).collect())
 }
 
 fn search(c: &mut Criterion) {

@@ -21,7 +21,7 @@
 //! - its cost takes `&self`, so the scratch buffers of a batched forward need a `RefCell`;
 //! - it minimises, and its best-so-far history needs an observer.
 //!
-//! This module is ~150 lines, and its tests pin each of these semantics.
+//! The tests in `tests/pso.rs` pin the update rule, the velocity start and the early stop.
 
 use coadapt_nn::Matrix;
 use rand::Rng;

@@ -264,8 +264,8 @@ pub fn estimate_at(source: &mut dyn Uncertainty, xi: &[f32], states: &Matrix, rn
 /// If `pool` has no rows.
 pub fn sample_rows(pool: &Matrix, n: usize, rng: &mut impl Rng) -> Matrix {
     let mut out = Matrix::zeros(n, pool.cols);
-    for row in out.data.chunks_exact_mut(pool.cols.max(1)) {
-        row.copy_from_slice(pool.row(rng.random_range(0..pool.rows)));
+    for i in 0..n {
+        out.row_mut(i).copy_from_slice(pool.row(rng.random_range(0..pool.rows)));
     }
     out
 }

@@ -429,6 +429,9 @@ mod tests {
     /// never reaches the caller as NaN; the next episode runs normally.
     #[test]
     fn instability_truncates_and_is_counted() {
+        // SAFETY: the only test of this binary that runs MuJoCo; keeps MUJOCO_LOG.TXT out of
+        // the source tree.
+        unsafe { crate::route_mujoco_log_to_log_crate() };
         let mut env = HalfCheetah::new(&[1.0; NJOINT]).unwrap();
         let start = env.reset(0);
         env.data.qvel_mut()[JOINT0] = f64::NAN;

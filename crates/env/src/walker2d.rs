@@ -82,8 +82,9 @@ pub fn healthy_z(xi: &[f32]) -> [f64; 2] {
     HEALTHY_Z.map(|z| z * scale)
 }
 
-/// walker2d_v5.xml in local coordinates with body frames at the joints, the legs scaled by
-/// `xi`, no visuals, and the reference's timing and torques.
+/// walker2d_v5.xml (feet friction 1.9) in local coordinates with body frames at the joints,
+/// the legs scaled by `xi`, no visuals, and the reference's torques and timing: 0.0165 s steps
+/// of 4 Euler substeps like the cheetah, instead of Gymnasium's 4 RK4 substeps of 0.002 s.
 fn mjcf(xi: &[f32]) -> String {
     let leg = |side: usize, suffix: &str, rgba: &str| {
         let [thigh, shin, foot] =

@@ -93,9 +93,9 @@ const BLOCK_ROWS: usize = 512;
 /// [`QFunction`] from two nn MLPs: a policy whose first `action_dim` outputs are the mean of
 /// the tanh-Gaussian (the rest, log-std, is ignored), and Q1 over `[observation, action]`.
 ///
-/// Rows are split into one contiguous part per rayon thread (the design search is the one big
-/// inference batch of a run), and each part runs in blocks of 512 rows through policy → tanh →
-/// Q, so a block's activations never leave the core's cache.
+/// Rows are split into one contiguous part per rayon thread, at least 512 rows each (the design
+/// search is the one big inference batch of a run), and each part runs in blocks of 512 rows
+/// through policy → tanh → Q, so a block's activations never leave the core's cache.
 pub struct PolicyQ<'a> {
     policy: &'a Mlp,
     q: &'a Mlp,
@@ -138,7 +138,9 @@ impl QFunction for PolicyQ<'_> {
         if observations.rows == 0 {
             return;
         }
-        let part = observations.rows.div_ceil(self.workers.len());
+        // Small batches (one design's estimate) stay on one thread: splitting them costs more.
+        let parts = (observations.rows / BLOCK_ROWS).clamp(1, self.workers.len());
+        let part = observations.rows.div_ceil(parts);
         let (policy, q_net, action_dim) = (self.policy, self.q, self.action_dim);
         q.par_chunks_mut(part).zip(self.workers.par_iter_mut()).enumerate().for_each(|(i, (out, worker))| {
             let first = i * part;

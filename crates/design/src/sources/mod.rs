@@ -19,8 +19,8 @@ pub trait Uncertainty {
     /// contents).
     ///
     /// - `designs`: candidates × design_dim.
-    /// - `states`: n start states, full observations whose last design_dim columns are ξ; the
-    ///   source replaces that part by each candidate (see [`substitute_designs`]).
+    /// - `states`: n ≥ 1 start states, full observations whose last design_dim columns are ξ;
+    ///   the source replaces that part by each candidate (see [`substitute_designs`]).
     /// - `rng`: whatever the source samples (dropout masks, policy actions).
     fn estimate(
         &mut self,
