@@ -22,7 +22,35 @@ enum Command {
     Env(env_cmd::EnvArgs),
 }
 
+/// Prints warnings and errors of the library crates (MuJoCo's among them) to stderr.
+struct StderrLogger;
+
+impl log::Log for StderrLogger {
+    fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
+        metadata.level() <= log::Level::Warn
+    }
+
+    fn log(&self, record: &log::Record<'_>) {
+        if self.enabled(record.metadata()) {
+            eprintln!("{}: {}", record.level().as_str().to_lowercase(), record.args());
+        }
+    }
+
+    fn flush(&self) {}
+}
+
+fn install_logging() {
+    static LOGGER: StderrLogger = StderrLogger;
+    if log::set_logger(&LOGGER).is_ok() {
+        log::set_max_level(log::LevelFilter::Warn);
+    }
+    // SAFETY: called once, first thing in main, before any MuJoCo model exists. Without it
+    // MuJoCo writes MUJOCO_LOG.TXT into the user's working directory.
+    unsafe { coadapt_env::route_mujoco_log_to_log_crate() };
+}
+
 fn main() -> ExitCode {
+    install_logging();
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Run(args) => run_cmd::run(args),

@@ -13,6 +13,7 @@ mod run;
 pub mod rundir;
 pub mod session;
 pub mod state;
+pub mod sweep;
 mod tensorboard;
 
 pub use config::{Config, ConfigError, ValidConfig};
