@@ -71,7 +71,7 @@ pub struct MethodSpec {
 
 /// Which seeds every method runs with.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, expecting = "a number of seeds (`seeds = 5` for 0..5) or a list of seeds (`seeds = [0, 3]`)")]
 pub enum Seeds {
     /// `seeds = n`: the seeds 0, 1, …, n−1. At least 1.
     Count(u64),

@@ -125,6 +125,7 @@ fn invalid_sweeps_name_the_field() {
         ("seeds = 1\nmethods = []\n", "methods"),
         (&format!("seeds = 0\n{method}"), "seeds = 0"),
         (&format!("seeds = []\n{method}"), "seeds"),
+        (&format!("seeds = -1\n{method}"), "a number of seeds"),
         (&format!("seeds = [1, 2, 1]\n{method}"), "seeds = 1: appears twice"),
         (&format!("seeds = 1\nenvs = []\n{method}"), "envs"),
         (&format!("seeds = 1\nenvs = [\"walker2d\", \"walker2d\"]\n{method}"), "envs = walker2d"),

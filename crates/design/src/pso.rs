@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 /// Settings of the swarm, unchecked; [`PsoParams::check`] turns them into a [`Pso`].
 /// The default is the reference: 700 particles, 250 iterations, c1 0.5, c2 0.3, w 0.9.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct PsoParams {
     /// Particles in the swarm, each one candidate design (reference: 700). At least 1.
     pub particles: usize,
@@ -50,7 +50,7 @@ pub struct PsoParams {
 
 /// Stop the search when the best score has not gained for a while.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 pub struct EarlyStop {
     /// Stop after this many consecutive iterations without a gain in the best score. At least 1.
     pub patience: usize,
@@ -83,11 +83,11 @@ pub enum PsoParamsError {
         /// The rejected value.
         value: f32,
     },
-    /// `early-stop.patience` is 0.
-    #[error("pso.early-stop.patience = {0}: must be at least 1")]
+    /// `early_stop.patience` is 0.
+    #[error("pso.early_stop.patience = {0}: must be at least 1")]
     Patience(usize),
-    /// `early-stop.rel-tol` is negative or not finite.
-    #[error("pso.early-stop.rel-tol = {0}: must be finite and >= 0")]
+    /// `early_stop.rel_tol` is negative or not finite.
+    #[error("pso.early_stop.rel_tol = {0}: must be finite and >= 0")]
     RelTol(f32),
 }
 

@@ -21,7 +21,7 @@ pub enum SourceKind {
 /// How designs after the presets are chosen: a method. The default is the baseline
 /// (deterministic Q_pop, explore by a random design, exploit μ, alternate 1:1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, rename_all = "kebab-case", deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct SelectionParams {
     /// Where μ and σ come from.
     pub source: SourceKind,
@@ -65,8 +65,8 @@ pub enum SelectionParamsError {
     /// `schedule.ratio.explore` is 0.
     #[error("schedule.ratio.explore = {0}: must be at least 1")]
     Ratio(usize),
-    /// `start-states` is 0.
-    #[error("start-states = {0}: must be at least 1")]
+    /// `start_states` is 0.
+    #[error("start_states = {0}: must be at least 1")]
     StartStates(usize),
     /// A field of `pso`.
     #[error(transparent)]
@@ -164,7 +164,7 @@ impl Selection {
     /// - `source`: gives (μ, σ) of candidates; one `estimate` call scores the whole swarm.
     /// - `bounds`: `(lower, upper)` per design dimension.
     /// - `start_state_pool`: every start state seen (full observations ending with ξ);
-    ///   `start-states` of them are drawn with replacement, as rlkit's `random_batch`.
+    ///   `start_states` of them are drawn with replacement, as rlkit's `random_batch`.
     /// - `rng`: the only randomness (the source gets a stream forked from it).
     pub fn select_design(
         &self,

@@ -212,9 +212,9 @@ fn invalid_bounds_are_errors_not_panics() {
 }
 
 #[test]
-fn settings_read_from_kebab_case_toml() {
+fn settings_read_from_toml() {
     let p: PsoParams = toml::from_str(
-        "particles = 700\niterations = 250\nc1 = 0.5\nc2 = 0.3\nw = 0.9\nearly-stop = { patience = 20, rel-tol = 1e-4 }",
+        "particles = 700\niterations = 250\nc1 = 0.5\nc2 = 0.3\nw = 0.9\nearly_stop = { patience = 20, rel_tol = 1e-4 }",
     )
     .unwrap();
     assert_eq!(p, PsoParams { early_stop: Some(EarlyStop { patience: 20, rel_tol: 1e-4 }), ..PsoParams::default() });

@@ -246,7 +246,7 @@ fn unusable_inputs_are_errors_not_panics() {
 }
 
 #[test]
-fn config_reads_from_kebab_case_toml_and_rejects_bad_fields() {
+fn config_reads_from_toml_and_rejects_bad_fields() {
     let baseline: SelectionParams = toml::from_str("").unwrap();
     assert_eq!(baseline, SelectionParams::default());
     let qprime_2to1: SelectionParams = toml::from_str(
@@ -254,7 +254,7 @@ fn config_reads_from_kebab_case_toml_and_rejects_bad_fields() {
         explore = { ucb = { lambda = 1.5 } }
         exploit = { lcb = {} }
         schedule = { ratio = { explore = 2 } }
-        start-states = 16
+        start_states = 16
         pso = { particles = 100, iterations = 50, c1 = 0.5, c2 = 0.3, w = 0.9 }
         "#,
     )
