@@ -1,7 +1,9 @@
 //! `coadapt`: data-efficient co-adaptation of robot morphology and controller.
 
 mod env_cmd;
+mod report_cmd;
 mod run_cmd;
+mod sweep_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -18,6 +20,10 @@ struct Cli {
 enum Command {
     /// Run one co-adaptation experiment (or resume one with --resume DIR).
     Run(run_cmd::RunArgs),
+    /// Draw every figure of one or more runs or sweeps into one HTML report.
+    Report(report_cmd::ReportArgs),
+    /// Run many experiments (methods × seeds × envs) locally or as a Slurm job array.
+    Sweep(sweep_cmd::SweepArgs),
     /// Look at the design-parametrised bodies: draw one, or roll out a policy.
     Env(env_cmd::EnvArgs),
 }
@@ -54,6 +60,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Run(args) => run_cmd::run(args),
+        Command::Report(args) => report_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::Runtime),
+        Command::Sweep(args) => sweep_cmd::run(args).map_err(run_cmd::CliError::from_sweep),
         Command::Env(args) => env_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::from_env),
     };
     match result {

@@ -3,7 +3,10 @@
 use coadapt::session::{self, Session};
 use coadapt::{Config, DesignRecord, Observer, RunError};
 use indicatif::{ProgressBar, ProgressStyle};
+use signal_hook::consts::{SIGINT, SIGTERM};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::process::ExitCode;
 
 /// Arguments of `coadapt run`.
@@ -63,18 +66,62 @@ impl CliError {
     }
 }
 
+impl CliError {
+    /// Classifies a `sweep` error: a bad sweep file or task index is a usage error.
+    pub fn from_sweep(e: anyhow::Error) -> Self {
+        match e.downcast_ref::<coadapt::sweep::SweepError>() {
+            Some(s) if s.is_usage() => Self::Usage(e),
+            _ => Self::Runtime(e),
+        }
+    }
+}
+
 impl From<RunError> for CliError {
     fn from(e: RunError) -> Self {
         if e.is_usage() { Self::Usage(e.into()) } else { Self::Runtime(e.into()) }
     }
 }
 
+/// The signal that asked the run to stop (0 = none), set by the handlers of [`watch_signals`].
+static STOP_SIGNAL: std::sync::OnceLock<Arc<AtomicUsize>> = std::sync::OnceLock::new();
+
+/// SIGINT and SIGTERM only set a flag: the loop finishes the episode and the write in flight,
+/// checkpoints, and returns. A second signal exits at once.
+fn watch_signals() -> Result<(), CliError> {
+    let flag = Arc::clone(STOP_SIGNAL.get_or_init(|| Arc::new(AtomicUsize::new(0))));
+    for signal in [SIGINT, SIGTERM] {
+        let flag = Arc::clone(&flag);
+        let handler = move || {
+            if flag.swap(signal as usize, Ordering::SeqCst) != 0 {
+                signal_hook::low_level::exit(128 + signal);
+            }
+        };
+        // SAFETY: the handler only does an atomic swap and `_exit`, both async-signal-safe.
+        unsafe { signal_hook::low_level::register(signal, handler) }
+            .map_err(|e| CliError::Runtime(anyhow::anyhow!("cannot install the handler of signal {signal}: {e}")))?;
+    }
+    Ok(())
+}
+
+fn stop_signal() -> usize {
+    STOP_SIGNAL.get().map_or(0, |flag| flag.load(Ordering::Relaxed))
+}
+
 /// Runs `coadapt run`.
 pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
     let session = open_session(args)?;
+    watch_signals()?;
     let mut progress = Progress::new(&session, args.quiet);
     let Session { cfg, mut dir, state } = session;
-    let final_state = coadapt::run(&cfg, &mut dir, state, &mut progress)?;
+    let final_state = match coadapt::run(&cfg, &mut dir, state, &mut progress) {
+        Err(e @ RunError::Interrupted { .. }) => {
+            progress.finish();
+            eprintln!("{e}");
+            // The shell convention: 128 + signal number (130 for SIGINT, 143 for SIGTERM).
+            return Ok(ExitCode::from(128 + stop_signal() as u8));
+        }
+        other => other?,
+    };
     progress.finish();
     if let Some(best) = &final_state.best {
         println!(
@@ -152,5 +199,9 @@ impl Observer for Progress {
     fn episode_finished(&mut self, _design: usize, _episode: usize, eval_return: f32) {
         self.bar.inc(1);
         self.bar.set_message(format!("eval return {eval_return:.1}"));
+    }
+
+    fn stop_requested(&mut self) -> bool {
+        stop_signal() != 0
     }
 }

@@ -172,9 +172,21 @@ pub const PRESETS: &[(&str, &str)] = &[
 ];
 
 impl Config {
-    /// Parses a TOML config; absent fields take their defaults (the reference values).
+    /// Parses a TOML config; absent fields take their defaults (the reference values). The
+    /// error is one line naming the field (dotted path), with a "did you mean" for a misspelt key.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string().trim_end().to_string()))
+        let deserializer = toml::Deserializer::parse(text).map_err(|e| ConfigError::Parse(one_line(&e, text)))?;
+        serde_path_to_error::deserialize(deserializer).map_err(|e| {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            let message = format!("{}{}", inner.message(), did_you_mean(inner.message()));
+            ConfigError::Parse(match (path.as_str(), line_of(&inner, text)) {
+                (".", Some(line)) => format!("line {line}: {message}"),
+                (".", None) => message,
+                (field, Some(line)) => format!("{field} (line {line}): {message}"),
+                (field, None) => format!("{field}: {message}"),
+            })
+        })
     }
 
     /// Loads `name_or_path`: a file if one exists there, else a shipped preset of that name.
@@ -202,11 +214,64 @@ impl Config {
     pub fn check(self) -> Result<ValidConfig, ConfigError> {
         self.designs.check(self.env.presets().len())?;
         self.checkpoint.check()?;
-        let replay = self.buffers.clone().check().map_err(|e| ConfigError::Nested(format!("buffers.{e}")))?;
-        let sac = self.sac.clone().check().map_err(|e| ConfigError::Nested(format!("sac.{e}")))?;
+        let replay = self.buffers.clone().check().map_err(|e| nested_sac("buffers", e))?;
+        let sac = self.sac.clone().check().map_err(|e| nested_sac("sac", e))?;
         let selection = self.method.check().map_err(|e| ConfigError::Nested(format!("method.{e}")))?;
         Ok(ValidConfig { config: self, sac, replay, selection })
     }
+}
+
+/// A SAC-crate range error, with the field's full path.
+fn nested_sac(section: &str, e: coadapt_sac::SacError) -> ConfigError {
+    match e {
+        coadapt_sac::SacError::Invalid { field, value, allowed } => {
+            ConfigError::Range { field: format!("{section}.{field}"), value, allowed: format!("must be {allowed}") }
+        }
+        other => ConfigError::Nested(format!("{section}: {other}")),
+    }
+}
+
+/// A TOML syntax error on one line: `line N: message`.
+fn one_line(e: &toml::de::Error, text: &str) -> String {
+    match line_of(e, text) {
+        Some(line) => format!("line {line}: {}", e.message()),
+        None => e.message().to_string(),
+    }
+}
+
+/// The 1-based line the error points at.
+fn line_of(e: &toml::de::Error, text: &str) -> Option<usize> {
+    e.span().map(|span| text[..span.start.min(text.len())].matches('\n').count() + 1)
+}
+
+/// For serde's "unknown field `x`, expected one of `a`, `b`": the closest expected name.
+fn did_you_mean(message: &str) -> String {
+    let Some(rest) = message.strip_prefix("unknown field `") else { return String::new() };
+    let Some((unknown, expected)) = rest.split_once('`') else { return String::new() };
+    expected
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(|name| (edit_distance(unknown, name), name))
+        .filter(|&(d, name)| d <= name.len().max(unknown.len()) / 2)
+        .min()
+        .map_or(String::new(), |(_, name)| format!(" (did you mean `{name}`?)"))
+}
+
+/// Levenshtein distance between two short keys.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let substitution = diagonal + usize::from(ca != cb);
+            diagonal = row[j + 1];
+            row[j + 1] = substitution.min(row[j] + 1).min(diagonal + 1);
+        }
+    }
+    row[b.len()]
 }
 
 fn at_least(field: &str, value: usize, min: usize) -> Result<(), ConfigError> {

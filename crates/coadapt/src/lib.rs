@@ -71,6 +71,12 @@ pub enum RunError {
         /// What is wrong.
         reason: String,
     },
+    /// The run was asked to stop; it checkpointed first.
+    #[error("stopped after a checkpoint; continue with `coadapt run --resume {}`", dir.display())]
+    Interrupted {
+        /// The run directory.
+        dir: PathBuf,
+    },
     /// Every checkpoint of the run is damaged.
     #[error("no usable checkpoint: {0}")]
     NoUsableCheckpoint(String),

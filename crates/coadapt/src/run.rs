@@ -18,6 +18,11 @@ pub trait Observer {
     fn design_started(&mut self, _record: &DesignRecord, _episodes: usize, _episode: usize) {}
     /// One training episode and its evaluation finished.
     fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {}
+    /// Asked after every episode: true makes the loop checkpoint and return
+    /// [`RunError::Interrupted`] (the CLI answers SIGINT/SIGTERM this way).
+    fn stop_requested(&mut self) -> bool {
+        false
+    }
 }
 
 impl Observer for () {}
@@ -53,6 +58,10 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             let sps = steps as f32 / t0.elapsed().as_secs_f32();
             record_episode(dir, &mut s, eval_return, losses, sps, env.instabilities())?;
             obs.episode_finished(index, s.episode - 1, eval_return);
+            if obs.stop_requested() {
+                checkpoint::save(dir, cfg, &mut s)?;
+                return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
+            }
             if cfg.checkpoint.every_episodes > 0 && s.episode % cfg.checkpoint.every_episodes == 0 && s.episode < episodes {
                 checkpoint::save(dir, cfg, &mut s)?;
             }

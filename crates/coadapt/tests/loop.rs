@@ -103,3 +103,41 @@ fn resuming_with_a_changed_config_is_refused_with_a_diff() {
     assert!(text.contains("seed: 0 -> 9"), "{text}");
     assert!(err.is_usage());
 }
+
+/// Stops after `after` episodes, as SIGINT does in the CLI.
+struct StopAfter {
+    after: usize,
+    seen: usize,
+}
+
+impl coadapt::Observer for StopAfter {
+    fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {
+        self.seen += 1;
+    }
+    fn stop_requested(&mut self) -> bool {
+        self.seen >= self.after
+    }
+}
+
+/// A stop in the middle of a design checkpoints there; resuming continues exactly, with the
+/// individual networks, the individual buffer and every random stream where they were.
+#[test]
+fn a_stop_inside_a_design_resumes_exactly() {
+    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    run_to_end(smoke(6), full.path());
+
+    let s = session::start(smoke(6), cut.path()).unwrap();
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    let err = coadapt::run(&cfg, &mut dir, state, &mut StopAfter { after: 4, seen: 0 }).err().expect("stops");
+    assert!(matches!(err, coadapt::RunError::Interrupted { .. }), "{err}");
+    drop(dir);
+    let s = session::resume(cut.path(), None, false).unwrap();
+    assert_eq!((s.state.history.len(), s.state.episode), (2, 1), "stopped in design 2 after its first episode");
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
+
+    for name in ["designs.csv", "best/policy.safetensors", "best/design.json"] {
+        assert_eq!(read(full.path(), name), read(cut.path(), name), "{name} differs after resume");
+    }
+    assert_eq!(metrics_without_timing(full.path()), metrics_without_timing(cut.path()));
+}

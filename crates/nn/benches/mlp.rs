@@ -8,7 +8,13 @@ use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 
 fn random_matrix(rows: usize, cols: usize, rng: &mut impl Rng) -> Matrix {
-    Matrix::from_vec(rows, cols, (0..rows * cols).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect())
+    Matrix::from_vec(
+        rows,
+        cols,
+        (0..rows * cols)
+            .map(|_| rng.random::<f32>() * 2.0 - 1.0)
+            .collect(),
+    )
 }
 
 /// (name, input, output): the critic Q(s, a, ξ) and the policy π(s, ξ) of the cheetah.
@@ -24,11 +30,18 @@ fn training(c: &mut Criterion) {
         let mut tape = Tape::new();
         let mut grads = Grads::zeros_like(&net);
         let mut grad_x = Matrix::default();
-        group.bench_function(format!("{name}/forward"), |b| b.iter(|| black_box(net.forward(&x, None, &mut tape).data[0])));
+        group.bench_function(format!("{name}/forward"), |b| {
+            b.iter(|| black_box(net.forward(&x, None, &mut tape).data[0]))
+        });
         net.forward(&x, None, &mut tape);
-        group.bench_function(format!("{name}/backward"), |b| b.iter(|| net.backward(&tape, &g, &mut grads, None)));
+        group.bench_function(format!("{name}/backward"), |b| {
+            b.iter(|| net.backward(&tape, &g, &mut grads, None))
+        });
         group.bench_function(format!("{name}/backward_with_input_grad"), |b| {
             b.iter(|| net.backward(&tape, &g, &mut grads, Some(&mut grad_x)))
+        });
+        group.bench_function(format!("{name}/backward_input_only"), |b| {
+            b.iter(|| net.backward_input(&mut tape, &g, &mut grad_x))
         });
         group.bench_function(format!("{name}/forward_backward"), |b| {
             b.iter(|| {
@@ -36,7 +49,10 @@ fn training(c: &mut Criterion) {
                 net.backward(&tape, &g, &mut grads, Some(&mut grad_x));
             })
         });
-        let spec = DropoutSpec { p: 0.1, last_hidden: true };
+        let spec = DropoutSpec {
+            p: 0.1,
+            last_hidden: true,
+        };
         let mut masks = DropoutMasks::sample(&spec, &net, 256, &mut rng);
         group.bench_function(format!("{name}/dropout_sample_per_row"), |b| {
             b.iter(|| masks.resample(&spec, &net, 256, &mut rng))
@@ -51,6 +67,31 @@ fn training(c: &mut Criterion) {
     group.finish();
 }
 
+/// The individual batch is 230 individual + 26 population rows, evaluated as two passes.
+fn split_batch(c: &mut Criterion) {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let net = Mlp::new(&MlpSpec::rlkit(29, vec![200; 3], 1), &mut rng);
+    let mut tape = Tape::new();
+    let mut grads = Grads::zeros_like(&net);
+    let parts: Vec<(Matrix, Matrix)> = [230, 26]
+        .iter()
+        .map(|&n| {
+            (
+                random_matrix(n, 29, &mut rng),
+                random_matrix(n, 1, &mut rng),
+            )
+        })
+        .collect();
+    c.bench_function("train_b230+26/q_29x200x3x1/forward_backward", |b| {
+        b.iter(|| {
+            for (x, g) in &parts {
+                net.forward(x, None, &mut tape);
+                net.backward(&tape, g, &mut grads, None);
+            }
+        })
+    });
+}
+
 fn inference(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut group = c.benchmark_group("predict");
@@ -62,9 +103,17 @@ fn inference(c: &mut Criterion) {
         // PSO: 700 particles × 32 start states; ×10 dropout passes for Q′.
         for rows in [22_400, 224_000] {
             let x = random_matrix(rows, input, &mut rng);
-            group.bench_function(format!("{name}/{rows}"), |b| b.iter(|| net.predict(&x, None, &mut out, &mut scratch)));
+            group.bench_function(format!("{name}/{rows}"), |b| {
+                b.iter(|| net.predict(&x, None, &mut out, &mut scratch))
+            });
+            group.bench_function(format!("{name}/{rows}_par"), |b| {
+                b.iter(|| net.predict_par(&x, None, &mut out, &mut scratch))
+            });
             if rows == 224_000 {
-                let spec = DropoutSpec { p: 0.1, last_hidden: true };
+                let spec = DropoutSpec {
+                    p: 0.1,
+                    last_hidden: true,
+                };
                 let masks = DropoutMasks::sample(&spec, &net, 10, &mut rng);
                 group.bench_function(format!("{name}/{rows}_dropout10"), |b| {
                     b.iter(|| net.predict(&x, Some(&masks), &mut out, &mut scratch))
@@ -75,5 +124,5 @@ fn inference(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, training, inference);
+criterion_group!(benches, training, split_batch, inference);
 criterion_main!(benches);

@@ -32,8 +32,20 @@ pub struct Adam {
 impl Adam {
     /// Adam for `net` with torch's defaults and learning rate `lr`.
     pub fn new(net: &Mlp, lr: f32) -> Self {
-        let zeros: Vec<Linear> = net.layers.iter().map(|l| Linear::zeros(l.input_dim(), l.output_dim())).collect();
-        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, exp_avg: zeros.clone(), exp_avg_sq: zeros, step: [0.0; 2] }
+        let zeros: Vec<Linear> = net
+            .layers
+            .iter()
+            .map(|l| Linear::zeros(l.input_dim(), l.output_dim()))
+            .collect();
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            exp_avg: zeros.clone(),
+            exp_avg_sq: zeros,
+            step: [0.0; 2],
+        }
     }
 
     /// Steps taken since creation or the last [`Adam::reset`].
@@ -49,7 +61,11 @@ impl Adam {
     /// # Panics
     /// When `net` or `grads` are shaped unlike the net this optimiser was made for.
     pub fn step(&mut self, net: &mut Mlp, grads: &Grads) {
-        assert_eq!(net.layers.len(), self.exp_avg.len(), "Adam: net differs from the optimiser's");
+        assert_eq!(
+            net.layers.len(),
+            self.exp_avg.len(),
+            "Adam: net differs from the optimiser's"
+        );
         let t = self.step_count() + 1;
         self.step = step_words(t);
         let t = t as f64;
@@ -57,7 +73,11 @@ impl Adam {
         let bias2_sqrt = (1.0 - f64::from(self.beta2).powf(t)).sqrt();
         let step_size = (f64::from(self.lr) / bias1) as f32;
         let bias2_sqrt = bias2_sqrt as f32;
-        let (w1, b2, w2) = ((1.0 - f64::from(self.beta1)) as f32, self.beta2, (1.0 - f64::from(self.beta2)) as f32);
+        let (w1, b2, w2) = (
+            (1.0 - f64::from(self.beta1)) as f32,
+            self.beta2,
+            (1.0 - f64::from(self.beta2)) as f32,
+        );
         let eps = self.eps;
         let params = net.layers.iter_mut().flat_map(Linear::params_mut);
         let m = self.exp_avg.iter_mut().flat_map(Linear::params_mut);
@@ -78,7 +98,9 @@ impl Adam {
     pub fn reset(&mut self) {
         self.step = [0.0; 2];
         let moments = self.exp_avg.iter_mut().chain(self.exp_avg_sq.iter_mut());
-        moments.flat_map(Linear::params_mut).for_each(|v| v.fill(0.0));
+        moments
+            .flat_map(Linear::params_mut)
+            .for_each(|v| v.fill(0.0));
     }
 
     /// The moments and step count for checkpoints: `"{prefix}.exp_avg.fc0.weight"`, ...,
@@ -87,8 +109,15 @@ impl Adam {
     /// The hyper-parameters are not included: they come from the config.
     pub fn named_tensors(&self, prefix: &str) -> Vec<NamedTensor<'_>> {
         let mut tensors = linear_tensors(&self.exp_avg, &join_key(prefix, "exp_avg"));
-        tensors.extend(linear_tensors(&self.exp_avg_sq, &join_key(prefix, "exp_avg_sq")));
-        tensors.push(NamedTensor { name: join_key(prefix, "step"), shape: vec![2], data: &self.step });
+        tensors.extend(linear_tensors(
+            &self.exp_avg_sq,
+            &join_key(prefix, "exp_avg_sq"),
+        ));
+        tensors.push(NamedTensor {
+            name: join_key(prefix, "step"),
+            shape: vec![2],
+            data: &self.step,
+        });
         tensors
     }
 

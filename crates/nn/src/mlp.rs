@@ -9,6 +9,7 @@ use std::mem;
 use std::ops::Range;
 
 use rand::Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::dropout::DropoutMasks;
@@ -20,6 +21,9 @@ use crate::matrix::Matrix;
 /// Rows per block in [`Mlp::predict`]: big enough for efficient matmuls, small enough that a
 /// block's activations stay in L2 cache.
 const PREDICT_CHUNK: usize = 512;
+
+/// Fewest rows per thread in [`Mlp::predict_par`]: below that, splitting costs more than it saves.
+pub const PAR_MIN_ROWS: usize = 2048;
 
 /// Shape and initialisation of an MLP (rlkit): hidden ReLU layers, linear output.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -40,12 +44,24 @@ pub struct MlpSpec {
 impl MlpSpec {
     /// rlkit's defaults for a net of the given shape (hidden bias 0.1, `last_init` 3e-3).
     pub fn rlkit(input: usize, hidden: Vec<usize>, output: usize) -> Self {
-        Self { input, hidden, output, hidden_bias: 0.1, last_init: 3e-3 }
+        Self {
+            input,
+            hidden,
+            output,
+            hidden_bias: 0.1,
+            last_init: 3e-3,
+        }
     }
 
     /// Checks that every width is positive and the init values are finite, `last_init >= 0`.
     pub fn check(&self) -> Result<(), NnError> {
-        let invalid = |field, value: String, allowed| Err(NnError::Invalid { field, value, allowed });
+        let invalid = |field, value: String, allowed| {
+            Err(NnError::Invalid {
+                field,
+                value,
+                allowed,
+            })
+        };
         if self.input == 0 {
             return invalid("mlp.input", self.input.to_string(), ">= 1");
         }
@@ -56,7 +72,11 @@ impl MlpSpec {
             return invalid("mlp.hidden", format!("{:?}", self.hidden), "widths >= 1");
         }
         if !self.hidden_bias.is_finite() {
-            return invalid("mlp.hidden_bias", self.hidden_bias.to_string(), "finite values");
+            return invalid(
+                "mlp.hidden_bias",
+                self.hidden_bias.to_string(),
+                "finite values",
+            );
         }
         if !(self.last_init.is_finite() && self.last_init >= 0.0) {
             return invalid("mlp.last_init", self.last_init.to_string(), "[0, inf)");
@@ -78,7 +98,10 @@ pub struct Linear {
 impl Linear {
     /// A layer of zeros mapping `input` to `output` features.
     pub fn zeros(input: usize, output: usize) -> Self {
-        Self { weight: Matrix::zeros(output, input), bias: vec![0.0; output] }
+        Self {
+            weight: Matrix::zeros(output, input),
+            bias: vec![0.0; output],
+        }
     }
 
     /// Input width.
@@ -137,27 +160,44 @@ fn epilogue(out: &mut [f32], bias: &[f32], act: Act<'_>) {
     let rows = out.chunks_exact_mut(bias.len());
     match act {
         Act::Linear => rows.for_each(|row| row.iter_mut().zip(bias).for_each(|(v, b)| *v += b)),
-        Act::Relu(None) => {
-            rows.for_each(|row| row.iter_mut().zip(bias).for_each(|(v, b)| *v = relu(*v + b)))
-        }
+        Act::Relu(None) => rows.for_each(|row| {
+            row.iter_mut()
+                .zip(bias)
+                .for_each(|(v, b)| *v = relu(*v + b))
+        }),
         Act::Relu(Some(g)) => {
             for (i, row) in rows.enumerate() {
                 let m = g.mask.row((g.first_row + i) / g.group_rows);
-                row.iter_mut().zip(bias).zip(m).for_each(|((v, b), m)| *v = relu(*v + b) * m);
+                row.iter_mut()
+                    .zip(bias)
+                    .zip(m)
+                    .for_each(|((v, b), m)| *v = relu(*v + b) * m);
             }
         }
     }
 }
 
 /// Backprop through ReLU and dropout in place (`dh` becomes `dz`), adding `dz`'s column sums
-/// to the bias gradient in the same pass.
-fn relu_backward(dh: &mut Matrix, h: &Matrix, scale: f32, bias_grad: &mut [f32]) {
+/// to the bias gradient (when there is one) in the same pass.
+fn relu_backward(dh: &mut Matrix, h: &Matrix, scale: f32, bias_grad: Option<&mut [f32]>) {
     let n = dh.cols;
-    for (d_row, h_row) in dh.data.chunks_exact_mut(n).zip(h.data.chunks_exact(n)) {
-        for ((d, &h), g) in d_row.iter_mut().zip(h_row).zip(bias_grad.iter_mut()) {
-            *d = if h > 0.0 { *d * scale } else { 0.0 };
-            *g += *d;
+    let rows = dh.data.chunks_exact_mut(n).zip(h.data.chunks_exact(n));
+    let through = |d: &mut f32, h: f32| *d = if h > 0.0 { *d * scale } else { 0.0 };
+    match bias_grad {
+        Some(bias_grad) => {
+            for (d_row, h_row) in rows {
+                for ((d, &h), g) in d_row.iter_mut().zip(h_row).zip(bias_grad.iter_mut()) {
+                    through(d, h);
+                    *g += *d;
+                }
+            }
         }
+        None => rows.for_each(|(d_row, h_row)| {
+            d_row
+                .iter_mut()
+                .zip(h_row)
+                .for_each(|(d, &h)| through(d, h))
+        }),
     }
 }
 
@@ -174,19 +214,29 @@ fn uniform(rng: &mut impl Rng, bound: f32) -> f32 {
 }
 
 /// Activations kept by [`Mlp::forward`] for [`Mlp::backward`], plus scratch space for
-/// [`Mlp::predict`]. Reused between calls: no allocation in steady state.
+/// [`Mlp::predict`] and [`Mlp::backward_input`]. Reused between calls: no allocation in steady
+/// state.
 #[derive(Clone, Debug, Default)]
 pub struct Tape {
+    /// What the last forward pass recorded.
+    record: Record,
+    /// Ping-pong blocks: chunked inference, and backprop without parameter gradients.
+    blocks: [Matrix; 2],
+    /// One pair of blocks per extra worker of [`Mlp::predict_par`].
+    workers: Vec<[Matrix; 2]>,
+}
+
+/// The activations of one forward pass.
+#[derive(Clone, Debug, Default)]
+struct Record {
     /// Copy of the forward input (the first layer's weight gradient needs it).
     input: Matrix,
     /// Post-activation (after ReLU and mask) of every hidden layer.
     hidden: Vec<Matrix>,
     /// Scale of the kept units of every hidden layer (1 without dropout).
     scales: Vec<f32>,
-    /// Output of the last forward pass.
+    /// Output of the pass.
     output: Matrix,
-    /// Ping-pong blocks for chunked inference.
-    blocks: [Matrix; 2],
 }
 
 impl Tape {
@@ -197,7 +247,7 @@ impl Tape {
 
     /// The output of the last [`Mlp::forward`].
     pub fn output(&self) -> &Matrix {
-        &self.output
+        &self.record.output
     }
 }
 
@@ -213,8 +263,15 @@ pub struct Grads {
 impl Grads {
     /// Zero gradients shaped like `net`.
     pub fn zeros_like(net: &Mlp) -> Self {
-        let layers = net.layers.iter().map(|l| Linear::zeros(l.input_dim(), l.output_dim())).collect();
-        Self { layers, scratch: Default::default() }
+        let layers = net
+            .layers
+            .iter()
+            .map(|l| Linear::zeros(l.input_dim(), l.output_dim()))
+            .collect();
+        Self {
+            layers,
+            scratch: Default::default(),
+        }
     }
 
     /// Sets every gradient to zero (before accumulating a new batch).
@@ -224,12 +281,14 @@ impl Grads {
 
     /// Clamps every gradient elementwise to `[-limit, limit]` (rlkit's gradient clipping).
     pub fn clamp(&mut self, limit: f32) {
-        self.values_mut().for_each(|v| v.iter_mut().for_each(|g| *g = g.clamp(-limit, limit)));
+        self.values_mut()
+            .for_each(|v| v.iter_mut().for_each(|g| *g = g.clamp(-limit, limit)));
     }
 
     /// Multiplies every gradient by `s` (e.g. `1/U` after summing U stochastic passes).
     pub fn scale(&mut self, s: f32) {
-        self.values_mut().for_each(|v| v.iter_mut().for_each(|g| *g *= s));
+        self.values_mut()
+            .for_each(|v| v.iter_mut().for_each(|g| *g *= s));
     }
 
     /// Every gradient slice, in checkpoint order.
@@ -258,8 +317,10 @@ impl Mlp {
     /// output weights and biases are uniform in `±spec.last_init`. Values are drawn layer by
     /// layer, weights (row-major) before biases.
     pub fn new(spec: &MlpSpec, rng: &mut impl Rng) -> Self {
-        let widths: Vec<usize> =
-            std::iter::once(spec.input).chain(spec.hidden.iter().copied()).chain([spec.output]).collect();
+        let widths: Vec<usize> = std::iter::once(spec.input)
+            .chain(spec.hidden.iter().copied())
+            .chain([spec.output])
+            .collect();
         let last = widths.len() - 2;
         let layers = widths
             .windows(2)
@@ -271,8 +332,15 @@ impl Mlp {
                 } else {
                     (1.0 / (w[1] as f32).sqrt(), Some(spec.hidden_bias))
                 };
-                layer.weight.data.iter_mut().for_each(|v| *v = uniform(rng, bound));
-                layer.bias.iter_mut().for_each(|v| *v = bias.unwrap_or_else(|| uniform(rng, bound)));
+                layer
+                    .weight
+                    .data
+                    .iter_mut()
+                    .for_each(|v| *v = uniform(rng, bound));
+                layer
+                    .bias
+                    .iter_mut()
+                    .for_each(|v| *v = bias.unwrap_or_else(|| uniform(rng, bound)));
                 layer
             })
             .collect();
@@ -291,12 +359,18 @@ impl Mlp {
 
     /// Widths of the hidden layers, first to last.
     pub fn hidden_dims(&self) -> Vec<usize> {
-        self.layers[..self.layers.len() - 1].iter().map(Linear::output_dim).collect()
+        self.layers[..self.layers.len() - 1]
+            .iter()
+            .map(Linear::output_dim)
+            .collect()
     }
 
     /// Number of parameters (weights and biases).
     pub fn param_count(&self) -> usize {
-        self.layers.iter().map(|l| l.weight.len() + l.bias.len()).sum()
+        self.layers
+            .iter()
+            .map(|l| l.weight.len() + l.bias.len())
+            .sum()
     }
 
     /// Forward pass that records activations in `tape`; returns `tape.output()`.
@@ -307,9 +381,15 @@ impl Mlp {
     /// # Panics
     /// On shape mismatches (programmer errors): `x.cols != input_dim()`, masks for another net,
     /// or a batch not divisible into the masks' groups.
-    pub fn forward<'t>(&self, x: &Matrix, dropout: Option<&DropoutMasks>, tape: &'t mut Tape) -> &'t Matrix {
+    pub fn forward<'t>(
+        &self,
+        x: &Matrix,
+        dropout: Option<&DropoutMasks>,
+        tape: &'t mut Tape,
+    ) -> &'t Matrix {
         self.check_input(x, dropout);
         let n_hidden = self.layers.len() - 1;
+        let tape = &mut tape.record;
         tape.input.resize(x.rows, x.cols);
         tape.input.data.copy_from_slice(&x.data);
         tape.hidden.resize_with(n_hidden, Matrix::default);
@@ -321,9 +401,14 @@ impl Mlp {
             out.resize(x.rows, self.layers[l].output_dim());
             let mask = group_mask(dropout, l, x.rows, 0);
             self.layers[l].apply(View::of(input), &mut out.data, Act::Relu(mask));
-            tape.scales.push(mask.map_or(1.0, |_| dropout.map_or(1.0, DropoutMasks::scale)));
+            tape.scales
+                .push(mask.map_or(1.0, |_| dropout.map_or(1.0, DropoutMasks::scale)));
         }
-        let input = if n_hidden == 0 { &tape.input } else { &tape.hidden[n_hidden - 1] };
+        let input = if n_hidden == 0 {
+            &tape.input
+        } else {
+            &tape.hidden[n_hidden - 1]
+        };
         tape.output.resize(x.rows, self.output_dim());
         self.layers[n_hidden].apply(View::of(input), &mut tape.output.data, Act::Linear);
         &tape.output
@@ -337,33 +422,95 @@ impl Mlp {
     ///
     /// # Panics
     /// When `tape` was not recorded by this net or `grad_out`/`grads` have other shapes.
-    pub fn backward(&self, tape: &Tape, grad_out: &Matrix, grads: &mut Grads, grad_input: Option<&mut Matrix>) {
+    pub fn backward(
+        &self,
+        tape: &Tape,
+        grad_out: &Matrix,
+        grads: &mut Grads,
+        grad_input: Option<&mut Matrix>,
+    ) {
+        assert_eq!(
+            grads.layers.len(),
+            self.layers.len(),
+            "backward: grads belong to another net"
+        );
+        let Grads { layers, scratch } = grads;
+        self.backprop(&tape.record, grad_out, Some(layers), grad_input, scratch);
+    }
+
+    /// d loss / d input only, into `grad_input`: the parameter gradients are not computed,
+    /// which saves about a third of [`Mlp::backward`]'s work. For a loss that flows through
+    /// this net into its input only (SAC's policy loss through Q).
+    ///
+    /// # Panics
+    /// As [`Mlp::backward`].
+    pub fn backward_input(&self, tape: &mut Tape, grad_out: &Matrix, grad_input: &mut Matrix) {
+        let Tape { record, blocks, .. } = tape;
+        self.backprop(record, grad_out, None, Some(grad_input), blocks);
+    }
+
+    /// Reverse pass: `dz` of layer `l` gives `dW_l += dzᵀ · a_{l-1}`, `db_l += Σ_rows dz` and
+    /// `dh_{l-1} = dz · W_l`, then ReLU/mask turn `dh_{l-1}` into the `dz` of layer `l-1`.
+    fn backprop(
+        &self,
+        tape: &Record,
+        grad_out: &Matrix,
+        mut params: Option<&mut Vec<Linear>>,
+        mut grad_input: Option<&mut Matrix>,
+        scratch: &mut [Matrix; 2],
+    ) {
         let n_layers = self.layers.len();
         let rows = tape.input.rows;
-        assert_eq!(tape.hidden.len() + 1, n_layers, "backward: tape was recorded by another net");
-        assert_eq!(tape.input.cols, self.input_dim(), "backward: tape was recorded by another net");
-        assert_eq!(grad_out.shape(), tape.output.shape(), "backward: grad_out must match the output's shape");
-        assert_eq!(grads.layers.len(), n_layers, "backward: grads belong to another net");
-        let [mut dz, mut dh] = mem::take(&mut grads.scratch);
-        add_col_sums(grad_out, &mut grads.layers[n_layers - 1].bias);
-        let mut grad_input = grad_input;
+        assert_eq!(
+            tape.hidden.len() + 1,
+            n_layers,
+            "backward: tape was recorded by another net"
+        );
+        assert_eq!(
+            tape.input.cols,
+            self.input_dim(),
+            "backward: tape was recorded by another net"
+        );
+        assert_eq!(
+            grad_out.shape(),
+            tape.output.shape(),
+            "backward: grad_out must match the output's shape"
+        );
+        let [dz, dh] = scratch;
+        if let Some(p) = params.as_deref_mut() {
+            add_col_sums(grad_out, &mut p[n_layers - 1].bias);
+        }
         for l in (0..n_layers).rev() {
-            let dz_view = if l == n_layers - 1 { View::of(grad_out) } else { View::of(&dz) };
-            let a_prev = if l == 0 { &tape.input } else { &tape.hidden[l - 1] };
+            let dz_view = if l == n_layers - 1 {
+                View::of(grad_out)
+            } else {
+                View::of(dz)
+            };
+            let a_prev = if l == 0 {
+                &tape.input
+            } else {
+                &tape.hidden[l - 1]
+            };
             let weight = &self.layers[l].weight;
-            assert_eq!(grads.layers[l].weight.shape(), weight.shape(), "backward: grads belong to another net");
-            matmul(dz_view.t(), View::of(a_prev), 1.0, &mut grads.layers[l].weight.data);
+            if let Some(p) = params.as_deref_mut() {
+                assert_eq!(
+                    p[l].weight.shape(),
+                    weight.shape(),
+                    "backward: grads belong to another net"
+                );
+                matmul(dz_view.t(), View::of(a_prev), 1.0, &mut p[l].weight.data);
+            }
             if l > 0 {
                 dh.resize(rows, weight.cols);
                 matmul(dz_view, View::of(weight), 0.0, &mut dh.data);
-                relu_backward(&mut dh, a_prev, tape.scales[l - 1], &mut grads.layers[l - 1].bias);
-                mem::swap(&mut dz, &mut dh);
+                let bias_grad = params.as_deref_mut().map(|p| p[l - 1].bias.as_mut_slice());
+                relu_backward(dh, a_prev, tape.scales[l - 1], bias_grad);
+                mem::swap(dz, dh);
             } else if let Some(gi) = grad_input.as_deref_mut() {
                 gi.resize(rows, weight.cols);
                 matmul(dz_view, View::of(weight), 0.0, &mut gi.data);
             }
         }
-        grads.scratch = [dz, dh];
     }
 
     /// Inference without keeping what backward needs: `out` becomes `x.rows × output_dim()`.
@@ -373,10 +520,51 @@ impl Mlp {
     ///
     /// # Panics
     /// As [`Mlp::forward`].
-    pub fn predict(&self, x: &Matrix, dropout: Option<&DropoutMasks>, out: &mut Matrix, scratch: &mut Tape) {
+    pub fn predict(
+        &self,
+        x: &Matrix,
+        dropout: Option<&DropoutMasks>,
+        out: &mut Matrix,
+        scratch: &mut Tape,
+    ) {
         self.check_input(x, dropout);
         out.resize(x.rows, self.output_dim());
         self.predict_rows(x, 0..x.rows, dropout, &mut out.data, &mut scratch.blocks);
+    }
+
+    /// [`Mlp::predict`] with the rows split into contiguous parts run on rayon's threads (at
+    /// least [`PAR_MIN_ROWS`] rows a part). Bit-identical to `predict`.
+    /// Use it for the large batches of the design search when the other cores are free.
+    ///
+    /// # Panics
+    /// As [`Mlp::forward`].
+    pub fn predict_par(
+        &self,
+        x: &Matrix,
+        dropout: Option<&DropoutMasks>,
+        out: &mut Matrix,
+        scratch: &mut Tape,
+    ) {
+        self.check_input(x, dropout);
+        out.resize(x.rows, self.output_dim());
+        let parts = rayon::current_num_threads()
+            .min(x.rows / PAR_MIN_ROWS)
+            .max(1);
+        if parts == 1 {
+            return self.predict_rows(x, 0..x.rows, dropout, &mut out.data, &mut scratch.blocks);
+        }
+        // Parts are whole numbers of blocks, so every block is the one `predict` would compute
+        // and the results are bit-identical.
+        let part_rows = x.rows.div_ceil(parts).next_multiple_of(PREDICT_CHUNK);
+        scratch.workers.resize_with(parts, Default::default);
+        out.data
+            .par_chunks_mut(part_rows * self.output_dim())
+            .zip(scratch.workers.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (out_part, blocks))| {
+                let rows = i * part_rows..((i + 1) * part_rows).min(x.rows);
+                self.predict_rows(x, rows, dropout, out_part, blocks);
+            });
     }
 
     /// [`Mlp::predict`] for `rows` of `x` only, into `out` (those rows' outputs).
@@ -422,9 +610,15 @@ impl Mlp {
     pub fn soft_update_from(&mut self, src: &Mlp, tau: f32) {
         let keep = (1.0 - f64::from(tau)) as f32;
         for (dst, src) in self.layers.iter_mut().zip(&src.layers) {
-            assert_eq!(dst.weight.shape(), src.weight.shape(), "soft_update_from: nets differ in shape");
+            assert_eq!(
+                dst.weight.shape(),
+                src.weight.shape(),
+                "soft_update_from: nets differ in shape"
+            );
             for (d, s) in dst.params_mut().into_iter().zip(src.params()) {
-                d.iter_mut().zip(s).for_each(|(d, s)| *d = *d * keep + s * tau);
+                d.iter_mut()
+                    .zip(s)
+                    .for_each(|(d, s)| *d = *d * keep + s * tau);
             }
         }
     }
@@ -442,13 +636,32 @@ impl Mlp {
     }
 
     fn check_input(&self, x: &Matrix, dropout: Option<&DropoutMasks>) {
-        assert_eq!(x.cols, self.input_dim(), "Mlp: input has {} columns, net takes {}", x.cols, self.input_dim());
+        assert_eq!(
+            x.cols,
+            self.input_dim(),
+            "Mlp: input has {} columns, net takes {}",
+            x.cols,
+            self.input_dim()
+        );
         if let Some(d) = dropout {
-            assert_eq!(d.layer_count(), self.layers.len() - 1, "Mlp: dropout masks were sampled for another net");
-            assert!(x.rows.is_multiple_of(d.groups()), "Mlp: {} rows do not split into {} mask groups", x.rows, d.groups());
+            assert_eq!(
+                d.layer_count(),
+                self.layers.len() - 1,
+                "Mlp: dropout masks were sampled for another net"
+            );
+            assert!(
+                x.rows.is_multiple_of(d.groups()),
+                "Mlp: {} rows do not split into {} mask groups",
+                x.rows,
+                d.groups()
+            );
             for (l, layer) in self.layers.iter().take(self.layers.len() - 1).enumerate() {
                 if let Some(m) = d.layer(l) {
-                    assert_eq!(m.cols, layer.output_dim(), "Mlp: dropout masks were sampled for another net");
+                    assert_eq!(
+                        m.cols,
+                        layer.output_dim(),
+                        "Mlp: dropout masks were sampled for another net"
+                    );
                 }
             }
         }
@@ -456,20 +669,37 @@ impl Mlp {
 }
 
 /// The mask of hidden layer `l` for a block starting at batch row `first_row`.
-fn group_mask(dropout: Option<&DropoutMasks>, l: usize, batch_rows: usize, first_row: usize) -> Option<GroupMask<'_>> {
+fn group_mask(
+    dropout: Option<&DropoutMasks>,
+    l: usize,
+    batch_rows: usize,
+    first_row: usize,
+) -> Option<GroupMask<'_>> {
     let d = dropout?;
     let mask = d.layer(l)?;
-    Some(GroupMask { mask, group_rows: (batch_rows / d.groups()).max(1), first_row })
+    Some(GroupMask {
+        mask,
+        group_rows: (batch_rows / d.groups()).max(1),
+        first_row,
+    })
 }
 
 /// Checkpoint name of layer `l` of `n`: rlkit's `fc{l}` for hidden layers, `last_fc` at the end.
 fn layer_name(l: usize, n: usize) -> String {
-    if l + 1 == n { "last_fc".to_owned() } else { format!("fc{l}") }
+    if l + 1 == n {
+        "last_fc".to_owned()
+    } else {
+        format!("fc{l}")
+    }
 }
 
 /// `prefix.name`, or `name` alone for an empty prefix.
 pub(crate) fn join_key(prefix: &str, name: &str) -> String {
-    if prefix.is_empty() { name.to_owned() } else { format!("{prefix}.{name}") }
+    if prefix.is_empty() {
+        name.to_owned()
+    } else {
+        format!("{prefix}.{name}")
+    }
 }
 
 /// Named weight/bias tensors of a layer stack (shared by [`Mlp`] and Adam's moments).
@@ -481,15 +711,27 @@ pub(crate) fn linear_tensors<'a>(layers: &'a [Linear], prefix: &str) -> Vec<Name
         .flat_map(|(l, layer)| {
             let base = join_key(prefix, &layer_name(l, n));
             [
-                NamedTensor { name: format!("{base}.weight"), shape: layer.weight.shape().to_vec(), data: &layer.weight.data },
-                NamedTensor { name: format!("{base}.bias"), shape: vec![layer.bias.len()], data: &layer.bias },
+                NamedTensor {
+                    name: format!("{base}.weight"),
+                    shape: layer.weight.shape().to_vec(),
+                    data: &layer.weight.data,
+                },
+                NamedTensor {
+                    name: format!("{base}.bias"),
+                    shape: vec![layer.bias.len()],
+                    data: &layer.bias,
+                },
             ]
         })
         .collect()
 }
 
 /// Loads a layer stack named as by [`linear_tensors`], checking all shapes first.
-pub(crate) fn load_linears(layers: &mut [Linear], prefix: &str, tensors: &TensorMap) -> Result<(), NnError> {
+pub(crate) fn load_linears(
+    layers: &mut [Linear],
+    prefix: &str,
+    tensors: &TensorMap,
+) -> Result<(), NnError> {
     let found: Vec<&[f32]> = linear_tensors(layers, prefix)
         .iter()
         .map(|t| lookup(tensors, &t.name, &t.shape))
@@ -500,10 +742,20 @@ pub(crate) fn load_linears(layers: &mut [Linear], prefix: &str, tensors: &Tensor
 }
 
 /// The values of tensor `name`, which must have `shape`.
-pub(crate) fn lookup<'m>(tensors: &'m TensorMap, name: &str, shape: &[usize]) -> Result<&'m [f32], NnError> {
-    let (found, data) = tensors.get(name).ok_or_else(|| NnError::Missing { name: name.to_owned() })?;
+pub(crate) fn lookup<'m>(
+    tensors: &'m TensorMap,
+    name: &str,
+    shape: &[usize],
+) -> Result<&'m [f32], NnError> {
+    let (found, data) = tensors.get(name).ok_or_else(|| NnError::Missing {
+        name: name.to_owned(),
+    })?;
     if found != shape || data.len() != shape.iter().product::<usize>() {
-        return Err(NnError::Shape { name: name.to_owned(), expected: shape.to_vec(), found: found.clone() });
+        return Err(NnError::Shape {
+            name: name.to_owned(),
+            expected: shape.to_vec(),
+            found: found.clone(),
+        });
     }
     Ok(data)
 }

@@ -32,7 +32,10 @@ fn check_gradients(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u
     // The reference forward must agree with the engine's before its differences mean anything.
     let out64 = forward64(&p, &x64, masks);
     for (a, b) in tape.output().data.iter().zip(out64.iter().flatten()) {
-        assert!((f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()), "forward {a} vs reference {b}");
+        assert!(
+            (f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()),
+            "forward {a} vs reference {b}"
+        );
     }
 
     let mut max_err = 0.0f64;
@@ -69,8 +72,32 @@ fn check_gradients(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u
             compare(grad_x.row(rr)[c], numeric);
         }
     }
-    assert!(max_grad > 1e-3, "gradients vanished; the check would be vacuous");
-    assert!(max_err < 1e-4 * max_grad, "max |analytic - numeric| = {max_err:e}, gradient scale {max_grad:e}");
+    assert!(
+        max_grad > 1e-3,
+        "gradients vanished; the check would be vacuous"
+    );
+    assert!(
+        max_err < 1e-4 * max_grad,
+        "max |analytic - numeric| = {max_err:e}, gradient scale {max_grad:e}"
+    );
+}
+
+/// `backward_input` must give the same input gradient as `backward`, and no parameter gradient.
+fn check_input_only(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64) {
+    let mut r = rng(seed);
+    let x = random_matrix(rows, net.input_dim(), 1.0, &mut r);
+    let g = random_matrix(rows, net.output_dim(), 1.0, &mut r);
+    let mut tape = Tape::new();
+    net.forward(&x, masks, &mut tape);
+    let mut full = Matrix::default();
+    net.backward(&tape, &g, &mut Grads::zeros_like(net), Some(&mut full));
+    let mut only = Matrix::default();
+    net.backward_input(&mut tape, &g, &mut only);
+    assert_eq!(only, full);
+    // The tape is still valid for a full backward afterwards.
+    let mut again = Matrix::default();
+    net.backward(&tape, &g, &mut Grads::zeros_like(net), Some(&mut again));
+    assert_eq!(again, full);
 }
 
 fn central_difference(f: impl Fn(f64) -> f64) -> f64 {
@@ -95,7 +122,10 @@ fn backward_matches_finite_differences_linear_net() {
 #[test]
 fn backward_matches_finite_differences_with_per_sample_masks() {
     let net = small_net(5, &[8, 8, 6], 2, 4);
-    let spec = DropoutSpec { p: 0.3, last_hidden: true };
+    let spec = DropoutSpec {
+        p: 0.3,
+        last_hidden: true,
+    };
     let masks = DropoutMasks::sample(&spec, &net, 6, &mut rng(40));
     check_gradients(&net, 6, Some(&masks), 13);
 }
@@ -103,7 +133,10 @@ fn backward_matches_finite_differences_with_per_sample_masks() {
 #[test]
 fn backward_matches_finite_differences_with_grouped_masks_and_plain_last_layer() {
     let net = small_net(4, &[8, 7, 6], 3, 5);
-    let spec = DropoutSpec { p: 0.5, last_hidden: false };
+    let spec = DropoutSpec {
+        p: 0.5,
+        last_hidden: false,
+    };
     let masks = DropoutMasks::sample(&spec, &net, 3, &mut rng(50));
     check_gradients(&net, 9, Some(&masks), 14);
 }
@@ -111,7 +144,77 @@ fn backward_matches_finite_differences_with_grouped_masks_and_plain_last_layer()
 #[test]
 fn backward_matches_finite_differences_with_one_shared_mask() {
     let net = small_net(4, &[10, 10], 2, 6);
-    let spec = DropoutSpec { p: 0.2, last_hidden: true };
+    let spec = DropoutSpec {
+        p: 0.2,
+        last_hidden: true,
+    };
     let masks = DropoutMasks::sample(&spec, &net, 1, &mut rng(60));
     check_gradients(&net, 7, Some(&masks), 15);
+}
+
+#[test]
+fn backward_input_equals_the_input_gradient_of_backward() {
+    let net = small_net(6, &[9, 8, 7], 2, 7);
+    check_input_only(&net, 5, None, 16);
+    let masks = DropoutMasks::sample(
+        &DropoutSpec {
+            p: 0.4,
+            last_hidden: true,
+        },
+        &net,
+        5,
+        &mut rng(70),
+    );
+    check_input_only(&net, 5, Some(&masks), 17);
+}
+
+#[test]
+fn backward_accumulates_over_calls() {
+    let net = small_net(4, &[6, 5], 3, 8);
+    let mut r = rng(18);
+    let x = random_matrix(4, 4, 1.0, &mut r);
+    let g = random_matrix(4, 3, 1.0, &mut r);
+    let mut tape = Tape::new();
+    net.forward(&x, None, &mut tape);
+    let (mut once, mut twice) = (Grads::zeros_like(&net), Grads::zeros_like(&net));
+    net.backward(&tape, &g, &mut once, None);
+    net.backward(&tape, &g, &mut twice, None);
+    net.backward(&tape, &g, &mut twice, None);
+    twice.scale(0.5);
+    // Equal up to f32 rounding: biases are summed row by row into what is already there.
+    for (a, b) in once.layers.iter().zip(&twice.layers) {
+        for (x, y) in a
+            .weight
+            .data
+            .iter()
+            .chain(&a.bias)
+            .zip(b.weight.data.iter().chain(&b.bias))
+        {
+            assert!(
+                (x - y).abs() <= 1e-6 * x.abs().max(1e-3),
+                "two accumulated passes, halved: {y} vs one pass {x}"
+            );
+        }
+    }
+    twice.zero();
+    assert!(
+        twice
+            .layers
+            .iter()
+            .all(|l| l.weight.data.iter().chain(&l.bias).all(|&v| v == 0.0))
+    );
+}
+
+#[test]
+fn clamp_limits_every_gradient_elementwise() {
+    let net = small_net(3, &[4], 2, 9);
+    let mut grads = Grads::zeros_like(&net);
+    let values = [-3.0, -1.0, -0.5, 0.0, 0.25, 1.0, 7.0];
+    for (i, v) in grads.layers[0].weight.data.iter_mut().enumerate() {
+        *v = values[i % values.len()];
+    }
+    grads.clamp(1.0);
+    for (i, v) in grads.layers[0].weight.data.iter().enumerate() {
+        assert_eq!(*v, values[i % values.len()].clamp(-1.0, 1.0));
+    }
 }

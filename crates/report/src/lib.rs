@@ -1,1 +1,199 @@
-//! coadapt-report
+//! coadapt-report: reads run and sweep directories and writes every figure of the seed thesis as
+//! SVG and PNG, plus one self-contained `index.html` and a `summary.md` for documents.
+//!
+//! ```no_run
+//! let opts = coadapt_report::ReportOptions::default();
+//! let report = coadapt_report::generate(&["runs/sweep".into()], "report".as_ref(), &opts)?;
+//! println!("{}", report.index.display());
+//! # Ok::<(), coadapt_report::ReportError>(())
+//! ```
+//!
+//! - [`load`]: run directories → typed data; whatever is missing or damaged is kept as a
+//!   problem of the run and shown, never dropped and never a panic;
+//! - [`stats`]: mean ± std, deterministic bootstrap intervals, best-so-far curves;
+//! - [`pca`]: the plane of the visited designs for the μ/σ maps;
+//! - [`chart`] and [`png`]: a small SVG chart and its rasterisation with an embedded font;
+//! - [`figures`]: one module per figure; [`html`]: the page and the Markdown summary.
+//!
+//! Every figure reads only the run directories (the μ/σ maps and the animation load the
+//! networks the runs saved).
+
+pub mod chart;
+pub mod figures;
+pub mod group;
+pub mod html;
+pub mod load;
+pub mod page;
+pub mod pca;
+pub mod png;
+pub mod stats;
+
+pub use load::{RewardPick, RunData};
+
+use figures::Ctx;
+use page::{Item, Section, Table, Writer};
+use std::path::{Path, PathBuf};
+
+/// What the user can choose.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReportOptions {
+    /// Reward threshold of the "designs to reach" column; `None`: 80 % of the median final
+    /// best-so-far of all runs of the body.
+    pub threshold: Option<f64>,
+    /// Which evaluation return stands for a design.
+    pub reward: RewardPick,
+}
+
+/// Why the report could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file of the report could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A chart could not be rasterised (a bug in the chart).
+    #[error("figure {figure}: {source}")]
+    Png {
+        /// The figure's file stem.
+        figure: String,
+        /// What went wrong.
+        source: png::PngError,
+    },
+    /// The env's renderer failed.
+    #[error("drawing: {0}")]
+    Render(String),
+}
+
+impl ReportError {
+    fn io(path: &Path, source: std::io::Error) -> Self {
+        Self::Io { path: path.to_path_buf(), source }
+    }
+}
+
+/// What was written.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Report {
+    /// `index.html`.
+    pub index: PathBuf,
+    /// `summary.md`.
+    pub summary: PathBuf,
+    /// Runs found.
+    pub runs: usize,
+    /// Of those, runs that are partial (unfinished or damaged).
+    pub partial: usize,
+    /// Folders listed as holding no run.
+    pub missing: usize,
+    /// Figures written.
+    pub figures: usize,
+}
+
+/// Reads every run below `inputs` (run directories, or folders with run directories up to two
+/// levels down) and writes the report into `out`.
+pub fn generate(inputs: &[PathBuf], out: &Path, opts: &ReportOptions) -> Result<Report, ReportError> {
+    let loaded = load::load(inputs);
+    let writer = Writer::new(out)?;
+    let ctx = Ctx { runs: &loaded.runs, methods: group::methods(&loaded.runs), opts, out: &writer };
+    let sections = sections(&ctx, &loaded.missing)?;
+    let (title, intro) = ("coadapt report", intro(&ctx, inputs));
+    let index = out.join("index.html");
+    let summary = out.join("summary.md");
+    writer.file("index.html", html::page(title, &intro, &sections).as_bytes())?;
+    writer.file("summary.md", html::markdown(title, &intro, &sections).as_bytes())?;
+    Ok(Report {
+        index,
+        summary,
+        runs: loaded.runs.len(),
+        partial: loaded.runs.iter().filter(|r| !r.is_complete()).count(),
+        missing: loaded.missing.len(),
+        figures: sections.iter().map(|s| s.figures().count()).sum(),
+    })
+}
+
+fn intro(ctx: &Ctx<'_>, inputs: &[PathBuf]) -> String {
+    let partial = ctx.runs.iter().filter(|r| !r.is_complete()).count();
+    format!(
+        "{} run(s) of {} method(s) read from {}; {partial} of them partial (see section 0). Rewards are each design's {} \
+         evaluation return. Every figure is read from the run directories alone.",
+        ctx.runs.len(),
+        ctx.methods.len(),
+        inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
+        ctx.opts.reward.word()
+    )
+}
+
+fn sections(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Result<Vec<Section>, ReportError> {
+    let no_runs = || "no run with a readable config.toml".to_string();
+    let (dropout, other_sweeps) = figures::sweeps::figures(ctx)?;
+    Ok(vec![
+        Section::new("0. Runs", runs_items(ctx, missing), || "no run found".into()),
+        Section::new("1. Reward per design evaluation", figures::rewards::figures(ctx)?, no_runs),
+        Section::new("2. Summary per method", figures::rewards::summary_tables(ctx), no_runs),
+        Section::new("3a. Dropout-rate sweep on the presets (Fig. 4.5)", dropout, || {
+            "no dropout-rate sweep: no runs that differ only in a dropout rate (a config field `…p` or `…dropout…`)"
+                .into()
+        }),
+        Section::new("3b. Sweeps against the baseline: passes U, target updates, … (Fig. 4.7)", other_sweeps, || {
+            "no sweep: no runs whose configs differ in exactly one field (seed, name and checkpointing aside)".into()
+        }),
+        Section::new("4. Q and policy losses per design (Fig. 4.6)", figures::losses::figures(ctx)?, no_runs),
+        Section::new("5. μ(ξ) and σ(ξ) maps (Fig. 4.11/4.12)", figures::landscape::figures(ctx)?, no_runs),
+        Section::new("6. Change of σ after training (Fig. 4.13)", figures::sigma::figures(ctx)?, no_runs),
+        Section::new(
+            "7. Visited designs and the best design in motion (Fig. 4.14)",
+            figures::gallery::items(ctx)?,
+            no_runs,
+        ),
+        Section::new(
+            "8. Start-state variance, seen vs unseen designs (Fig. 4.4, 6.1)",
+            figures::ssv::figures(ctx)?,
+            || "no run has ssv_seen.csv / ssv_unseen.csv (written by the start-state-variance analysis)".into(),
+        ),
+    ])
+}
+
+/// Section 0: every run with its state, and every folder that holds none.
+fn runs_items(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Vec<Item> {
+    let mut rows: Vec<Vec<String>> = ctx
+        .runs
+        .iter()
+        .map(|r| {
+            let cfg = r.config.as_ref();
+            vec![
+                r.label.clone(),
+                r.method().to_string(),
+                cfg.map_or("?".into(), |c| c.env.to_string()),
+                cfg.map_or("?".into(), |c| c.seed.to_string()),
+                if r.is_complete() { "complete" } else { "partial" }.to_string(),
+                format!("{}/{}", r.designs.len(), cfg.map_or("?".into(), |c| c.designs.total.to_string())),
+                if r.problems.is_empty() { "–".into() } else { r.problems.join("; ") },
+                r.dir.display().to_string(),
+            ]
+        })
+        .collect();
+    rows.extend(missing.iter().map(|m| {
+        let mut row = vec![
+            m.dir.file_name().map_or_else(|| m.dir.display().to_string(), |n| n.to_string_lossy().into()),
+            "?".into(),
+            "?".into(),
+            "?".into(),
+        ];
+        row.extend(["partial".into(), "0/?".into(), format!("missing: {}", m.reason), m.dir.display().to_string()]);
+        row
+    }));
+    if rows.is_empty() {
+        return Vec::new();
+    }
+    vec![Item::Table(Table {
+        title: "Runs read".into(),
+        caption: "Every run directory found (a folder with config.toml, up to two levels below each folder given) and every \
+                  folder that should hold a run but does not. Partial: the run did not finish (no DONE) or a file is missing \
+                  or damaged; the figures use what it has, and its problems are listed here."
+            .into(),
+        header: ["run", "method", "env", "seed", "status", "designs", "problems", "directory"].map(String::from).to_vec(),
+        rows,
+    })]
+}

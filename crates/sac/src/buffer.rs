@@ -638,8 +638,10 @@ impl ReplayBuffers {
     /// Stores a transition of the current design in the individual and the population buffer.
     pub fn push(&mut self, t: &Transition<'_>) -> Result<(), SacError> {
         let id = self.current.ok_or(SacError::NoDesign)?;
-        self.individual.push(t)?;
-        self.population.push(id, t)
+        // The population checks first: once it accepted `t`, the individual buffer (same
+        // dimensions, same ξ) cannot refuse it, so the two never disagree.
+        self.population.push(id, t)?;
+        self.individual.push(t)
     }
 
     /// Stores the first observation of a training episode of the current design.

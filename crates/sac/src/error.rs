@@ -30,7 +30,7 @@ pub enum SacError {
     DesignMismatch {
         /// `obs` or `next_obs`.
         what: &'static str,
-        /// The design id it was pushed under.
+        /// The design id it was pushed under (0 in the individual buffer, which has one design).
         id: u32,
         /// ξ of that design.
         expected: Vec<f32>,

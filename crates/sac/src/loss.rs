@@ -67,16 +67,14 @@ pub fn policy_loss(
     grad_log_prob.resize(n, alpha / n as f32);
     let g = -1.0 / n as f32;
     let mut sum = 0.0;
-    for i in 0..n {
-        let (a, b) = (q1.data[i], q2.data[i]);
-        sum += alpha * log_prob[i] - a.min(b);
-        let (ga, gb) = match a.partial_cmp(&b) {
+    let rows = log_prob.iter().zip(&q1.data).zip(&q2.data).zip(grad_q1.data.iter_mut().zip(grad_q2.data.iter_mut()));
+    for (((&lp, &a), &b), (ga, gb)) in rows {
+        sum += alpha * lp - a.min(b);
+        (*ga, *gb) = match a.partial_cmp(&b) {
             Some(std::cmp::Ordering::Less) => (g, 0.0),
             Some(std::cmp::Ordering::Greater) => (0.0, g),
             _ => (0.5 * g, 0.5 * g),
         };
-        grad_q1.data[i] = ga;
-        grad_q2.data[i] = gb;
     }
     sum / n as f32
 }

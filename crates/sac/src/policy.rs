@@ -114,8 +114,10 @@ impl Policy {
     /// `grad_actions` = d loss / d a (`rows × A`), `grad_log_prob` = d loss / d log π per row.
     /// ACCUMULATES the parameter gradients into `grads`.
     ///
-    /// With u = m + s·ε and the log-likelihood written as `−ε²/2 − ls − log√(2π)` (equal to
-    /// log N(u; m, s) for this u), the gradients are
+    /// With u = m + s·ε and the log-likelihood written as `−ε²/2 − ls − log√(2π)` (rlkit's
+    /// log N(u; m, s) for this u, without its rounding: `(u − m)/s` loses ε entirely when
+    /// s ≈ e⁻²⁰, and in float32 it makes the policy gradient noisy; see tests/oracle.rs), the
+    /// gradients are
     /// `du = ga·(1 − a²) + gl · 2a(1 − a²)/(1 − a² + 1e-6)`, `dm = du`,
     /// `dls = du·s·ε − gl`, and `dr = dls` inside the clamp (torch passes the boundary), else 0.
     pub fn backward(&self, sample: &mut PolicySample, grad_actions: &Matrix, grad_log_prob: &[f32], grads: &mut Grads) {
@@ -126,11 +128,11 @@ impl Policy {
         sample.grad_out.resize(rows, 2 * a);
         assert!(sample.recorded, "Policy::backward: the last pass was not Policy::sample");
         let out = sample.tape.output();
-        for i in 0..rows {
-            let out = out.row(i);
-            let (eps, act, ga) = (sample.noise.row(i), sample.actions.row(i), grad_actions.row(i));
-            let gl = grad_log_prob[i];
-            let (d_mean, d_log_std) = sample.grad_out.row_mut(i).split_at_mut(a);
+        let rows = sample.grad_out.data.chunks_exact_mut(2 * a).zip(out.data.chunks_exact(2 * a));
+        let inputs = sample.noise.data.chunks_exact(a).zip(sample.actions.data.chunks_exact(a));
+        let upstream = grad_actions.data.chunks_exact(a).zip(grad_log_prob);
+        for (((grad_out, out), (eps, act)), (ga, &gl)) in rows.zip(inputs).zip(upstream) {
+            let (d_mean, d_log_std) = grad_out.split_at_mut(a);
             for j in 0..a {
                 let one_minus_a2 = 1.0 - act[j] * act[j];
                 let du = ga[j] * one_minus_a2 + gl * 2.0 * act[j] * one_minus_a2 / (one_minus_a2 + TANH_EPS);
@@ -189,7 +191,7 @@ impl Policy {
             layers.push(Linear::zeros(input, out));
         }
         let out = layers.last().map_or(0, Linear::output_dim);
-        if out % 2 != 0 {
+        if !out.is_multiple_of(2) {
             return Err(bad(format!("the output has {out} values, not 2 · act_dim (mean, log-std)")));
         }
         let mut policy = Self { net: Mlp { layers } };
@@ -216,16 +218,15 @@ fn squash(out: &Matrix, noise: &Matrix, actions: &mut Matrix, log_probs: &mut Ve
     assert_eq!(noise.shape(), [out.rows, a], "Policy: noise must be rows × act_dim");
     actions.resize(out.rows, a);
     log_probs.resize(out.rows, 0.0);
-    for i in 0..out.rows {
-        let (mean, raw_log_std) = out.row(i).split_at(a);
-        let (eps, act) = (noise.row(i), actions.row_mut(i));
-        let mut log_prob = 0.0;
+    let rows = out.data.chunks_exact(2 * a).zip(noise.data.chunks_exact(a));
+    for ((out, eps), (act, log_prob)) in rows.zip(actions.data.chunks_exact_mut(a).zip(log_probs.iter_mut())) {
+        let (mean, raw_log_std) = out.split_at(a);
+        *log_prob = 0.0;
         for j in 0..a {
             let log_std = raw_log_std[j].clamp(LOG_STD_MIN, LOG_STD_MAX);
             let u = mean[j] + log_std.exp() * eps[j];
             act[j] = u.tanh();
-            log_prob += -0.5 * eps[j] * eps[j] - log_std - LOG_SQRT_2PI - (1.0 - act[j] * act[j] + TANH_EPS).ln();
+            *log_prob += -0.5 * eps[j] * eps[j] - log_std - LOG_SQRT_2PI - (1.0 - act[j] * act[j] + TANH_EPS).ln();
         }
-        log_probs[i] = log_prob;
     }
 }

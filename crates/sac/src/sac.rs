@@ -1,6 +1,20 @@
 //! Twin-Q Soft Actor-Critic with target nets, exactly as rlkit's `SoftActorCritic` used by
 //! Luck et al. (2019): fixed entropy temperature α, MSE critic losses, Adam, elementwise
-//! gradient clamping, Polyak-averaged targets after every update.
+//! gradient clamping (the reference hooks a clamp to ±1 on every Q and policy gradient),
+//! Polyak-averaged targets after every update.
+//!
+//! The uncertainty variants (issue 4) are meant as additions around [`Sac::update`], built from
+//! the same pieces ([`crate::loss`], [`Policy::sample_no_grad`], `Mlp::forward` with dropout
+//! masks), not as changes to it:
+//! - Q′: its own net, target and Adam, updated after `pop.update(batch)` on the same batch:
+//!   a′ from π_pop via [`Policy::sample_no_grad`], `next_value` = mean of T target passes,
+//!   [`soft_targets`], then U passes of [`critic_loss`] whose gradients `Mlp::backward`
+//!   accumulates (scaled by 1/U). Nothing in `Sac` reads it.
+//! - Ensembles: N critics, member k regressed with [`critic_loss`] on its rows of the batch
+//!   (targets from [`soft_targets`] over the whole batch); [`policy_loss`] takes the member the
+//!   policy bootstraps from twice (its tie rule then gives that member the whole gradient).
+//! - Dropout inside Q1/Q2: masks passed to the forwards already in `update_with_noise`; U, T
+//!   and W become loops around the same calls.
 
 use std::path::Path;
 
@@ -125,41 +139,67 @@ struct Optimizers {
     policy: Adam,
 }
 
+/// A critic's pass on (s, a) and the gradients of its own loss.
+#[derive(Clone, Debug)]
+struct CriticPass {
+    tape: Tape,
+    /// d critic loss / d Q(s, a).
+    grad_q: Matrix,
+    /// d critic loss / d parameters.
+    grads: Grads,
+}
+
+impl CriticPass {
+    /// The critic loss's parameter gradients from `grad_q`.
+    fn backward(&mut self, q: &Mlp) {
+        self.grads.zero();
+        q.backward(&self.tape, &self.grad_q, &mut self.grads, None);
+    }
+}
+
+/// A critic's pass on (s, ã), through which the policy loss reaches the policy.
+#[derive(Clone, Debug)]
+struct PolicyPass {
+    tape: Tape,
+    /// d policy loss / d Q(s, ã).
+    grad_q: Matrix,
+    /// d policy loss / d (s, ã).
+    grad_input: Matrix,
+    /// Parameter gradients of this pass, which rlkit discards (zero_grad before the critic
+    /// step); `Mlp::backward` always computes them.
+    discarded: Grads,
+}
+
+impl PolicyPass {
+    /// d policy loss / d (s, ã) from `grad_q`.
+    fn backward(&mut self, q: &Mlp) {
+        self.discarded.zero();
+        q.backward(&self.tape, &self.grad_q, &mut self.discarded, Some(&mut self.grad_input));
+    }
+}
+
 /// Per-critic scratch of an update.
 #[derive(Clone, Debug)]
 struct CriticScratch {
-    /// Q(s, a) on the batch actions.
-    tape: Tape,
-    /// Q(s, ã) on the policy's actions.
-    tape_new: Tape,
+    own: CriticPass,
+    for_policy: PolicyPass,
     /// Q̄(s′, a′) of this critic's target net.
     target: Matrix,
     target_scratch: Tape,
-    /// d critic loss / d Q(s, a).
-    grad_q: Matrix,
-    /// d policy loss / d Q(s, ã).
-    grad_q_new: Matrix,
-    /// d policy loss / d (s, ã).
-    grad_input: Matrix,
-    /// d critic loss / d parameters.
-    grads: Grads,
-    /// Parameter gradients of the policy-loss pass, which rlkit discards (zero_grad before the
-    /// critic step); `Mlp::backward` always computes them.
-    discarded: Grads,
 }
 
 impl CriticScratch {
     fn new(net: &Mlp) -> Self {
         Self {
-            tape: Tape::new(),
-            tape_new: Tape::new(),
+            own: CriticPass { tape: Tape::new(), grad_q: Matrix::default(), grads: Grads::zeros_like(net) },
+            for_policy: PolicyPass {
+                tape: Tape::new(),
+                grad_q: Matrix::default(),
+                grad_input: Matrix::default(),
+                discarded: Grads::zeros_like(net),
+            },
             target: Matrix::default(),
             target_scratch: Tape::new(),
-            grad_q: Matrix::default(),
-            grad_q_new: Matrix::default(),
-            grad_input: Matrix::default(),
-            grads: Grads::zeros_like(net),
-            discarded: Grads::zeros_like(net),
         }
     }
 }
@@ -294,9 +334,11 @@ impl Sac {
     /// - every gradient is clamped elementwise to `±grad_clamp` and stepped with its net's Adam;
     /// - then `Q̄_k ← τ Q_k + (1 − τ) Q̄_k` with the updated Q_k.
     ///
-    /// Independent passes run in pairs on two threads (`rayon::join`): policy(s′) ∥ policy(s),
-    /// the Q1 passes ∥ the Q2 passes, the policy gradient ∥ the critic gradients, then the two
-    /// critics' steps. Results do not depend on the thread count.
+    /// Independent work runs in pairs on two threads (`rayon::join`): policy(s′) ∥ policy(s),
+    /// the Q1 passes ∥ the Q2 passes, d/dã through both critics ∥ the critics' gradients, then
+    /// the policy's backward and step ∥ the critics' steps. Results do not depend on the thread
+    /// count, nor on the thread it is called from (outside a rayon pool, each `join` goes to the
+    /// global pool through its injector queue).
     ///
     /// # Panics
     /// When the batch or the noise is shaped for other dimensions.
@@ -316,23 +358,23 @@ impl Sac {
             || {
                 policy.sample_no_grad(&batch.next_obs, &noise.next_obs, &mut ws.pi_next);
                 q_input(&batch.next_obs, &ws.pi_next.actions, &mut ws.q_in_next);
-                q1.forward(&ws.q_in, None, &mut ws.c1.tape);
+                q1.forward(&ws.q_in, None, &mut ws.c1.own.tape);
             },
             || {
                 policy.sample(&batch.obs, &noise.obs, &mut ws.pi);
                 q_input(&batch.obs, &ws.pi.actions, &mut ws.q_in_new);
-                q2.forward(&ws.q_in, None, &mut ws.c2.tape);
+                q2.forward(&ws.q_in, None, &mut ws.c2.own.tape);
             },
         );
         // The targets on (s′, a′) and the critics on the policy's actions (s, ã).
         rayon::join(
             || {
                 q1_target.predict(&ws.q_in_next, None, &mut ws.c1.target, &mut ws.c1.target_scratch);
-                q1.forward(&ws.q_in_new, None, &mut ws.c1.tape_new);
+                q1.forward(&ws.q_in_new, None, &mut ws.c1.for_policy.tape);
             },
             || {
                 q2_target.predict(&ws.q_in_next, None, &mut ws.c2.target, &mut ws.c2.target_scratch);
-                q2.forward(&ws.q_in_new, None, &mut ws.c2.tape_new);
+                q2.forward(&ws.q_in_new, None, &mut ws.c2.for_policy.tape);
             },
         );
 
@@ -348,50 +390,48 @@ impl Sac {
             &mut ws.targets,
         );
         let losses = Losses {
-            q1: critic_loss(ws.c1.tape.output(), &ws.targets, &mut ws.c1.grad_q),
-            q2: critic_loss(ws.c2.tape.output(), &ws.targets, &mut ws.c2.grad_q),
+            q1: critic_loss(ws.c1.own.tape.output(), &ws.targets, &mut ws.c1.own.grad_q),
+            q2: critic_loss(ws.c2.own.tape.output(), &ws.targets, &mut ws.c2.own.grad_q),
             policy: policy_loss(
                 &ws.pi.log_prob,
-                ws.c1.tape_new.output(),
-                ws.c2.tape_new.output(),
+                ws.c1.for_policy.tape.output(),
+                ws.c2.for_policy.tape.output(),
                 p.alpha,
-                &mut ws.c1.grad_q_new,
-                &mut ws.c2.grad_q_new,
+                &mut ws.c1.for_policy.grad_q,
+                &mut ws.c2.for_policy.grad_q,
                 &mut ws.grad_log_prob,
             ),
-            q1_mean: mean(&ws.c1.tape.output().data),
+            q1_mean: mean(&ws.c1.own.tape.output().data),
             log_pi: mean(&ws.pi.log_prob),
         };
 
-        // Gradients, all at the pre-update parameters: the policy's through Q1, Q2 (and its
-        // step, since nothing else reads the policy now) ∥ the critics'.
-        let (policy, policy_adam, obs_dim) = (&mut self.policy, &mut self.adam.policy, batch.obs.cols);
+        // Gradients at the pre-update parameters: d policy loss / d (s, ã) through Q1 and Q2
+        // ∥ the critics' own parameter gradients.
         rayon::join(
             || {
-                q1.backward(&ws.c1.tape_new, &ws.c1.grad_q_new, &mut ws.c1.discarded, Some(&mut ws.c1.grad_input));
-                q2.backward(&ws.c2.tape_new, &ws.c2.grad_q_new, &mut ws.c2.discarded, Some(&mut ws.c2.grad_input));
-                action_grads([&ws.c1.grad_input, &ws.c2.grad_input], obs_dim, &mut ws.grad_actions);
-                ws.policy_grads.zero();
-                policy.backward(&mut ws.pi, &ws.grad_actions, &ws.grad_log_prob, &mut ws.policy_grads);
-                ws.policy_grads.clamp(p.grad_clamp);
-                policy_adam.step(&mut policy.net, &ws.policy_grads);
+                ws.c1.for_policy.backward(q1);
+                ws.c2.for_policy.backward(q2);
             },
             || {
-                ws.c1.grads.zero();
-                q1.backward(&ws.c1.tape, &ws.c1.grad_q, &mut ws.c1.grads, None);
-                ws.c2.grads.zero();
-                q2.backward(&ws.c2.tape, &ws.c2.grad_q, &mut ws.c2.grads, None);
+                ws.c1.own.backward(q1);
+                ws.c2.own.backward(q2);
             },
         );
-        // `discarded` is only ever written: keep it from growing without bound.
-        ws.c1.discarded.zero();
-        ws.c2.discarded.zero();
+        action_grads([&ws.c1.for_policy.grad_input, &ws.c2.for_policy.grad_input], batch.obs.cols, &mut ws.grad_actions);
 
-        let tau = p.tau;
-        let clamp = p.grad_clamp;
+        // Nothing reads Q1, Q2 any more: the policy's gradient and step ∥ the critics' steps.
+        let (clamp, tau) = (p.grad_clamp, p.tau);
         rayon::join(
-            || step_critic(&mut self.q1, &mut self.q1_target, &mut self.adam.q1, &mut ws.c1.grads, clamp, tau),
-            || step_critic(&mut self.q2, &mut self.q2_target, &mut self.adam.q2, &mut ws.c2.grads, clamp, tau),
+            || {
+                ws.policy_grads.zero();
+                self.policy.backward(&mut ws.pi, &ws.grad_actions, &ws.grad_log_prob, &mut ws.policy_grads);
+                ws.policy_grads.clamp(clamp);
+                self.adam.policy.step(&mut self.policy.net, &ws.policy_grads);
+            },
+            || {
+                step_critic(&mut self.q1, &mut self.q1_target, &mut self.adam.q1, &mut ws.c1.own.grads, clamp, tau);
+                step_critic(&mut self.q2, &mut self.q2_target, &mut self.adam.q2, &mut ws.c2.own.grads, clamp, tau);
+            },
         );
         losses
     }

@@ -31,7 +31,7 @@ impl Step {
             action: (0..dims.action).map(|j| -tag - j as f32).collect(),
             reward: tag,
             next_obs: with_xi(robot(0.5)),
-            terminal: k % 7 == 0,
+            terminal: k.is_multiple_of(7),
         }
     }
 
@@ -146,7 +146,7 @@ fn individual_buffer_is_a_ring_emptied_per_design() {
     ks.sort();
     ks.dedup();
     assert_eq!(ks, vec![3, 4, 5, 6, 7], "the 3 oldest were overwritten");
-    (0..500).for_each(|row| drop(assert_row_is_pushed_step(&batch, row)));
+    (0..500).for_each(|row| assert_eq!(assert_row_is_pushed_step(&batch, row), 0));
     ind.start_design(&xi(1)).unwrap();
     assert!(ind.is_empty());
     assert!(matches!(ind.sample_into(&mut ChaCha8Rng::seed_from_u64(0), &mut batch, 0..1), Err(SacError::Empty { .. })));

@@ -1,8 +1,10 @@
 //! Steady-state SAC updates and batch sampling allocate nothing (a counting global allocator).
 //!
-//! Except for one thing outside this crate: `matrixmultiply::sgemm` allocates its packing buffer
-//! on every call, aligned to the SIMD kernel (16, 32 or 64 bytes). Those are told apart by their
-//! alignment and not counted; every `Vec`/`Matrix` of ours is aligned to 8 bytes or less.
+//! Except for what the matrix-product crate under coadapt-nn allocates on every product, told
+//! apart by alignment and not counted: packing buffers (aligned to 16–128 bytes, in both
+//! `matrixmultiply` and `gemm`) and `gemm` 0.19's `vec![false; mc / MR]` (alignment 1). Every
+//! buffer this crate could allocate in an update (`Vec<f32>`, `Vec<u32>`, `Matrix`, `Grads`) is
+//! aligned to 4 or 8 bytes, so it counts.
 //!
 //! The updates run inside a rayon pool, as the training loop runs them: a `join` called from a
 //! thread outside the pool goes through rayon's global injector queue, which allocates a block
@@ -15,26 +17,28 @@ use coadapt_sac::{Batch, Dims, ReplayBuffers, ReplayParams, Sac, SacParams, Tran
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// Counts every allocation and reallocation with an alignment below 16 bytes.
+/// Counts every allocation and reallocation that could be ours (see the module doc).
 struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if layout.align() < 16 {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
+        count(layout);
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if layout.align() < 16 {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
+        count(Layout::from_size_align(new_size, layout.align()).unwrap());
         unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+fn count(layout: Layout) {
+    if (2..=8).contains(&layout.align()) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
     }
 }
 

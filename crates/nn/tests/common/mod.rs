@@ -12,12 +12,24 @@ pub fn rng(seed: u64) -> ChaCha8Rng {
 
 /// A `rows × cols` matrix of uniform values in `±scale`.
 pub fn random_matrix(rows: usize, cols: usize, scale: f32, rng: &mut impl Rng) -> Matrix {
-    Matrix::from_vec(rows, cols, (0..rows * cols).map(|_| (2.0 * rng.random::<f32>() - 1.0) * scale).collect())
+    Matrix::from_vec(
+        rows,
+        cols,
+        (0..rows * cols)
+            .map(|_| (2.0 * rng.random::<f32>() - 1.0) * scale)
+            .collect(),
+    )
 }
 
 /// A small net whose last layer is not tiny, so gradients through it are well-scaled.
 pub fn small_net(input: usize, hidden: &[usize], output: usize, seed: u64) -> Mlp {
-    let spec = MlpSpec { input, hidden: hidden.to_vec(), output, hidden_bias: 0.1, last_init: 0.3 };
+    let spec = MlpSpec {
+        input,
+        hidden: hidden.to_vec(),
+        output,
+        hidden_bias: 0.1,
+        last_init: 0.3,
+    };
     Mlp::new(&spec, &mut rng(seed))
 }
 
@@ -29,7 +41,9 @@ pub fn params64(net: &Mlp) -> Params64 {
     net.layers
         .iter()
         .map(|l| {
-            let w = (0..l.weight.rows).map(|r| l.weight.row(r).iter().map(|&v| f64::from(v)).collect()).collect();
+            let w = (0..l.weight.rows)
+                .map(|r| l.weight.row(r).iter().map(|&v| f64::from(v)).collect())
+                .collect();
             (w, l.bias.iter().map(|&v| f64::from(v)).collect())
         })
         .collect()
@@ -45,12 +59,18 @@ pub fn forward64(p: &Params64, x: &[Vec<f64>], masks: Option<&DropoutMasks>) -> 
         .map(|(r, xr)| {
             let mut h = xr.clone();
             for (l, (w, b)) in p.iter().enumerate() {
-                let mut z: Vec<f64> = w.iter().zip(b).map(|(wr, bi)| wr.iter().zip(&h).map(|(a, c)| a * c).sum::<f64>() + bi).collect();
+                let mut z: Vec<f64> = w
+                    .iter()
+                    .zip(b)
+                    .map(|(wr, bi)| wr.iter().zip(&h).map(|(a, c)| a * c).sum::<f64>() + bi)
+                    .collect();
                 if l + 1 < p.len() {
                     z.iter_mut().for_each(|v| *v = v.max(0.0));
                     if let Some(m) = masks.and_then(|m| m.layer(l)) {
                         let mrow = m.row(r / group_rows);
-                        z.iter_mut().zip(mrow).for_each(|(v, &k)| *v *= f64::from(k));
+                        z.iter_mut()
+                            .zip(mrow)
+                            .for_each(|(v, &k)| *v *= f64::from(k));
                     }
                 }
                 h = z;
@@ -62,10 +82,20 @@ pub fn forward64(p: &Params64, x: &[Vec<f64>], masks: Option<&DropoutMasks>) -> 
 
 /// Rows of a matrix as f64 vectors.
 pub fn rows64(m: &Matrix) -> Vec<Vec<f64>> {
-    (0..m.rows).map(|r| m.row(r).iter().map(|&v| f64::from(v)).collect()).collect()
+    (0..m.rows)
+        .map(|r| m.row(r).iter().map(|&v| f64::from(v)).collect())
+        .collect()
 }
 
 /// loss = sum(output ⊙ weights), in f64.
 pub fn weighted_sum(out: &[Vec<f64>], weights: &Matrix) -> f64 {
-    out.iter().enumerate().map(|(r, o)| o.iter().zip(weights.row(r)).map(|(a, &b)| a * f64::from(b)).sum::<f64>()).sum()
+    out.iter()
+        .enumerate()
+        .map(|(r, o)| {
+            o.iter()
+                .zip(weights.row(r))
+                .map(|(a, &b)| a * f64::from(b))
+                .sum::<f64>()
+        })
+        .sum()
 }

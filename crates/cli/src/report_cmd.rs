@@ -1,0 +1,49 @@
+//! `coadapt report`: every figure of the seed from run and sweep directories, in one HTML page.
+
+use coadapt_report::{ReportOptions, RewardPick, generate};
+use std::path::PathBuf;
+
+/// Arguments of `coadapt report`.
+#[derive(clap::Args)]
+pub struct ReportArgs {
+    /// Run directories, or folders holding run directories up to two levels down (sweeps).
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Folder to write index.html, summary.md and the figures (SVG, PNG) into.
+    #[arg(long)]
+    out: PathBuf,
+    /// Reward of the summary's "designs to reach" column (default: 80 % of the median final
+    /// best-so-far of all runs of a body).
+    #[arg(long)]
+    threshold: Option<f64>,
+    /// Which evaluation return stands for a design: its best or its last.
+    #[arg(long, value_enum, default_value_t = Reward::Best)]
+    reward: Reward,
+}
+
+/// `--reward` values.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum Reward {
+    /// The best evaluation return over the design's training episodes (the seed's figures).
+    Best,
+    /// The evaluation return after its last training episode.
+    Final,
+}
+
+/// Runs `coadapt report` and prints the path of `index.html`.
+pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
+    let reward = match args.reward {
+        Reward::Best => RewardPick::Best,
+        Reward::Final => RewardPick::Final,
+    };
+    let opts = ReportOptions { threshold: args.threshold, reward };
+    let report = generate(&args.dirs, &args.out, &opts)?;
+    if report.partial > 0 || report.missing > 0 {
+        eprintln!(
+            "note: {} of {} run(s) are partial and {} folder(s) hold no run; the report lists them in section 0",
+            report.partial, report.runs, report.missing
+        );
+    }
+    println!("{}", report.index.display());
+    Ok(())
+}

@@ -1,0 +1,196 @@
+//! `coadapt sweep`: many runs from one sweep file, as local processes or a Slurm job array.
+
+use anyhow::Context;
+use coadapt::sweep::{Outcome, Run, RunStatus, Runner, SlurmOptions, Sweep, SweepObserver, SweepSummary};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Arguments of `coadapt sweep`.
+#[derive(clap::Args)]
+pub struct SweepArgs {
+    /// Sweep file (TOML): methods × seeds (× envs); see configs/sweeps/.
+    #[arg(long)]
+    config: PathBuf,
+    /// Output folder; run k lands in OUT/<method>/<env>/seed-<n>/.
+    #[arg(long)]
+    out: PathBuf,
+    /// Runs at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only the run with this task index (default: $SLURM_ARRAY_TASK_ID when set).
+    #[arg(long)]
+    task_index: Option<usize>,
+    /// List every run with its task index, directory and status; run nothing.
+    #[arg(long, conflicts_with_all = ["emit", "task_index"])]
+    list: bool,
+    /// Write a job script instead of running: `slurm` writes OUT/sweep.sbatch, a job array.
+    #[arg(long, value_enum, conflicts_with = "task_index")]
+    emit: Option<Emit>,
+    /// With --emit slurm: the partition (#SBATCH --partition).
+    #[arg(long, requires = "emit")]
+    partition: Option<String>,
+    /// With --emit slurm: time limit per run (#SBATCH --time), e.g. 02:00:00.
+    #[arg(long, requires = "emit")]
+    time: Option<String>,
+    /// With --emit slurm: CPUs per run (#SBATCH --cpus-per-task; also its thread count).
+    #[arg(long, requires = "emit", default_value_t = 1)]
+    cpus_per_task: usize,
+    /// With --emit slurm: at most this many runs at once (#SBATCH --array=…%N).
+    #[arg(long, requires = "emit")]
+    array_limit: Option<usize>,
+    /// With --emit slurm: a further #SBATCH option as written, repeatable (--sbatch-arg=--mem=4G).
+    #[arg(long = "sbatch-arg", requires = "emit", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
+}
+
+/// What `--emit` writes.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Emit {
+    /// An sbatch job-array script, one array task per run.
+    Slurm,
+}
+
+/// Runs `coadapt sweep`: exit code 0 when every selected run is finished, 1 otherwise.
+pub fn run(args: &SweepArgs) -> anyhow::Result<ExitCode> {
+    let sweep = Sweep::load(&args.config)?;
+    if args.list {
+        list(&sweep, &args.out);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(Emit::Slurm) = args.emit {
+        emit_slurm(&sweep, args)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let indices = match task_index(args)? {
+        Some(k) => vec![sweep.task(k)?.index],
+        None => (0..sweep.runs().len()).collect(),
+    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = args.jobs.unwrap_or(cores);
+    anyhow::ensure!(jobs >= 1, "--jobs = 0: must be at least 1");
+    let exe = std::env::current_exe().context("cannot find the coadapt executable")?;
+    let runner = Runner::new(exe, jobs).threads_per_run(cores / jobs.min(indices.len()).max(1));
+    let mut progress = Progress::new(&sweep, &args.out, &indices, jobs);
+    let summary = runner.run(&sweep, &args.out, &indices, &mut progress)?;
+    progress.bar.finish_and_clear();
+    print_summary(&sweep, &summary);
+    Ok(if summary.all_ok() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
+/// `--task-index`, else `$SLURM_ARRAY_TASK_ID`, else none (the whole sweep).
+fn task_index(args: &SweepArgs) -> anyhow::Result<Option<usize>> {
+    if args.task_index.is_some() {
+        return Ok(args.task_index);
+    }
+    match std::env::var("SLURM_ARRAY_TASK_ID") {
+        Ok(id) => Ok(Some(id.trim().parse().with_context(|| format!("SLURM_ARRAY_TASK_ID = {id:?} is not a task index"))?)),
+        Err(_) => Ok(None),
+    }
+}
+
+fn list(sweep: &Sweep, out: &Path) {
+    let width = sweep.runs().iter().map(|r| r.rel_dir().as_os_str().len()).max().unwrap_or(0);
+    println!("{:>5}  {:<width$}  status", "task", "run");
+    for run in sweep.runs() {
+        let status = match run.status(out) {
+            Ok(RunStatus::Fresh) => "not started".to_string(),
+            Ok(RunStatus::Unfinished) => "unfinished".to_string(),
+            Ok(RunStatus::Done) => "done".to_string(),
+            Err(e) => format!("error: {e}"),
+        };
+        println!("{:>5}  {:<width$}  {status}", run.index, run.rel_dir().display().to_string());
+    }
+}
+
+fn emit_slurm(sweep: &Sweep, args: &SweepArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.cpus_per_task >= 1, "--cpus-per-task = 0: must be at least 1");
+    anyhow::ensure!(args.array_limit != Some(0), "--array-limit = 0: must be at least 1");
+    let logs = args.out.join(".sweep/slurm");
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    // The job starts wherever Slurm puts it: every path in the script is absolute.
+    let absolute = |p: &Path| std::fs::canonicalize(p).with_context(|| format!("cannot resolve {}", p.display()));
+    let (out, sweep_file) = (absolute(&args.out)?, absolute(&args.config)?);
+    let exe = std::env::current_exe().context("cannot find the coadapt executable")?;
+    let stem = sweep_file.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+    let opts = SlurmOptions {
+        job_name: format!("coadapt-{stem}"),
+        partition: args.partition.clone(),
+        time: args.time.clone(),
+        cpus_per_task: args.cpus_per_task,
+        array_limit: args.array_limit,
+        extra: args.sbatch_args.clone(),
+    };
+    let script = out.join("sweep.sbatch");
+    std::fs::write(&script, sweep.slurm_script(&opts, &exe, &sweep_file, &out))
+        .with_context(|| format!("cannot write {}", script.display()))?;
+    println!("wrote {} ({} array tasks); submit it with: sbatch {}", script.display(), sweep.runs().len(), script.display());
+    Ok(())
+}
+
+fn print_summary(sweep: &Sweep, summary: &SweepSummary) {
+    let failed: Vec<_> = summary.failures().collect();
+    let ran = summary.outcomes.len() - summary.already_done() - failed.len();
+    println!("sweep: {ran} finished now, {} already finished, {} failed", summary.already_done(), failed.len());
+    for (index, reason, log) in failed {
+        println!("  FAILED task {index} {}: {reason}\n    log: {}", sweep.runs()[index].rel_dir().display(), log.display());
+    }
+}
+
+/// One bar over the selected runs: finished ones (already finished included), failures and the
+/// runs in flight.
+struct Progress {
+    bar: ProgressBar,
+    running: BTreeSet<usize>,
+    failed: usize,
+}
+
+impl Progress {
+    fn new(sweep: &Sweep, out: &Path, indices: &[usize], jobs: usize) -> Self {
+        let bar = ProgressBar::new(indices.len() as u64);
+        bar.set_style(
+            ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} runs, {elapsed} | {msg}").expect("valid template").progress_chars("=> "),
+        );
+        let done = indices.iter().filter(|&&i| matches!(sweep.runs()[i].status(out), Ok(RunStatus::Done))).count();
+        let progress = Self { bar, running: BTreeSet::new(), failed: 0 };
+        let (n, at_once) = (indices.len(), jobs.min(indices.len()));
+        let plural = if n == 1 { "" } else { "s" };
+        progress.line(format!("sweep: {n} run{plural} ({done} already finished), {at_once} at once, in {}", out.display()));
+        progress
+    }
+
+    /// A line above the bar; on stderr when there is no bar (not a terminal, e.g. under Slurm).
+    fn line(&self, text: String) {
+        if self.bar.is_hidden() { eprintln!("{text}") } else { self.bar.println(text) }
+    }
+
+    fn refresh(&self) {
+        let running: Vec<String> = self.running.iter().map(|i| i.to_string()).collect();
+        self.bar.set_message(format!("{} failed | running tasks {}", self.failed, running.join(",")));
+    }
+}
+
+impl SweepObserver for Progress {
+    fn started(&mut self, run: &Run, resumed: bool) {
+        self.running.insert(run.index);
+        self.line(format!("{} task {} {}", if resumed { "resume" } else { "start " }, run.index, run.rel_dir().display()));
+        self.refresh();
+    }
+
+    fn finished(&mut self, run: &Run, outcome: &Outcome) {
+        self.running.remove(&run.index);
+        self.bar.inc(1);
+        match outcome {
+            Outcome::AlreadyDone => {}
+            Outcome::Finished { elapsed, .. } => {
+                self.line(format!("done   task {} {} in {:.1} s", run.index, run.rel_dir().display(), elapsed.as_secs_f64()))
+            }
+            Outcome::Failed { reason, log } => {
+                self.failed += 1;
+                self.line(format!("FAILED task {} {}: {reason} (log: {})", run.index, run.rel_dir().display(), log.display()));
+            }
+        }
+        self.refresh();
+    }
+}

@@ -1,0 +1,134 @@
+//! `coadapt sweep` end to end with the real binary and `smoke` runs: a task run alone (as a
+//! Slurm array task would run it), a half-finished sweep finished by a restart that skips the
+//! finished run and resumes the unfinished one, and a failing run that does not stop the rest.
+
+use coadapt::sweep::Sweep;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::SystemTime;
+
+const COADAPT: &str = env!("CARGO_BIN_EXE_coadapt");
+
+/// A fresh folder for one test, under the target directory.
+fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("sweep-tests").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A sweep of `seeds` smoke runs.
+fn smoke_sweep(dir: &Path, seeds: u64) -> PathBuf {
+    let path = dir.join("sweep.toml");
+    std::fs::write(&path, format!("seeds = {seeds}\n[[methods]]\nname = \"smoke\"\nconfig = \"smoke\"\n")).unwrap();
+    path
+}
+
+/// `coadapt sweep --config sweep --out out ARGS`, outside any Slurm job.
+fn coadapt_sweep(sweep: &Path, out: &Path, args: &[&str]) -> Output {
+    let mut cmd = Command::new(COADAPT);
+    cmd.arg("sweep").arg("--config").arg(sweep).arg("--out").arg(out).args(args).env_remove("SLURM_ARRAY_TASK_ID");
+    cmd.output().unwrap()
+}
+
+fn text(out: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+}
+
+fn run_dir(out: &Path, seed: u64) -> PathBuf {
+    out.join(format!("smoke/half-cheetah/seed-{seed}"))
+}
+
+fn mtime(path: &Path) -> SystemTime {
+    std::fs::metadata(path).unwrap().modified().unwrap()
+}
+
+/// Rows of designs.csv after its header.
+fn designs(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("designs.csv")).unwrap().lines().skip(1).filter(|l| !l.is_empty()).count()
+}
+
+/// Newest checkpoint folder of a run.
+fn newest_checkpoint(dir: &Path) -> PathBuf {
+    let mut ckpts: Vec<PathBuf> = std::fs::read_dir(dir.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("ckpt-"))
+        .collect();
+    ckpts.sort();
+    ckpts.pop().expect("a checkpoint")
+}
+
+#[test]
+fn half_finished_sweep_resumes_and_skips_finished_runs() {
+    let dir = scratch("resume");
+    let (sweep, out) = (smoke_sweep(&dir, 3), dir.join("out"));
+    let total = Sweep::load(&sweep).unwrap().task(0).unwrap().config.designs.total;
+
+    // Task 0 alone, through the emitted job script, as a Slurm array task runs it.
+    let emitted = coadapt_sweep(&sweep, &out, &["--emit", "slurm", "--time", "5"]);
+    assert!(emitted.status.success(), "{}", text(&emitted));
+    let script = out.join("sweep.sbatch");
+    assert!(std::fs::read_to_string(&script).unwrap().contains("#SBATCH --array=0-2\n"));
+    let task0 = Command::new("bash").arg(&script).env("SLURM_ARRAY_TASK_ID", "0").output().unwrap();
+    assert!(task0.status.success(), "{}", text(&task0));
+    assert!(run_dir(&out, 0).join("DONE").is_file());
+    assert!(!run_dir(&out, 1).exists() && !run_dir(&out, 2).exists(), "task 0 ran only run 0");
+
+    // Task 1 via --task-index, then cut back to a killed state: no DONE, last checkpoint lost.
+    let task1 = coadapt_sweep(&sweep, &out, &["--task-index", "1"]);
+    assert!(task1.status.success(), "{}", text(&task1));
+    std::fs::remove_file(run_dir(&out, 1).join("DONE")).unwrap();
+    std::fs::remove_dir_all(newest_checkpoint(&run_dir(&out, 1))).unwrap();
+
+    let finished = [run_dir(&out, 0).join("DONE"), run_dir(&out, 0).join("designs.csv"), run_dir(&out, 0).join("run.log")];
+    let before: Vec<SystemTime> = finished.iter().map(|p| mtime(p)).collect();
+    let full = coadapt_sweep(&sweep, &out, &["--jobs", "2"]);
+    let log = text(&full);
+    assert!(full.status.success(), "{log}");
+    assert!(log.contains("sweep: 2 finished now, 1 already finished, 0 failed"), "{log}");
+    assert_eq!(finished.iter().map(|p| mtime(p)).collect::<Vec<_>>(), before, "the finished run was not touched");
+    let resumed_log = std::fs::read_to_string(run_dir(&out, 1).join("run.log")).unwrap();
+    assert!(resumed_log.lines().any(|l| l.starts_with("== coadapt sweep, task 1") && l.contains("--resume")), "{resumed_log}");
+    for seed in 0..3 {
+        assert!(run_dir(&out, seed).join("DONE").is_file(), "seed {seed} finished");
+        assert_eq!(designs(&run_dir(&out, seed)), total, "seed {seed}: one row per design");
+    }
+
+    let again = coadapt_sweep(&sweep, &out, &[]);
+    assert!(again.status.success() && text(&again).contains("0 finished now, 3 already finished"), "{}", text(&again));
+}
+
+#[test]
+fn a_failed_run_does_not_stop_the_others_and_fails_the_sweep() {
+    let dir = scratch("failure");
+    let (sweep_path, out) = (smoke_sweep(&dir, 2), dir.join("out"));
+    // Run 1 is an unfinished run whose metrics log cannot be opened: its resume fails.
+    let sweep = Sweep::load(&sweep_path).unwrap();
+    let broken = run_dir(&out, 1);
+    std::fs::create_dir_all(broken.join("metrics.jsonl")).unwrap();
+    std::fs::write(broken.join("config.toml"), sweep.task(1).unwrap().config.to_toml()).unwrap();
+
+    let result = coadapt_sweep(&sweep_path, &out, &["--jobs", "1"]);
+    let log = text(&result);
+    assert_eq!(result.status.code(), Some(1), "{log}");
+    assert!(run_dir(&out, 0).join("DONE").is_file(), "run 0 finished regardless: {log}");
+    assert!(log.contains("1 finished now, 0 already finished, 1 failed"), "{log}");
+    assert!(log.contains("FAILED task 1 smoke/half-cheetah/seed-1"), "{log}");
+    assert!(log.contains(&format!("log: {}", broken.join("run.log").display())), "{log}");
+    assert!(log.contains("metrics.jsonl"), "the child's error is in the summary: {log}");
+}
+
+#[test]
+fn list_shows_task_indices_and_a_bad_task_index_is_an_error() {
+    let dir = scratch("list");
+    let (sweep, out) = (smoke_sweep(&dir, 2), dir.join("out"));
+    let listed = coadapt_sweep(&sweep, &out, &["--list"]);
+    let listing = text(&listed);
+    assert!(listed.status.success(), "{listing}");
+    assert!(listing.contains("    1  smoke/half-cheetah/seed-1  not started"), "{listing}");
+    let bad = coadapt_sweep(&sweep, &out, &["--task-index", "2"]);
+    assert!(!bad.status.success());
+    assert!(text(&bad).contains("task index 2 is out of range: the sweep has 2 runs"), "{}", text(&bad));
+    assert!(!out.join("smoke").exists(), "nothing ran");
+}

@@ -1,0 +1,45 @@
+//! The report's figures, one module per part of issue 5's list. Each reads only the loaded run
+//! directories and writes its files through the [`Writer`].
+
+pub mod gallery;
+pub mod landscape;
+pub mod losses;
+pub mod rewards;
+pub mod sigma;
+pub mod ssv;
+pub mod sweeps;
+
+use crate::ReportOptions;
+use crate::group::{Method, envs};
+use crate::load::RunData;
+use crate::page::Writer;
+use coadapt_env::EnvKind;
+
+/// What every figure reads: the runs, their methods, the options and where to write.
+pub struct Ctx<'a> {
+    /// Every run found.
+    pub runs: &'a [RunData],
+    /// The runs with a config, by method.
+    pub methods: Vec<Method<'a>>,
+    /// The user's options.
+    pub opts: &'a ReportOptions,
+    /// The output folder.
+    pub out: &'a Writer,
+}
+
+impl<'a> Ctx<'a> {
+    /// The bodies, in order of appearance.
+    pub fn envs(&self) -> Vec<EnvKind> {
+        envs(&self.methods)
+    }
+
+    /// The methods on `env`.
+    pub fn methods_of(&self, env: EnvKind) -> Vec<&Method<'a>> {
+        self.methods.iter().filter(|m| m.env == env).collect()
+    }
+
+    /// Runs with a config (those the figures can use), in the order found.
+    pub fn usable_runs(&self) -> impl Iterator<Item = &'a RunData> {
+        self.runs.iter().filter(|r| r.config.is_some())
+    }
+}

@@ -1,0 +1,202 @@
+//! Section 1 (reward per design evaluation and best so far, the seed's Fig. 4.9/4.10/6.9) and
+//! section 2 (the summary table with bootstrap intervals over seeds).
+
+use super::Ctx;
+use crate::ReportError;
+use crate::chart::{Chart, Dash, Shape};
+use crate::group::Method;
+use crate::page::{Item, Table, num, slug};
+use crate::stats::{
+    BOOTSTRAP_SEED, Interval, RESAMPLES, area, best_so_far, bootstrap_mean_ci, designs_to_reach, mean_std_by_position,
+    median,
+};
+use coadapt::DesignKind;
+use coadapt_env::EnvKind;
+
+/// Design counts at which the table reads the best-so-far curve (plus the last design).
+const CHECKPOINTS: [usize; 2] = [10, 20];
+/// Horizontal offset between the methods' points at one design (in designs).
+const DODGE: f64 = 0.08;
+/// The default threshold is this share of the median final best-so-far of all runs of a body.
+const DEFAULT_THRESHOLD_SHARE: f64 = 0.8;
+
+/// Section 1: per body, the reward of each design and the best-so-far curve.
+pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
+    let mut items = Vec::new();
+    for env in ctx.envs() {
+        let methods = ctx.methods_of(env);
+        items.push(Item::Figure(reward_per_design(ctx, env, &methods)?));
+        items.push(Item::Figure(best_so_far_figure(ctx, env, &methods)?));
+    }
+    Ok(items)
+}
+
+fn reward_per_design(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
+    let pick = ctx.opts.reward;
+    let mut chart = Chart::new(format!("Reward per design evaluation ({env})"), 860.0, 420.0)
+        .labels("design evaluation", format!("{} evaluation return of the design", pick.word()))
+        .integer_x();
+    for (k, m) in methods.iter().enumerate() {
+        let stats = mean_std_by_position(&m.rewards(pick));
+        let kinds = m.kinds();
+        // Methods side by side around each design, so their error bars do not hide each other.
+        let x = |i: usize| i as f64 + 1.0 + DODGE * (k as f64 - (methods.len() - 1) as f64 / 2.0);
+        let point = |i: usize| [x(i), stats[i].map_or(f64::NAN, |(mean, _, _)| mean)];
+        chart.error_bars(
+            stats
+                .iter()
+                .enumerate()
+                .filter_map(|(i, s)| s.map(|(mean, std, _)| [x(i), mean - std, mean + std]))
+                .collect(),
+            m.color,
+        );
+        let last_preset = kinds.iter().rposition(|k| *k == DesignKind::Preset);
+        let presets: Vec<usize> = (0..kinds.len()).filter(|&i| kinds[i] == DesignKind::Preset).collect();
+        chart.line(presets.iter().map(|&i| point(i)).collect(), m.color, 2.0, Dash::Solid);
+        chart.points(presets.iter().map(|&i| point(i)).collect(), m.color, Shape::Square, 3.5);
+        // Each chosen kind is its own line, starting from the last preset (the seed's style).
+        for (kind, dash, shape) in
+            [(DesignKind::Exploit, Dash::Solid, Shape::Circle), (DesignKind::Explore, Dash::Dotted, Shape::Cross)]
+        {
+            let idx: Vec<usize> =
+                last_preset.into_iter().chain((0..kinds.len()).filter(|&i| kinds[i] == kind)).collect();
+            chart.line(idx.iter().map(|&i| point(i)).collect(), m.color, 2.0, dash);
+            chart.points(idx.iter().filter(|&&i| kinds[i] == kind).map(|&i| point(i)).collect(), m.color, shape, 3.0);
+        }
+        chart.legend(format!("{} (n = {})", m.label, m.runs.len()), m.color, Dash::Solid, None);
+    }
+    chart.legend("presets", "#333", Dash::Solid, Some(Shape::Square));
+    chart.legend("exploitation", "#333", Dash::Solid, Some(Shape::Circle));
+    chart.legend("exploration", "#333", Dash::Dotted, Some(Shape::Cross));
+    let caption = format!(
+        "The {} evaluation return reached on each design, in the order the designs were evaluated; mean over seeds, \
+         error bars ±1 std; the methods are drawn slightly apart at each design. Presets ■ first, then exploitation designs (● solid line) and exploration designs \
+         (✕ dotted line), each line starting from the last preset, as in the seed's Fig. 4.9/4.10/6.9. A design's kind is \
+         the one most seeds gave it. Runs: {}.",
+        pick.word(),
+        runs_by_method(methods)
+    );
+    ctx.out.chart(
+        &format!("reward-per-design-{}", slug(env.name())),
+        &chart.to_svg(),
+        chart_title("Reward per design evaluation", env),
+        caption,
+    )
+}
+
+fn best_so_far_figure(
+    ctx: &Ctx<'_>,
+    env: EnvKind,
+    methods: &[&Method<'_>],
+) -> Result<crate::page::Figure, ReportError> {
+    let mut chart = Chart::new(format!("Best so far ({env})"), 860.0, 420.0)
+        .labels("design evaluation", "best reward so far")
+        .integer_x();
+    for m in methods {
+        let curves: Vec<Vec<f64>> = m.rewards(ctx.opts.reward).iter().map(|r| best_so_far(r)).collect();
+        let stats = mean_std_by_position(&curves);
+        let rows = || stats.iter().enumerate().filter_map(|(i, s)| s.map(|s| (i as f64 + 1.0, s)));
+        chart.band(rows().map(|(x, (mean, std, _))| [x, mean - std, mean + std]).collect(), m.color);
+        chart.line(rows().map(|(x, (mean, _, _))| [x, mean]).collect(), m.color, 2.2, Dash::Solid);
+        chart.legend(format!("{} (n = {})", m.label, m.runs.len()), m.color, Dash::Solid, None);
+    }
+    let caption = format!(
+        "Best so far: the highest {} reward among the designs evaluated up to each design; mean over seeds, band ±1 std. \
+         Runs: {}.",
+        ctx.opts.reward.word(),
+        runs_by_method(methods)
+    );
+    ctx.out.chart(
+        &format!("best-so-far-{}", slug(env.name())),
+        &chart.to_svg(),
+        chart_title("Best so far", env),
+        caption,
+    )
+}
+
+fn chart_title(what: &str, env: EnvKind) -> String {
+    format!("{what} — {env}")
+}
+
+/// "method: run, run; method: …" for captions.
+pub fn runs_by_method(methods: &[&Method<'_>]) -> String {
+    methods.iter().map(|m| format!("{}: {}", m.label, m.run_labels())).collect::<Vec<_>>().join("; ")
+}
+
+/// Section 2: per body, one row per method.
+pub fn summary_tables(ctx: &Ctx<'_>) -> Vec<Item> {
+    ctx.envs().into_iter().map(|env| Item::Table(summary_table(ctx, env))).collect()
+}
+
+/// The threshold of a body: the user's, or a share of the median final best-so-far of its runs.
+pub fn threshold(ctx: &Ctx<'_>, env: EnvKind) -> (f64, String) {
+    if let Some(t) = ctx.opts.threshold {
+        return (t, "given with --threshold".into());
+    }
+    let finals: Vec<f64> = ctx
+        .methods_of(env)
+        .iter()
+        .flat_map(|m| m.rewards(ctx.opts.reward))
+        .filter_map(|r| best_so_far(&r).last().copied())
+        .collect();
+    let t = median(&finals).map_or(f64::NAN, |m| DEFAULT_THRESHOLD_SHARE * m);
+    (
+        t,
+        format!(
+            "{:.0} % of the median final best-so-far of all {} runs; set it with --threshold",
+            100.0 * DEFAULT_THRESHOLD_SHARE,
+            finals.len()
+        ),
+    )
+}
+
+fn summary_table(ctx: &Ctx<'_>, env: EnvKind) -> Table {
+    let (threshold, why) = threshold(ctx, env);
+    let mut header = vec!["method".to_string(), "complete runs".to_string()];
+    header.extend(CHECKPOINTS.iter().map(|k| format!("best so far @{k}")));
+    header.extend([
+        "best so far @last".to_string(),
+        "area under best so far".to_string(),
+        format!("designs to reach {}", num(threshold)),
+    ]);
+    let rows = ctx.methods_of(env).iter().map(|m| summary_row(ctx, m, threshold)).collect();
+    Table {
+        title: format!("Summary — {env}"),
+        caption: format!(
+            "Mean over seeds with its 95 % percentile-bootstrap interval [lo, hi] ({RESAMPLES} resamples, fixed seed), and the \
+             number of seeds n it rests on. Best so far @k: the best {} reward among the first k designs (seeds that reached \
+             k designs). @last: at the method's last design (its budget). Area: the sum of the best-so-far curve over all \
+             designs, one unit per design (finished runs only). Designs to reach: the first design whose best so far is at \
+             least the threshold {} ({why}), over the seeds that reached it. A percentile bootstrap cannot reach beyond the \
+             seeds' own range, so with few seeds its interval is narrow: read n with it. Runs: {}.",
+            ctx.opts.reward.word(),
+            num(threshold),
+            runs_by_method(&ctx.methods_of(env))
+        ),
+        header,
+        rows,
+    }
+}
+
+fn summary_row(ctx: &Ctx<'_>, m: &Method<'_>, threshold: f64) -> Vec<String> {
+    let curves: Vec<Vec<f64>> = m.rewards(ctx.opts.reward).iter().map(|r| best_so_far(r)).collect();
+    let total = m.total_designs();
+    let at = |k: usize| -> Vec<f64> { curves.iter().filter_map(|c| c.get(k - 1).copied()).collect() };
+    let mut row = vec![m.label.clone(), m.completeness()];
+    row.extend(CHECKPOINTS.iter().map(|&k| if k <= total { cell(&at(k)) } else { format!("– (budget {total})") }));
+    row.push(format!("{} (design {total})", cell(&at(total.max(1)))));
+    let whole: Vec<&Vec<f64>> = curves.iter().filter(|c| c.len() >= total).collect();
+    row.push(cell(&whole.iter().map(|c| area(&c[..total])).collect::<Vec<_>>()));
+    let reached: Vec<f64> = curves.iter().filter_map(|c| designs_to_reach(c, threshold)).map(|k| k as f64).collect();
+    let decided = curves.iter().filter(|c| c.len() >= total || designs_to_reach(c, threshold).is_some()).count();
+    row.push(format!("{} (reached by {}/{decided})", cell(&reached), reached.len()));
+    row
+}
+
+/// "mean [lo, hi] (n = k)", or "–" without values.
+fn cell(values: &[f64]) -> String {
+    match bootstrap_mean_ci(values, 0.95, RESAMPLES, BOOTSTRAP_SEED) {
+        Some(Interval { mean, lo, hi, n }) => format!("{} [{}, {}] (n = {n})", num(mean), num(lo), num(hi)),
+        None => "–".into(),
+    }
+}

@@ -1,0 +1,507 @@
+//! Reading run directories into typed data, tolerantly: whatever is missing or damaged is
+//! recorded in [`RunData::problems`] (and shown in the report), never a panic, never dropped.
+
+use coadapt::rundir::BestDesign;
+use coadapt::{Config, DesignKind, DesignRecord};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Names that make a folder without `config.toml` look like a run that lost its config.
+const RUN_TRACES: [&str; 6] = ["designs.csv", "metrics.jsonl", "checkpoints", "best", "DONE", "tb"];
+
+/// One training episode's line of `metrics.jsonl`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MetricRow {
+    /// Global training episode (`step`).
+    pub step: u64,
+    /// Every other key; `None` where the run wrote null (a non-finite value: a divergence).
+    pub values: BTreeMap<String, Option<f64>>,
+}
+
+/// One row of a start-state-variance analysis (`ssv_seen.csv` / `ssv_unseen.csv`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SsvRow {
+    /// Mean of Q over the start states.
+    pub mu: Option<f64>,
+    /// Standard deviation of Q over the start states.
+    pub std: f64,
+}
+
+/// A run directory as far as it could be read.
+#[derive(Clone, Debug)]
+pub struct RunData {
+    /// The directory.
+    pub dir: PathBuf,
+    /// Short name in the report: the path below the folder given on the command line.
+    pub label: String,
+    /// `config.toml`, when it parses.
+    pub config: Option<Config>,
+    /// `designs.csv`, the rows that are whole.
+    pub designs: Vec<DesignRecord>,
+    /// `metrics.jsonl`, the lines that parse.
+    pub metrics: Vec<MetricRow>,
+    /// `best/design.json`.
+    pub best: Option<BestDesign>,
+    /// `DONE` exists: the run finished.
+    pub done: bool,
+    /// Everything missing or damaged, in words (empty for a complete run).
+    pub problems: Vec<String>,
+    /// `ssv_seen.csv`, when the start-state-variance analysis wrote it.
+    pub ssv_seen: Option<Vec<SsvRow>>,
+    /// `ssv_unseen.csv`.
+    pub ssv_unseen: Option<Vec<SsvRow>>,
+}
+
+impl RunData {
+    /// Finished with every file whole.
+    pub fn is_complete(&self) -> bool {
+        self.done && self.problems.is_empty()
+    }
+
+    /// Method name (`config.name`), "?" without a config.
+    pub fn method(&self) -> &str {
+        self.config.as_ref().map_or("?", |c| c.name.as_str())
+    }
+
+    /// The reward of each design: its best or final evaluation return (NaN when it has none).
+    pub fn rewards(&self, pick: RewardPick) -> Vec<f64> {
+        self.designs.iter().map(|d| pick.of(&d.returns)).collect()
+    }
+
+    /// Path of a file in the run.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+}
+
+/// Which evaluation return stands for a design.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum RewardPick {
+    /// The best evaluation return over the design's training episodes (the seed's figures).
+    #[default]
+    Best,
+    /// The return after its last training episode.
+    Final,
+}
+
+impl RewardPick {
+    /// The design's reward from its returns (NaN when there are none).
+    pub fn of(self, returns: &[f32]) -> f64 {
+        let finite = returns.iter().copied().filter(|r| r.is_finite()).map(f64::from);
+        match self {
+            Self::Best => finite.fold(f64::NAN, f64::max),
+            Self::Final => returns.last().map_or(f64::NAN, |&r| f64::from(r)),
+        }
+    }
+
+    /// The word used in captions.
+    pub fn word(self) -> &'static str {
+        match self {
+            Self::Best => "best",
+            Self::Final => "final",
+        }
+    }
+}
+
+/// A folder given on the command line that holds no readable run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Missing {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Why it is listed.
+    pub reason: String,
+}
+
+/// Every run found below the given folders, and the folders that hold none.
+#[derive(Clone, Debug, Default)]
+pub struct Loaded {
+    /// The runs, in the order found (inputs in order, sorted below each).
+    pub runs: Vec<RunData>,
+    /// Inputs and run-like folders without a run.
+    pub missing: Vec<Missing>,
+}
+
+/// Reads every run below `inputs`: an input is a run directory (it holds `config.toml`) or a
+/// folder with run directories up to two levels down (a sweep: `SWEEP/method/seed-N`).
+pub fn load(inputs: &[PathBuf]) -> Loaded {
+    let mut loaded = Loaded::default();
+    for input in inputs {
+        if !input.is_dir() {
+            loaded.missing.push(Missing { dir: input.clone(), reason: "no such directory".into() });
+            continue;
+        }
+        let before = loaded.runs.len();
+        discover(input, input, 0, &mut loaded);
+        if loaded.runs.len() == before && !loaded.missing.iter().any(|m| m.dir.starts_with(input)) {
+            loaded.missing.push(Missing {
+                dir: input.clone(),
+                reason: "no run directory (config.toml) up to 2 levels down".into(),
+            });
+        }
+    }
+    loaded
+}
+
+fn discover(root: &Path, dir: &Path, depth: usize, loaded: &mut Loaded) {
+    if dir.join("config.toml").exists() {
+        loaded.runs.push(read_run(dir, &label(root, dir)));
+        return;
+    }
+    if depth > 0 && looks_like_lost_run(dir) {
+        loaded.missing.push(Missing { dir: dir.to_path_buf(), reason: "run directory without config.toml".into() });
+        return;
+    }
+    if depth == 2 {
+        return;
+    }
+    let mut children: Vec<PathBuf> = match std::fs::read_dir(dir) {
+        Ok(entries) => entries.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_dir()).collect(),
+        Err(e) => {
+            loaded.missing.push(Missing { dir: dir.to_path_buf(), reason: format!("cannot list: {e}") });
+            return;
+        }
+    };
+    children.sort();
+    for child in children {
+        discover(root, &child, depth + 1, loaded);
+    }
+}
+
+/// An empty folder or one with a run's files but no config: a run that never started or lost
+/// its config (a sweep's `seed-N` folder, say).
+fn looks_like_lost_run(dir: &Path) -> bool {
+    let empty = std::fs::read_dir(dir).map(|mut e| e.next().is_none()).unwrap_or(false);
+    empty || RUN_TRACES.iter().any(|name| dir.join(name).exists())
+}
+
+/// The run's path below the input folder, or the folder's own name for an input run.
+fn label(root: &Path, dir: &Path) -> String {
+    let rel = dir.strip_prefix(root).unwrap_or(dir);
+    let text = rel.to_string_lossy().to_string();
+    if text.is_empty() {
+        dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().to_string())
+    } else {
+        text
+    }
+}
+
+/// Reads one run directory.
+pub fn read_run(dir: &Path, label: &str) -> RunData {
+    let mut problems = Vec::new();
+    let config = read_config(dir, &mut problems);
+    let designs =
+        read_text(dir, "designs.csv", &mut problems).map_or_else(Vec::new, |t| parse_designs(&t, &mut problems));
+    let metrics =
+        read_text(dir, "metrics.jsonl", &mut problems).map_or_else(Vec::new, |t| parse_metrics(&t, &mut problems));
+    let best = read_text(dir, "best/design.json", &mut problems).and_then(|t| match serde_json::from_str(&t) {
+        Ok(b) => Some(b),
+        Err(e) => {
+            problems.push(format!("best/design.json: {e}"));
+            None
+        }
+    });
+    if !dir.join("best/policy.safetensors").is_file() {
+        problems.push("best/policy.safetensors missing".into());
+    }
+    let done = dir.join("DONE").exists();
+    if !done {
+        problems.push("no DONE: the run did not finish".into());
+    }
+    if let Some(cfg) = &config {
+        check_budget(cfg, &designs, done, &mut problems);
+    }
+    let ssv_seen = read_ssv(dir, "ssv_seen.csv", &mut problems);
+    let ssv_unseen = read_ssv(dir, "ssv_unseen.csv", &mut problems);
+    RunData {
+        dir: dir.to_path_buf(),
+        label: label.to_string(),
+        config,
+        designs,
+        metrics,
+        best,
+        done,
+        problems,
+        ssv_seen,
+        ssv_unseen,
+    }
+}
+
+fn read_config(dir: &Path, problems: &mut Vec<String>) -> Option<Config> {
+    let text = read_text(dir, "config.toml", problems)?;
+    match Config::from_toml(&text) {
+        Ok(cfg) => Some(cfg),
+        Err(e) => {
+            problems.push(format!("config.toml: {e}"));
+            None
+        }
+    }
+}
+
+/// The file's text; a missing or unreadable file is a problem.
+fn read_text(dir: &Path, name: &str, problems: &mut Vec<String>) -> Option<String> {
+    match std::fs::read(dir.join(name)) {
+        Ok(bytes) => Some(String::from_utf8_lossy(&bytes).into_owned()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            problems.push(format!("{name} missing"));
+            None
+        }
+        Err(e) => {
+            problems.push(format!("{name}: {e}"));
+            None
+        }
+    }
+}
+
+/// Fewer designs than the budget, or a design with fewer episodes than its budget.
+fn check_budget(cfg: &Config, designs: &[DesignRecord], done: bool, problems: &mut Vec<String>) {
+    let total = cfg.designs.total;
+    if designs.len() < total {
+        let how = if done { "though DONE exists" } else { "so far" };
+        problems.push(format!("{} of {total} designs in designs.csv {how}", designs.len()));
+    }
+    for d in designs {
+        let want = cfg.designs.episodes_for(d.index);
+        if d.returns.len() < want {
+            problems.push(format!("design {}: {} of {want} episodes", d.index + 1, d.returns.len()));
+        }
+    }
+}
+
+/// Rows of `designs.csv` that are whole; every damaged line is a problem.
+pub fn parse_designs(text: &str, problems: &mut Vec<String>) -> Vec<DesignRecord> {
+    let mut lines = text.split_inclusive('\n').enumerate();
+    let Some((_, header)) = lines.next() else {
+        problems.push("designs.csv is empty".into());
+        return Vec::new();
+    };
+    let columns: Vec<&str> = header.trim_end().split(',').collect();
+    let Some(layout) = CsvLayout::new(&columns) else {
+        problems.push(format!("designs.csv: unexpected header `{}`", header.trim_end()));
+        return Vec::new();
+    };
+    let mut rows = Vec::new();
+    for (n, line) in lines {
+        let line_no = n + 1;
+        if !line.ends_with('\n') {
+            problems.push(format!("designs.csv line {line_no}: truncated (no line end)"));
+            continue;
+        }
+        match layout.parse(line.trim_end()) {
+            Ok(row) => rows.push(row),
+            Err(why) => problems.push(format!("designs.csv line {line_no}: {why}")),
+        }
+    }
+    rows
+}
+
+/// Column positions of `designs.csv`.
+struct CsvLayout {
+    width: usize,
+    xi: Vec<usize>,
+    at: BTreeMap<&'static str, usize>,
+}
+
+const DESIGN_COLUMNS: [&str; 11] = [
+    "index",
+    "kind",
+    "objective",
+    "mu",
+    "sigma",
+    "mu_after",
+    "sigma_after",
+    "episodes",
+    "best_return",
+    "final_return",
+    "returns",
+];
+
+impl CsvLayout {
+    fn new(columns: &[&str]) -> Option<Self> {
+        let at: Option<BTreeMap<&'static str, usize>> =
+            DESIGN_COLUMNS.iter().map(|&name| Some((name, columns.iter().position(|c| *c == name)?))).collect();
+        let xi = (0..).map_while(|i| columns.iter().position(|c| *c == format!("xi_{i}"))).collect();
+        Some(Self { width: columns.len(), xi, at: at? })
+    }
+
+    fn parse(&self, line: &str) -> Result<DesignRecord, String> {
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != self.width {
+            return Err(format!("truncated or malformed ({} of {} fields)", fields.len(), self.width));
+        }
+        let get = |name: &str| fields[self.at[name]];
+        let kind = match get("kind") {
+            "preset" => DesignKind::Preset,
+            "explore" => DesignKind::Explore,
+            "exploit" => DesignKind::Exploit,
+            other => return Err(format!("unknown kind `{other}`")),
+        };
+        let index: usize = get("index").parse().map_err(|_| format!("index `{}` is not a number", get("index")))?;
+        let xi = self.xi.iter().map(|&i| number(fields[i], "xi")).collect::<Result<Vec<f32>, String>>()?;
+        let returns: Vec<f32> = match get("returns") {
+            "" => Vec::new(),
+            list => list.split(';').map(|v| number(v, "returns")).collect::<Result<_, _>>()?,
+        };
+        let episodes: usize = get("episodes").parse().map_err(|_| "episodes is not a number".to_string())?;
+        if episodes != returns.len() {
+            return Err(format!("truncated: {} returns but episodes = {episodes}", returns.len()));
+        }
+        let final_return = optional(get("final_return"), "final_return")?;
+        if final_return.is_some_and(|f| returns.last().is_none_or(|&r| !same(r, f))) {
+            return Err("truncated: the last return differs from final_return".into());
+        }
+        Ok(DesignRecord {
+            index,
+            kind,
+            objective: get("objective").to_string(),
+            xi,
+            mu: optional(get("mu"), "mu")?,
+            sigma: optional(get("sigma"), "sigma")?,
+            mu_after: optional(get("mu_after"), "mu_after")?,
+            sigma_after: optional(get("sigma_after"), "sigma_after")?,
+            returns,
+        })
+    }
+}
+
+/// Equal as written by the run (both come from the same f32's `to_string`; NaN equals NaN).
+fn same(a: f32, b: f32) -> bool {
+    a == b || (a.is_nan() && b.is_nan())
+}
+
+fn number(text: &str, what: &str) -> Result<f32, String> {
+    text.parse().map_err(|_| format!("{what} value `{text}` is not a number"))
+}
+
+fn optional(text: &str, what: &str) -> Result<Option<f32>, String> {
+    if text.is_empty() { Ok(None) } else { number(text, what).map(Some) }
+}
+
+/// Lines of `metrics.jsonl` that parse; the others are counted as a problem.
+pub fn parse_metrics(text: &str, problems: &mut Vec<String>) -> Vec<MetricRow> {
+    let mut rows = Vec::new();
+    let mut bad = Vec::new();
+    for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        match parse_metric_line(line) {
+            Some(row) => rows.push(row),
+            None => bad.push(n + 1),
+        }
+    }
+    if let Some(first) = bad.first() {
+        problems.push(format!("metrics.jsonl: {} unreadable line(s), first at line {first}", bad.len()));
+    }
+    rows
+}
+
+fn parse_metric_line(line: &str) -> Option<MetricRow> {
+    let serde_json::Value::Object(map) = serde_json::from_str(line).ok()? else {
+        return None;
+    };
+    let step = map.get("step")?.as_u64()?;
+    let values = map
+        .into_iter()
+        .filter(|(k, _)| k != "step")
+        .map(|(k, v)| match v {
+            serde_json::Value::Null => Some((k, None)),
+            v => Some((k, Some(v.as_f64()?))),
+        })
+        .collect::<Option<_>>()?;
+    Some(MetricRow { step, values })
+}
+
+/// A start-state-variance CSV of the run ([`parse_ssv`]). Absent file: `None`, not a problem.
+fn read_ssv(dir: &Path, name: &str, problems: &mut Vec<String>) -> Option<Vec<SsvRow>> {
+    let text = std::fs::read_to_string(dir.join(name)).ok()?;
+    match parse_ssv(&text) {
+        Ok(rows) => Some(rows),
+        Err(why) => {
+            problems.push(format!("{name}: {why}"));
+            None
+        }
+    }
+}
+
+/// Parses a start-state-variance CSV: the std column (`std`, `sigma`, or any name containing
+/// `std`) and, if present, the mean (`mu` or `mean`).
+pub fn parse_ssv(text: &str) -> Result<Vec<SsvRow>, String> {
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<String> = lines.next().ok_or("empty")?.split(',').map(|c| c.trim().to_ascii_lowercase()).collect();
+    let find = |names: &[&str]| header.iter().position(|c| names.contains(&c.as_str()));
+    let std_col = find(&["std", "sigma"])
+        .or_else(|| header.iter().position(|c| c.contains("std")))
+        .ok_or_else(|| format!("no std column in header `{}`", header.join(",")))?;
+    let mu_col = find(&["mu", "mean"]);
+    lines
+        .enumerate()
+        .map(|(n, line)| {
+            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+            let value = |col: usize| fields.get(col).and_then(|v| v.parse::<f64>().ok());
+            let std = value(std_col).ok_or_else(|| format!("line {}: no std value", n + 2))?;
+            Ok(SsvRow { mu: mu_col.and_then(value), std })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CSV: &str = "index,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
+                       0,preset,preset,1,1.5,,,0.5,,3,3,2,1;3;2\n\
+                       1,exploit,mean,1.2,0.9,4.5,0,4,0,2,5,5,1;5\n";
+
+    #[test]
+    fn a_whole_designs_csv_reads_back_every_field() {
+        let mut problems = Vec::new();
+        let rows = parse_designs(CSV, &mut problems);
+        assert!(problems.is_empty(), "{problems:?}");
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0].xi, [1.0, 1.5]);
+        assert_eq!(rows[0].mu_after, Some(0.5));
+        assert_eq!(rows[0].mu, None);
+        assert_eq!(rows[1].kind, DesignKind::Exploit);
+        assert_eq!(rows[1].returns, [1.0, 5.0]);
+        assert_eq!(rows[1].sigma_after, Some(0.0));
+    }
+
+    #[test]
+    fn a_cut_line_is_a_problem_not_a_row() {
+        for cut in [CSV.len() - 1, CSV.len() - 3, CSV.len() - 12] {
+            let mut problems = Vec::new();
+            let rows = parse_designs(&CSV[..cut], &mut problems);
+            assert_eq!(rows.len(), 1, "cut at {cut}: {rows:?}");
+            assert!(
+                problems.iter().any(|p| p.contains("line 3") && p.contains("truncated")),
+                "cut at {cut}: {problems:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_cut_returns_list_is_caught_by_the_episode_count() {
+        let mut problems = Vec::new();
+        let text = "index,kind,objective,xi_0,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
+                    0,preset,preset,1,,,,,3,3,2,1;3\n";
+        assert!(parse_designs(text, &mut problems).is_empty());
+        assert!(problems[0].contains("episodes = 3"), "{problems:?}");
+    }
+
+    #[test]
+    fn null_metrics_are_kept_as_divergences() {
+        let mut problems = Vec::new();
+        let text = "{\"step\":1,\"losses/q1\":2.5,\"charts/eval_return\":1.0}\n{\"step\":2,\"losses/q1\":null}\n{\"step\":3,\"los";
+        let rows = parse_metrics(text, &mut problems);
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[1].values["losses/q1"], None);
+        assert_eq!(rows[0].values["losses/q1"], Some(2.5));
+        assert_eq!(problems.len(), 1, "{problems:?}");
+    }
+
+    #[test]
+    fn ssv_csv_accepts_the_usual_column_names() {
+        let rows = parse_ssv("design_index,mu,std\n0,1.5,0.25\n1,2,0.5\n").unwrap();
+        assert_eq!(rows, [SsvRow { mu: Some(1.5), std: 0.25 }, SsvRow { mu: Some(2.0), std: 0.5 }]);
+        let rows = parse_ssv("design,q_std\n0,0.1\n").unwrap();
+        assert_eq!(rows[0].std, 0.1);
+        assert!(parse_ssv("a,b\n1,2\n").is_err());
+    }
+}

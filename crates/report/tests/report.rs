@@ -1,0 +1,222 @@
+//! The report of a real `smoke` sweep made during the test: two finished seeds, one run cut off
+//! (no DONE, designs.csv truncated mid-line) and one run folder that never started. Every
+//! figure must be written and readable, the damaged runs must be listed as such, and the page
+//! must load every image in headless Chromium.
+
+use coadapt::{Config, session};
+use coadapt_report::{ReportOptions, generate};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The fixture: a sweep folder with its runs and the report written from it.
+struct Fixture {
+    sweep: PathBuf,
+    out: PathBuf,
+    report: coadapt_report::Report,
+}
+
+fn smoke_run(seed: u64, dir: &Path) {
+    let mut cfg = Config::load("smoke").unwrap();
+    cfg.seed = seed;
+    let s = session::start(cfg, dir).unwrap();
+    let (cfg, mut run_dir) = (s.cfg, s.dir);
+    coadapt::run(&cfg, &mut run_dir, s.state, &mut ()).unwrap();
+}
+
+/// Cuts the run off: no DONE, and designs.csv ends in the middle of its last row.
+fn make_partial(dir: &Path) {
+    std::fs::remove_file(dir.join("DONE")).unwrap();
+    let csv = std::fs::read(dir.join("designs.csv")).unwrap();
+    let last_row = csv[..csv.len() - 1].iter().rposition(|&b| b == b'\n').unwrap() + 1;
+    std::fs::write(dir.join("designs.csv"), &csv[..last_row + (csv.len() - last_row) / 2]).unwrap();
+}
+
+/// Built once per test process, under cargo's per-target temp folder (recreated each run).
+fn fixture() -> &'static Fixture {
+    static FIXTURE: OnceLock<Fixture> = OnceLock::new();
+    FIXTURE.get_or_init(|| {
+        let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-fixture");
+        let _ = std::fs::remove_dir_all(&root);
+        let sweep = root.join("sweep");
+        for seed in 0..3 {
+            smoke_run(seed, &sweep.join(format!("baseline/seed-{seed}")));
+        }
+        make_partial(&sweep.join("baseline/seed-2"));
+        std::fs::create_dir_all(sweep.join("baseline/seed-3")).unwrap();
+        // What the start-state-variance analysis writes (its command comes with another issue).
+        let ssv = |n: usize, scale: f64| {
+            let rows: String =
+                (0..n).map(|i| format!("{i},{},{}\n", i as f64 * 0.1, scale * (1.0 + (i % 7) as f64))).collect();
+            format!("design_index,mu,std\n{rows}")
+        };
+        std::fs::write(sweep.join("baseline/seed-0/ssv_seen.csv"), ssv(30, 0.1)).unwrap();
+        std::fs::write(sweep.join("baseline/seed-0/ssv_unseen.csv"), ssv(40, 0.3)).unwrap();
+        let out = root.join("report");
+        let report = generate(std::slice::from_ref(&sweep), &out, &ReportOptions::default()).unwrap();
+        Fixture { sweep, out, report }
+    })
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Every `src="…"` of the page.
+fn image_sources(html: &str) -> Vec<String> {
+    html.split("<img src=\"").skip(1).map(|rest| rest[..rest.find('"').unwrap()].to_string()).collect()
+}
+
+#[test]
+fn every_figure_is_written_and_readable() {
+    let f = fixture();
+    let html = read(&f.report.index);
+    let sources = image_sources(&html);
+    for name in [
+        "reward-per-design-half-cheetah.svg",
+        "best-so-far-half-cheetah.svg",
+        "losses-baseline.svg",
+        "maps-baseline_seed-0.svg",
+        "maps-baseline_seed-1.svg",
+        "sigma-change-baseline.svg",
+        "best-baseline.gif",
+        "ssv-baseline_seed-0.svg",
+        "gallery/baseline_seed-0/design-003.svg",
+    ] {
+        assert!(sources.iter().any(|s| s == name), "{name} not shown; shown: {sources:?}");
+    }
+    for src in &sources {
+        let bytes = std::fs::read(f.out.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
+        if src.ends_with(".svg") {
+            // resvg parses and draws every SVG the page shows.
+            coadapt_report::png::svg_to_png(&String::from_utf8(bytes).unwrap())
+                .unwrap_or_else(|e| panic!("{src}: {e}"));
+        } else {
+            assert!(bytes.starts_with(b"GIF89a"), "{src} is not a GIF");
+        }
+    }
+    let png = std::fs::read(f.out.join("reward-per-design-half-cheetah.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+    assert_eq!(f.report.runs, 3);
+    assert_eq!(f.report.missing, 1);
+    assert!(f.report.figures >= 9, "{} figures", f.report.figures);
+}
+
+#[test]
+fn partial_and_missing_runs_are_listed_as_such() {
+    let f = fixture();
+    let html = read(&f.report.index);
+    let row = |label: &str| {
+        let start = html.find(&format!("<td>{label}</td>")).unwrap_or_else(|| panic!("{label} not listed"));
+        html[start..start + html[start..].find("</tr>").unwrap()].to_string()
+    };
+    assert!(row("baseline/seed-0").contains("class=\"complete\""), "{}", row("baseline/seed-0"));
+    let partial = row("baseline/seed-2");
+    assert!(partial.contains("class=\"partial\""), "{partial}");
+    assert!(partial.contains("no DONE"), "{partial}");
+    assert!(partial.contains("designs.csv line 4: truncated"), "{partial}");
+    assert!(partial.contains("2 of 3 designs"), "{partial}");
+    let missing = row("seed-3");
+    assert!(missing.contains("class=\"partial\"") && missing.contains("without config.toml"), "{missing}");
+    assert_eq!(f.report.partial, 1);
+    // Its two whole designs still count where they can: the caption names it among the runs.
+    assert!(html.contains("baseline: baseline/seed-0, baseline/seed-1, baseline/seed-2"));
+}
+
+/// The summary's "best so far @last" is the mean, over the finished seeds, of the best design
+/// reward in each designs.csv: recomputed here from the files.
+#[test]
+fn the_summary_table_holds_the_runs_numbers() {
+    let f = fixture();
+    let best_of = |seed: u64| -> f64 {
+        let csv = read(&f.sweep.join(format!("baseline/seed-{seed}/designs.csv")));
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let col = header.iter().position(|c| *c == "best_return").unwrap();
+        csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse::<f64>().unwrap()).fold(f64::MIN, f64::max)
+    };
+    let mean = (best_of(0) + best_of(1)) / 2.0;
+    let summary = read(&f.report.summary);
+    let row = summary.lines().find(|l| l.starts_with("| baseline |")).unwrap_or_else(|| panic!("{summary}"));
+    let cells: Vec<&str> = row.split(" | ").collect();
+    assert_eq!(cells[1], "2/3", "complete runs: {row}");
+    let last = cells[4];
+    assert!(last.starts_with(&format!("{} [", coadapt_report::page::num(mean))), "@last {last} vs mean {mean}: {row}");
+    assert!(last.contains("(n = 2)") && last.contains("(design 3)"), "{last}");
+    assert!(cells[2].starts_with("– (budget 3)"), "a 3-design budget has no design 10: {row}");
+}
+
+#[test]
+fn sections_without_data_say_not_available() {
+    let html = read(&fixture().report.index);
+    assert!(html.contains("Not available: no dropout-rate sweep"));
+    assert!(html.contains("Not available: no sweep"));
+    assert!(html.contains("σ = 0 everywhere"), "the baseline's σ map is flat and says so");
+}
+
+/// The same runs give the same report (bootstrap and start states are seeded).
+#[test]
+fn the_report_is_deterministic() {
+    let f = fixture();
+    let again = f.out.with_file_name("report-again");
+    let report = generate(std::slice::from_ref(&f.sweep), &again, &ReportOptions::default()).unwrap();
+    assert_eq!(read(&f.report.summary), read(&report.summary));
+    assert_eq!(read(&f.out.join("maps-baseline_seed-0.svg")), read(&again.join("maps-baseline_seed-0.svg")));
+}
+
+/// Headless Chromium opens a copy of the page with a check script and reports every image
+/// that did not load. Chromium is required: without it the test fails and says how to get it.
+#[test]
+fn every_image_loads_in_headless_chromium() {
+    let chromium = ["chromium", "chromium-browser", "google-chrome"]
+        .iter()
+        .find(|name| Command::new(name).arg("--version").output().is_ok_and(|o| o.status.success()))
+        .unwrap_or_else(|| {
+            panic!("headless Chromium is needed for this test and was not found: install it with `apt-get install -y chromium` (Debian)")
+        });
+    let f = fixture();
+    let html = read(&f.report.index);
+    let check = r#"<pre id="check"></pre><script>
+window.addEventListener('load', () => {
+  const images = Array.from(document.images);
+  const bad = images.filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.getAttribute('src'));
+  document.getElementById('check').textContent = 'CHECK images=' + images.length + ' bad=' + bad.length + ' ' + bad.join(' ');
+});
+</script></body>"#;
+    let page = f.out.join("chromium-check.html");
+    std::fs::write(&page, html.replace("</body>", check)).unwrap();
+    let profile = tempfile::tempdir().unwrap();
+    // Output to files and a deadline: a hung browser fails the test instead of stalling it.
+    let (dom_path, err_path) = (profile.path().join("dom.html"), profile.path().join("stderr.txt"));
+    let mut child = Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+        ])
+        .args(["--disable-sync", "--no-first-run", "--virtual-time-budget=10000", "--dump-dom"])
+        .arg(format!("--user-data-dir={}", profile.path().join("profile").display()))
+        .arg(format!("file://{}", page.display()))
+        .stdout(std::fs::File::create(&dom_path).unwrap())
+        .stderr(std::fs::File::create(&err_path).unwrap())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while child.try_wait().unwrap().is_none() {
+        if Instant::now() > deadline {
+            child.kill().unwrap();
+            panic!("{chromium} did not finish within 60 s; stderr:\n{}", read(&err_path));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let dom = read(&dom_path);
+    let marker = "<pre id=\"check\">CHECK images=";
+    let at =
+        dom.find(marker).unwrap_or_else(|| panic!("no check result from {chromium}; stderr:\n{}", read(&err_path)));
+    let result = &dom[at + marker.len()..][..dom[at + marker.len()..].find("</pre>").unwrap()];
+    let images: usize = result.split(' ').next().unwrap().parse().unwrap();
+    assert_eq!(images, image_sources(&html).len(), "{result}");
+    assert!(result.contains(" bad=0"), "images that did not load: {result}");
+}
