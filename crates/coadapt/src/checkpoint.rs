@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! checkpoints/ckpt-000123/state.json        streams, history, counters, best, log lengths
-//! checkpoints/ckpt-000123/pop.safetensors   population networks with their Adam moments
+//! checkpoints/ckpt-000123/pop.safetensors   population networks (+ Q′ / ensemble) with Adam moments
 //! checkpoints/ckpt-000123/ind.safetensors   individual networks with their Adam moments
 //! checkpoints/ckpt-000123/buffers.bin       individual, population and start-state buffers
 //! checkpoints/ckpt-000123/manifest.json     size and CRC-32C of each file above
@@ -63,7 +63,9 @@ fn encode(s: &RunState, logs: LogLengths) -> Result<Vec<(&'static str, Vec<u8>)>
         logs,
     };
     let state = serde_json::to_vec_pretty(&progress).expect("progress always serializes");
-    let pop = to_safetensors_bytes(&s.pop.named_tensors())?;
+    let mut pop_tensors = s.pop.named_tensors();
+    pop_tensors.extend(s.critics.named_tensors());
+    let pop = to_safetensors_bytes(&pop_tensors)?;
     let ind = to_safetensors_bytes(&s.ind.named_tensors())?;
     let mut buffers = Vec::new();
     s.buffers.write_to(&mut buffers)?;
@@ -141,7 +143,9 @@ fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunErr
     let files = read_verified(path)?;
     let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| RunError::corrupt(path, e))?;
     let mut state = RunState::new(cfg);
-    state.pop.load_named(&from_safetensors_bytes(&files[1])?)?;
+    let pop = from_safetensors_bytes(&files[1])?;
+    state.pop.load_named(&pop)?;
+    state.critics.load_named(&pop)?;
     state.ind.load_named(&from_safetensors_bytes(&files[2])?)?;
     state.buffers = ReplayBuffers::read_from(&mut files[3].as_slice(), cfg.replay())?;
     state.streams = progress.streams;

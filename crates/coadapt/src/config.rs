@@ -4,9 +4,9 @@
 //! the only way to get a [`ValidConfig`], which is what [`crate::run`] takes. Every error names
 //! the field, its value and the allowed range.
 
-use coadapt_design::{Selection, SelectionParams};
+use coadapt_design::{Selection, SelectionParams, SourceKind};
 use coadapt_env::EnvKind;
-use coadapt_sac::{ReplayParams, SacParams, Valid};
+use coadapt_sac::{EnsembleParams, QPrimeParams, ReplayParams, SacParams, Valid};
 use serde::{Deserialize, Serialize};
 
 /// A whole co-adaptation run: one body, one method, one seed.
@@ -30,6 +30,14 @@ pub struct Config {
     pub method: SelectionParams,
     /// When checkpoints are written and how many are kept.
     pub checkpoint: CheckpointParams,
+    /// Q′ (Alg. 4): an extra population critic with MC dropout, trained on the population
+    /// batches; `method.source = "q-prime"` reads it. Absent: no Q′ (the baseline).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q_prime: Option<QPrimeParams>,
+    /// A population Q-ensemble, trained on shares of the population batches;
+    /// `method.source = "ensemble"` reads it. Absent: no ensemble.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ensemble: Option<EnsembleParams>,
 }
 
 /// Design budget and the episode schedule within each design.
@@ -75,6 +83,8 @@ impl Default for Config {
             buffers: ReplayParams::default(),
             method: SelectionParams::default(),
             checkpoint: CheckpointParams::default(),
+            q_prime: None,
+            ensemble: None,
         }
     }
 }
@@ -133,6 +143,8 @@ pub struct ValidConfig {
     sac: Valid<SacParams>,
     replay: Valid<ReplayParams>,
     selection: Selection,
+    q_prime: Option<Valid<QPrimeParams>>,
+    ensemble: Option<Valid<EnsembleParams>>,
 }
 
 impl ValidConfig {
@@ -155,6 +167,16 @@ impl ValidConfig {
     pub fn selection(&self) -> &Selection {
         &self.selection
     }
+
+    /// The checked Q′ settings, when the run trains a Q′.
+    pub fn q_prime(&self) -> Option<&Valid<QPrimeParams>> {
+        self.q_prime.as_ref()
+    }
+
+    /// The checked ensemble settings, when the run trains a Q-ensemble.
+    pub fn ensemble(&self) -> Option<&Valid<EnsembleParams>> {
+        self.ensemble.as_ref()
+    }
 }
 
 impl std::ops::Deref for ValidConfig {
@@ -169,6 +191,12 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("paper", include_str!("../../../configs/paper.toml")),
     ("cpu", include_str!("../../../configs/cpu.toml")),
     ("smoke", include_str!("../../../configs/smoke.toml")),
+    ("baseline", include_str!("../../../configs/baseline.toml")),
+    ("qprime-p0.2", include_str!("../../../configs/qprime-p0.2.toml")),
+    ("qprime-p0", include_str!("../../../configs/qprime-p0.toml")),
+    ("qprime-2to1", include_str!("../../../configs/qprime-2to1.toml")),
+    ("ensemble-3", include_str!("../../../configs/ensemble-3.toml")),
+    ("explore-only", include_str!("../../../configs/explore-only.toml")),
 ];
 
 impl Config {
@@ -217,7 +245,30 @@ impl Config {
         let replay = self.buffers.clone().check().map_err(|e| nested_sac("buffers", e))?;
         let sac = self.sac.clone().check().map_err(|e| nested_sac("sac", e))?;
         let selection = self.method.check().map_err(|e| ConfigError::Nested(format!("method.{e}")))?;
-        Ok(ValidConfig { config: self, sac, replay, selection })
+        let q_prime = self.q_prime.clone().map(QPrimeParams::check).transpose().map_err(|e| nested_sac("q_prime", e))?;
+        let ensemble = self.ensemble.clone().map(EnsembleParams::check).transpose().map_err(|e| nested_sac("ensemble", e))?;
+        if let Some(e) = &ensemble {
+            at_most("ensemble.members", e.members, self.buffers.pop_batch, "buffers.pop_batch: each member trains on its share")?;
+        }
+        self.check_source_has_critic()?;
+        Ok(ValidConfig { config: self, sac, replay, selection, q_prime, ensemble })
+    }
+
+    /// A source that reads an extra critic needs that critic's section.
+    fn check_source_has_critic(&self) -> Result<(), ConfigError> {
+        let missing = match self.method.source {
+            SourceKind::DeterministicQ => None,
+            SourceKind::QPrime => self.q_prime.is_none().then_some(("q-prime", "[q_prime]")),
+            SourceKind::Ensemble => self.ensemble.is_none().then_some(("ensemble", "[ensemble]")),
+        };
+        match missing {
+            None => Ok(()),
+            Some((value, section)) => Err(ConfigError::Range {
+                field: "method.source".into(),
+                value: value.into(),
+                allowed: format!("needs a {section} section, the critic it reads"),
+            }),
+        }
     }
 }
 

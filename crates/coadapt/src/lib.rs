@@ -3,11 +3,13 @@
 //!
 //! - [`config`]: the typed, validated run configuration and its shipped presets;
 //! - [`run()`]: the loop of Alg. 2/4 in one function;
+//! - [`critics`]: the population's extra critics (Q′, ensemble) and [`uncertainty_source`];
 //! - [`state`] and [`checkpoint`]: everything a run needs to continue exactly after a stop;
 //! - [`rundir`]: the files a run writes.
 
 pub mod checkpoint;
 pub mod config;
+pub mod critics;
 mod fsio;
 mod run;
 pub mod rundir;
@@ -17,6 +19,7 @@ pub mod sweep;
 mod tensorboard;
 
 pub use config::{Config, ConfigError, ValidConfig};
+pub use critics::{uncertainty_source, CriticLosses, PopCritics};
 pub use run::{run, EpisodeLosses, Observer};
 pub use rundir::{DesignKind, DesignRecord, RunDir};
 pub use state::RunState;

@@ -5,7 +5,8 @@ use crate::config::ValidConfig;
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
 use crate::state::{RunState, Streams};
 use crate::RunError;
-use coadapt_design::{estimate_at, sample_rows, DesignChoice, DeterministicQ, Objective, Phase, PolicyQ};
+use crate::critics::{uncertainty_source, CriticLosses};
+use coadapt_design::{estimate_at, sample_rows, DesignChoice, Objective, Phase};
 use coadapt_env::Env;
 use coadapt_nn::Matrix;
 use coadapt_sac::{Batch, Losses, PolicySample, ReplayBuffers, Sac, Transition};
@@ -39,7 +40,8 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             if s.history.len() == cfg.designs.total {
                 break;
             }
-            let choice = choose_next_design(cfg, &mut s, env.as_ref())?;
+            let choice = choose_next_design(cfg, &mut s)?;
+            log_design_choice(dir, &s, &choice)?;
             start_design(&mut s, choice)?; // Alg. 4 lines 5–8
         }
         let index = s.history.len() - 1;
@@ -66,7 +68,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
                 checkpoint::save(dir, cfg, &mut s)?;
             }
         }
-        assess_trained_design(&mut s, env.as_ref())?;
+        assess_trained_design(cfg, &mut s)?;
         dir.write_designs(&s.history)?;
         checkpoint::save(dir, cfg, &mut s)?; // a design boundary
     }
@@ -76,10 +78,10 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
 
 /// The design at position `history.len()`: a preset, else the method's choice (Alg. 2 line 16:
 /// PSO on Q_pop for exploitation, a random design for exploration; Alg. 4: μ ± σ of Q′).
-fn choose_next_design(cfg: &ValidConfig, s: &mut RunState, env: &dyn Env) -> Result<DesignChoiceRecord, RunError> {
+fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<DesignChoiceRecord, RunError> {
     let index = s.history.len();
     let pool = start_state_pool(&s.buffers);
-    let mut source = uncertainty_source(&s.pop, env)?;
+    let mut source = uncertainty_source(cfg, &s.pop, &s.critics)?;
     if index < cfg.designs.presets {
         let xi = cfg.env.presets()[index].to_vec();
         // μ, σ of a preset, for the before/after comparison (none before the first episode).
@@ -87,15 +89,15 @@ fn choose_next_design(cfg: &ValidConfig, s: &mut RunState, env: &dyn Env) -> Res
             (Matrix::default(), None, None)
         } else {
             let states = sample_rows(&pool, cfg.selection().params().start_states, &mut s.streams.design);
-            let (mu, sigma) = estimate_at(&mut source, &xi, &states, &mut s.streams.design);
+            let (mu, sigma) = estimate_at(source.as_mut(), &xi, &states, &mut s.streams.design);
             (states, Some(mu), Some(sigma))
         };
         return Ok(DesignChoiceRecord { kind: DesignKind::Preset, objective: "preset".into(), xi, mu, sigma, states });
     }
-    let space = env.design_space();
+    let space = cfg.env.design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
     let step = index - cfg.designs.presets;
-    let choice: DesignChoice = cfg.selection().select_design(step, &mut source, &bounds, &pool, &mut s.streams.design)?;
+    let choice: DesignChoice = cfg.selection().select_design(step, source.as_mut(), &bounds, &pool, &mut s.streams.design)?;
     Ok(DesignChoiceRecord {
         kind: match choice.phase {
             Phase::Explore => DesignKind::Explore,
@@ -109,20 +111,24 @@ fn choose_next_design(cfg: &ValidConfig, s: &mut RunState, env: &dyn Env) -> Res
     })
 }
 
-/// The method's design-uncertainty source over the population networks.
-fn uncertainty_source<'a>(pop: &'a Sac, env: &dyn Env) -> Result<DeterministicQ<PolicyQ<'a>>, RunError> {
-    Ok(DeterministicQ::new(PolicyQ::new(&pop.policy.net, &pop.q1, env.action_dim())?))
+/// `design/mu` and `design/sigma` of a design decision, at the episode count it was made at
+/// (nothing for a preset chosen before any start state was seen).
+fn log_design_choice(dir: &mut RunDir, s: &RunState, choice: &DesignChoiceRecord) -> Result<(), RunError> {
+    if let (Some(mu), Some(sigma)) = (choice.mu, choice.sigma) {
+        dir.log_metrics(s.global_episode, &[("design/mu", mu), ("design/sigma", sigma)])?;
+    }
+    Ok(())
 }
 
 /// μ and σ of the design just trained on, on the start states it was chosen with: did training
 /// on it shrink its uncertainty (the seed's Fig. 4.13)?
-fn assess_trained_design(s: &mut RunState, env: &dyn Env) -> Result<(), RunError> {
+fn assess_trained_design(cfg: &ValidConfig, s: &mut RunState) -> Result<(), RunError> {
     if s.design_states.rows == 0 {
         return Ok(());
     }
     let record = s.history.last_mut().expect("a design was trained");
-    let mut source = uncertainty_source(&s.pop, env)?;
-    let (mu, sigma) = estimate_at(&mut source, &record.xi, &s.design_states, &mut s.streams.design);
+    let mut source = uncertainty_source(cfg, &s.pop, &s.critics)?;
+    let (mu, sigma) = estimate_at(source.as_mut(), &record.xi, &s.design_states, &mut s.streams.design);
     (record.mu_after, record.sigma_after) = (Some(mu), Some(sigma));
     Ok(())
 }
@@ -238,6 +244,8 @@ pub struct EpisodeLosses {
     pub ind: Losses,
     /// Population networks.
     pub pop: Losses,
+    /// The population's extra critics (Q′, ensemble), when the run has them.
+    pub critics: CriticLosses,
 }
 
 /// Reused batch buffers of the individual and population updates.
@@ -247,38 +255,55 @@ struct Batches {
     pop: Batch,
 }
 
-/// Alg. 2 lines 14–15: `ind_updates` individual and `pop_updates` population SAC updates. They
-/// touch disjoint networks and read the same buffers, so they run on two cores at once, each
-/// with its own random stream (the result does not depend on thread timing).
+/// Alg. 2 lines 14–15 (Alg. 4 line 15 with Q′): `ind_updates` individual and `pop_updates`
+/// population SAC updates, each population update followed by the extra critics' update on the
+/// same batch. The two sides touch disjoint networks and read the same buffers, so they run on
+/// two cores at once, each with its own random stream (the result does not depend on timing).
 fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<EpisodeLosses, RunError> {
     let buffers = &s.buffers;
+    let critics = &mut s.critics;
+    let mut critic_sum = CriticLosses::default();
     let (ind, pop) = rayon::join(
         || {
-            updates(cfg.designs.ind_updates, &mut s.ind, &mut batches.ind, &mut s.streams.ind, |rng, batch| {
-                buffers.individual_batch(rng, batch)
-            })
+            updates(
+                cfg.designs.ind_updates,
+                &mut s.ind,
+                &mut batches.ind,
+                &mut s.streams.ind,
+                |rng, batch| buffers.individual_batch(rng, batch),
+                |_, _, _| {},
+            )
         },
         || {
-            updates(cfg.designs.pop_updates, &mut s.pop, &mut batches.pop, &mut s.streams.pop, |rng, batch| {
-                buffers.population_batch(rng, batch)
-            })
+            updates(
+                cfg.designs.pop_updates,
+                &mut s.pop,
+                &mut batches.pop,
+                &mut s.streams.pop,
+                |rng, batch| buffers.population_batch(rng, batch),
+                |pop, batch, rng| critic_sum = critic_sum.add(critics.update(batch, &pop.policy, rng)),
+            )
         },
     );
-    Ok(EpisodeLosses { ind: ind?, pop: pop? })
+    let critics = critic_sum.scaled(cfg.designs.pop_updates.max(1) as f32);
+    Ok(EpisodeLosses { ind: ind?, pop: pop?, critics })
 }
 
-/// `n` SAC updates of `sac` on batches drawn by `sample`; returns the mean losses.
+/// `n` SAC updates of `sac` on batches drawn by `sample`, each followed by `then` on the same
+/// batch; returns the mean SAC losses.
 fn updates(
     n: usize,
     sac: &mut Sac,
     batch: &mut Batch,
     rng: &mut rand_chacha::ChaCha8Rng,
     mut sample: impl FnMut(&mut rand_chacha::ChaCha8Rng, &mut Batch) -> Result<(), coadapt_sac::SacError>,
+    mut then: impl FnMut(&Sac, &Batch, &mut rand_chacha::ChaCha8Rng),
 ) -> Result<Losses, RunError> {
     let mut sum = Losses::default();
     for _ in 0..n {
         sample(rng, batch)?;
         let l = sac.update(batch, rng);
+        then(sac, batch, rng);
         (sum.q1, sum.q2, sum.policy) = (sum.q1 + l.q1, sum.q2 + l.q2, sum.policy + l.policy);
     }
     let k = n.max(1) as f32;
@@ -331,6 +356,8 @@ fn record_episode(
             ("losses/pop_q2", l.pop.q2),
             ("losses/pop_policy", l.pop.policy),
         ]);
+        metrics.extend(l.critics.q_prime.map(|v| ("losses/q_prime", v)));
+        metrics.extend(l.critics.ensemble.map(|v| ("losses/ensemble", v)));
     }
     dir.log_metrics(s.global_episode, &metrics)?;
     dir.write_designs(&s.history)?;

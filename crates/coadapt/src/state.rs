@@ -2,6 +2,7 @@
 //! run continues as if it had never stopped.
 
 use crate::config::ValidConfig;
+use crate::critics::PopCritics;
 use crate::rundir::{BestDesign, DesignRecord};
 use coadapt_nn::Matrix;
 use coadapt_sac::{Dims, ReplayBuffers, Sac};
@@ -46,6 +47,8 @@ pub struct RunState {
     pub pop: Sac,
     /// Individual networks of the current design (Q_ind, π_ind).
     pub ind: Sac,
+    /// The population's extra critics (Q′, ensemble): population only, never copied to `ind`.
+    pub critics: PopCritics,
     /// Individual, population and start-state buffers.
     pub buffers: ReplayBuffers,
     /// Every random stream.
@@ -72,9 +75,11 @@ impl RunState {
         let mut init = stream(cfg.seed, 0);
         let pop = Sac::new(cfg.sac(), obs, action, &mut init);
         let ind = pop.clone();
+        let critics = PopCritics::new(cfg, obs, action, &mut init);
         Self {
             pop,
             ind,
+            critics,
             buffers: ReplayBuffers::new(dims, cfg.replay()),
             streams: Streams::new(cfg.seed),
             history: Vec::new(),

@@ -51,7 +51,9 @@ fn a_smoke_run_writes_every_result_file() {
     assert_eq!(resolved, smoke(0), "the resolved config reads back as the config that ran");
     let metrics = String::from_utf8(read(tmp.path(), "metrics.jsonl")).unwrap();
     let episodes: usize = state.history.iter().map(|r| r.returns.len()).sum();
-    assert_eq!(metrics.lines().count(), episodes);
+    assert_eq!(metrics.lines().filter(|l| l.contains("\"charts/eval_return\"")).count(), episodes);
+    let decisions = state.history.iter().filter(|r| r.mu.is_some()).count();
+    assert_eq!(metrics.lines().filter(|l| l.contains("\"design/mu\"") && l.contains("\"design/sigma\"")).count(), decisions);
     assert!(metrics.contains("\"losses/q1\"") && metrics.contains("\"charts/eval_return\""));
 }
 

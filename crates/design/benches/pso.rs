@@ -5,11 +5,16 @@
 //!   through the 3×200 policy and Q1 MLPs (obs 23 incl. 6-D ξ, action 6).
 //! - `search/full`, `search/early_stop`: the whole baseline exploitation, full budget and with
 //!   the early stop. Before timing, the score the early stop loses is printed over a few seeds.
+//! - `q_prime/estimate/700x32xT10`: one swarm evaluation of the Q′ source (issue 4): the policy
+//!   once per row, then T = 10 dropout passes of Q′ (p = 0.2), 224 000 Q rows. Before timing,
+//!   one whole Q′ search (700 × 250, exploit μ − σ; issue 4 goal ≤ 60 s, floor ~32 s) is timed
+//!   once, with what a smaller swarm or the early stop finds instead (μ ± σ). A full search is
+//!   too long for criterion's 10 samples.
 
 use coadapt_design::{
-    DeterministicQ, EarlyStop, Objective, PolicyQ, PsoParams, Schedule, Selection, SelectionParams, Uncertainty,
+    DeterministicQ, EarlyStop, Objective, PolicyQ, PsoParams, QPrime, Schedule, Selection, SelectionParams, Uncertainty,
 };
-use coadapt_nn::{Adam, Grads, Matrix, Mlp, MlpSpec, Tape};
+use coadapt_nn::{Adam, DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Tape};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -35,9 +40,12 @@ fn nets(rng: &mut ChaCha8Rng) -> (Mlp, Mlp) {
 /// trained critic (the timing does not depend on the values).
 fn fitted_nets(rng: &mut ChaCha8Rng) -> (Mlp, Mlp) {
     let (policy, mut q) = nets(rng);
-    fit(&mut q, rng);
+    fit(&mut q, None, rng);
     (policy, q)
 }
+
+/// Q′'s dropout in the Q′ benches: the seed's p = 0.2 on every hidden layer.
+const Q_PRIME_DROPOUT: DropoutSpec = DropoutSpec { p: 0.2, last_hidden: true };
 
 /// The design optimum of [`landscape`]: some coordinates near a bound, some inside.
 const OPTIMUM: [f32; DESIGN] = [1.3, 0.7, 1.9, 0.6, 1.1, 1.5];
@@ -49,9 +57,11 @@ fn landscape(input: &[f32]) -> f32 {
     design + 0.1 * input[0] + 0.05 * input[OBS]
 }
 
-/// 1500 Adam steps of mean squared error on fresh random inputs, batch 256.
-fn fit(q: &mut Mlp, rng: &mut ChaCha8Rng) {
+/// 1500 Adam steps of mean squared error on fresh random inputs, batch 256, with per-sample
+/// dropout masks when `dropout` is given (as Q′ is trained).
+fn fit(q: &mut Mlp, dropout: Option<&DropoutSpec>, rng: &mut ChaCha8Rng) {
     let (mut tape, mut grads, mut adam) = (Tape::new(), Grads::zeros_like(q), Adam::new(q, 1e-3));
+    let mut masks = dropout.map(|d| DropoutMasks::sample(d, q, 256, rng));
     let mut grad_out = Matrix::zeros(256, 1);
     for _ in 0..1500 {
         let mut x = Matrix::zeros(256, OBS + ACTION);
@@ -59,7 +69,10 @@ fn fit(q: &mut Mlp, rng: &mut ChaCha8Rng) {
             row.iter_mut().for_each(|v| *v = rng.random_range(-1.0..1.0));
             row[OBS - DESIGN..OBS].iter_mut().for_each(|v| *v = rng.random_range(0.5..2.0));
         }
-        let out = q.forward(&x, None, &mut tape);
+        if let (Some(m), Some(d)) = (masks.as_mut(), dropout) {
+            m.resample(d, q, 256, rng);
+        }
+        let out = q.forward(&x, masks.as_ref(), &mut tape);
         for ((g, y), row) in grad_out.data.iter_mut().zip(&out.data).zip(x.data.chunks_exact(OBS + ACTION)) {
             *g = 2.0 * (y - landscape(row)) / 256.0;
         }
@@ -76,12 +89,11 @@ fn start_states(rng: &mut ChaCha8Rng) -> Matrix {
 }
 
 fn selection(early_stop: Option<EarlyStop>) -> Selection {
-    let params = SelectionParams {
-        schedule: Schedule::Alternate,
-        exploit: Objective::Mean,
-        pso: PsoParams { early_stop, ..PsoParams::default() },
-        ..SelectionParams::default()
-    };
+    swarm_selection(Objective::Mean, PsoParams { early_stop, ..PsoParams::default() })
+}
+
+fn swarm_selection(exploit: Objective, pso: PsoParams) -> Selection {
+    let params = SelectionParams { schedule: Schedule::Alternate, exploit, pso, ..SelectionParams::default() };
     params.check().expect("valid bench settings")
 }
 
@@ -167,5 +179,49 @@ fn search(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, pso_overhead, estimate, search);
+/// One Q′ exploitation (μ − σ) search; returns (μ, σ, iterations, seconds).
+fn q_prime_search_once(selection: &Selection, policy: &Mlp, q: &Mlp, pool: &Matrix, seed: u64) -> (f32, f32, usize, f64) {
+    let mut source = QPrime::new(policy, q, ACTION, Q_PRIME_DROPOUT, 10).expect("matching nets");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let start = Instant::now();
+    let choice = selection.select_design(0, &mut source, &BOUNDS, pool, &mut rng).expect("valid search");
+    let iterations = choice.search.expect("exploitation searches").iterations;
+    (choice.mu, choice.sigma, iterations, start.elapsed().as_secs_f64())
+}
+
+/// Times one full Q′ search and prints what smaller budgets find instead.
+fn report_q_prime_search(policy: &Mlp, q: &Mlp, pool: &Matrix) {
+    let lcb = Objective::Lcb { lambda: 1.0 };
+    let budgets = [
+        ("700x250 (full)", PsoParams::default()),
+        ("700x250 + early stop", PsoParams { early_stop: Some(EARLY_STOP), ..PsoParams::default() }),
+        ("350x125", PsoParams { particles: 350, iterations: 125, ..PsoParams::default() }),
+        ("200x60 (cpu preset)", PsoParams { particles: 200, iterations: 60, ..PsoParams::default() }),
+    ];
+    for (label, pso) in budgets {
+        let (mu, sigma, iterations, seconds) = q_prime_search_once(&swarm_selection(lcb, pso), policy, q, pool, 7);
+        eprintln!("q_prime search {label}: mu {mu:.5} +- sigma {sigma:.5} (mu - sigma {:.5}), {iterations} iterations, {seconds:.1} s", mu - sigma);
+    }
+}
+
+fn q_prime(c: &mut Criterion) {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (policy, mut q) = nets(&mut rng);
+    fit(&mut q, Some(&Q_PRIME_DROPOUT), &mut rng);
+    let pool = start_states(&mut rng);
+    let states = coadapt_design::sample_rows(&pool, 32, &mut rng);
+    let designs = random_designs(&mut rng);
+    let mut source = QPrime::new(&policy, &q, ACTION, Q_PRIME_DROPOUT, 10).expect("matching nets");
+    let (mut mu, mut sigma) = (Vec::new(), Vec::new());
+    let report = Once::new();
+    let mut group = c.benchmark_group("q_prime");
+    group.sample_size(10);
+    group.bench_function("estimate/700x32xT10", |b| {
+        report.call_once(|| report_q_prime_search(&policy, &q, &pool));
+        b.iter(|| source.estimate(&designs, &states, &mut rng, &mut mu, &mut sigma))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, pso_overhead, estimate, search, q_prime);
 criterion_main!(benches);

@@ -16,6 +16,10 @@ pub enum SourceKind {
     /// μ = mean over start states of Q_pop1(s, π_pop(s, ξ), ξ), σ = 0 (the baseline).
     #[default]
     DeterministicQ,
+    /// μ, σ over T dropout passes of Q′ (Alg. 4), one mask shared by all rows per pass.
+    QPrime,
+    /// μ, σ over the members of a population Q-ensemble.
+    Ensemble,
 }
 
 /// How designs after the presets are chosen: a method. The default is the baseline
@@ -34,6 +38,8 @@ pub struct SelectionParams {
     /// Start states sampled, with replacement, from the start-state buffer for each choice
     /// (reference: 32). At least 1.
     pub start_states: usize,
+    /// T: stochastic passes per estimate of a sampling source (`q-prime`; seed: 10). At least 1.
+    pub passes: usize,
     /// The search for every objective but `random`.
     pub pso: PsoParams,
 }
@@ -46,6 +52,7 @@ impl Default for SelectionParams {
             exploit: Objective::Mean,
             schedule: Schedule::Alternate,
             start_states: 32,
+            passes: 10,
             pso: PsoParams::default(),
         }
     }
@@ -68,6 +75,9 @@ pub enum SelectionParamsError {
     /// `start_states` is 0.
     #[error("start_states = {0}: must be at least 1")]
     StartStates(usize),
+    /// `passes` is 0.
+    #[error("passes = 0: must be at least 1")]
+    Passes,
     /// A field of `pso`.
     #[error(transparent)]
     Pso(#[from] PsoParamsError),
@@ -86,6 +96,9 @@ impl SelectionParams {
         }
         if self.start_states == 0 {
             return Err(SelectionParamsError::StartStates(0));
+        }
+        if self.passes == 0 {
+            return Err(SelectionParamsError::Passes);
         }
         Ok(Selection { pso: self.pso.check()?, params: self.clone() })
     }

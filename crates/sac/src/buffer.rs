@@ -14,8 +14,8 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::SacError;
-use crate::params::{Valid, require};
 use crate::codec::{Decoder, Encoder, checked_size};
+use crate::params::{Valid, require};
 
 /// Index of a design in the population buffer's design table.
 pub type DesignId = u32;
@@ -109,7 +109,15 @@ impl Batch {
 
 /// Checks that `found` has the `expected` length.
 fn check_len(what: &'static str, expected: usize, found: usize) -> Result<(), SacError> {
-    if expected == found { Ok(()) } else { Err(SacError::Length { what, expected, found }) }
+    if expected == found {
+        Ok(())
+    } else {
+        Err(SacError::Length {
+            what,
+            expected,
+            found,
+        })
+    }
 }
 
 /// Ring of robot-part transitions: the storage shared by both transition buffers.
@@ -162,7 +170,12 @@ impl Ring {
         for (what, obs) in [("obs", t.obs), ("next_obs", t.next_obs)] {
             let tail = &obs[d.robot_obs..];
             if tail != xi {
-                return Err(SacError::DesignMismatch { what, id, expected: xi.to_vec(), found: tail.to_vec() });
+                return Err(SacError::DesignMismatch {
+                    what,
+                    id,
+                    expected: xi.to_vec(),
+                    found: tail.to_vec(),
+                });
             }
         }
         Ok(())
@@ -192,18 +205,28 @@ impl Ring {
     /// Writes transition `i`, with design `xi`, into row `row` of `batch`.
     fn copy_to(&self, i: usize, xi: &[f32], batch: &mut Batch, row: usize) {
         let (r, a) = (self.dims.robot_obs, self.dims.action);
-        for (dst, src) in [(batch.obs.row_mut(row), &self.robot_obs), (batch.next_obs.row_mut(row), &self.next_robot_obs)] {
+        for (dst, src) in [
+            (batch.obs.row_mut(row), &self.robot_obs),
+            (batch.next_obs.row_mut(row), &self.next_robot_obs),
+        ] {
             dst[..r].copy_from_slice(&src[i * r..][..r]);
             dst[r..].copy_from_slice(xi);
         }
-        batch.actions.row_mut(row).copy_from_slice(&self.actions[i * a..][..a]);
+        batch
+            .actions
+            .row_mut(row)
+            .copy_from_slice(&self.actions[i * a..][..a]);
         batch.rewards[row] = self.rewards[i];
         batch.terminals[row] = f32::from(self.terminals[i]);
     }
 
     /// Bytes held by the stored transitions (lengths, not spare capacity).
     fn stored_bytes(&self) -> usize {
-        size_of::<f32>() * (self.robot_obs.len() + self.next_robot_obs.len() + self.actions.len() + self.rewards.len())
+        size_of::<f32>()
+            * (self.robot_obs.len()
+                + self.next_robot_obs.len()
+                + self.actions.len()
+                + self.rewards.len())
             + size_of::<u8>() * self.terminals.len()
     }
 
@@ -224,9 +247,15 @@ impl Ring {
         let capacity = dec.len("capacity", usize::MAX)?;
         let head = dec.len("head", usize::MAX)?;
         let len = dec.len("len", capacity)?;
-        let head_ok = if len < capacity { head == len } else { head < capacity };
+        let head_ok = if len < capacity {
+            head == len
+        } else {
+            head < capacity
+        };
         if capacity == 0 || !head_ok {
-            return Err(dec.corrupt(format!("ring head {head}, len {len}, capacity {capacity} are inconsistent")));
+            return Err(dec.corrupt(format!(
+                "ring head {head}, len {len}, capacity {capacity} are inconsistent"
+            )));
         }
         let robot = checked_size(dec, len, dims.robot_obs)?;
         let action = checked_size(dec, len, dims.action)?;
@@ -276,9 +305,16 @@ impl IndividualBuffer {
     /// An empty buffer holding at most `capacity` transitions (oldest overwritten first).
     pub fn new(dims: Dims, capacity: usize) -> Result<Self, SacError> {
         if capacity == 0 {
-            return Err(SacError::Invalid { field: "individual_capacity", value: "0".into(), allowed: ">= 1" });
+            return Err(SacError::Invalid {
+                field: "individual_capacity",
+                value: "0".into(),
+                allowed: ">= 1",
+            });
         }
-        Ok(Self { ring: Ring::new(dims, capacity), xi: None })
+        Ok(Self {
+            ring: Ring::new(dims, capacity),
+            xi: None,
+        })
     }
 
     /// Empties the buffer and files the following transitions under design `xi`.
@@ -298,13 +334,20 @@ impl IndividualBuffer {
     }
 
     /// Fills `rows` of `batch` (shaped by [`Batch::resize`]) with uniform draws, with replacement.
-    pub fn sample_into(&self, rng: &mut impl Rng, batch: &mut Batch, rows: Range<usize>) -> Result<(), SacError> {
+    pub fn sample_into(
+        &self,
+        rng: &mut impl Rng,
+        batch: &mut Batch,
+        rows: Range<usize>,
+    ) -> Result<(), SacError> {
         match self.xi.as_deref() {
             Some(xi) if self.ring.len() > 0 => {
                 sample_rows(&self.ring, |_| xi, rng, batch, rows);
                 Ok(())
             }
-            _ => Err(SacError::Empty { buffer: "individual" }),
+            _ => Err(SacError::Empty {
+                buffer: "individual",
+            }),
         }
     }
 
@@ -353,7 +396,10 @@ impl IndividualBuffer {
             return Err(dec.corrupt("transitions without a design".into()));
         }
         dec.finish()?;
-        Ok(Self { ring, xi: (has_xi == 1).then_some(xi) })
+        Ok(Self {
+            ring,
+            xi: (has_xi == 1).then_some(xi),
+        })
     }
 }
 
@@ -373,19 +419,28 @@ const POPULATION_MAGIC: &[u8; 8] = b"CAD-POP\0";
 impl PopulationBuffer {
     /// An empty, unbounded buffer.
     pub fn new(dims: Dims) -> Self {
-        Self { ring: Ring::new(dims, usize::MAX), design_ids: Vec::new(), designs: Vec::new(), n_designs: 0 }
+        Self {
+            ring: Ring::new(dims, usize::MAX),
+            design_ids: Vec::new(),
+            designs: Vec::new(),
+            n_designs: 0,
+        }
     }
 
     /// Bytes one stored transition takes: robot obs and next obs, action and reward as `f32`,
     /// a `u8` terminal flag and a `u32` design id. For the 17 + 6 + 6 bodies: 169 bytes, against
     /// 217 with full observations; 14 M transitions take 2.37 GB.
     pub fn bytes_per_transition(dims: &Dims) -> usize {
-        size_of::<f32>() * (2 * dims.robot_obs + dims.action + 1) + size_of::<u8>() + size_of::<DesignId>()
+        size_of::<f32>() * (2 * dims.robot_obs + dims.action + 1)
+            + size_of::<u8>()
+            + size_of::<DesignId>()
     }
 
     /// Bytes held by the stored transitions and the design table (lengths, not spare capacity).
     pub fn stored_bytes(&self) -> usize {
-        self.ring.stored_bytes() + size_of::<DesignId>() * self.design_ids.len() + size_of::<f32>() * self.designs.len()
+        self.ring.stored_bytes()
+            + size_of::<DesignId>() * self.design_ids.len()
+            + size_of::<f32>() * self.designs.len()
     }
 
     /// Adds `xi` to the design table; transitions of it are pushed under the returned id.
@@ -409,7 +464,10 @@ impl PopulationBuffer {
     /// ξ of design `id`.
     pub fn design(&self, id: DesignId) -> Result<&[f32], SacError> {
         if id as usize >= self.n_designs {
-            return Err(SacError::UnknownDesign { id, known: self.n_designs });
+            return Err(SacError::UnknownDesign {
+                id,
+                known: self.n_designs,
+            });
         }
         let d = self.ring.dims.design;
         Ok(&self.designs[id as usize * d..][..d])
@@ -428,9 +486,16 @@ impl PopulationBuffer {
 
     /// Fills `rows` of `batch` (shaped by [`Batch::resize`]) with uniform draws, with replacement,
     /// rebuilding each observation from its robot part and its design's ξ.
-    pub fn sample_into(&self, rng: &mut impl Rng, batch: &mut Batch, rows: Range<usize>) -> Result<(), SacError> {
+    pub fn sample_into(
+        &self,
+        rng: &mut impl Rng,
+        batch: &mut Batch,
+        rows: Range<usize>,
+    ) -> Result<(), SacError> {
         if self.is_empty() {
-            return Err(SacError::Empty { buffer: "population" });
+            return Err(SacError::Empty {
+                buffer: "population",
+            });
         }
         let d = self.ring.dims.design;
         let xi_of = |i: usize| {
@@ -471,7 +536,10 @@ impl PopulationBuffer {
         let mut dec = Decoder::new(input, POPULATION_MAGIC, "population buffer")?;
         let ring = Ring::read(&mut dec)?;
         if ring.capacity != usize::MAX {
-            return Err(dec.corrupt(format!("population capacity {} (it is unbounded)", ring.capacity)));
+            return Err(dec.corrupt(format!(
+                "population capacity {} (it is unbounded)",
+                ring.capacity
+            )));
         }
         let design_ids: Vec<DesignId> = dec.block("design_ids", ring.len())?;
         let n_designs = dec.len("n_designs", DesignId::MAX as usize + 1)?;
@@ -480,7 +548,12 @@ impl PopulationBuffer {
             return Err(dec.corrupt(format!("design id {id} but only {n_designs} designs")));
         }
         dec.finish()?;
-        Ok(Self { ring, design_ids, designs, n_designs })
+        Ok(Self {
+            ring,
+            design_ids,
+            designs,
+            n_designs,
+        })
     }
 }
 
@@ -498,7 +571,11 @@ const START_MAGIC: &[u8; 8] = b"CAD-STA\0";
 impl StartStates {
     /// An empty set of `obs_dim`-sized start states.
     pub fn new(obs_dim: usize) -> Self {
-        Self { obs_dim, obs: Vec::new(), design_ids: Vec::new() }
+        Self {
+            obs_dim,
+            obs: Vec::new(),
+            design_ids: Vec::new(),
+        }
     }
 
     /// Adds the first observation of an episode of design `id`.
@@ -517,14 +594,22 @@ impl StartStates {
 
     /// Draws `n` start states uniformly with replacement into the rows of `out` (resized to
     /// `n × obs_dim`).
-    pub fn sample_into(&self, n: usize, rng: &mut impl Rng, out: &mut Matrix) -> Result<(), SacError> {
+    pub fn sample_into(
+        &self,
+        n: usize,
+        rng: &mut impl Rng,
+        out: &mut Matrix,
+    ) -> Result<(), SacError> {
         if self.is_empty() {
-            return Err(SacError::Empty { buffer: "start-state" });
+            return Err(SacError::Empty {
+                buffer: "start-state",
+            });
         }
         out.resize(n, self.obs_dim);
         for row in 0..n {
             let i = rng.random_range(0..self.len());
-            out.row_mut(row).copy_from_slice(&self.obs[i * self.obs_dim..][..self.obs_dim]);
+            out.row_mut(row)
+                .copy_from_slice(&self.obs[i * self.obs_dim..][..self.obs_dim]);
         }
         Ok(())
     }
@@ -562,7 +647,11 @@ impl StartStates {
         let design_ids = dec.block("design_ids", len)?;
         let obs = dec.block("obs", checked_size(&dec, len, obs_dim)?)?;
         dec.finish()?;
-        Ok(Self { obs_dim, obs, design_ids })
+        Ok(Self {
+            obs_dim,
+            obs,
+            design_ids,
+        })
     }
 }
 
@@ -582,15 +671,30 @@ pub struct ReplayParams {
 
 impl Default for ReplayParams {
     fn default() -> Self {
-        Self { individual_capacity: 1_000_000, ind_batch_from_individual: 230, ind_batch_from_population: 26, pop_batch: 256 }
+        Self {
+            individual_capacity: 1_000_000,
+            ind_batch_from_individual: 230,
+            ind_batch_from_population: 26,
+            pop_batch: 256,
+        }
     }
 }
 
 impl ReplayParams {
     /// Checks every field; the error names the first field out of range.
     pub fn check(self) -> Result<Valid<Self>, SacError> {
-        require(self.individual_capacity >= 1, "individual_capacity", self.individual_capacity, ">= 1")?;
-        require(self.ind_batch_from_individual >= 1, "ind_batch_from_individual", self.ind_batch_from_individual, ">= 1")?;
+        require(
+            self.individual_capacity >= 1,
+            "individual_capacity",
+            self.individual_capacity,
+            ">= 1",
+        )?;
+        require(
+            self.ind_batch_from_individual >= 1,
+            "ind_batch_from_individual",
+            self.ind_batch_from_individual,
+            ">= 1",
+        )?;
         require(self.pop_batch >= 1, "pop_batch", self.pop_batch, ">= 1")?;
         Ok(Valid::checked(self))
     }
@@ -619,7 +723,8 @@ impl ReplayBuffers {
     pub fn new(dims: Dims, params: &Valid<ReplayParams>) -> Self {
         Self {
             params: (**params).clone(),
-            individual: IndividualBuffer::new(dims, params.individual_capacity).expect("checked capacity"),
+            individual: IndividualBuffer::new(dims, params.individual_capacity)
+                .expect("checked capacity"),
             population: PopulationBuffer::new(dims),
             start_states: StartStates::new(dims.obs()),
             current: None,
@@ -656,13 +761,15 @@ impl ReplayBuffers {
         let n_pop = self.params.ind_batch_from_population;
         batch.resize(self.params.ind_batch(), &self.individual.dims());
         self.population.sample_into(rng, batch, 0..n_pop)?;
-        self.individual.sample_into(rng, batch, n_pop..self.params.ind_batch())
+        self.individual
+            .sample_into(rng, batch, n_pop..self.params.ind_batch())
     }
 
     /// A population batch: `pop_batch` population rows.
     pub fn population_batch(&self, rng: &mut impl Rng, batch: &mut Batch) -> Result<(), SacError> {
         batch.resize(self.params.pop_batch, &self.population.dims());
-        self.population.sample_into(rng, batch, 0..self.params.pop_batch)
+        self.population
+            .sample_into(rng, batch, 0..self.params.pop_batch)
     }
 
     /// The individual buffer.
@@ -698,7 +805,10 @@ impl ReplayBuffers {
 
     /// Reads buffers written by [`ReplayBuffers::write_to`] and checks that the parts agree with
     /// each other and with `params`.
-    pub fn read_from(input: &mut impl Read, params: &Valid<ReplayParams>) -> Result<Self, SacError> {
+    pub fn read_from(
+        input: &mut impl Read,
+        params: &Valid<ReplayParams>,
+    ) -> Result<Self, SacError> {
         let mut dec = Decoder::new(input, REPLAY_MAGIC, "replay buffers")?;
         let has_current: u8 = dec.scalar()?;
         let current: DesignId = dec.scalar()?;
@@ -713,7 +823,10 @@ impl ReplayBuffers {
             start_states: StartStates::read_from(input)?,
             current: (has_current == 1).then_some(current),
         };
-        buffers.consistency().map_err(|reason| SacError::Corrupt { what: "replay buffers", reason })?;
+        buffers.consistency().map_err(|reason| SacError::Corrupt {
+            what: "replay buffers",
+            reason,
+        })?;
         Ok(buffers)
     }
 
@@ -730,12 +843,21 @@ impl ReplayBuffers {
                 self.params.individual_capacity
             ));
         }
-        let current_xi = self.current.map(|id| self.population.design(id)).transpose().map_err(|e| e.to_string())?;
+        let current_xi = self
+            .current
+            .map(|id| self.population.design(id))
+            .transpose()
+            .map_err(|e| e.to_string())?;
         if current_xi != self.individual.design() {
             return Err("the individual buffer's design is not the current design".into());
         }
         let n = self.population.n_designs();
-        if self.start_states.design_ids.iter().any(|&id| id as usize >= n) {
+        if self
+            .start_states
+            .design_ids
+            .iter()
+            .any(|&id| id as usize >= n)
+        {
             return Err(format!("a start state names a design beyond the {n} known"));
         }
         Ok(())

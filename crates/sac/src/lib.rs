@@ -6,19 +6,27 @@
 //! - [`loss`]: the soft Bellman target, critic and policy losses as small functions, shared by
 //!   SAC and its uncertainty variants.
 //! - [`sac`]: twin-Q SAC with target nets, its settings ([`SacParams`]) and checkpoints.
+//! - [`qprime`] and [`ensemble`]: the extra population critics of the uncertainty methods (Q′
+//!   with MC dropout, a Q-ensemble), trained on SAC's population batches, read by nothing in SAC.
 
 pub mod buffer;
 mod codec;
+mod critic;
+pub mod ensemble;
 mod error;
 pub mod loss;
 mod params;
 pub mod policy;
+pub mod qprime;
 pub mod sac;
 
 pub use buffer::{
-    Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams, StartStates, Transition,
+    Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams,
+    StartStates, Transition,
 };
+pub use ensemble::{EnsembleCritics, EnsembleParams};
 pub use error::SacError;
 pub use params::Valid;
 pub use policy::{Policy, PolicySample};
+pub use qprime::{QPrimeCritic, QPrimeParams, TargetUpdate};
 pub use sac::{Losses, Noise, Sac, SacParams};

@@ -22,11 +22,11 @@ use coadapt_nn::{Adam, Grads, Matrix, Mlp, MlpSpec, NamedTensor, Tape, TensorMap
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::SacError;
 use crate::buffer::Batch;
 use crate::loss::{action_grads, critic_loss, min_value, policy_loss, q_input, soft_targets};
 use crate::params::{Valid, require};
 use crate::policy::{Policy, PolicySample, fill_normal};
-use crate::SacError;
 
 /// SAC settings; the defaults are rlkit's as the reference (Luck et al. 2019) uses them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -81,20 +81,75 @@ impl SacParams {
     /// Checks every field; the error names the first field out of range.
     pub fn check(self) -> Result<Valid<Self>, SacError> {
         let widths_ok = |w: &[usize]| w.iter().all(|&n| n >= 1);
-        require(widths_ok(&self.q_hidden), "q_hidden", format!("{:?}", self.q_hidden), "widths >= 1")?;
-        require(widths_ok(&self.policy_hidden), "policy_hidden", format!("{:?}", self.policy_hidden), "widths >= 1")?;
+        require(
+            widths_ok(&self.q_hidden),
+            "q_hidden",
+            format!("{:?}", self.q_hidden),
+            "widths >= 1",
+        )?;
+        require(
+            widths_ok(&self.policy_hidden),
+            "policy_hidden",
+            format!("{:?}", self.policy_hidden),
+            "widths >= 1",
+        )?;
         let positive = |v: f32| v.is_finite() && v > 0.0;
         require(positive(self.q_lr), "q_lr", self.q_lr, "finite and > 0")?;
-        require(positive(self.policy_lr), "policy_lr", self.policy_lr, "finite and > 0")?;
-        require((0.0..=1.0).contains(&self.discount), "discount", self.discount, "in [0, 1]")?;
-        require(self.reward_scale.is_finite(), "reward_scale", self.reward_scale, "finite")?;
-        require(self.alpha.is_finite() && self.alpha >= 0.0, "alpha", self.alpha, "finite and >= 0")?;
-        require(self.tau > 0.0 && self.tau <= 1.0, "tau", self.tau, "in (0, 1]")?;
-        require(self.grad_clamp > 0.0, "grad_clamp", self.grad_clamp, "> 0 (inf: no clamping)")?;
-        require(self.hidden_bias_init.is_finite(), "hidden_bias_init", self.hidden_bias_init, "finite")?;
+        require(
+            positive(self.policy_lr),
+            "policy_lr",
+            self.policy_lr,
+            "finite and > 0",
+        )?;
+        require(
+            (0.0..=1.0).contains(&self.discount),
+            "discount",
+            self.discount,
+            "in [0, 1]",
+        )?;
+        require(
+            self.reward_scale.is_finite(),
+            "reward_scale",
+            self.reward_scale,
+            "finite",
+        )?;
+        require(
+            self.alpha.is_finite() && self.alpha >= 0.0,
+            "alpha",
+            self.alpha,
+            "finite and >= 0",
+        )?;
+        require(
+            self.tau > 0.0 && self.tau <= 1.0,
+            "tau",
+            self.tau,
+            "in (0, 1]",
+        )?;
+        require(
+            self.grad_clamp > 0.0,
+            "grad_clamp",
+            self.grad_clamp,
+            "> 0 (inf: no clamping)",
+        )?;
+        require(
+            self.hidden_bias_init.is_finite(),
+            "hidden_bias_init",
+            self.hidden_bias_init,
+            "finite",
+        )?;
         let init_ok = |v: f32| v.is_finite() && v >= 0.0;
-        require(init_ok(self.q_last_init), "q_last_init", self.q_last_init, "finite and >= 0")?;
-        require(init_ok(self.policy_last_init), "policy_last_init", self.policy_last_init, "finite and >= 0")?;
+        require(
+            init_ok(self.q_last_init),
+            "q_last_init",
+            self.q_last_init,
+            "finite and >= 0",
+        )?;
+        require(
+            init_ok(self.policy_last_init),
+            "policy_last_init",
+            self.policy_last_init,
+            "finite and >= 0",
+        )?;
         Ok(Valid::checked(self))
     }
 }
@@ -174,7 +229,12 @@ impl PolicyPass {
     /// d policy loss / d (s, ã) from `grad_q`.
     fn backward(&mut self, q: &Mlp) {
         self.discarded.zero();
-        q.backward(&self.tape, &self.grad_q, &mut self.discarded, Some(&mut self.grad_input));
+        q.backward(
+            &self.tape,
+            &self.grad_q,
+            &mut self.discarded,
+            Some(&mut self.grad_input),
+        );
     }
 }
 
@@ -191,7 +251,11 @@ struct CriticScratch {
 impl CriticScratch {
     fn new(net: &Mlp) -> Self {
         Self {
-            own: CriticPass { tape: Tape::new(), grad_q: Matrix::default(), grads: Grads::zeros_like(net) },
+            own: CriticPass {
+                tape: Tape::new(),
+                grad_q: Matrix::default(),
+                grads: Grads::zeros_like(net),
+            },
             for_policy: PolicyPass {
                 tape: Tape::new(),
                 grad_q: Matrix::default(),
@@ -248,7 +312,12 @@ impl Sac {
     /// Fresh nets for `obs_dim` observations and `act_dim` actions, drawn from `rng` in the
     /// reference's order: q1, q2, q1_target, q2_target, policy. As in rlkit, the targets start
     /// from their own random weights, not as copies of q1 and q2.
-    pub fn new(params: &Valid<SacParams>, obs_dim: usize, act_dim: usize, rng: &mut impl Rng) -> Self {
+    pub fn new(
+        params: &Valid<SacParams>,
+        obs_dim: usize,
+        act_dim: usize,
+        rng: &mut impl Rng,
+    ) -> Self {
         let q_spec = MlpSpec {
             input: obs_dim + act_dim,
             hidden: params.q_hidden.clone(),
@@ -284,7 +353,17 @@ impl Sac {
             grad_log_prob: Vec::new(),
             policy_grads: Grads::zeros_like(&policy.net),
         };
-        Self { params: (**params).clone(), q1, q2, q1_target, q2_target, policy, adam, noise: Noise::default(), ws }
+        Self {
+            params: (**params).clone(),
+            q1,
+            q2,
+            q1_target,
+            q2_target,
+            policy,
+            adam,
+            noise: Noise::default(),
+            ws,
+        }
     }
 
     /// The settings it was made with.
@@ -344,13 +423,35 @@ impl Sac {
     /// When the batch or the noise is shaped for other dimensions.
     pub fn update_with_noise(&mut self, batch: &Batch, noise: &Noise) -> Losses {
         let n = batch.len();
-        assert_eq!(batch.obs.shape(), [n, self.obs_dim()], "Sac::update: obs has the wrong shape");
-        assert_eq!(batch.actions.shape(), [n, self.act_dim()], "Sac::update: actions have the wrong shape");
-        assert_eq!(batch.next_obs.shape(), [n, self.obs_dim()], "Sac::update: next_obs has the wrong shape");
-        assert_eq!(batch.terminals.len(), n, "Sac::update: one terminal per row");
+        assert_eq!(
+            batch.obs.shape(),
+            [n, self.obs_dim()],
+            "Sac::update: obs has the wrong shape"
+        );
+        assert_eq!(
+            batch.actions.shape(),
+            [n, self.act_dim()],
+            "Sac::update: actions have the wrong shape"
+        );
+        assert_eq!(
+            batch.next_obs.shape(),
+            [n, self.obs_dim()],
+            "Sac::update: next_obs has the wrong shape"
+        );
+        assert_eq!(
+            batch.terminals.len(),
+            n,
+            "Sac::update: one terminal per row"
+        );
         let p = &self.params;
         let ws = &mut self.ws;
-        let (q1, q2, q1_target, q2_target, policy) = (&self.q1, &self.q2, &self.q1_target, &self.q2_target, &self.policy);
+        let (q1, q2, q1_target, q2_target, policy) = (
+            &self.q1,
+            &self.q2,
+            &self.q1_target,
+            &self.q2_target,
+            &self.policy,
+        );
         q_input(&batch.obs, &batch.actions, &mut ws.q_in);
 
         // Passes that need no loss yet: the policy on s′ and on s, the critics on (s, a).
@@ -369,11 +470,21 @@ impl Sac {
         // The targets on (s′, a′) and the critics on the policy's actions (s, ã).
         rayon::join(
             || {
-                q1_target.predict(&ws.q_in_next, None, &mut ws.c1.target, &mut ws.c1.target_scratch);
+                q1_target.predict(
+                    &ws.q_in_next,
+                    None,
+                    &mut ws.c1.target,
+                    &mut ws.c1.target_scratch,
+                );
                 q1.forward(&ws.q_in_new, None, &mut ws.c1.for_policy.tape);
             },
             || {
-                q2_target.predict(&ws.q_in_next, None, &mut ws.c2.target, &mut ws.c2.target_scratch);
+                q2_target.predict(
+                    &ws.q_in_next,
+                    None,
+                    &mut ws.c2.target,
+                    &mut ws.c2.target_scratch,
+                );
                 q2.forward(&ws.q_in_new, None, &mut ws.c2.for_policy.tape);
             },
         );
@@ -417,20 +528,45 @@ impl Sac {
                 ws.c2.own.backward(q2);
             },
         );
-        action_grads([&ws.c1.for_policy.grad_input, &ws.c2.for_policy.grad_input], batch.obs.cols, &mut ws.grad_actions);
+        action_grads(
+            [&ws.c1.for_policy.grad_input, &ws.c2.for_policy.grad_input],
+            batch.obs.cols,
+            &mut ws.grad_actions,
+        );
 
         // Nothing reads Q1, Q2 any more: the policy's gradient and step ∥ the critics' steps.
         let (clamp, tau) = (p.grad_clamp, p.tau);
         rayon::join(
             || {
                 ws.policy_grads.zero();
-                self.policy.backward(&mut ws.pi, &ws.grad_actions, &ws.grad_log_prob, &mut ws.policy_grads);
+                self.policy.backward(
+                    &mut ws.pi,
+                    &ws.grad_actions,
+                    &ws.grad_log_prob,
+                    &mut ws.policy_grads,
+                );
                 ws.policy_grads.clamp(clamp);
-                self.adam.policy.step(&mut self.policy.net, &ws.policy_grads);
+                self.adam
+                    .policy
+                    .step(&mut self.policy.net, &ws.policy_grads);
             },
             || {
-                step_critic(&mut self.q1, &mut self.q1_target, &mut self.adam.q1, &mut ws.c1.own.grads, clamp, tau);
-                step_critic(&mut self.q2, &mut self.q2_target, &mut self.adam.q2, &mut ws.c2.own.grads, clamp, tau);
+                step_critic(
+                    &mut self.q1,
+                    &mut self.q1_target,
+                    &mut self.adam.q1,
+                    &mut ws.c1.own.grads,
+                    clamp,
+                    tau,
+                );
+                step_critic(
+                    &mut self.q2,
+                    &mut self.q2_target,
+                    &mut self.adam.q2,
+                    &mut ws.c2.own.grads,
+                    clamp,
+                    tau,
+                );
             },
         );
         losses
@@ -443,7 +579,8 @@ impl Sac {
     /// When the two were built with other network shapes.
     pub fn copy_from(&mut self, pop: &Sac) {
         assert!(
-            self.q1.layers.len() == pop.q1.layers.len() && self.policy.net.layers.len() == pop.policy.net.layers.len(),
+            self.q1.layers.len() == pop.q1.layers.len()
+                && self.policy.net.layers.len() == pop.policy.net.layers.len(),
             "Sac::copy_from: networks of other shapes"
         );
         self.q1.copy_from(&pop.q1);
@@ -473,8 +610,12 @@ impl Sac {
 
     /// Loads what [`Sac::named_tensors`] wrote, all or nothing: on error `self` is unchanged.
     pub fn load_named(&mut self, tensors: &TensorMap) -> Result<(), SacError> {
-        let (mut q1, mut q2, mut q1_target, mut q2_target) =
-            (self.q1.clone(), self.q2.clone(), self.q1_target.clone(), self.q2_target.clone());
+        let (mut q1, mut q2, mut q1_target, mut q2_target) = (
+            self.q1.clone(),
+            self.q2.clone(),
+            self.q1_target.clone(),
+            self.q2_target.clone(),
+        );
         let mut policy = self.policy.clone();
         let mut adam = self.adam.clone();
         q1.load_named("q1", tensors)?;
@@ -485,8 +626,14 @@ impl Sac {
         adam.q1.load_named("adam.q1", tensors)?;
         adam.q2.load_named("adam.q2", tensors)?;
         adam.policy.load_named("adam.policy", tensors)?;
-        (self.q1, self.q2, self.q1_target, self.q2_target, self.policy, self.adam) =
-            (q1, q2, q1_target, q2_target, policy, adam);
+        (
+            self.q1,
+            self.q2,
+            self.q1_target,
+            self.q2_target,
+            self.policy,
+            self.adam,
+        ) = (q1, q2, q1_target, q2_target, policy, adam);
         Ok(())
     }
 
@@ -498,7 +645,14 @@ impl Sac {
 }
 
 /// Clamps `grads`, steps `net` with Adam, then Polyak-updates its target.
-fn step_critic(net: &mut Mlp, target: &mut Mlp, adam: &mut Adam, grads: &mut Grads, clamp: f32, tau: f32) {
+fn step_critic(
+    net: &mut Mlp,
+    target: &mut Mlp,
+    adam: &mut Adam,
+    grads: &mut Grads,
+    clamp: f32,
+    tau: f32,
+) {
     grads.clamp(clamp);
     adam.step(net, grads);
     target.soft_update_from(net, tau);

@@ -1,6 +1,7 @@
 //! The baseline's source: μ(ξ) = mean over start states of Q_pop1(s, tanh(mean π_pop(s)), ξ),
 //! σ = 0.
 
+use super::passes::check_nets;
 use super::{Uncertainty, substitute_designs};
 use coadapt_nn::{Matrix, Mlp, Tape};
 use rand_chacha::ChaCha8Rng;
@@ -84,6 +85,15 @@ pub enum PolicyQError {
     /// Q does not output one value.
     #[error("q outputs {0} values, need 1")]
     QOutput(usize),
+    /// A sampling source asked for zero passes.
+    #[error("passes = 0: a sampling source needs at least 1")]
+    NoPasses,
+    /// An ensemble source without members.
+    #[error("an ensemble source needs at least one member")]
+    NoMembers,
+    /// A dropout probability outside [0, 1).
+    #[error("dropout p = {0}: must be in [0, 1)")]
+    DropoutP(f32),
 }
 
 /// Rows per block: a block's policy output and Q input stay in cache. Measured on 22 400 rows,
@@ -116,16 +126,7 @@ struct Worker {
 impl<'a> PolicyQ<'a> {
     /// Checks that `q` takes the policy's input plus `action_dim` values and outputs one.
     pub fn new(policy: &'a Mlp, q: &'a Mlp, action_dim: usize) -> Result<Self, PolicyQError> {
-        if policy.output_dim() < action_dim {
-            return Err(PolicyQError::PolicyOutput { outputs: policy.output_dim(), action_dim });
-        }
-        let observation = policy.input_dim();
-        if q.input_dim() != observation + action_dim {
-            return Err(PolicyQError::QInput { q_input: q.input_dim(), observation, action_dim });
-        }
-        if q.output_dim() != 1 {
-            return Err(PolicyQError::QOutput(q.output_dim()));
-        }
+        check_nets(policy, q, action_dim)?;
         let workers = (0..rayon::current_num_threads()).map(|_| Worker::default()).collect();
         Ok(Self { policy, q, action_dim, workers })
     }

@@ -4,8 +4,13 @@
 //! one adds a source here and never touches the loop.
 
 mod deterministic_q;
+mod ensemble;
+mod passes;
+mod q_prime;
 
 pub use deterministic_q::{DeterministicQ, PolicyQ, PolicyQError, QFunction};
+pub use ensemble::Ensemble;
+pub use q_prime::QPrime;
 
 use coadapt_nn::Matrix;
 use rand_chacha::ChaCha8Rng;

@@ -13,8 +13,7 @@ use crate::load::RunData;
 use crate::page::{Item, slug};
 use crate::pca::Plane;
 use crate::stats::finite_range;
-use coadapt::DesignKind;
-use coadapt_design::{DeterministicQ, PolicyQ, SourceKind, Uncertainty};
+use coadapt::{DesignKind, PopCritics};
 use coadapt_nn::{Matrix, from_safetensors_bytes};
 use coadapt_sac::{ReplayBuffers, Sac};
 use rand::SeedableRng;
@@ -77,14 +76,14 @@ pub fn landscape(run: &RunData) -> Result<Landscape, MapError> {
     let plane = Plane::fit(&designs).ok_or(MapError::TooFewDesigns(designs.len()))?;
     let env = cfg.env.build();
     let (obs_dim, act_dim) = (env.obs_dim(), env.action_dim());
-    let (sac, states, checkpoint) = newest_checkpoint(&run.dir, &cfg, obs_dim, act_dim)?;
+    let (sac, critics, states, checkpoint) = newest_checkpoint(&run.dir, &cfg, obs_dim, act_dim)?;
     let mut rng = ChaCha8Rng::seed_from_u64(SEED);
     let mut start = Matrix::default();
     states
         .start_states()
         .sample_into(cfg.selection().params().start_states, &mut rng, &mut start)
         .map_err(|e| MapError::NoCheckpoint(e.to_string()))?;
-    let mut source = uncertainty_source(cfg.method.source, &sac, act_dim)?;
+    let mut source = coadapt::uncertainty_source(&cfg, &sac, &critics).map_err(|e| MapError::Source(e.to_string()))?;
 
     let trajectory: Vec<([f64; 2], DesignKind)> =
         designs.iter().zip(&run.designs).map(|(x, d)| (plane.project(x), d.kind)).collect();
@@ -117,29 +116,14 @@ pub fn landscape(run: &RunData) -> Result<Landscape, MapError> {
     Ok(Landscape { us, vs, mu, sigma, plane, trajectory, checkpoint, source: source.name(), states: start.rows })
 }
 
-/// The method's source over the population networks. Each new source kind must be added here
-/// (the match is exhaustive, so the compiler says so).
-fn uncertainty_source<'a>(
-    kind: SourceKind,
-    sac: &'a Sac,
-    act_dim: usize,
-) -> Result<Box<dyn Uncertainty + 'a>, MapError> {
-    match kind {
-        SourceKind::DeterministicQ => {
-            let q = PolicyQ::new(&sac.policy.net, &sac.q1, act_dim).map_err(|e| MapError::Source(e.to_string()))?;
-            Ok(Box::new(DeterministicQ::new(q)))
-        }
-    }
-}
-
-/// Population networks and buffers of the newest checkpoint that reads; older ones are tried
-/// when the newest is damaged.
+/// Population networks (with their extra critics) and buffers of the newest checkpoint that
+/// reads; older ones are tried when the newest is damaged.
 fn newest_checkpoint(
     dir: &Path,
     cfg: &coadapt::ValidConfig,
     obs_dim: usize,
     act_dim: usize,
-) -> Result<(Sac, ReplayBuffers, PathBuf), MapError> {
+) -> Result<(Sac, PopCritics, ReplayBuffers, PathBuf), MapError> {
     let root = dir.join("checkpoints");
     let mut names: Vec<PathBuf> = std::fs::read_dir(&root)
         .map_err(|e| MapError::NoCheckpoint(format!("{}: {e}", root.display())))?
@@ -150,7 +134,7 @@ fn newest_checkpoint(
     let mut failures = Vec::new();
     for path in names.iter().rev() {
         match read_checkpoint(path, cfg, obs_dim, act_dim) {
-            Ok((sac, buffers)) => return Ok((sac, buffers, path.clone())),
+            Ok((sac, critics, buffers)) => return Ok((sac, critics, buffers, path.clone())),
             Err(why) => failures.push(format!("{}: {why}", path.file_name().unwrap_or_default().to_string_lossy())),
         }
     }
@@ -166,19 +150,21 @@ fn read_checkpoint(
     cfg: &coadapt::ValidConfig,
     obs_dim: usize,
     act_dim: usize,
-) -> Result<(Sac, ReplayBuffers), String> {
+) -> Result<(Sac, PopCritics, ReplayBuffers), String> {
     let bytes = std::fs::read(path.join("pop.safetensors")).map_err(|e| format!("pop.safetensors: {e}"))?;
     let tensors = from_safetensors_bytes(&bytes).map_err(|e| format!("pop.safetensors: {e}"))?;
     // The weights are overwritten by the checkpoint; the seed only shapes the networks.
     let mut sac = Sac::new(cfg.sac(), obs_dim, act_dim, &mut ChaCha8Rng::seed_from_u64(0));
     sac.load_named(&tensors).map_err(|e| format!("pop.safetensors: {e}"))?;
+    let mut critics = PopCritics::new(cfg, obs_dim, act_dim, &mut ChaCha8Rng::seed_from_u64(0));
+    critics.load_named(&tensors).map_err(|e| format!("pop.safetensors: {e}"))?;
     let file = std::fs::File::open(path.join("buffers.bin")).map_err(|e| format!("buffers.bin: {e}"))?;
     let buffers = ReplayBuffers::read_from(&mut std::io::BufReader::new(file), cfg.replay())
         .map_err(|e| format!("buffers.bin: {e}"))?;
     if buffers.start_states().is_empty() {
         return Err("the start-state buffer is empty".into());
     }
-    Ok((sac, buffers))
+    Ok((sac, critics, buffers))
 }
 
 /// Grid coordinates covering the trajectory with a 15 % margin, the same extent on both axes,

@@ -1,0 +1,104 @@
+//! Every shipped method config runs end to end under the `smoke` budget, and a Q′ run resumes
+//! exactly, its extra critic included.
+
+use coadapt::{session, Config, RunState};
+use std::path::Path;
+
+/// `configs/{name}.toml` with smoke's sizes (designs, buffers, networks, swarm, start states,
+/// checkpoints): the method (source, objectives, schedule, passes, Q′ / ensemble) is the file's.
+fn shipped_at_smoke_size(name: &str) -> Config {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs").join(format!("{name}.toml"));
+    let mut cfg = Config::load(path.to_str().unwrap()).unwrap();
+    let smoke = Config::load("smoke").unwrap();
+    cfg.designs = smoke.designs;
+    cfg.buffers = smoke.buffers;
+    cfg.sac = smoke.sac;
+    cfg.checkpoint = smoke.checkpoint;
+    cfg.method.pso = smoke.method.pso;
+    cfg.method.start_states = smoke.method.start_states;
+    cfg
+}
+
+fn run_to_end(cfg: Config, out: &Path) -> RunState {
+    let s = session::start(cfg, out).unwrap();
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap()
+}
+
+fn read(dir: &Path, name: &str) -> Vec<u8> {
+    std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// σ at every design decision that had start states to estimate on.
+fn sigmas(state: &RunState) -> Vec<f32> {
+    state.history.iter().filter_map(|r| r.sigma).collect()
+}
+
+#[test]
+fn every_shipped_method_config_runs_at_smoke_size() {
+    for name in ["baseline", "qprime-p0.2", "qprime-p0", "qprime-2to1", "ensemble-3", "explore-only"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let cfg = shipped_at_smoke_size(name);
+        assert_eq!(cfg.name, name);
+        let (total, has_q_prime, has_ensemble) = (cfg.designs.total, cfg.q_prime.is_some(), cfg.ensemble.is_some());
+        let state = run_to_end(cfg, tmp.path());
+        assert_eq!(state.history.len(), total, "{name}");
+        let metrics = String::from_utf8(read(tmp.path(), "metrics.jsonl")).unwrap();
+        assert_eq!(metrics.contains("\"losses/q_prime\""), has_q_prime, "{name}");
+        assert_eq!(metrics.contains("\"losses/ensemble\""), has_ensemble, "{name}");
+        assert!(metrics.contains("\"design/mu\"") && metrics.contains("\"design/sigma\""), "{name}");
+        let sigma = sigmas(&state);
+        assert!(!sigma.is_empty(), "{name}");
+        match name {
+            "baseline" | "qprime-p0" => assert!(sigma.iter().all(|&s| s == 0.0), "{name}: σ must be exactly 0: {sigma:?}"),
+            // Q′'s dropout stays on after every pop→ind copy, and ensemble members disagree.
+            _ => assert!(sigma.iter().all(|&s| s > 0.0), "{name}: σ {sigma:?}"),
+        }
+    }
+}
+
+#[test]
+fn source_without_its_critic_is_a_config_error() {
+    let mut cfg = shipped_at_smoke_size("qprime-p0.2");
+    cfg.q_prime = None;
+    let err = cfg.check().err().expect("must be refused").to_string();
+    assert!(err.contains("method.source") && err.contains("[q_prime]"), "{err}");
+    let mut cfg = shipped_at_smoke_size("ensemble-3");
+    cfg.ensemble.as_mut().unwrap().members = cfg.buffers.pop_batch + 1;
+    let err = cfg.check().err().expect("must be refused").to_string();
+    assert!(err.contains("ensemble.members"), "{err}");
+}
+
+/// Stops after a design boundary of a Q′ run and resumes: Q′, its target and Adam come back
+/// from the checkpoint, so the results are bit-identical to the uninterrupted run.
+#[test]
+fn a_q_prime_run_resumes_exactly() {
+    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    run_to_end(shipped_at_smoke_size("qprime-p0.2"), full.path());
+
+    let mut cfg = shipped_at_smoke_size("qprime-p0.2");
+    let total = cfg.designs.total;
+    cfg.designs.total = 2;
+    run_to_end(cfg, cut.path());
+    std::fs::remove_file(cut.path().join("DONE")).unwrap();
+    let mut resumed = shipped_at_smoke_size("qprime-p0.2");
+    resumed.designs.total = total;
+    let s = session::resume(cut.path(), Some(resumed), true).unwrap();
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
+    for name in ["designs.csv", "best/policy.safetensors"] {
+        assert_eq!(read(full.path(), name), read(cut.path(), name), "{name} differs after resume");
+    }
+    let ckpt = |dir: &Path| {
+        let root = dir.join("checkpoints");
+        let mut names: Vec<_> = std::fs::read_dir(&root).unwrap().map(|e| e.unwrap().path()).collect();
+        names.sort();
+        read(names.last().unwrap(), "pop.safetensors")
+    };
+    let final_pop = ckpt(full.path());
+    assert_eq!(final_pop, ckpt(cut.path()), "final population nets (incl. Q′) differ");
+    let map = coadapt_nn::from_safetensors_bytes(&final_pop).unwrap();
+    for key in ["q_prime.fc0.weight", "q_prime_target.last_fc.bias", "adam.q_prime.exp_avg.fc0.weight", "adam.q_prime.step"] {
+        assert!(map.contains_key(key), "{key} missing from the checkpoint");
+    }
+}

@@ -1,0 +1,268 @@
+//! Q′ (the seed's Alg. 4, Eq. 3.2–3.3): an extra population critic with Monte-Carlo dropout,
+//! trained on the same batches as SAC's Q_pop, whose dropout posterior gives the design search a
+//! σ(ξ). Nothing bootstraps from Q′: SAC's Q_pop and π_pop never read it.
+//!
+//! Q′ lives with the population networks only and has no test mode: every pass through it,
+//! in training and in the design search, draws dropout masks from [`QPrimeCritic::dropout`].
+//! The pop→ind copy ([`crate::Sac::copy_from`]) does not know it exists, so it cannot switch
+//! its dropout off (the trap of the reference implementation).
+
+use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, NamedTensor, Tape, TensorMap};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::buffer::Batch;
+use crate::critic::{Critic, q_spec};
+use crate::loss::{critic_loss, q_input, soft_targets};
+use crate::params::{Valid, require};
+use crate::policy::{Policy, PolicySample, fill_normal};
+use crate::{SacError, SacParams};
+
+/// How a target net follows its critic.
+///
+/// In TOML: `target_update = { soft = { tau = 0.005 } }` or `{ hard = { every = 400 } }`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum TargetUpdate {
+    /// Polyak averaging after every update: `θ̄ ← τ θ + (1 − τ) θ̄`.
+    Soft {
+        /// τ, in (0, 1].
+        tau: f32,
+    },
+    /// An exact copy every `every` updates.
+    Hard {
+        /// Updates between copies, at least 1.
+        every: u64,
+    },
+}
+
+impl TargetUpdate {
+    fn check(&self) -> Result<(), SacError> {
+        match *self {
+            Self::Soft { tau } => require(
+                tau > 0.0 && tau <= 1.0,
+                "target_update.soft.tau",
+                tau,
+                "in (0, 1]",
+            ),
+            Self::Hard { every } => {
+                require(every >= 1, "target_update.hard.every", every, "at least 1")
+            }
+        }
+    }
+
+    /// Moves `target` toward `net` after update number `step` (1-based).
+    fn apply(&self, net: &Mlp, target: &mut Mlp, step: u64) {
+        match *self {
+            Self::Soft { tau } => target.soft_update_from(net, tau),
+            Self::Hard { every } if step.is_multiple_of(every) => target.copy_from(net),
+            Self::Hard { .. } => {}
+        }
+    }
+}
+
+/// Q′ settings. Its widths, init, learning rate, gradient clamp, discount, reward scale and α
+/// are SAC's ([`SacParams`]), so Q′ regresses to the same soft Bellman target as Q_pop.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct QPrimeParams {
+    /// Dropout probability p of the hidden units, in [0, 1). p = 0 is the control run: every
+    /// pass is the same net, so σ ≡ 0 exactly.
+    pub p: f32,
+    /// Whether the last hidden layer has dropout too (`false` keeps it dropout-free).
+    pub last_hidden_dropout: bool,
+    /// U: stochastic passes of Q′ on (s, a) per update, each regressed to the same targets;
+    /// their gradients are averaged. At least 1.
+    pub loss_passes: usize,
+    /// T: stochastic passes of the Q′ target net on (s′, a′) averaged into the target value.
+    /// At least 1.
+    pub target_passes: usize,
+    /// How the Q′ target net follows Q′.
+    pub target_update: TargetUpdate,
+}
+
+impl Default for QPrimeParams {
+    fn default() -> Self {
+        Self {
+            p: 0.2,
+            last_hidden_dropout: true,
+            loss_passes: 1,
+            target_passes: 1,
+            target_update: TargetUpdate::Soft { tau: 0.005 },
+        }
+    }
+}
+
+impl QPrimeParams {
+    /// Checks every field; the error names the first field out of range.
+    pub fn check(self) -> Result<Valid<Self>, SacError> {
+        require((0.0..1.0).contains(&self.p), "p", self.p, "in [0, 1)")?;
+        require(
+            self.loss_passes >= 1,
+            "loss_passes",
+            self.loss_passes,
+            "at least 1",
+        )?;
+        require(
+            self.target_passes >= 1,
+            "target_passes",
+            self.target_passes,
+            "at least 1",
+        )?;
+        self.target_update.check()?;
+        Ok(Valid::checked(self))
+    }
+
+    /// The dropout of every Q′ pass.
+    pub fn dropout(&self) -> DropoutSpec {
+        DropoutSpec {
+            p: self.p,
+            last_hidden: self.last_hidden_dropout,
+        }
+    }
+}
+
+/// Scratch of an update, kept so that steady state allocates nothing.
+#[derive(Clone, Debug, Default)]
+struct Workspace {
+    noise: Matrix,
+    pi_next: PolicySample,
+    q_in: Matrix,
+    q_in_next: Matrix,
+    masks: Option<DropoutMasks>,
+    target_out: Matrix,
+    target_scratch: Tape,
+    next_value: Vec<f32>,
+    targets: Vec<f32>,
+    tape: Tape,
+    grad_q: Matrix,
+    grads: Option<Grads>,
+}
+
+/// The Q′ network, its target net and its Adam. Checkpoint names: `q_prime.*`,
+/// `q_prime_target.*`, `adam.q_prime.*`.
+#[derive(Clone, Debug)]
+pub struct QPrimeCritic {
+    params: QPrimeParams,
+    sac: SacParams,
+    critic: Critic,
+    ws: Workspace,
+}
+
+impl QPrimeCritic {
+    /// A fresh Q′ for `obs_dim` observations and `act_dim` actions, shaped as SAC's Q nets; its
+    /// target starts as an exact copy.
+    pub fn new(
+        params: &Valid<QPrimeParams>,
+        sac: &Valid<SacParams>,
+        obs_dim: usize,
+        act_dim: usize,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let critic = Critic::new(&q_spec(sac, obs_dim, act_dim), sac.q_lr, rng);
+        Self {
+            params: (**params).clone(),
+            sac: (**sac).clone(),
+            critic,
+            ws: Workspace::default(),
+        }
+    }
+
+    /// The Q′ network.
+    pub fn net(&self) -> &Mlp {
+        &self.critic.net
+    }
+
+    /// The dropout every pass through Q′ uses (never switched off).
+    pub fn dropout(&self) -> DropoutSpec {
+        self.params.dropout()
+    }
+
+    /// Updates done.
+    pub fn updates(&self) -> u64 {
+        self.critic.adam.step_count()
+    }
+
+    /// One Q′ update on `batch` (Eq. 3.2), after SAC's own update on the same batch:
+    ///
+    /// - a′ ~ π_pop(·|s′), noise from `rng`;
+    /// - V̄(s′, a′) = mean of T passes of the Q′ target net, each with per-sample masks;
+    /// - y = reward_scale·r + (1 − terminal)·γ·(V̄ − α log π(a′|s′)) (SAC's [`soft_targets`]);
+    /// - U passes of Q′ on (s, a), each with fresh per-sample masks, loss `mean((Q′ − y)²)`;
+    ///   the gradients of the U losses are averaged, clamped and stepped with Adam;
+    /// - then the target update.
+    ///
+    /// Returns the mean loss of the U passes (`losses/q_prime`).
+    ///
+    /// # Panics
+    /// When the batch or policy is shaped for other dimensions.
+    pub fn update(&mut self, batch: &Batch, policy: &Policy, rng: &mut impl Rng) -> f32 {
+        let (p, sac, ws) = (&self.params, &self.sac, &mut self.ws);
+        let Critic { net, target, .. } = &mut self.critic;
+        let spec = p.dropout();
+        let rows = batch.len();
+        fill_normal(&mut ws.noise, rows, policy.act_dim(), rng);
+        policy.sample_no_grad(&batch.next_obs, &ws.noise, &mut ws.pi_next);
+        q_input(&batch.next_obs, &ws.pi_next.actions, &mut ws.q_in_next);
+        q_input(&batch.obs, &batch.actions, &mut ws.q_in);
+
+        // Allocated from a fixed stream, so that `rng` sees the same draws on the first update
+        // of a fresh or a just-loaded Q′ (exact resume); every pass redraws the masks from `rng`.
+        let masks = ws.masks.get_or_insert_with(|| DropoutMasks::sample(&spec, net, rows, &mut ChaCha8Rng::seed_from_u64(0)));
+        ws.next_value.clear();
+        ws.next_value.resize(rows, 0.0);
+        for _ in 0..p.target_passes {
+            masks.resample(&spec, target, rows, rng);
+            target.predict(
+                &ws.q_in_next,
+                Some(&*masks),
+                &mut ws.target_out,
+                &mut ws.target_scratch,
+            );
+            ws.next_value
+                .iter_mut()
+                .zip(&ws.target_out.data)
+                .for_each(|(v, q)| *v += q);
+        }
+        let t = p.target_passes as f32;
+        ws.next_value.iter_mut().for_each(|v| *v /= t);
+        soft_targets(
+            &batch.rewards,
+            &batch.terminals,
+            &ws.next_value,
+            &ws.pi_next.log_prob,
+            sac.discount,
+            sac.alpha,
+            sac.reward_scale,
+            &mut ws.targets,
+        );
+
+        let grads = ws.grads.get_or_insert_with(|| Grads::zeros_like(net));
+        grads.zero();
+        let u = p.loss_passes as f32;
+        let mut loss = 0.0;
+        for _ in 0..p.loss_passes {
+            masks.resample(&spec, net, rows, rng);
+            let q = net.forward(&ws.q_in, Some(&*masks), &mut ws.tape);
+            loss += critic_loss(q, &ws.targets, &mut ws.grad_q);
+            ws.grad_q.data.iter_mut().for_each(|g| *g /= u);
+            net.backward(&ws.tape, &ws.grad_q, grads, None);
+        }
+        self.critic.step(grads, sac.grad_clamp);
+        let step = self.critic.adam.step_count();
+        p.target_update
+            .apply(&self.critic.net, &mut self.critic.target, step);
+        loss / u
+    }
+
+    /// Every network and optimiser tensor, for checkpoints.
+    pub fn named_tensors(&self) -> Vec<NamedTensor<'_>> {
+        self.critic.named_tensors("q_prime")
+    }
+
+    /// Loads what [`QPrimeCritic::named_tensors`] wrote, all or nothing.
+    pub fn load_named(&mut self, tensors: &TensorMap) -> Result<(), SacError> {
+        self.critic.load_named("q_prime", tensors)
+    }
+}

@@ -1,0 +1,219 @@
+//! Q′ and the Q-ensemble as critics: they learn, their settings are validated, their target
+//! updates do what the config says, and their checkpoints round-trip.
+
+use coadapt_nn::{Matrix, from_safetensors_bytes, to_safetensors_bytes};
+use coadapt_sac::{
+    Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacError,
+    SacParams, TargetUpdate,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const OBS: usize = 7;
+const ACT: usize = 2;
+
+fn sac() -> coadapt_sac::Valid<SacParams> {
+    SacParams {
+        q_hidden: vec![32, 32],
+        q_lr: 1e-3,
+        ..SacParams::default()
+    }
+    .check()
+    .unwrap()
+}
+
+/// [`sac`] with γ = 0: the target is the reward, fixed, so the loss on a fixed batch must fall
+/// (a bootstrapped target moves as the critic learns).
+fn myopic() -> coadapt_sac::Valid<SacParams> {
+    SacParams { discount: 0.0, ..sac().into_inner() }.check().unwrap()
+}
+
+/// A fixed batch of 128 random transitions with reward = a smooth function of (s, a), some
+/// terminal, so the target mixes reward and bootstrapped value.
+fn fixed_batch(rng: &mut ChaCha8Rng) -> Batch {
+    let n = 128;
+    let mut m = |cols: usize| {
+        Matrix::from_vec(
+            n,
+            cols,
+            (0..n * cols).map(|_| rng.random_range(-1.0..1.0)).collect(),
+        )
+    };
+    let (obs, actions, next_obs) = (m(OBS), m(ACT), m(OBS));
+    let rewards = (0..n)
+        .map(|i| obs.row(i)[0] + 0.5 * actions.row(i)[1])
+        .collect();
+    let terminals = (0..n).map(|i| f32::from(u8::from(i % 4 == 0))).collect();
+    Batch {
+        obs,
+        actions,
+        rewards,
+        next_obs,
+        terminals,
+    }
+}
+
+fn policy(rng: &mut ChaCha8Rng) -> Policy {
+    Policy::new(OBS, ACT, vec![16, 16], 0.1, 1e-3, rng)
+}
+
+fn mean(v: &[f32]) -> f32 {
+    v.iter().sum::<f32>() / v.len() as f32
+}
+
+#[test]
+fn q_prime_training_reduces_its_loss_on_a_fixed_batch() {
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let params = QPrimeParams {
+        loss_passes: 3,
+        target_passes: 4,
+        ..QPrimeParams::default()
+    }
+    .check()
+    .unwrap();
+    let mut q = QPrimeCritic::new(&params, &myopic(), OBS, ACT, &mut rng);
+    let losses: Vec<f32> = (0..1000).map(|_| q.update(&batch, &pi, &mut rng)).collect();
+    assert!(losses.iter().all(|l| l.is_finite()));
+    // The dropout noise (p = 0.2) keeps a floor under the loss: halving it is real learning.
+    let (first, last) = (mean(&losses[..10]), mean(&losses[990..]));
+    assert!(last < 0.5 * first, "loss {first} -> {last}");
+    assert_eq!(q.updates(), 1000);
+}
+
+#[test]
+fn ensemble_training_reduces_its_loss_on_a_fixed_batch() {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let mut e = EnsembleCritics::new(
+        &EnsembleParams::default().check().unwrap(),
+        &myopic(),
+        OBS,
+        ACT,
+        &mut rng,
+    );
+    let losses: Vec<f32> = (0..400).map(|_| e.update(&batch, &pi, &mut rng)).collect();
+    let (first, last) = (mean(&losses[..10]), mean(&losses[390..]));
+    assert!(last < 0.2 * first, "loss {first} -> {last}");
+    assert_eq!(e.nets().len(), 3);
+}
+
+#[test]
+fn a_hard_target_update_copies_every_n_steps() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let params = QPrimeParams {
+        target_update: TargetUpdate::Hard { every: 3 },
+        ..QPrimeParams::default()
+    }
+    .check()
+    .unwrap();
+    let mut q = QPrimeCritic::new(&params, &sac(), OBS, ACT, &mut rng);
+    let target_of = |q: &QPrimeCritic| {
+        let t = q.named_tensors();
+        let bytes = to_safetensors_bytes(&t).unwrap();
+        let map = from_safetensors_bytes(&bytes).unwrap();
+        (
+            map["q_prime.fc0.weight"].1.clone(),
+            map["q_prime_target.fc0.weight"].1.clone(),
+        )
+    };
+    for step in 1..=6 {
+        q.update(&batch, &pi, &mut rng);
+        let (net, target) = target_of(&q);
+        assert_eq!(net == target, step % 3 == 0, "after update {step}");
+    }
+}
+
+/// Saving and loading mid-training continues exactly: same next loss, bit for bit (a fresh Q′
+/// must draw the same random numbers on its first update as one that has trained).
+#[test]
+fn checkpoints_round_trip_exactly() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let qp = QPrimeParams::default().check().unwrap();
+    let ep = EnsembleParams { members: 2 }.check().unwrap();
+    let mut q = QPrimeCritic::new(&qp, &sac(), OBS, ACT, &mut rng);
+    let mut e = EnsembleCritics::new(&ep, &sac(), OBS, ACT, &mut rng);
+    for _ in 0..5 {
+        q.update(&batch, &pi, &mut rng);
+        e.update(&batch, &pi, &mut rng);
+    }
+    let mut tensors = q.named_tensors();
+    tensors.extend(e.named_tensors());
+    let map = from_safetensors_bytes(&to_safetensors_bytes(&tensors).unwrap()).unwrap();
+    let mut fresh = ChaCha8Rng::seed_from_u64(99);
+    let (mut q2, mut e2) = (
+        QPrimeCritic::new(&qp, &sac(), OBS, ACT, &mut fresh),
+        EnsembleCritics::new(&ep, &sac(), OBS, ACT, &mut fresh),
+    );
+    q2.load_named(&map).unwrap();
+    e2.load_named(&map).unwrap();
+    assert_eq!(q2.updates(), 5);
+    let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(4), ChaCha8Rng::seed_from_u64(4));
+    assert_eq!(
+        q.update(&batch, &pi, &mut r1).to_bits(),
+        q2.update(&batch, &pi, &mut r2).to_bits()
+    );
+    assert_eq!(
+        e.update(&batch, &pi, &mut r1).to_bits(),
+        e2.update(&batch, &pi, &mut r2).to_bits()
+    );
+}
+
+#[test]
+fn invalid_settings_name_the_field() {
+    let err = |p: QPrimeParams| match p.check() {
+        Err(SacError::Invalid { field, .. }) => field,
+        other => panic!("expected an error, got {other:?}"),
+    };
+    assert_eq!(
+        err(QPrimeParams {
+            p: 1.0,
+            ..QPrimeParams::default()
+        }),
+        "p"
+    );
+    assert_eq!(
+        err(QPrimeParams {
+            p: -0.1,
+            ..QPrimeParams::default()
+        }),
+        "p"
+    );
+    assert_eq!(
+        err(QPrimeParams {
+            loss_passes: 0,
+            ..QPrimeParams::default()
+        }),
+        "loss_passes"
+    );
+    assert_eq!(
+        err(QPrimeParams {
+            target_passes: 0,
+            ..QPrimeParams::default()
+        }),
+        "target_passes"
+    );
+    assert_eq!(
+        err(QPrimeParams {
+            target_update: TargetUpdate::Soft { tau: 0.0 },
+            ..QPrimeParams::default()
+        }),
+        "target_update.soft.tau"
+    );
+    assert_eq!(
+        err(QPrimeParams {
+            target_update: TargetUpdate::Hard { every: 0 },
+            ..QPrimeParams::default()
+        }),
+        "target_update.hard.every"
+    );
+    assert!(matches!(
+        EnsembleParams { members: 0 }.check(),
+        Err(SacError::Invalid {
+            field: "members",
+            ..
+        })
+    ));
+}
