@@ -392,7 +392,7 @@ fn compare_state(sac: &Sac, oracle: &Oracle, step: usize, moments: bool) -> Res<
             continue;
         } else if name.contains(".exp_avg_sq.") {
             // coadapt-nn's Adam takes 1 − β2 from β2 as f32 (0.999f32): 1.29e-5 below torch's
-            // 1 − 0.999 (crates/nn/REQUEST_adam_betas_f64.md).
+            // 1 − 0.999 (nn keeps Adam's betas in f32; see the issue-3 closing note).
             (rel_err(ours, theirs), 3e-5)
         } else {
             // exp_avg holds the (clamped) gradients: relative to the tensor's scale.
