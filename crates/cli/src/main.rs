@@ -33,7 +33,9 @@ struct StderrLogger;
 
 impl log::Log for StderrLogger {
     fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
-        metadata.level() <= log::Level::Warn
+        // Our crates and MuJoCo only: the SVG rasteriser warns about harmless empty shapes.
+        let ours = ["coadapt", "mujoco"].iter().any(|p| metadata.target().starts_with(p));
+        ours && metadata.level() <= log::Level::Warn
     }
 
     fn log(&self, record: &log::Record<'_>) {

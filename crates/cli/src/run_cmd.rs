@@ -30,6 +30,9 @@ pub struct RunArgs {
     /// No progress bar (logs one line per design instead).
     #[arg(long)]
     quiet: bool,
+    /// Do not write the HTML report (DIR/report/index.html) when the run finishes.
+    #[arg(long)]
+    no_report: bool,
 }
 
 /// A failed command: usage errors exit with 2, failures while running with 1.
@@ -133,7 +136,20 @@ pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
         );
     }
     println!("run directory: {}", dir.root().display());
+    if !args.no_report {
+        write_report(dir.root());
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The finished run's report in `DIR/report/`; a failure here is reported, not fatal: the
+/// run's results are complete without it.
+fn write_report(run_dir: &std::path::Path) {
+    let out = run_dir.join("report");
+    match coadapt_report::generate(&[run_dir.to_path_buf()], &out, &coadapt_report::ReportOptions::default()) {
+        Ok(report) => println!("report: {}", report.index.display()),
+        Err(e) => eprintln!("warning: the run finished, but its report failed: {e}"),
+    }
 }
 
 fn open_session(args: &RunArgs) -> Result<Session, CliError> {
