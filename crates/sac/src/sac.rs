@@ -220,21 +220,13 @@ struct PolicyPass {
     grad_q: Matrix,
     /// d policy loss / d (s, ã).
     grad_input: Matrix,
-    /// Parameter gradients of this pass, which rlkit discards (zero_grad before the critic
-    /// step); `Mlp::backward` always computes them.
-    discarded: Grads,
 }
 
 impl PolicyPass {
-    /// d policy loss / d (s, ã) from `grad_q`.
+    /// d policy loss / d (s, ã) from `grad_q`. The critic's parameter gradients of this loss
+    /// are never formed: rlkit discards them (zero_grad before the critic step).
     fn backward(&mut self, q: &Mlp) {
-        self.discarded.zero();
-        q.backward(
-            &self.tape,
-            &self.grad_q,
-            &mut self.discarded,
-            Some(&mut self.grad_input),
-        );
+        q.backward_input(&mut self.tape, &self.grad_q, &mut self.grad_input);
     }
 }
 
@@ -260,7 +252,6 @@ impl CriticScratch {
                 tape: Tape::new(),
                 grad_q: Matrix::default(),
                 grad_input: Matrix::default(),
-                discarded: Grads::zeros_like(net),
             },
             target: Matrix::default(),
             target_scratch: Tape::new(),
@@ -516,15 +507,15 @@ impl Sac {
             log_pi: mean(&ws.pi.log_prob),
         };
 
-        // Gradients at the pre-update parameters: d policy loss / d (s, ã) through Q1 and Q2
-        // ∥ the critics' own parameter gradients.
+        // Gradients at the pre-update parameters, one critic per thread (equal work): d policy
+        // loss / d (s, ã) through it and its own loss's parameter gradients.
         rayon::join(
             || {
                 ws.c1.for_policy.backward(q1);
-                ws.c2.for_policy.backward(q2);
+                ws.c1.own.backward(q1);
             },
             || {
-                ws.c1.own.backward(q1);
+                ws.c2.for_policy.backward(q2);
                 ws.c2.own.backward(q2);
             },
         );
