@@ -15,6 +15,9 @@
 //! name = "ratio-2"
 //! config = "cpu"
 //! set.method.schedule = { ratio = { explore = 2 } }   # field overrides, as in a config file
+//!
+//! [set.designs]                # overrides for every method, applied before each method's own
+//! total = 20
 //! ```
 //!
 //! Expansion is row-major in file order: methods, then envs, then seeds, so the run with task
@@ -53,6 +56,10 @@ pub struct SweepFile {
     /// Bodies every method runs on (unique, at least one); absent = each method's config's env.
     #[serde(default)]
     pub envs: Option<Vec<EnvKind>>,
+    /// Overrides applied to every method's config before its own `set` (a shared budget),
+    /// nested as in a config file (`[set.designs]`).
+    #[serde(default)]
+    pub set: toml::Table,
 }
 
 /// One method of a sweep: a base config and the fields it changes.
@@ -274,7 +281,7 @@ impl SweepFile {
         }
         let mut runs = Vec::new();
         for method in &self.methods {
-            let base_cfg = method.resolve(base)?;
+            let base_cfg = method.resolve(base, &self.set)?;
             let envs = self.envs.clone().unwrap_or_else(|| vec![base_cfg.env]);
             for env in envs {
                 for &seed in &seeds {
@@ -289,14 +296,15 @@ impl SweepFile {
 }
 
 impl MethodSpec {
-    /// The base config with the overrides applied and the method's name set.
-    fn resolve(&self, base: &Path) -> Result<Config, SweepError> {
+    /// The base config with the sweep's `shared` overrides, then the method's, applied and the
+    /// method's name set.
+    fn resolve(&self, base: &Path, shared: &toml::Table) -> Result<Config, SweepError> {
         let err = |source| SweepError::Method { method: self.name.clone(), source };
         for field in ["name", "seed"] {
-            if self.set.contains_key(field) {
+            if let Some(value) = self.set.get(field).or(shared.get(field)) {
                 return Err(err(ConfigError::Range {
                     field: format!("set.{field}"),
-                    value: self.set[field].to_string(),
+                    value: value.to_string(),
                     allowed: "set by the sweep (method name, seeds), not overridable".into(),
                 }));
             }
@@ -312,6 +320,7 @@ impl MethodSpec {
         let toml::Value::Table(mut table) = toml::Value::try_from(&cfg).expect("a Config always serializes") else {
             unreachable!("a Config serializes to a table")
         };
+        merge(&mut table, shared);
         merge(&mut table, &self.set);
         let mut cfg: Config = toml::Value::Table(table)
             .try_into()
