@@ -1,5 +1,6 @@
 //! `coadapt`: data-efficient co-adaptation of robot morphology and controller.
 
+mod analyze_cmd;
 mod env_cmd;
 mod report_cmd;
 mod run_cmd;
@@ -26,6 +27,8 @@ enum Command {
     Sweep(sweep_cmd::SweepArgs),
     /// Look at the design-parametrised bodies: draw one, or roll out a policy.
     Env(env_cmd::EnvArgs),
+    /// Analyse a run directory (the start-state-variance analysis); the report draws it.
+    Analyze(analyze_cmd::AnalyzeArgs),
 }
 
 /// Prints warnings and errors of the library crates (MuJoCo's among them) to stderr.
@@ -65,6 +68,7 @@ fn main() -> ExitCode {
         Command::Report(args) => report_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::Runtime),
         Command::Sweep(args) => sweep_cmd::run(args).map_err(run_cmd::CliError::from_sweep),
         Command::Env(args) => env_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::from_env),
+        Command::Analyze(args) => analyze_cmd::run(args).map(|()| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

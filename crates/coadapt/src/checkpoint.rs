@@ -12,6 +12,7 @@
 //! `ckpt-*` is always complete; one whose files do not match their manifest (a torn disk write)
 //! is skipped for the previous one.
 
+use crate::guard::GuardState;
 use crate::config::ValidConfig;
 use crate::fsio::{crc32c, sync_dir, write_atomic};
 use crate::rundir::{BestDesign, DesignRecord, LogLengths, RunDir};
@@ -34,6 +35,9 @@ struct Progress {
     best: Option<BestDesign>,
     design_states: Matrix,
     logs: LogLengths,
+    /// Absent in checkpoints written before the guard existed.
+    #[serde(default)]
+    guard: GuardState,
 }
 
 /// Name → (bytes, CRC-32C) of each file of a checkpoint.
@@ -61,6 +65,7 @@ fn encode(s: &RunState, logs: LogLengths) -> Result<Vec<(&'static str, Vec<u8>)>
         best: s.best.clone(),
         design_states: s.design_states.clone(),
         logs,
+        guard: s.guard,
     };
     let state = serde_json::to_vec_pretty(&progress).expect("progress always serializes");
     let mut pop_tensors = s.pop.named_tensors();
@@ -116,17 +121,29 @@ fn checkpoint_names(root: &Path) -> Result<Vec<String>, RunError> {
 /// Restores the newest checkpoint whose files match their manifest, cutting the logs back to
 /// where they stood then. `None` when the run has no checkpoint yet.
 pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
-    let root = dir.path("checkpoints");
-    let mut names = checkpoint_names(&root)?;
+    let Some((state, logs)) = newest_usable(&dir.path("checkpoints"), cfg)? else { return Ok(None) };
+    dir.truncate_logs(&logs)?;
+    Ok(Some(state))
+}
+
+/// The newest usable checkpoint of the run in `run_dir`, read only: the logs are left as they
+/// are (for analyses of a finished or running run).
+pub fn read_latest(run_dir: &Path, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
+    Ok(newest_usable(&run_dir.join("checkpoints"), cfg)?.map(|(state, _)| state))
+}
+
+/// The newest checkpoint under `root` whose files match their manifest, skipping (with a
+/// warning) newer damaged ones; an error when every one is damaged.
+fn newest_usable(root: &Path, cfg: &ValidConfig) -> Result<Option<(RunState, LogLengths)>, RunError> {
+    let mut names = checkpoint_names(root)?;
     let mut failures = Vec::new();
     while let Some(name) = names.pop() {
         match load(&root.join(&name), cfg) {
-            Ok((state, logs)) => {
+            Ok(found) => {
                 for (bad, why) in &failures {
                     eprintln!("warning: checkpoint {bad} skipped: {why}");
                 }
-                dir.truncate_logs(&logs)?;
-                return Ok(Some(state));
+                return Ok(Some(found));
             }
             Err(e) => failures.push((name, e.to_string())),
         }
@@ -154,6 +171,8 @@ fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunErr
     state.global_episode = progress.global_episode;
     state.best = progress.best;
     state.design_states = progress.design_states;
+    state.guard = progress.guard;
+    state.apply_lr_scale();
     Ok((state, progress.logs))
 }
 

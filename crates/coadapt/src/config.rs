@@ -4,6 +4,7 @@
 //! the only way to get a [`ValidConfig`], which is what [`crate::run`] takes. Every error names
 //! the field, its value and the allowed range.
 
+use crate::guard::GuardParams;
 use coadapt_design::{Selection, SelectionParams, SourceKind};
 use coadapt_env::EnvKind;
 use coadapt_sac::{EnsembleParams, QPrimeParams, ReplayParams, SacParams, Valid};
@@ -30,6 +31,8 @@ pub struct Config {
     pub method: SelectionParams,
     /// When checkpoints are written and how many are kept.
     pub checkpoint: CheckpointParams,
+    /// Divergence detection and rollback.
+    pub guard: GuardParams,
     /// Q′ (Alg. 4): an extra population critic with MC dropout, trained on the population
     /// batches; `method.source = "q-prime"` reads it. Absent: no Q′ (the baseline).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -83,6 +86,7 @@ impl Default for Config {
             buffers: ReplayParams::default(),
             method: SelectionParams::default(),
             checkpoint: CheckpointParams::default(),
+            guard: GuardParams::default(),
             q_prime: None,
             ensemble: None,
         }
@@ -197,6 +201,8 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("qprime-2to1", include_str!("../../../configs/qprime-2to1.toml")),
     ("ensemble-3", include_str!("../../../configs/ensemble-3.toml")),
     ("explore-only", include_str!("../../../configs/explore-only.toml")),
+    ("probcritic", include_str!("../../../configs/probcritic.toml")),
+    ("start-state-variance", include_str!("../../../configs/start-state-variance.toml")),
 ];
 
 impl Config {
@@ -242,6 +248,7 @@ impl Config {
     pub fn check(self) -> Result<ValidConfig, ConfigError> {
         self.designs.check(self.env.presets().len())?;
         self.checkpoint.check()?;
+        self.guard.check()?;
         let replay = self.buffers.clone().check().map_err(|e| nested_sac("buffers", e))?;
         let sac = self.sac.clone().check().map_err(|e| nested_sac("sac", e))?;
         let selection = self.method.check().map_err(|e| ConfigError::Nested(format!("method.{e}")))?;
@@ -260,6 +267,8 @@ impl Config {
             SourceKind::DeterministicQ => None,
             SourceKind::QPrime => self.q_prime.is_none().then_some(("q-prime", "[q_prime]")),
             SourceKind::Ensemble => self.ensemble.is_none().then_some(("ensemble", "[ensemble]")),
+            SourceKind::ProbCritic => self.sac.dropout.is_none().then_some(("prob-critic", "[sac.dropout]")),
+            SourceKind::StartStateVariance => None,
         };
         match missing {
             None => Ok(()),

@@ -7,7 +7,7 @@
 
 use crate::config::{ConfigError, ValidConfig};
 use crate::RunError;
-use coadapt_design::{DeterministicQ, Ensemble, PolicyQ, QPrime, SourceKind, Uncertainty};
+use coadapt_design::{DeterministicQ, Ensemble, PolicyQ, QPrime, SourceKind, StartStateVariance, Uncertainty};
 use coadapt_nn::{NamedTensor, TensorMap};
 use coadapt_sac::{Batch, EnsembleCritics, Policy, QPrimeCritic, Sac, SacError};
 use rand::Rng;
@@ -60,6 +60,18 @@ impl PopCritics {
         }
     }
 
+    /// The critic π_pop's policy loss bootstraps from instead of SAC's twin Q, if any (an
+    /// ensemble member).
+    pub fn policy_critic(&self) -> Option<&coadapt_nn::Mlp> {
+        self.ensemble.as_ref().and_then(EnsembleCritics::policy_critic)
+    }
+
+    /// Sets every critic's learning rate to `scale` × its configured one.
+    pub fn set_lr_scale(&mut self, scale: f32) {
+        self.q_prime.iter_mut().for_each(|q| q.set_lr_scale(scale));
+        self.ensemble.iter_mut().for_each(|e| e.set_lr_scale(scale));
+    }
+
     /// Every tensor of every critic (they go into the population checkpoint file).
     pub fn named_tensors(&self) -> Vec<NamedTensor<'_>> {
         let mut t = self.q_prime.as_ref().map(QPrimeCritic::named_tensors).unwrap_or_default();
@@ -80,7 +92,8 @@ impl PopCritics {
 }
 
 /// The method's design-uncertainty source (`method.source`) over the population networks:
-/// π_pop with Q_pop1, Q′ (T = `method.passes` dropout passes) or the ensemble members.
+/// π_pop with Q_pop1 (deterministic, with its own dropout, or over sampled actions), Q′
+/// (T = `method.passes` dropout passes) or the ensemble members.
 pub fn uncertainty_source<'a>(cfg: &ValidConfig, pop: &'a Sac, critics: &'a PopCritics) -> Result<Box<dyn Uncertainty + 'a>, RunError> {
     let (policy, act) = (&pop.policy.net, pop.act_dim());
     let missing = |value: &str, section: &str| {
@@ -100,5 +113,10 @@ pub fn uncertainty_source<'a>(cfg: &ValidConfig, pop: &'a Sac, critics: &'a PopC
             let e = critics.ensemble.as_ref().ok_or_else(|| missing("ensemble", "[ensemble]"))?;
             Box::new(Ensemble::new(policy, e.nets().collect(), act)?)
         }
+        SourceKind::ProbCritic => {
+            let d = pop.params().dropout.as_ref().ok_or_else(|| missing("prob-critic", "[sac.dropout]"))?;
+            Box::new(QPrime::new(policy, &pop.q1, act, d.spec(), cfg.method.passes)?)
+        }
+        SourceKind::StartStateVariance => Box::new(StartStateVariance::new(&pop.policy, &pop.q1, cfg.method.actions)?),
     })
 }

@@ -7,10 +7,12 @@
 //! - [`state`] and [`checkpoint`]: everything a run needs to continue exactly after a stop;
 //! - [`rundir`]: the files a run writes.
 
+pub mod analysis;
 pub mod checkpoint;
 pub mod config;
 pub mod critics;
 mod fsio;
+pub mod guard;
 mod run;
 pub mod rundir;
 pub mod session;
@@ -79,6 +81,24 @@ pub enum RunError {
     Interrupted {
         /// The run directory.
         dir: PathBuf,
+    },
+    /// A critic diverged again after `max_rollbacks` rollbacks (or before any checkpoint).
+    #[error(
+        "{what} = {value} at episode {episode}: the critics diverged {why}; lower sac.q_lr / sac.policy_lr \
+         or loosen [guard], then `coadapt run --resume {}`",
+        dir.display()
+    )]
+    Diverged {
+        /// The run directory.
+        dir: PathBuf,
+        /// The metric that diverged.
+        what: &'static str,
+        /// Its value.
+        value: f32,
+        /// Global training episode it happened in.
+        episode: u64,
+        /// Why the guard gave up.
+        why: String,
     },
     /// Every checkpoint of the run is damaged.
     #[error("no usable checkpoint: {0}")]

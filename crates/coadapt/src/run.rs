@@ -1,11 +1,13 @@
 //! The co-adaptation loop: Alg. 2 (Luck et al. 2019) and Alg. 4 (Q′) of the seed, in one function.
 
+use crate::analysis::start_state_pool;
 use crate::checkpoint;
 use crate::config::ValidConfig;
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
 use crate::state::{RunState, Streams};
 use crate::RunError;
 use crate::critics::{uncertainty_source, CriticLosses};
+use crate::guard::{self, GuardState};
 use coadapt_design::{estimate_at, sample_rows, DesignChoice, Objective, Phase};
 use coadapt_env::Env;
 use coadapt_nn::Matrix;
@@ -34,7 +36,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
     let mut env = cfg.env.build();
     let mut batches = Batches::default();
     let mut acting = Acting::default();
-    loop {
+    'designs: loop {
         // Alg. 2 line 3: a new design once the current one has had all its episodes.
         if s.design_finished(cfg) {
             if s.history.len() == cfg.designs.total {
@@ -56,6 +58,10 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             } else {
                 None
             };
+            if let Some(d) = losses.as_ref().and_then(|l| guard::check(&cfg.guard, l)) {
+                s = roll_back(cfg, dir, s, d)?;
+                continue 'designs;
+            }
             let eval_return = evaluate(cfg, env.as_mut(), &s.ind, &mut s.streams, &mut acting)?;
             let sps = steps as f32 / t0.elapsed().as_secs_f32();
             record_episode(dir, &mut s, eval_return, losses, sps, env.instabilities())?;
@@ -74,6 +80,37 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
     }
     dir.finish()?;
     Ok(s)
+}
+
+/// The guard's answer to a divergence: the last checkpoint, with every learning rate scaled
+/// by `guard.lr_factor`, logged as `guard/*` metrics and checkpointed again; an error after
+/// `guard.max_rollbacks`.
+fn roll_back(cfg: &ValidConfig, dir: &mut RunDir, s: RunState, d: guard::Divergence) -> Result<RunState, RunError> {
+    let root = dir.root().to_path_buf();
+    let diverged = |why: String| RunError::Diverged { dir: root.clone(), what: d.what, value: d.value, episode: s.global_episode, why };
+    if s.guard.rollbacks >= cfg.guard.max_rollbacks {
+        return Err(diverged(format!("again after {} rollbacks (guard.max_rollbacks)", s.guard.rollbacks)));
+    }
+    let guard = GuardState { lr_scale: s.guard.lr_scale * cfg.guard.lr_factor, rollbacks: s.guard.rollbacks + 1 };
+    let Some(mut restored) = checkpoint::load_latest(dir, cfg)? else {
+        return Err(diverged("before the first checkpoint, so there is nothing to roll back to".into()));
+    };
+    log::warn!(
+        "{} = {} at episode {}: rolling back to episode {} with learning rates × {} (rollback {} of {})",
+        d.what, d.value, s.global_episode, restored.global_episode, guard.lr_scale, guard.rollbacks, cfg.guard.max_rollbacks
+    );
+    restored.guard = guard;
+    restored.apply_lr_scale();
+    let metrics = [
+        ("guard/diverged_value", d.value),
+        ("guard/diverged_at", s.global_episode as f32),
+        ("guard/rollbacks", guard.rollbacks as f32),
+        ("guard/lr_scale", guard.lr_scale),
+    ];
+    dir.log_metrics(restored.global_episode, &metrics)?;
+    // Keeps the event and the smaller step even if an earlier checkpoint is restored later.
+    checkpoint::save(dir, cfg, &mut restored)?;
+    Ok(restored)
 }
 
 /// The design at position `history.len()`: a preset, else the method's choice (Alg. 2 line 16:
@@ -175,17 +212,6 @@ fn start_design(s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunE
     Ok(())
 }
 
-/// Every start state seen so far, one per row.
-fn start_state_pool(buffers: &ReplayBuffers) -> Matrix {
-    let states = buffers.start_states();
-    let mut pool = Matrix::zeros(states.len(), states.obs_dim());
-    for i in 0..states.len() {
-        let (obs, _) = states.get(i).expect("index below len");
-        pool.row_mut(i).copy_from_slice(obs);
-    }
-    pool
-}
-
 /// Scratch of single-observation policy passes during rollouts.
 #[derive(Default)]
 struct Acting {
@@ -256,8 +282,8 @@ struct Batches {
 }
 
 /// Alg. 2 lines 14–15 (Alg. 4 line 15 with Q′): `ind_updates` individual and `pop_updates`
-/// population SAC updates, each population update followed by the extra critics' update on the
-/// same batch. The two sides touch disjoint networks and read the same buffers, so they run on
+/// population SAC updates (π_pop's loss reads an ensemble member when the config says so),
+/// each population update followed by the extra critics' update on the same batch. The two sides touch disjoint networks and read the same buffers, so they run on
 /// two cores at once, each with its own random stream (the result does not depend on timing).
 fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<EpisodeLosses, RunError> {
     let buffers = &s.buffers;
@@ -271,7 +297,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
                 &mut batches.ind,
                 &mut s.streams.ind,
                 |rng, batch| buffers.individual_batch(rng, batch),
-                |_, _, _| {},
+                |sac, batch, rng| sac.update(batch, rng),
             )
         },
         || {
@@ -281,7 +307,11 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
                 &mut batches.pop,
                 &mut s.streams.pop,
                 |rng, batch| buffers.population_batch(rng, batch),
-                |pop, batch, rng| critic_sum = critic_sum.add(critics.update(batch, &pop.policy, rng)),
+                |pop, batch, rng| {
+                    let losses = pop.update_bootstrapping(batch, rng, critics.policy_critic());
+                    critic_sum = critic_sum.add(critics.update(batch, &pop.policy, rng));
+                    losses
+                },
             )
         },
     );
@@ -289,25 +319,25 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
     Ok(EpisodeLosses { ind: ind?, pop: pop?, critics })
 }
 
-/// `n` SAC updates of `sac` on batches drawn by `sample`, each followed by `then` on the same
-/// batch; returns the mean SAC losses.
+/// `n` updates (`update`: SAC's, and whatever trains on the same batch) of `sac` on batches
+/// drawn by `sample`; returns the mean SAC losses.
 fn updates(
     n: usize,
     sac: &mut Sac,
     batch: &mut Batch,
     rng: &mut rand_chacha::ChaCha8Rng,
     mut sample: impl FnMut(&mut rand_chacha::ChaCha8Rng, &mut Batch) -> Result<(), coadapt_sac::SacError>,
-    mut then: impl FnMut(&Sac, &Batch, &mut rand_chacha::ChaCha8Rng),
+    mut update: impl FnMut(&mut Sac, &Batch, &mut rand_chacha::ChaCha8Rng) -> Losses,
 ) -> Result<Losses, RunError> {
     let mut sum = Losses::default();
     for _ in 0..n {
         sample(rng, batch)?;
-        let l = sac.update(batch, rng);
-        then(sac, batch, rng);
+        let l = update(sac, batch, rng);
         (sum.q1, sum.q2, sum.policy) = (sum.q1 + l.q1, sum.q2 + l.q2, sum.policy + l.policy);
+        (sum.q1_mean, sum.log_pi) = (sum.q1_mean + l.q1_mean, sum.log_pi + l.log_pi);
     }
     let k = n.max(1) as f32;
-    Ok(Losses { q1: sum.q1 / k, q2: sum.q2 / k, policy: sum.policy / k, ..Losses::default() })
+    Ok(Losses { q1: sum.q1 / k, q2: sum.q2 / k, policy: sum.policy / k, q1_mean: sum.q1_mean / k, log_pi: sum.log_pi / k })
 }
 
 /// One deterministic episode of the individual policy; its return is the figure logged. Nothing
@@ -355,6 +385,8 @@ fn record_episode(
             ("losses/pop_q1", l.pop.q1),
             ("losses/pop_q2", l.pop.q2),
             ("losses/pop_policy", l.pop.policy),
+            ("charts/q1_mean", l.ind.q1_mean),
+            ("charts/pop_q1_mean", l.pop.q1_mean),
         ]);
         metrics.extend(l.critics.q_prime.map(|v| ("losses/q_prime", v)));
         metrics.extend(l.critics.ensemble.map(|v| ("losses/ensemble", v)));

@@ -1,6 +1,7 @@
 //! Everything that changes during a run. A checkpoint is exactly a [`RunState`], so a resumed
 //! run continues as if it had never stopped.
 
+use crate::guard::GuardState;
 use crate::config::ValidConfig;
 use crate::critics::PopCritics;
 use crate::rundir::{BestDesign, DesignRecord};
@@ -64,9 +65,19 @@ pub struct RunState {
     /// Start states the current design's μ and σ were computed on, to compute them again after
     /// training on it.
     pub design_states: Matrix,
+    /// What the divergence guard has done (learning-rate scale, rollbacks).
+    pub guard: GuardState,
 }
 
 impl RunState {
+    /// Applies the guard's learning-rate scale to every optimiser (after a load or rollback).
+    pub fn apply_lr_scale(&mut self) {
+        let scale = self.guard.lr_scale;
+        self.pop.set_lr_scale(scale);
+        self.ind.set_lr_scale(scale);
+        self.critics.set_lr_scale(scale);
+    }
+
     /// The state before the first design: fresh networks and empty buffers.
     pub fn new(cfg: &ValidConfig) -> Self {
         let env = cfg.env.build();
@@ -87,6 +98,7 @@ impl RunState {
             global_episode: 0,
             best: None,
             design_states: Matrix::default(),
+            guard: GuardState::default(),
         }
     }
 }

@@ -12,7 +12,8 @@ fn shipped_at_smoke_size(name: &str) -> Config {
     let smoke = Config::load("smoke").unwrap();
     cfg.designs = smoke.designs;
     cfg.buffers = smoke.buffers;
-    cfg.sac = smoke.sac;
+    // The method's own SAC knobs (the probabilistic critic) stay; sizes are smoke's.
+    cfg.sac = coadapt_sac::SacParams { dropout: cfg.sac.dropout.clone(), hard_target_every: cfg.sac.hard_target_every, ..smoke.sac };
     cfg.checkpoint = smoke.checkpoint;
     cfg.method.pso = smoke.method.pso;
     cfg.method.start_states = smoke.method.start_states;
@@ -36,7 +37,8 @@ fn sigmas(state: &RunState) -> Vec<f32> {
 
 #[test]
 fn every_shipped_method_config_runs_at_smoke_size() {
-    for name in ["baseline", "qprime-p0.2", "qprime-p0", "qprime-2to1", "ensemble-3", "explore-only"] {
+    let shipped = ["baseline", "qprime-p0.2", "qprime-p0", "qprime-2to1", "ensemble-3", "explore-only", "probcritic", "start-state-variance"];
+    for name in shipped {
         let tmp = tempfile::tempdir().unwrap();
         let cfg = shipped_at_smoke_size(name);
         assert_eq!(cfg.name, name);

@@ -309,3 +309,30 @@ fn shipped_example_sweeps_are_valid() {
     }
     assert!(n >= 1, "no sweep files in {}", dir.display());
 }
+
+/// The top-level `[set]` (a shared budget) applies to every method, and a method's own `set`
+/// wins over it; `name` and `seed` stay the sweep's in both.
+#[test]
+fn a_shared_set_applies_to_every_method_before_its_own() {
+    let text = r#"
+seeds = 1
+
+[set.designs]
+total = 4
+episodes = 5
+
+[[methods]]
+name = "shared"
+config = "smoke"
+
+[[methods]]
+name = "own"
+config = "smoke"
+set.designs.total = 6
+"#;
+    let sweep = sweep(text).unwrap();
+    let designs: Vec<(usize, usize)> = sweep.runs().iter().map(|r| (r.config.designs.total, r.config.designs.episodes)).collect();
+    assert_eq!(designs, [(4, 5), (6, 5)]);
+    let bad = sweep("seeds = 1\nset.seed = 3\n[[methods]]\nname = \"a\"\nconfig = \"smoke\"\n").unwrap_err();
+    assert!(bad.to_string().contains("set.seed"), "{bad}");
+}

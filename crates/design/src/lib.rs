@@ -18,4 +18,4 @@ pub use select::{
     DesignChoice, SelectError, Selection, SelectionParams, SelectionParamsError, SourceKind, estimate_at,
     random_design, sample_rows,
 };
-pub use sources::{DeterministicQ, Ensemble, PolicyQ, QPrime, PolicyQError, QFunction, Uncertainty, substitute_designs};
+pub use sources::{DeterministicQ, Ensemble, PolicyQ, QPrime, StartStateVariance, PolicyQError, QFunction, Uncertainty, substitute_designs};

@@ -20,6 +20,12 @@ pub enum SourceKind {
     QPrime,
     /// μ, σ over the members of a population Q-ensemble.
     Ensemble,
+    /// μ, σ over T dropout passes of SAC's own Q_pop1 (the probabilistic critic), one mask
+    /// shared by all rows per pass.
+    ProbCritic,
+    /// μ = mean, σ = standard deviation over the start states of Q_pop1, each state's Q
+    /// averaged over A sampled policy actions (the start-state-variance heuristic).
+    StartStateVariance,
 }
 
 /// How designs after the presets are chosen: a method. The default is the baseline
@@ -38,8 +44,12 @@ pub struct SelectionParams {
     /// Start states sampled, with replacement, from the start-state buffer for each choice
     /// (reference: 32). At least 1.
     pub start_states: usize,
-    /// T: stochastic passes per estimate of a sampling source (`q-prime`; seed: 10). At least 1.
+    /// T: stochastic passes per estimate of a sampling source (`q-prime`, `prob-critic`; seed:
+    /// 10). At least 1.
     pub passes: usize,
+    /// A: policy actions sampled per start state by `start-state-variance` (seed: 50). At
+    /// least 1.
+    pub actions: usize,
     /// The search for every objective but `random`.
     pub pso: PsoParams,
 }
@@ -53,6 +63,7 @@ impl Default for SelectionParams {
             schedule: Schedule::Alternate,
             start_states: 32,
             passes: 10,
+            actions: 50,
             pso: PsoParams::default(),
         }
     }
@@ -78,6 +89,9 @@ pub enum SelectionParamsError {
     /// `passes` is 0.
     #[error("passes = 0: must be at least 1")]
     Passes,
+    /// `actions` is 0.
+    #[error("actions = 0: must be at least 1")]
+    Actions,
     /// A field of `pso`.
     #[error(transparent)]
     Pso(#[from] PsoParamsError),
@@ -99,6 +113,9 @@ impl SelectionParams {
         }
         if self.passes == 0 {
             return Err(SelectionParamsError::Passes);
+        }
+        if self.actions == 0 {
+            return Err(SelectionParamsError::Actions);
         }
         Ok(Selection { pso: self.pso.check()?, params: self.clone() })
     }

@@ -55,7 +55,7 @@ fn q_prime(p: f32, xs: &[f32], updates: usize, seed: u64) -> (Policy, QPrimeCrit
 fn ensemble(xs: &[f32], updates: usize, seed: u64) -> (Policy, EnsembleCritics) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let policy = zero_policy(&mut rng);
-    let params = EnsembleParams { members: 3 }.check().unwrap();
+    let params = EnsembleParams { members: 3, ..Default::default() }.check().unwrap();
     let mut e = EnsembleCritics::new(&params, &sac_params(), 1, 1, &mut rng);
     for _ in 0..updates {
         e.update(&batch(xs, &mut rng), &policy, &mut rng);

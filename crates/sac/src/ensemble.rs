@@ -20,11 +20,25 @@ use crate::{SacError, SacParams};
 pub struct EnsembleParams {
     /// N: members, at least 1 and at most the population batch (each needs a row of it).
     pub members: usize,
+    /// The critic π_pop's policy loss bootstraps from: one member (the seed's §3.3), or SAC's
+    /// own twin Q.
+    pub policy_critic: PolicyCritic,
+}
+
+/// Which critic the population policy's loss reads (`policy_critic = { member = 0 }` or
+/// `"twin-q"`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum PolicyCritic {
+    /// SAC's min(Q1, Q2), as without an ensemble.
+    TwinQ,
+    /// Ensemble member k (0-based).
+    Member(usize),
 }
 
 impl Default for EnsembleParams {
     fn default() -> Self {
-        Self { members: 3 }
+        Self { members: 3, policy_critic: PolicyCritic::Member(0) }
     }
 }
 
@@ -32,6 +46,9 @@ impl EnsembleParams {
     /// Checks every field.
     pub fn check(self) -> Result<Valid<Self>, SacError> {
         require(self.members >= 1, "members", self.members, "at least 1")?;
+        if let PolicyCritic::Member(k) = self.policy_critic {
+            require(k < self.members, "policy_critic.member", k, "below members (0-based)")?;
+        }
         Ok(Valid::checked(self))
     }
 }
@@ -58,10 +75,18 @@ struct Workspace {
 pub struct EnsembleCritics {
     sac: SacParams,
     members: Vec<Critic>,
+    policy_critic: PolicyCritic,
     ws: Workspace,
 }
 
 impl EnsembleCritics {
+    /// Sets every member's learning rate to `scale` × SAC's `q_lr` (the divergence guard's
+    /// smaller step).
+    pub fn set_lr_scale(&mut self, scale: f32) {
+        let lr = self.sac.q_lr * scale;
+        self.members.iter_mut().for_each(|m| m.adam.lr = lr);
+    }
+
     /// N fresh critics shaped as SAC's Q nets, drawn from `rng` one after another.
     pub fn new(
         params: &Valid<EnsembleParams>,
@@ -77,7 +102,16 @@ impl EnsembleCritics {
         Self {
             sac: (**sac).clone(),
             members,
+            policy_critic: params.policy_critic,
             ws: Workspace::default(),
+        }
+    }
+
+    /// The member π_pop bootstraps from (`None`: SAC's twin Q).
+    pub fn policy_critic(&self) -> Option<&Mlp> {
+        match self.policy_critic {
+            PolicyCritic::TwinQ => None,
+            PolicyCritic::Member(k) => Some(&self.members[k].net),
         }
     }
 

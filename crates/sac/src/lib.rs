@@ -12,6 +12,7 @@
 pub mod buffer;
 mod codec;
 mod critic;
+pub mod dropout;
 pub mod ensemble;
 mod error;
 pub mod loss;
@@ -24,7 +25,8 @@ pub use buffer::{
     Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams,
     StartStates, Transition,
 };
-pub use ensemble::{EnsembleCritics, EnsembleParams};
+pub use ensemble::{EnsembleCritics, EnsembleParams, PolicyCritic};
+pub use dropout::{CriticDropout, CriticMasks, Passes};
 pub use error::SacError;
 pub use params::Valid;
 pub use policy::{Policy, PolicySample};

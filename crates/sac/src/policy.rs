@@ -303,8 +303,10 @@ pub fn fill_normal(noise: &mut Matrix, rows: usize, cols: usize, rng: &mut impl 
         .for_each(|v| *v = rng.sample(StandardNormal));
 }
 
-/// Actions a = tanh(m + s·ε) and their log-probs from the network output `out` and noise ε.
-fn squash(out: &Matrix, noise: &Matrix, actions: &mut Matrix, log_probs: &mut Vec<f32>) {
+/// Actions a = tanh(m + s·ε) and their log-probs from the network output `out` (rows of mean
+/// ++ log-std, the log-std clamped) and noise ε (`rows × act`). Public so that a caller that
+/// needs many actions per state can run the network once and repeat its output rows.
+pub fn squash(out: &Matrix, noise: &Matrix, actions: &mut Matrix, log_probs: &mut Vec<f32>) {
     let a = out.cols / 2;
     assert_eq!(
         noise.shape(),

@@ -53,7 +53,7 @@ impl TargetUpdate {
     }
 
     /// Moves `target` toward `net` after update number `step` (1-based).
-    fn apply(&self, net: &Mlp, target: &mut Mlp, step: u64) {
+    pub(crate) fn apply(&self, net: &Mlp, target: &mut Mlp, step: u64) {
         match *self {
             Self::Soft { tau } => target.soft_update_from(net, tau),
             Self::Hard { every } if step.is_multiple_of(every) => target.copy_from(net),
@@ -177,6 +177,11 @@ impl QPrimeCritic {
     /// The dropout every pass through Q′ uses (never switched off).
     pub fn dropout(&self) -> DropoutSpec {
         self.params.dropout()
+    }
+
+    /// Sets the learning rate to `scale` × SAC's `q_lr` (the divergence guard's smaller step).
+    pub fn set_lr_scale(&mut self, scale: f32) {
+        self.critic.adam.lr = self.sac.q_lr * scale;
     }
 
     /// Updates done.

@@ -3,27 +3,21 @@
 //! gradient clamping (the reference hooks a clamp to ±1 on every Q and policy gradient),
 //! Polyak-averaged targets after every update.
 //!
-//! The uncertainty variants (issue 4) are meant as additions around [`Sac::update`], built from
-//! the same pieces ([`crate::loss`], [`Policy::sample_no_grad`], `Mlp::forward` with dropout
-//! masks), not as changes to it:
-//! - Q′: its own net, target and Adam, updated after `pop.update(batch)` on the same batch:
-//!   a′ from π_pop via [`Policy::sample_no_grad`], `next_value` = mean of T target passes,
-//!   [`soft_targets`], then U passes of [`critic_loss`] whose gradients `Mlp::backward`
-//!   accumulates (scaled by 1/U). Nothing in `Sac` reads it.
-//! - Ensembles: N critics, member k regressed with [`critic_loss`] on its rows of the batch
-//!   (targets from [`soft_targets`] over the whole batch); [`policy_loss`] takes the member the
-//!   policy bootstraps from twice (its tie rule then gives that member the whole gradient).
-//! - Dropout inside Q1/Q2: masks passed to the forwards already in `update_with_noise`; U, T
-//!   and W become loops around the same calls.
+//! With `[sac.dropout]` ([`CriticDropout`]) Q1 and Q2 become the probabilistic critic of the
+//! seed (§3.2, §4.3): every pass through them carries dropout masks from [`Noise`]: U passes in
+//! each Q loss, T target passes (or test mode), W passes in the policy loss (or test mode). The
+//! extra population critics (Q′, ensembles) live outside `Sac` and reuse [`crate::loss`].
 
 use std::path::Path;
 
-use coadapt_nn::{Adam, Grads, Matrix, Mlp, MlpSpec, NamedTensor, Tape, TensorMap};
+use coadapt_nn::{Adam, DropoutMasks, Grads, Matrix, Mlp, MlpSpec, NamedTensor, Tape, TensorMap};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::SacError;
 use crate::buffer::Batch;
+use crate::dropout::{CriticDropout, CriticMasks};
+use crate::qprime::TargetUpdate;
 use crate::loss::{action_grads, critic_loss, min_value, policy_loss, q_input, soft_targets};
 use crate::params::{Valid, require};
 use crate::policy::{Policy, PolicySample, fill_normal};
@@ -56,6 +50,14 @@ pub struct SacParams {
     pub q_last_init: f32,
     /// Policy output weights and bias start uniform in `±policy_last_init` (rlkit: 1e-3).
     pub policy_last_init: f32,
+    /// When set, each target net becomes an exact copy of its critic every this many updates
+    /// instead of the τ-average after each (the seed's hard target update; at least 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hard_target_every: Option<u64>,
+    /// MC dropout inside Q1 and Q2: the probabilistic critic (`[sac.dropout]`). Absent:
+    /// deterministic critics.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dropout: Option<CriticDropout>,
 }
 
 impl Default for SacParams {
@@ -73,6 +75,8 @@ impl Default for SacParams {
             hidden_bias_init: 0.1,
             q_last_init: 3e-3,
             policy_last_init: 1e-3,
+            hard_target_every: None,
+            dropout: None,
         }
     }
 }
@@ -150,6 +154,12 @@ impl SacParams {
             self.policy_last_init,
             "finite and >= 0",
         )?;
+        if let Some(every) = self.hard_target_every {
+            require(every >= 1, "hard_target_every", every, "at least 1")?;
+        }
+        if let Some(d) = &self.dropout {
+            d.check()?;
+        }
         Ok(Valid::checked(self))
     }
 }
@@ -169,13 +179,18 @@ pub struct Losses {
     pub log_pi: f32,
 }
 
-/// The reparameterisation noise of one update: ε for π(·|s) and for π(·|s′), `rows × act`.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// The noise of one update: ε for π(·|s) and for π(·|s′) (`rows × act`), and with a
+/// probabilistic critic the dropout masks of every pass through Q1, Q2 and their targets.
+#[derive(Clone, Debug, Default)]
 pub struct Noise {
     /// ε of the policy pass on the batch observations (the policy loss).
     pub obs: Matrix,
     /// ε of the policy pass on the next observations (the targets).
     pub next_obs: Matrix,
+    /// Q1's (and Q̄1's) dropout masks; empty for deterministic critics.
+    pub q1: CriticMasks,
+    /// Q2's (and Q̄2's) dropout masks; empty for deterministic critics.
+    pub q2: CriticMasks,
 }
 
 impl Noise {
@@ -204,16 +219,8 @@ struct CriticPass {
     grads: Grads,
 }
 
-impl CriticPass {
-    /// The critic loss's parameter gradients from `grad_q`.
-    fn backward(&mut self, q: &Mlp) {
-        self.grads.zero();
-        q.backward(&self.tape, &self.grad_q, &mut self.grads, None);
-    }
-}
-
 /// A critic's pass on (s, ã), through which the policy loss reaches the policy.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 struct PolicyPass {
     tape: Tape,
     /// d policy loss / d Q(s, ã).
@@ -234,9 +241,11 @@ impl PolicyPass {
 #[derive(Clone, Debug)]
 struct CriticScratch {
     own: CriticPass,
-    for_policy: PolicyPass,
-    /// Q̄(s′, a′) of this critic's target net.
+    /// One per policy-loss pass (W; 1 without dropout or in test mode).
+    for_policy: Vec<PolicyPass>,
+    /// V̄(s′, a′) of this critic's target net: the mean of its target passes.
     target: Matrix,
+    target_pass: Matrix,
     target_scratch: Tape,
 }
 
@@ -248,15 +257,69 @@ impl CriticScratch {
                 grad_q: Matrix::default(),
                 grads: Grads::zeros_like(net),
             },
-            for_policy: PolicyPass {
-                tape: Tape::new(),
-                grad_q: Matrix::default(),
-                grad_input: Matrix::default(),
-            },
+            for_policy: vec![PolicyPass::default()],
             target: Matrix::default(),
+            target_pass: Matrix::default(),
             target_scratch: Tape::new(),
         }
     }
+
+    /// V̄(s′, a′): the mean of `count` passes of `target` on `x_next`.
+    fn target_value(&mut self, target: &Mlp, x_next: &Matrix, masks: &[DropoutMasks], count: usize) {
+        for (i, m) in CriticMasks::passes(masks, count).enumerate() {
+            let out = if i == 0 { &mut self.target } else { &mut self.target_pass };
+            target.predict(x_next, m, out, &mut self.target_scratch);
+            if i > 0 {
+                add_into(&mut self.target, &self.target_pass);
+            }
+        }
+        if count > 1 {
+            let k = count as f32;
+            self.target.data.iter_mut().for_each(|v| *v /= k);
+        }
+    }
+
+    /// The critic's `count` passes on the policy's actions (s, ã), kept for the policy loss.
+    fn policy_forwards(&mut self, q: &Mlp, x_new: &Matrix, masks: &[DropoutMasks], count: usize) {
+        self.for_policy.resize_with(count, PolicyPass::default);
+        for (pass, m) in self.for_policy.iter_mut().zip(CriticMasks::passes(masks, count)) {
+            q.forward(x_new, m, &mut pass.tape);
+        }
+    }
+
+    /// d policy loss / d (s, ã) summed over the policy passes, into `for_policy[0].grad_input`.
+    fn policy_backward(&mut self, q: &Mlp) {
+        for pass in &mut self.for_policy {
+            pass.backward(q);
+        }
+        let (first, rest) = self.for_policy.split_at_mut(1);
+        rest.iter().for_each(|pass| add_into(&mut first[0].grad_input, &pass.grad_input));
+    }
+
+    /// `count` passes of the critic's own loss on (s, a) against `targets`: their gradients,
+    /// averaged, into `own.grads`. Returns the mean loss and the mean Q(s, a).
+    fn own_passes(&mut self, q: &Mlp, x: &Matrix, targets: &[f32], masks: &[DropoutMasks], count: usize) -> (f32, f32) {
+        let own = &mut self.own;
+        own.grads.zero();
+        let (mut loss, mut q_mean) = (0.0, 0.0);
+        for m in CriticMasks::passes(masks, count) {
+            let out = q.forward(x, m, &mut own.tape);
+            q_mean += mean(&out.data);
+            loss += critic_loss(own.tape.output(), targets, &mut own.grad_q);
+            if count > 1 {
+                let k = count as f32;
+                own.grad_q.data.iter_mut().for_each(|g| *g /= k);
+            }
+            q.backward(&own.tape, &own.grad_q, &mut own.grads, None);
+        }
+        let k = count as f32;
+        (loss / k, q_mean / k)
+    }
+}
+
+/// `acc += x`, elementwise.
+fn add_into(acc: &mut Matrix, x: &Matrix) {
+    acc.data.iter_mut().zip(&x.data).for_each(|(a, b)| *a += b);
 }
 
 /// Buffers of an update, kept between updates so that steady state allocates nothing.
@@ -372,6 +435,14 @@ impl Sac {
         self.policy.act_dim()
     }
 
+    /// Sets every optimiser's learning rate to `scale` × its configured one (`q_lr`,
+    /// `policy_lr`): the divergence guard's smaller step after a rollback.
+    pub fn set_lr_scale(&mut self, scale: f32) {
+        self.adam.q1.lr = self.params.q_lr * scale;
+        self.adam.q2.lr = self.params.q_lr * scale;
+        self.adam.policy.lr = self.params.policy_lr * scale;
+    }
+
     /// Updates completed since creation or the last [`Sac::copy_from`].
     pub fn updates(&self) -> u64 {
         self.adam.policy.step_count()
@@ -380,9 +451,20 @@ impl Sac {
     /// One SAC update on `batch`, with reparameterisation noise drawn from `rng` as
     /// [`Noise::fill`] does. See [`Sac::update_with_noise`].
     pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> Losses {
+        self.update_bootstrapping(batch, rng, None)
+    }
+
+    /// [`Sac::update`] whose policy loss reads `policy_critic` (both of its min's arms) instead
+    /// of min(Q1, Q2): the ensemble's policy bootstraps from one member (the seed's §3.3). The
+    /// critics' own losses are unchanged. `None` is [`Sac::update`].
+    pub fn update_bootstrapping(&mut self, batch: &Batch, rng: &mut impl Rng, policy_critic: Option<&Mlp>) -> Losses {
         let mut noise = std::mem::take(&mut self.noise);
         noise.fill(batch.len(), self.act_dim(), rng);
-        let losses = self.update_with_noise(batch, &noise);
+        if let Some(d) = &self.params.dropout {
+            noise.q1.draw(d, &self.q1, batch.len(), rng);
+            noise.q2.draw(d, &self.q2, batch.len(), rng);
+        }
+        let losses = self.update_inner(batch, &noise, policy_critic);
         self.noise = noise;
         losses
     }
@@ -402,17 +484,26 @@ impl Sac {
     ///   a′ ~ π(·|s′) with `noise.next_obs`: y is a constant (detached), computed from the
     ///   pre-update policy and target nets; Q_k's gradient reaches Q_k's parameters only;
     /// - every gradient is clamped elementwise to `±grad_clamp` and stepped with its net's Adam;
-    /// - then `Q̄_k ← τ Q_k + (1 − τ) Q̄_k` with the updated Q_k.
+    /// - then `Q̄_k ← τ Q_k + (1 − τ) Q̄_k` with the updated Q_k (or, with `hard_target_every`,
+    ///   an exact copy every N updates).
+    ///
+    /// With a probabilistic critic, the Q_k loss is the mean of U passes with masks
+    /// `noise.q_k.loss`, V̄ the mean of T target passes (`noise.q_k.target`; none: test mode),
+    /// and the policy loss the mean over W passes (`noise.q_k.policy`) of the loss above.
     ///
     /// Independent work runs in pairs on two threads (`rayon::join`): policy(s′) ∥ policy(s),
-    /// the Q1 passes ∥ the Q2 passes, d/dã through both critics ∥ the critics' gradients, then
-    /// the policy's backward and step ∥ the critics' steps. Results do not depend on the thread
+    /// then everything of Q1 ∥ everything of Q2 (target and policy passes; then d/dã through it
+    /// and its own loss's gradients), then the policy's backward and step ∥ the critics' steps. Results do not depend on the thread
     /// count, nor on the thread it is called from (outside a rayon pool, each `join` goes to the
     /// global pool through its injector queue).
     ///
     /// # Panics
     /// When the batch or the noise is shaped for other dimensions.
     pub fn update_with_noise(&mut self, batch: &Batch, noise: &Noise) -> Losses {
+        self.update_inner(batch, noise, None)
+    }
+
+    fn update_inner(&mut self, batch: &Batch, noise: &Noise, policy_critic: Option<&Mlp>) -> Losses {
         let n = batch.len();
         assert_eq!(
             batch.obs.shape(),
@@ -444,39 +535,33 @@ impl Sac {
             &self.policy,
         );
         q_input(&batch.obs, &batch.actions, &mut ws.q_in);
+        let passes = PassCounts::of(p.dropout.as_ref());
+        // Whose values the policy loss reads: the twin critics, or one critic in both arms of
+        // the min (whose tie rule then gives it the whole gradient, half through each arm).
+        let (pq1, pq2) = policy_critic.map_or((q1, q2), |q| (q, q));
 
-        // Passes that need no loss yet: the policy on s′ and on s, the critics on (s, a).
+        // The policy on s′ and on s.
         rayon::join(
             || {
                 policy.sample_no_grad(&batch.next_obs, &noise.next_obs, &mut ws.pi_next);
                 q_input(&batch.next_obs, &ws.pi_next.actions, &mut ws.q_in_next);
-                q1.forward(&ws.q_in, None, &mut ws.c1.own.tape);
             },
             || {
                 policy.sample(&batch.obs, &noise.obs, &mut ws.pi);
                 q_input(&batch.obs, &ws.pi.actions, &mut ws.q_in_new);
-                q2.forward(&ws.q_in, None, &mut ws.c2.own.tape);
             },
         );
-        // The targets on (s′, a′) and the critics on the policy's actions (s, ã).
+        // Per critic: its target on (s′, a′) and its passes on the policy's actions (s, ã).
         rayon::join(
             || {
-                q1_target.predict(
-                    &ws.q_in_next,
-                    None,
-                    &mut ws.c1.target,
-                    &mut ws.c1.target_scratch,
-                );
-                q1.forward(&ws.q_in_new, None, &mut ws.c1.for_policy.tape);
+                let c = &mut ws.c1;
+                c.target_value(q1_target, &ws.q_in_next, &noise.q1.target, passes.target);
+                c.policy_forwards(pq1, &ws.q_in_new, &noise.q1.policy, passes.policy);
             },
             || {
-                q2_target.predict(
-                    &ws.q_in_next,
-                    None,
-                    &mut ws.c2.target,
-                    &mut ws.c2.target_scratch,
-                );
-                q2.forward(&ws.q_in_new, None, &mut ws.c2.for_policy.tape);
+                let c = &mut ws.c2;
+                c.target_value(q2_target, &ws.q_in_next, &noise.q2.target, passes.target);
+                c.policy_forwards(pq2, &ws.q_in_new, &noise.q2.policy, passes.policy);
             },
         );
 
@@ -491,42 +576,40 @@ impl Sac {
             p.reward_scale,
             &mut ws.targets,
         );
-        let losses = Losses {
-            q1: critic_loss(ws.c1.own.tape.output(), &ws.targets, &mut ws.c1.own.grad_q),
-            q2: critic_loss(ws.c2.own.tape.output(), &ws.targets, &mut ws.c2.own.grad_q),
-            policy: policy_loss(
-                &ws.pi.log_prob,
-                ws.c1.for_policy.tape.output(),
-                ws.c2.for_policy.tape.output(),
-                p.alpha,
-                &mut ws.c1.for_policy.grad_q,
-                &mut ws.c2.for_policy.grad_q,
-                &mut ws.grad_log_prob,
-            ),
-            q1_mean: mean(&ws.c1.own.tape.output().data),
-            log_pi: mean(&ws.pi.log_prob),
-        };
+        let policy = policy_loss_over_passes(&mut ws.c1, &mut ws.c2, &ws.pi.log_prob, p.alpha, &mut ws.grad_log_prob);
 
         // Gradients at the pre-update parameters, one critic per thread (equal work): d policy
-        // loss / d (s, ã) through it and its own loss's parameter gradients.
-        rayon::join(
+        // loss / d (s, ã) through it, and its own loss's passes with their parameter gradients.
+        let targets = &ws.targets;
+        let (own1, own2) = rayon::join(
             || {
-                ws.c1.for_policy.backward(q1);
-                ws.c1.own.backward(q1);
+                ws.c1.policy_backward(pq1);
+                ws.c1.own_passes(q1, &ws.q_in, targets, &noise.q1.loss, passes.loss)
             },
             || {
-                ws.c2.for_policy.backward(q2);
-                ws.c2.own.backward(q2);
+                ws.c2.policy_backward(pq2);
+                ws.c2.own_passes(q2, &ws.q_in, targets, &noise.q2.loss, passes.loss)
             },
         );
+        let losses = Losses {
+            q1: own1.0,
+            q2: own2.0,
+            policy,
+            q1_mean: own1.1,
+            log_pi: mean(&ws.pi.log_prob),
+        };
         action_grads(
-            [&ws.c1.for_policy.grad_input, &ws.c2.for_policy.grad_input],
+            [&ws.c1.for_policy[0].grad_input, &ws.c2.for_policy[0].grad_input],
             batch.obs.cols,
             &mut ws.grad_actions,
         );
 
         // Nothing reads Q1, Q2 any more: the policy's gradient and step ∥ the critics' steps.
-        let (clamp, tau) = (p.grad_clamp, p.tau);
+        let clamp = p.grad_clamp;
+        let follow = match p.hard_target_every {
+            Some(every) => TargetUpdate::Hard { every },
+            None => TargetUpdate::Soft { tau: p.tau },
+        };
         rayon::join(
             || {
                 ws.policy_grads.zero();
@@ -548,7 +631,7 @@ impl Sac {
                     &mut self.adam.q1,
                     &mut ws.c1.own.grads,
                     clamp,
-                    tau,
+                    follow,
                 );
                 step_critic(
                     &mut self.q2,
@@ -556,7 +639,7 @@ impl Sac {
                     &mut self.adam.q2,
                     &mut ws.c2.own.grads,
                     clamp,
-                    tau,
+                    follow,
                 );
             },
         );
@@ -635,18 +718,66 @@ impl Sac {
     }
 }
 
-/// Clamps `grads`, steps `net` with Adam, then Polyak-updates its target.
+/// Clamps `grads`, steps `net` with Adam, then moves its target (`follow`).
 fn step_critic(
     net: &mut Mlp,
     target: &mut Mlp,
     adam: &mut Adam,
     grads: &mut Grads,
     clamp: f32,
-    tau: f32,
+    follow: TargetUpdate,
 ) {
     grads.clamp(clamp);
     adam.step(net, grads);
-    target.soft_update_from(net, tau);
+    follow.apply(net, target, adam.step_count());
+}
+
+/// Passes per update through each critic: U on (s, a), T of its target, W on (s, ã). All 1
+/// for deterministic critics.
+#[derive(Clone, Copy, Debug)]
+struct PassCounts {
+    loss: usize,
+    target: usize,
+    policy: usize,
+}
+
+impl PassCounts {
+    fn of(dropout: Option<&CriticDropout>) -> Self {
+        dropout.map_or(Self { loss: 1, target: 1, policy: 1 }, |d| Self {
+            loss: d.loss_passes,
+            target: d.targets.count(),
+            policy: d.policy.count(),
+        })
+    }
+}
+
+/// The policy loss averaged over the critics' policy passes (pass w pairs Q1's and Q2's
+/// w-th pass), with each pass's d/dQ scaled by 1/W; d/d log π is the same in every pass.
+fn policy_loss_over_passes(
+    c1: &mut CriticScratch,
+    c2: &mut CriticScratch,
+    log_prob: &[f32],
+    alpha: f32,
+    grad_log_prob: &mut Vec<f32>,
+) -> f32 {
+    let w = c1.for_policy.len();
+    let mut loss = 0.0;
+    for (a, b) in c1.for_policy.iter_mut().zip(&mut c2.for_policy) {
+        loss += policy_loss(
+            log_prob,
+            a.tape.output(),
+            b.tape.output(),
+            alpha,
+            &mut a.grad_q,
+            &mut b.grad_q,
+            grad_log_prob,
+        );
+        if w > 1 {
+            let k = w as f32;
+            a.grad_q.data.iter_mut().chain(&mut b.grad_q.data).for_each(|g| *g /= k);
+        }
+    }
+    loss / w as f32
 }
 
 fn mean(v: &[f32]) -> f32 {

@@ -132,7 +132,7 @@ fn checkpoints_round_trip_exactly() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
     let qp = QPrimeParams::default().check().unwrap();
-    let ep = EnsembleParams { members: 2 }.check().unwrap();
+    let ep = EnsembleParams { members: 2, ..Default::default() }.check().unwrap();
     let mut q = QPrimeCritic::new(&qp, &sac(), OBS, ACT, &mut rng);
     let mut e = EnsembleCritics::new(&ep, &sac(), OBS, ACT, &mut rng);
     for _ in 0..5 {
@@ -210,9 +210,16 @@ fn invalid_settings_name_the_field() {
         "target_update.hard.every"
     );
     assert!(matches!(
-        EnsembleParams { members: 0 }.check(),
+        EnsembleParams { members: 0, policy_critic: coadapt_sac::PolicyCritic::TwinQ }.check(),
         Err(SacError::Invalid {
             field: "members",
+            ..
+        })
+    ));
+    assert!(matches!(
+        EnsembleParams { members: 3, policy_critic: coadapt_sac::PolicyCritic::Member(3) }.check(),
+        Err(SacError::Invalid {
+            field: "policy_critic.member",
             ..
         })
     ));

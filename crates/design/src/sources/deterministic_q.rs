@@ -88,6 +88,9 @@ pub enum PolicyQError {
     /// A sampling source asked for zero passes.
     #[error("passes = 0: a sampling source needs at least 1")]
     NoPasses,
+    /// The start-state-variance source asked for zero actions per state.
+    #[error("actions = 0: the start-state-variance source samples at least 1 action per state")]
+    NoActions,
     /// An ensemble source without members.
     #[error("an ensemble source needs at least one member")]
     NoMembers,

@@ -7,10 +7,12 @@ mod deterministic_q;
 mod ensemble;
 mod passes;
 mod q_prime;
+mod start_state_variance;
 
 pub use deterministic_q::{DeterministicQ, PolicyQ, PolicyQError, QFunction};
 pub use ensemble::Ensemble;
 pub use q_prime::QPrime;
+pub use start_state_variance::{StartStateVariance, mean_and_std};
 
 use coadapt_nn::Matrix;
 use rand_chacha::ChaCha8Rng;

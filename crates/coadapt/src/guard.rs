@@ -1,0 +1,93 @@
+//! The divergence guard: after each episode's updates, a non-finite or exploding critic loss
+//! or Q value rolls the run back to its last checkpoint with smaller learning rates, and stops
+//! it with a clear error after `max_rollbacks` rollbacks (the seed reports Q-loss blow-ups with
+//! dropout critics).
+
+use crate::run::EpisodeLosses;
+use serde::{Deserialize, Serialize};
+
+/// When an episode's updates count as diverged and what to do about it (`[guard]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GuardParams {
+    /// A critic loss (individual or population Q1/Q2, Q′, ensemble; mean over the episode's
+    /// updates) above this is a divergence, as is any non-finite loss. Healthy losses here stay
+    /// below ~10. > 0.
+    pub max_critic_loss: f32,
+    /// |mean Q1(s, a)| over the episode's batches above this is a divergence (returns here are
+    /// at most a few hundred). > 0.
+    pub max_abs_q: f32,
+    /// Every learning rate is multiplied by this at each rollback, in (0, 1].
+    pub lr_factor: f32,
+    /// Rollbacks allowed in a run; the next divergence stops it with an error.
+    pub max_rollbacks: u32,
+}
+
+impl Default for GuardParams {
+    fn default() -> Self {
+        Self { max_critic_loss: 1e4, max_abs_q: 1e5, lr_factor: 0.5, max_rollbacks: 3 }
+    }
+}
+
+/// What the guard has done so far in a run (kept in checkpoints, so a resume continues with
+/// the reduced learning rates).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GuardState {
+    /// Factor on every configured learning rate (1 until the first rollback).
+    pub lr_scale: f32,
+    /// Rollbacks done.
+    pub rollbacks: u32,
+}
+
+impl Default for GuardState {
+    fn default() -> Self {
+        Self { lr_scale: 1.0, rollbacks: 0 }
+    }
+}
+
+/// A diverged value: which one (its metrics name) and what it was.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Divergence {
+    /// The metric, e.g. `losses/pop_q1`.
+    pub what: &'static str,
+    /// Its value (possibly NaN or ±inf).
+    pub value: f32,
+}
+
+/// The first diverged value of an episode's losses, if any: a critic loss over
+/// `max_critic_loss`, a non-finite policy loss, or a |mean Q1(s, a)| over `max_abs_q`.
+pub fn check(params: &GuardParams, l: &EpisodeLosses) -> Option<Divergence> {
+    let mut critic_losses = vec![("losses/q1", l.ind.q1), ("losses/q2", l.ind.q2), ("losses/pop_q1", l.pop.q1), ("losses/pop_q2", l.pop.q2)];
+    critic_losses.extend(l.critics.q_prime.map(|v| ("losses/q_prime", v)));
+    critic_losses.extend(l.critics.ensemble.map(|v| ("losses/ensemble", v)));
+    let policy_losses = [("losses/policy", l.ind.policy), ("losses/pop_policy", l.pop.policy)];
+    let q_means = [("charts/q1_mean", l.ind.q1_mean), ("charts/pop_q1_mean", l.pop.q1_mean)];
+    let over = |limit: f32| {
+        move |&(what, value): &(&'static str, f32)| (!value.is_finite() || value.abs() > limit).then_some(Divergence { what, value })
+    };
+    critic_losses
+        .iter()
+        .find_map(over(params.max_critic_loss))
+        .or_else(|| policy_losses.iter().find_map(over(f32::INFINITY)))
+        .or_else(|| q_means.iter().find_map(over(params.max_abs_q)))
+}
+
+impl GuardParams {
+    /// Checks every field; the error names it.
+    pub fn check(&self) -> Result<(), crate::config::ConfigError> {
+        let range = |field: &str, value: f32, allowed: &str| {
+            Err(crate::config::ConfigError::Range { field: format!("guard.{field}"), value: value.to_string(), allowed: allowed.into() })
+        };
+        let positive = |v: f32| v.is_finite() && v > 0.0;
+        if !positive(self.max_critic_loss) {
+            return range("max_critic_loss", self.max_critic_loss, "must be finite and > 0");
+        }
+        if !positive(self.max_abs_q) {
+            return range("max_abs_q", self.max_abs_q, "must be finite and > 0");
+        }
+        if !(self.lr_factor > 0.0 && self.lr_factor <= 1.0) {
+            return range("lr_factor", self.lr_factor, "must be in (0, 1]");
+        }
+        Ok(())
+    }
+}

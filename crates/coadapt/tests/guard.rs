@@ -1,0 +1,84 @@
+//! The divergence guard end to end: an exploding critic is rolled back to the last checkpoint
+//! with a smaller step, and a run that keeps diverging stops with a clear error.
+
+use coadapt::guard::{self, GuardParams};
+use coadapt::{session, Config, EpisodeLosses, RunError};
+use std::path::Path;
+
+/// `smoke` with a checkpoint after every episode, so that there is always one to go back to.
+fn smoke() -> Config {
+    let mut cfg = Config::load("smoke").unwrap();
+    cfg.checkpoint.every_episodes = 1;
+    cfg
+}
+
+fn run(cfg: Config, out: &Path) -> Result<coadapt::RunState, RunError> {
+    let s = session::start(cfg, out).unwrap();
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    coadapt::run(&cfg, &mut dir, state, &mut ())
+}
+
+/// `guard/rollbacks` values logged in metrics.jsonl.
+fn rollbacks_logged(dir: &Path) -> Vec<f64> {
+    let text = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap().get("guard/rollbacks")?.as_f64())
+        .collect()
+}
+
+/// Adam at lr 50 throws the critics' weights far off in one episode (losses ≫ 1e4); at
+/// 50 × 1e-4 = 5e-3 they learn. The guard must go back and finish the run at the smaller step.
+#[test]
+fn an_exploding_critic_is_rolled_back_with_a_smaller_step() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = smoke();
+    cfg.sac.q_lr = 50.0;
+    cfg.sac.policy_lr = 50.0;
+    cfg.guard.lr_factor = 1e-4;
+    let state = run(cfg.clone(), tmp.path()).expect("the guard recovers the run");
+    assert_eq!(state.history.len(), cfg.designs.total);
+    assert!(state.guard.rollbacks >= 1, "the critics did not diverge at lr 50?");
+    assert_eq!(state.guard.lr_scale, 1e-4f32.powi(state.guard.rollbacks as i32));
+    let logged = rollbacks_logged(tmp.path());
+    assert_eq!(logged.len(), state.guard.rollbacks as usize, "each rollback is logged once: {logged:?}");
+    assert!(tmp.path().join("DONE").is_file());
+}
+
+/// A limit no loss can stay under: every training episode diverges, so after
+/// `max_rollbacks` rollbacks the run stops with an error naming the loss, and its last
+/// checkpoint still loads (it can be resumed with other settings).
+#[test]
+fn a_run_that_keeps_diverging_stops_after_max_rollbacks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = smoke();
+    cfg.guard = GuardParams { max_critic_loss: 1e-30, max_rollbacks: 2, ..GuardParams::default() };
+    let Err(err) = run(cfg.clone(), tmp.path()) else { panic!("a run under an impossible limit finished") };
+    let message = err.to_string();
+    assert!(matches!(err, RunError::Diverged { .. }), "{message}");
+    assert!(message.contains("losses/q1") && message.contains("after 2 rollbacks"), "{message}");
+    assert_eq!(rollbacks_logged(tmp.path()), [1.0, 2.0]);
+    let mut dir = coadapt::RunDir::open(tmp.path()).unwrap();
+    let restored = coadapt::checkpoint::load_latest(&mut dir, &cfg.check().unwrap()).unwrap();
+    assert!(restored.is_some(), "the last good checkpoint survives");
+}
+
+/// NaN or ±inf anywhere in an episode's losses is a divergence, as are values over the limits;
+/// healthy values are not.
+#[test]
+fn non_finite_and_exploding_values_are_divergences() {
+    let params = GuardParams::default();
+    let healthy = EpisodeLosses::default();
+    assert_eq!(guard::check(&params, &healthy), None);
+    let cases: [(fn(&mut EpisodeLosses), &str); 5] = [
+        (|l| l.pop.q1 = f32::NAN, "losses/pop_q1"),
+        (|l| l.ind.q2 = 2e4, "losses/q2"),
+        (|l| l.ind.policy = f32::INFINITY, "losses/policy"),
+        (|l| l.critics.q_prime = Some(f32::NAN), "losses/q_prime"),
+        (|l| l.pop.q1_mean = -1e6, "charts/pop_q1_mean"),
+    ];
+    for (poison, what) in cases {
+        let mut l = healthy;
+        poison(&mut l);
+        assert_eq!(guard::check(&params, &l).map(|d| d.what), Some(what));
+    }
+}

@@ -1,0 +1,107 @@
+//! The start-state-variance heuristic (the seed's §4.2): the spread of Q_pop over the start
+//! states, taken as a proxy for how uncertain the critic is about a design.
+
+use super::passes::check_nets;
+use super::{PolicyQError, Uncertainty, substitute_designs};
+use coadapt_nn::{Matrix, Mlp, Tape};
+use coadapt_sac::Policy;
+use coadapt_sac::loss::q_input;
+use coadapt_sac::policy::{fill_normal, squash};
+use rand_chacha::ChaCha8Rng;
+
+/// μ(ξ), σ(ξ) over the n start states: for each state s, Q̄(s, ξ) is the mean of
+/// Q_pop1(s, a_k, ξ) over A actions a_k ~ π_pop(·|s, ξ); μ is the mean of Q̄ over the states and
+/// σ their (population) standard deviation. The policy network runs once per (candidate,
+/// state) row; only its A samples differ.
+pub struct StartStateVariance<'a> {
+    policy: &'a Policy,
+    q: &'a Mlp,
+    actions: usize,
+    observations: Matrix,
+    policy_out: Matrix,
+    repeated_out: Matrix,
+    repeated_obs: Matrix,
+    noise: Matrix,
+    sampled: Matrix,
+    log_prob: Vec<f32>,
+    q_in: Matrix,
+    q_out: Matrix,
+    tape: Tape,
+    state_values: Vec<f32>,
+}
+
+impl<'a> StartStateVariance<'a> {
+    /// π_pop, Q_pop1 and A = `actions` (at least 1) sampled actions per state.
+    pub fn new(policy: &'a Policy, q: &'a Mlp, actions: usize) -> Result<Self, PolicyQError> {
+        check_nets(&policy.net, q, policy.act_dim())?;
+        if actions == 0 {
+            return Err(PolicyQError::NoActions);
+        }
+        Ok(Self {
+            policy,
+            q,
+            actions,
+            observations: Matrix::default(),
+            policy_out: Matrix::default(),
+            repeated_out: Matrix::default(),
+            repeated_obs: Matrix::default(),
+            noise: Matrix::default(),
+            sampled: Matrix::default(),
+            log_prob: Vec::new(),
+            q_in: Matrix::default(),
+            q_out: Matrix::default(),
+            tape: Tape::new(),
+            state_values: Vec::new(),
+        })
+    }
+
+    /// Q̄(s, ξ) for every (candidate, state) row of `designs` × `states`, candidate-major.
+    pub fn state_values(&mut self, designs: &Matrix, states: &Matrix, rng: &mut ChaCha8Rng) -> &[f32] {
+        substitute_designs(designs, states, &mut self.observations);
+        self.policy.net.predict_par(&self.observations, None, &mut self.policy_out, &mut self.tape);
+        repeat_rows(&self.policy_out, self.actions, &mut self.repeated_out);
+        repeat_rows(&self.observations, self.actions, &mut self.repeated_obs);
+        fill_normal(&mut self.noise, self.repeated_obs.rows, self.policy.act_dim(), rng);
+        squash(&self.repeated_out, &self.noise, &mut self.sampled, &mut self.log_prob);
+        q_input(&self.repeated_obs, &self.sampled, &mut self.q_in);
+        self.q.predict_par(&self.q_in, None, &mut self.q_out, &mut self.tape);
+        let a = self.actions as f32;
+        self.state_values.clear();
+        self.state_values.extend(self.q_out.data.chunks_exact(self.actions).map(|q| q.iter().sum::<f32>() / a));
+        &self.state_values
+    }
+}
+
+impl Uncertainty for StartStateVariance<'_> {
+    fn name(&self) -> &'static str {
+        "start-state-variance"
+    }
+
+    fn estimate(&mut self, designs: &Matrix, states: &Matrix, rng: &mut ChaCha8Rng, mu: &mut Vec<f32>, sigma: &mut Vec<f32>) {
+        let n = states.rows;
+        let values = self.state_values(designs, states, rng);
+        mu.clear();
+        sigma.clear();
+        for per_state in values.chunks_exact(n) {
+            let (m, s) = mean_and_std(per_state);
+            mu.push(m);
+            sigma.push(s);
+        }
+    }
+}
+
+/// Each row of `m` `k` times in a row, into `out`.
+fn repeat_rows(m: &Matrix, k: usize, out: &mut Matrix) {
+    out.resize(m.rows * k, m.cols);
+    for (dst, row) in out.data.chunks_exact_mut(m.cols * k).zip(m.data.chunks_exact(m.cols)) {
+        dst.chunks_exact_mut(m.cols).for_each(|d| d.copy_from_slice(row));
+    }
+}
+
+/// Mean and population standard deviation, accumulated in f64.
+pub fn mean_and_std(values: &[f32]) -> (f32, f32) {
+    let n = values.len() as f64;
+    let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+    let var = values.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n;
+    (mean as f32, var.sqrt() as f32)
+}

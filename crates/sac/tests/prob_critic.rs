@@ -1,0 +1,156 @@
+//! The probabilistic SAC critic (MC dropout inside Q1/Q2): its passes, targets and learning.
+
+use coadapt_nn::Matrix;
+use coadapt_sac::{Batch, CriticDropout, CriticMasks, Noise, Passes, Sac, SacParams};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const OBS: usize = 6;
+const ACT: usize = 2;
+const ROWS: usize = 32;
+
+fn params(dropout: Option<CriticDropout>) -> SacParams {
+    SacParams {
+        q_hidden: vec![24, 24],
+        policy_hidden: vec![24, 24],
+        dropout,
+        ..SacParams::default()
+    }
+}
+
+fn new_sac(params: &SacParams) -> Sac {
+    Sac::new(&params.clone().check().unwrap(), OBS, ACT, &mut ChaCha8Rng::seed_from_u64(3))
+}
+
+fn random_batch(rng: &mut ChaCha8Rng) -> Batch {
+    let mut m = |cols: usize| Matrix::from_vec(ROWS, cols, (0..ROWS * cols).map(|_| rng.random_range(-1.0..1.0)).collect());
+    let (obs, actions, next_obs) = (m(OBS), m(ACT), m(OBS));
+    let rewards = (0..ROWS).map(|_| rng.random_range(-1.0..1.0)).collect();
+    Batch { obs, actions, rewards, next_obs, terminals: vec![0.0; ROWS] }
+}
+
+fn bits(sac: &Sac) -> Vec<(String, Vec<u32>)> {
+    sac.named_tensors().into_iter().map(|t| (t.name, t.data.iter().map(|v| v.to_bits()).collect())).collect()
+}
+
+fn mc(passes: usize) -> Passes {
+    Passes::Mc { passes }
+}
+
+/// With p = 0 every mask is exactly 1 and draws nothing from the stream: the probabilistic
+/// critic is then rlkit's SAC, bit for bit.
+#[test]
+fn p_zero_is_the_deterministic_critic_bitwise() {
+    let dropout = CriticDropout { p: 0.0, loss_passes: 1, targets: mc(1), policy: mc(1), ..Default::default() };
+    let (mut plain, mut prob) = (new_sac(&params(None)), new_sac(&params(Some(dropout))));
+    let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(9), ChaCha8Rng::seed_from_u64(9));
+    for _ in 0..5 {
+        let (b1, b2) = (random_batch(&mut r1), random_batch(&mut r2));
+        assert_eq!(plain.update(&b1, &mut r1), prob.update(&b2, &mut r2));
+    }
+    assert_eq!(bits(&plain), bits(&prob));
+}
+
+/// U, T and W passes average: with every pass given the same masks, U = T = W = 2 is one pass
+/// up to rounding (the second half of a gradient is accumulated into the first inside the
+/// matmul, which rounds differently from one product); a wrong average is off by far more.
+#[test]
+fn passes_with_the_same_masks_are_one_pass() {
+    let one = CriticDropout { p: 0.3, loss_passes: 1, targets: mc(1), policy: mc(1), ..Default::default() };
+    let two = CriticDropout { loss_passes: 2, targets: mc(2), policy: mc(2), ..one.clone() };
+    let (mut a, mut b) = (new_sac(&params(Some(one.clone()))), new_sac(&params(Some(two))));
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    for _ in 0..3 {
+        let batch = random_batch(&mut rng);
+        let mut noise = Noise::default();
+        noise.fill(ROWS, ACT, &mut rng);
+        noise.q1.draw(&one, &a.q1, ROWS, &mut rng);
+        noise.q2.draw(&one, &a.q2, ROWS, &mut rng);
+        let doubled = |m: &CriticMasks| CriticMasks {
+            loss: [m.loss.clone(), m.loss.clone()].concat(),
+            target: [m.target.clone(), m.target.clone()].concat(),
+            policy: [m.policy.clone(), m.policy.clone()].concat(),
+        };
+        let noise2 = Noise { q1: doubled(&noise.q1), q2: doubled(&noise.q2), ..noise.clone() };
+        let (la, lb) = (a.update_with_noise(&batch, &noise), b.update_with_noise(&batch, &noise2));
+        for (x, y) in [(la.q1, lb.q1), (la.q2, lb.q2), (la.policy, lb.policy), (la.q1_mean, lb.q1_mean)] {
+            assert!((x - y).abs() <= 1e-6 * x.abs().max(1e-3), "losses {la:?} vs {lb:?}");
+        }
+    }
+    for (ta, tb) in a.named_tensors().iter().zip(b.named_tensors()) {
+        let worst = ta.data.iter().zip(tb.data).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-6, "{}: off by {worst}", ta.name);
+    }
+}
+
+/// Masks matter: p > 0 gives another update than test mode everywhere, and the U passes of a
+/// loss use different masks (their mean loss differs from a single pass's).
+#[test]
+fn dropout_changes_the_update() {
+    let test_mode = CriticDropout { p: 0.3, loss_passes: 1, targets: Passes::TestMode, policy: Passes::TestMode, ..Default::default() };
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let batch = random_batch(&mut rng);
+    let (mut plain, mut prob) = (new_sac(&params(None)), new_sac(&params(Some(test_mode))));
+    let l_plain = plain.update(&batch, &mut ChaCha8Rng::seed_from_u64(1));
+    let l_prob = prob.update(&batch, &mut ChaCha8Rng::seed_from_u64(1));
+    assert_eq!(l_plain.policy, l_prob.policy, "test-mode policy passes are the plain critic");
+    assert_ne!(l_plain.q1, l_prob.q1, "the Q loss pass carries masks");
+}
+
+/// `hard_target_every = 3`: the targets stay put for two updates, then equal their critics.
+#[test]
+fn hard_target_copy_every_n_updates() {
+    let p = SacParams { hard_target_every: Some(3), ..params(None) };
+    let mut sac = new_sac(&p);
+    let initial = sac.q1_target.clone();
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    for step in 1..=6 {
+        sac.update(&random_batch(&mut rng), &mut rng);
+        if step % 3 == 0 {
+            assert_eq!(sac.q1_target, sac.q1, "update {step}: a copy");
+            assert_eq!(sac.q2_target, sac.q2, "update {step}: a copy");
+        } else {
+            assert_ne!(sac.q1_target, sac.q1, "update {step}: no copy yet");
+        }
+        if step < 3 {
+            assert_eq!(sac.q1_target, initial, "update {step}: the target did not move");
+        }
+    }
+}
+
+/// Every knob is checked with its field's name.
+#[test]
+fn dropout_settings_are_checked() {
+    let bad = [
+        (CriticDropout { p: 1.0, ..Default::default() }, "dropout.p"),
+        (CriticDropout { loss_passes: 0, ..Default::default() }, "dropout.loss_passes"),
+        (CriticDropout { targets: mc(0), ..Default::default() }, "dropout.targets.mc.passes"),
+        (CriticDropout { policy: mc(0), ..Default::default() }, "dropout.policy.mc.passes"),
+    ];
+    for (d, field) in bad {
+        let err = params(Some(d)).check().unwrap_err().to_string();
+        assert!(err.contains(field), "{err}");
+    }
+    let err = SacParams { hard_target_every: Some(0), ..params(None) }.check().unwrap_err().to_string();
+    assert!(err.contains("hard_target_every"), "{err}");
+}
+
+/// The ensemble's policy bootstraps from one critic: with Q2 an exact copy of Q1, SAC's
+/// min(Q1, Q2) ties everywhere and splits its gradient in halves, so reading Q1 in both arms
+/// is the same update bit for bit; another critic gives another policy.
+#[test]
+fn the_policy_can_bootstrap_from_another_critic() {
+    let mut twin = new_sac(&params(None));
+    twin.q2 = twin.q1.clone();
+    let (mut boot, mut other) = (twin.clone(), twin.clone());
+    let (q1, stranger) = (twin.q1.clone(), new_sac(&SacParams { q_last_init: 0.5, ..params(None) }).q1);
+    let batch = random_batch(&mut ChaCha8Rng::seed_from_u64(7));
+    let l_twin = twin.update(&batch, &mut ChaCha8Rng::seed_from_u64(8));
+    let l_boot = boot.update_bootstrapping(&batch, &mut ChaCha8Rng::seed_from_u64(8), Some(&q1));
+    assert_eq!(l_twin, l_boot);
+    assert_eq!(bits(&twin), bits(&boot));
+    let l_other = other.update_bootstrapping(&batch, &mut ChaCha8Rng::seed_from_u64(8), Some(&stranger));
+    assert_ne!(l_other.policy, l_twin.policy);
+    assert_ne!(other.policy.net, twin.policy.net);
+    assert_eq!(other.q1, twin.q1, "the critics' own updates do not depend on the policy's critic");
+}
