@@ -50,8 +50,7 @@ impl Adam {
 
     /// Steps taken since creation or the last [`Adam::reset`].
     pub fn step_count(&self) -> u64 {
-        // Saturating casts: a hand-edited serde checkpoint cannot make this panic.
-        self.step[0] as u64 * STEP_WORD + self.step[1] as u64
+        stored_steps(self.step)
     }
 
     /// One update of `net` from `grads`, in torch's order of operations:
@@ -68,29 +67,14 @@ impl Adam {
         );
         let t = self.step_count() + 1;
         self.step = step_words(t);
-        let t = t as f64;
-        let bias1 = 1.0 - f64::from(self.beta1).powf(t);
-        let bias2_sqrt = (1.0 - f64::from(self.beta2).powf(t)).sqrt();
-        let step_size = (f64::from(self.lr) / bias1) as f32;
-        let bias2_sqrt = bias2_sqrt as f32;
-        let (w1, b2, w2) = (
-            (1.0 - f64::from(self.beta1)) as f32,
-            self.beta2,
-            (1.0 - f64::from(self.beta2)) as f32,
-        );
-        let eps = self.eps;
+        let rule = StepRule::new(self.lr, self.beta1, self.beta2, self.eps, t);
         let params = net.layers.iter_mut().flat_map(Linear::params_mut);
         let m = self.exp_avg.iter_mut().flat_map(Linear::params_mut);
         let v = self.exp_avg_sq.iter_mut().flat_map(Linear::params_mut);
         for (((p, g), m), v) in params.zip(grads.values()).zip(m).zip(v) {
             assert_eq!(p.len(), g.len(), "Adam: grads differ from the net's shape");
             assert_eq!(p.len(), m.len(), "Adam: net differs from the optimiser's");
-            for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-                *m += w1 * (g - *m);
-                *v = *v * b2 + w2 * g * g;
-                // torch's addcdiv computes `p + (value * m) / denom`, in that order.
-                *p += (-step_size * *m) / (v.sqrt() / bias2_sqrt + eps);
-            }
+            rule.apply(p, g, m, v);
         }
     }
 
@@ -124,13 +108,7 @@ impl Adam {
     /// Loads what [`Adam::named_tensors`] wrote; all shapes are checked first, so on error the
     /// optimiser is unchanged.
     pub fn load_named(&mut self, prefix: &str, tensors: &TensorMap) -> Result<(), NnError> {
-        let step_name = join_key(prefix, "step");
-        let words = lookup(tensors, &step_name, &[2])?;
-        let step = step_from_words(words).ok_or_else(|| NnError::Invalid {
-            field: "adam.step",
-            value: format!("{words:?}"),
-            allowed: "two non-negative integers below 2^24",
-        })?;
+        let step = load_step(prefix, tensors)?;
         let mut exp_avg = self.exp_avg.clone();
         let mut exp_avg_sq = self.exp_avg_sq.clone();
         load_linears(&mut exp_avg, &join_key(prefix, "exp_avg"), tensors)?;
@@ -138,6 +116,161 @@ impl Adam {
         (self.exp_avg, self.exp_avg_sq, self.step) = (exp_avg, exp_avg_sq, step_words(step));
         Ok(())
     }
+}
+
+/// Adam for one flat vector of parameters (concrete dropout's logits), with [`Adam`]'s update.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FlatAdam {
+    /// Learning rate.
+    pub lr: f32,
+    /// Decay of the first moment (torch default 0.9).
+    pub beta1: f32,
+    /// Decay of the second moment (torch default 0.999).
+    pub beta2: f32,
+    /// Added to `sqrt(v_hat)` (torch default 1e-8).
+    pub eps: f32,
+    exp_avg: Vec<f32>,
+    exp_avg_sq: Vec<f32>,
+    /// Steps taken, as [`Adam`] stores them.
+    step: [f32; 2],
+}
+
+impl FlatAdam {
+    /// Adam for `len` parameters with torch's defaults and learning rate `lr`.
+    pub fn new(len: usize, lr: f32) -> Self {
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            exp_avg: vec![0.0; len],
+            exp_avg_sq: vec![0.0; len],
+            step: [0.0; 2],
+        }
+    }
+
+    /// Steps taken since creation.
+    pub fn step_count(&self) -> u64 {
+        stored_steps(self.step)
+    }
+
+    /// One update of `params` from `grads`, exactly as [`Adam::step`] updates a tensor.
+    ///
+    /// # Panics
+    /// When `params` or `grads` have another length than this optimiser's.
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
+        assert_eq!(
+            params.len(),
+            self.exp_avg.len(),
+            "FlatAdam: params differ from the optimiser's"
+        );
+        assert_eq!(
+            grads.len(),
+            params.len(),
+            "FlatAdam: one gradient per parameter"
+        );
+        let t = self.step_count() + 1;
+        self.step = step_words(t);
+        StepRule::new(self.lr, self.beta1, self.beta2, self.eps, t).apply(
+            params,
+            grads,
+            &mut self.exp_avg,
+            &mut self.exp_avg_sq,
+        );
+    }
+
+    /// The moments and step count for checkpoints: `"{prefix}.exp_avg"`, `"{prefix}.exp_avg_sq"`
+    /// (shape `[len]`) and `"{prefix}.step"` (as [`Adam::named_tensors`]).
+    pub fn named_tensors(&self, prefix: &str) -> Vec<NamedTensor<'_>> {
+        let named = [
+            ("exp_avg", &self.exp_avg[..]),
+            ("exp_avg_sq", &self.exp_avg_sq),
+            ("step", &self.step),
+        ];
+        named
+            .into_iter()
+            .map(|(name, data)| NamedTensor {
+                name: join_key(prefix, name),
+                shape: vec![data.len()],
+                data,
+            })
+            .collect()
+    }
+
+    /// Loads what [`FlatAdam::named_tensors`] wrote; on error the optimiser is unchanged.
+    pub fn load_named(&mut self, prefix: &str, tensors: &TensorMap) -> Result<(), NnError> {
+        let step = load_step(prefix, tensors)?;
+        let shape = [self.exp_avg.len()];
+        let m = lookup(tensors, &join_key(prefix, "exp_avg"), &shape)?;
+        let v = lookup(tensors, &join_key(prefix, "exp_avg_sq"), &shape)?;
+        self.exp_avg.copy_from_slice(m);
+        self.exp_avg_sq.copy_from_slice(v);
+        self.step = step_words(step);
+        Ok(())
+    }
+}
+
+/// The constants of Adam step `t` and the update of one tensor with them, in torch's order of
+/// operations (shared by [`Adam`] and [`FlatAdam`]).
+struct StepRule {
+    step_size: f32,
+    bias2_sqrt: f32,
+    w1: f32,
+    b2: f32,
+    w2: f32,
+    eps: f32,
+}
+
+impl StepRule {
+    /// The bias corrections are computed in f64, as Python does.
+    fn new(lr: f32, beta1: f32, beta2: f32, eps: f32, t: u64) -> Self {
+        let t = t as f64;
+        let bias1 = 1.0 - f64::from(beta1).powf(t);
+        let bias2_sqrt = (1.0 - f64::from(beta2).powf(t)).sqrt();
+        Self {
+            step_size: (f64::from(lr) / bias1) as f32,
+            bias2_sqrt: bias2_sqrt as f32,
+            w1: (1.0 - f64::from(beta1)) as f32,
+            b2: beta2,
+            w2: (1.0 - f64::from(beta2)) as f32,
+            eps,
+        }
+    }
+
+    /// `m = lerp(m, g, 1-b1)`, `v = b2 v + (1-b2) g²`, `p -= step_size · m / (sqrt(v)/bias2_sqrt + eps)`.
+    #[inline]
+    fn apply(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        let Self {
+            step_size,
+            bias2_sqrt,
+            w1,
+            b2,
+            w2,
+            eps,
+        } = *self;
+        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            *m += w1 * (g - *m);
+            *v = *v * b2 + w2 * g * g;
+            // torch's addcdiv computes `p + (value * m) / denom`, in that order.
+            *p += (-step_size * *m) / (v.sqrt() / bias2_sqrt + eps);
+        }
+    }
+}
+
+/// The step count stored under `"{prefix}.step"`.
+fn load_step(prefix: &str, tensors: &TensorMap) -> Result<u64, NnError> {
+    let words = lookup(tensors, &join_key(prefix, "step"), &[2])?;
+    step_from_words(words).ok_or_else(|| NnError::Invalid {
+        field: "adam.step",
+        value: format!("{words:?}"),
+        allowed: "two non-negative integers below 2^24",
+    })
+}
+
+/// The step count held in two words; saturating casts, so a hand-edited serde checkpoint cannot
+/// make this panic.
+fn stored_steps(words: [f32; 2]) -> u64 {
+    words[0] as u64 * STEP_WORD + words[1] as u64
 }
 
 /// `step` as two f32 words that hold it exactly (f32 is exact for integers below 2^24).

@@ -3,7 +3,8 @@
 //! What it has, and nothing more: dense ReLU stacks ([`Mlp`]) with a forward pass that records what
 //! backprop needs ([`Tape`]), a hand-derived backward pass that accumulates [`Grads`], inference
 //! ([`Mlp::predict`]) over large batches, Monte-Carlo dropout with one mask per pass
-//! ([`DropoutMasks`]), torch-exact [`Adam`], and safetensors checkpoints.
+//! ([`DropoutMasks`]), concrete dropout with learned per-layer rates ([`ConcreteDropout`]),
+//! torch-exact [`Adam`], and safetensors checkpoints.
 //!
 //! All matrices are row-major `f32`, one sample per row. The matrix products go through one small
 //! internal module (`gemm`), so a GPU backend could replace it without touching callers. It uses
@@ -34,6 +35,7 @@
 #![warn(missing_docs)]
 
 mod adam;
+mod concrete;
 mod dropout;
 mod error;
 mod gemm;
@@ -41,8 +43,9 @@ mod io;
 mod matrix;
 mod mlp;
 
-pub use adam::Adam;
-pub use dropout::{DropoutMasks, DropoutSpec};
+pub use adam::{Adam, FlatAdam};
+pub use concrete::{ConcreteDropout, ConcreteSpec, RelaxedMasks};
+pub use dropout::{DropoutMasks, DropoutRates, DropoutSpec};
 pub use error::NnError;
 pub use io::{
     NamedTensor, TensorMap, from_safetensors_bytes, load_safetensors, save_safetensors,

@@ -3,7 +3,9 @@
 //! Per hidden layer `l`: `h_l = relu(h_{l-1} · W_lᵀ + b_l) ⊙ m_l`, where the dropout mask `m_l`
 //! holds 0 or `1/(1-p)`. The output layer is linear. Since every kept unit is scaled by the same
 //! `s = 1/(1-p)`, backward needs only the stored `h_l`: `dz_l = dh_l · s` where `h_l > 0`, else 0
-//! (a dropped unit or a non-positive pre-activation both give `h_l = 0`).
+//! (a dropped unit or a non-positive pre-activation both give `h_l = 0`). Concrete dropout's
+//! relaxed masks have a value per unit, so their backward reads the mask itself
+//! ([`crate::ConcreteDropout::backward`]).
 
 use std::mem;
 use std::ops::Range;
@@ -177,9 +179,79 @@ fn epilogue(out: &mut [f32], bias: &[f32], act: Act<'_>) {
     }
 }
 
-/// Backprop through ReLU and dropout in place (`dh` becomes `dz`), adding `dz`'s column sums
-/// to the bias gradient (when there is one) in the same pass.
-fn relu_backward(dh: &mut Matrix, h: &Matrix, scale: f32, bias_grad: Option<&mut [f32]>) {
+/// How backprop passes d loss / d h of a hidden layer through its ReLU and dropout.
+#[derive(Clone, Copy)]
+enum Kept<'m> {
+    /// Every kept unit (h > 0) was scaled by the same value (binary masks; 1 without dropout).
+    Scale(f32),
+    /// A relaxed mask, one value per unit, with `dlog` = (d mask / d logit) / mask.
+    Relaxed { mask: &'m Matrix, dlog: &'m Matrix },
+}
+
+/// The relaxed masks of a forward pass, for the backward of concrete dropout.
+pub(crate) struct RelaxedPass<'a> {
+    /// The masks the forward pass used (per-row, `groups = rows`).
+    pub masks: &'a DropoutMasks,
+    /// Per hidden layer, `(d mask / d logit) / mask`, shaped as its mask.
+    pub dlogs: &'a [Option<Matrix>],
+    /// Receives `(hidden layer, d loss / d logit)` for every relaxed layer.
+    pub grad_logit: &'a mut dyn FnMut(usize, f64),
+}
+
+/// [`relu_backward_scaled`] or [`relu_backward_relaxed`]; returns d loss / d logit (0 for a
+/// scaled layer, which has no logit).
+fn relu_backward(
+    dh: &mut Matrix,
+    h: &Matrix,
+    kept: Kept<'_>,
+    bias_grad: Option<&mut [f32]>,
+) -> f64 {
+    match kept {
+        Kept::Scale(scale) => {
+            relu_backward_scaled(dh, h, scale, bias_grad);
+            0.0
+        }
+        Kept::Relaxed { mask, dlog } => relu_backward_relaxed(dh, h, mask, dlog, bias_grad),
+    }
+}
+
+/// Backprop through a ReLU and a relaxed mask `m` in place: `dz = dh · m` where `h > 0`
+/// (`h = relu(z) · m`, so `h > 0` iff `z > 0` for `m > 0`; where `m` is 0 both sides are 0).
+/// Returns d loss / d logit `= Σ dh ⊙ relu(z) ⊙ d m / d logit = Σ dh ⊙ h ⊙ dlog`, summed in f64.
+fn relu_backward_relaxed(
+    dh: &mut Matrix,
+    h: &Matrix,
+    mask: &Matrix,
+    dlog: &Matrix,
+    mut bias_grad: Option<&mut [f32]>,
+) -> f64 {
+    assert_eq!(
+        mask.shape(),
+        h.shape(),
+        "backward: relaxed masks must be per row"
+    );
+    let n = dh.cols;
+    let mut grad_logit = 0.0;
+    let rows = dh.data.chunks_exact_mut(n).zip(h.data.chunks_exact(n));
+    for ((d_row, h_row), (m_row, f_row)) in
+        rows.zip(mask.data.chunks_exact(n).zip(dlog.data.chunks_exact(n)))
+    {
+        let mut row_sum = 0.0f32;
+        for (j, d) in d_row.iter_mut().enumerate() {
+            row_sum += *d * h_row[j] * f_row[j];
+            *d = if h_row[j] > 0.0 { *d * m_row[j] } else { 0.0 };
+        }
+        if let Some(g) = bias_grad.as_deref_mut() {
+            g.iter_mut().zip(d_row.iter()).for_each(|(g, d)| *g += d);
+        }
+        grad_logit += f64::from(row_sum);
+    }
+    grad_logit
+}
+
+/// Backprop through ReLU and binary dropout in place (`dh` becomes `dz`), adding `dz`'s column
+/// sums to the bias gradient (when there is one) in the same pass.
+fn relu_backward_scaled(dh: &mut Matrix, h: &Matrix, scale: f32, bias_grad: Option<&mut [f32]>) {
     let n = dh.cols;
     let rows = dh.data.chunks_exact_mut(n).zip(h.data.chunks_exact(n));
     let through = |d: &mut f32, h: f32| *d = if h > 0.0 { *d * scale } else { 0.0 };
@@ -235,6 +307,8 @@ struct Record {
     hidden: Vec<Matrix>,
     /// Scale of the kept units of every hidden layer (1 without dropout).
     scales: Vec<f32>,
+    /// Whether the pass used relaxed masks, which only [`Mlp::backward_relaxed`] can backprop.
+    relaxed: bool,
     /// Output of the pass.
     output: Matrix,
 }
@@ -402,8 +476,9 @@ impl Mlp {
             let mask = group_mask(dropout, l, x.rows, 0);
             self.layers[l].apply(View::of(input), &mut out.data, Act::Relu(mask));
             tape.scales
-                .push(mask.map_or(1.0, |_| dropout.map_or(1.0, DropoutMasks::scale)));
+                .push(mask.map_or(1.0, |_| dropout.map_or(1.0, |d| d.layer_scale(l))));
         }
+        tape.relaxed = dropout.is_some_and(|d| d.relaxed);
         let input = if n_hidden == 0 {
             &tape.input
         } else {
@@ -429,13 +504,53 @@ impl Mlp {
         grads: &mut Grads,
         grad_input: Option<&mut Matrix>,
     ) {
+        assert!(
+            !tape.record.relaxed,
+            "backward: a pass with relaxed masks needs ConcreteDropout::backward"
+        );
         assert_eq!(
             grads.layers.len(),
             self.layers.len(),
             "backward: grads belong to another net"
         );
         let Grads { layers, scratch } = grads;
-        self.backprop(&tape.record, grad_out, Some(layers), grad_input, scratch);
+        self.backprop(
+            &tape.record,
+            grad_out,
+            Some(layers),
+            grad_input,
+            scratch,
+            None,
+        );
+    }
+
+    /// [`Mlp::backward`] for a pass with relaxed masks: each ReLU backward multiplies by the
+    /// mask's values, and every relaxed layer's logit gradient goes to `relaxed.grad_logit`.
+    pub(crate) fn backward_relaxed(
+        &self,
+        tape: &Tape,
+        grad_out: &Matrix,
+        grads: &mut Grads,
+        relaxed: RelaxedPass<'_>,
+    ) {
+        assert!(
+            tape.record.relaxed,
+            "backward_relaxed: the pass had no relaxed masks"
+        );
+        assert_eq!(
+            grads.layers.len(),
+            self.layers.len(),
+            "backward: grads belong to another net"
+        );
+        let Grads { layers, scratch } = grads;
+        self.backprop(
+            &tape.record,
+            grad_out,
+            Some(layers),
+            None,
+            scratch,
+            Some(relaxed),
+        );
     }
 
     /// d loss / d input only, into `grad_input`: the parameter gradients are not computed,
@@ -445,8 +560,12 @@ impl Mlp {
     /// # Panics
     /// As [`Mlp::backward`].
     pub fn backward_input(&self, tape: &mut Tape, grad_out: &Matrix, grad_input: &mut Matrix) {
+        assert!(
+            !tape.record.relaxed,
+            "backward_input: a pass with relaxed masks has no input-only backward"
+        );
         let Tape { record, blocks, .. } = tape;
-        self.backprop(record, grad_out, None, Some(grad_input), blocks);
+        self.backprop(record, grad_out, None, Some(grad_input), blocks, None);
     }
 
     /// Reverse pass: `dz` of layer `l` gives `dW_l += dzᵀ · a_{l-1}`, `db_l += Σ_rows dz` and
@@ -458,6 +577,7 @@ impl Mlp {
         mut params: Option<&mut Vec<Linear>>,
         mut grad_input: Option<&mut Matrix>,
         scratch: &mut [Matrix; 2],
+        mut relaxed: Option<RelaxedPass<'_>>,
     ) {
         let n_layers = self.layers.len();
         let rows = tape.input.rows;
@@ -504,7 +624,18 @@ impl Mlp {
                 dh.resize(rows, weight.cols);
                 matmul(dz_view, View::of(weight), 0.0, &mut dh.data);
                 let bias_grad = params.as_deref_mut().map(|p| p[l - 1].bias.as_mut_slice());
-                relu_backward(dh, a_prev, tape.scales[l - 1], bias_grad);
+                let relaxed_mask = relaxed.as_ref().and_then(|r| {
+                    let dlog = r.dlogs.get(l - 1)?.as_ref()?;
+                    Some(Kept::Relaxed {
+                        mask: r.masks.layer(l - 1)?,
+                        dlog,
+                    })
+                });
+                let kept = relaxed_mask.unwrap_or(Kept::Scale(tape.scales[l - 1]));
+                let grad_logit = relu_backward(dh, a_prev, kept, bias_grad);
+                if let (Some(r), Kept::Relaxed { .. }) = (relaxed.as_mut(), kept) {
+                    (r.grad_logit)(l - 1, grad_logit);
+                }
                 mem::swap(dz, dh);
             } else if let Some(gi) = grad_input.as_deref_mut() {
                 gi.resize(rows, weight.cols);

@@ -2,7 +2,9 @@
 
 mod common;
 
-use coadapt_nn::{Adam, Grads, Mlp, NnError, from_safetensors_bytes, to_safetensors_bytes};
+use coadapt_nn::{
+    Adam, FlatAdam, Grads, Mlp, NnError, from_safetensors_bytes, to_safetensors_bytes,
+};
 use common::*;
 
 /// Two steps of torch's Adam, written out in f64 for one parameter.
@@ -165,4 +167,21 @@ fn adam_load_rejects_bad_step_words_and_wrong_shapes_without_changing_state() {
         target, adam,
         "a failed load must leave the optimiser unchanged"
     );
+}
+
+/// `FlatAdam` (concrete dropout's logits) is Adam's update on a flat vector, bit for bit.
+#[test]
+fn flat_adam_steps_exactly_as_adam() {
+    let mut net = small_net(3, &[4], 2, 2);
+    let mut flat = values(&net);
+    let mut adam = Adam::new(&net, 1e-3);
+    let mut flat_adam = FlatAdam::new(flat.len(), 1e-3);
+    let mut g = Grads::zeros_like(&net);
+    for step in 1..=5 {
+        set_grads(&mut g, step);
+        adam.step(&mut net, &g);
+        flat_adam.step(&mut flat, &values_of(&g));
+    }
+    assert_eq!(values(&net), flat);
+    assert_eq!(flat_adam.step_count(), 5);
 }

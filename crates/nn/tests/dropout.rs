@@ -3,7 +3,7 @@
 
 mod common;
 
-use coadapt_nn::{DropoutMasks, DropoutSpec, Matrix, Mlp, MlpSpec, NnError, Tape};
+use coadapt_nn::{DropoutMasks, DropoutRates, DropoutSpec, Matrix, Mlp, MlpSpec, NnError, Tape};
 use common::*;
 
 fn net() -> Mlp {
@@ -47,7 +47,7 @@ fn keep_rate_and_inverted_scale() {
         &mut rng(4),
     );
     let scale = 1.0 / (1.0 - p);
-    assert_eq!(masks.scale(), scale);
+    assert_eq!(masks.layer_scale(0), scale);
     let values: Vec<f32> = (0..3)
         .flat_map(|l| masks.layer(l).unwrap().data.clone())
         .collect();
@@ -198,4 +198,31 @@ fn spec_check_rejects_p_outside_unit_interval() {
         .check()
         .is_ok()
     );
+}
+
+/// Per-layer rates equal to a uniform p draw exactly the masks of that uniform p (so Q′'s
+/// fixed-p runs are unchanged by the per-layer path); `None` leaves a layer unmasked.
+#[test]
+fn per_layer_rates_draw_the_uniform_masks_exactly() {
+    let net = net();
+    let spec = DropoutSpec {
+        p: 0.25,
+        last_hidden: false,
+    };
+    let uniform = DropoutMasks::sample(&spec, &net, 7, &mut rng(20));
+    let same = DropoutRates::PerLayer(vec![Some(0.25), Some(0.25), None]);
+    let per_layer = DropoutMasks::sample_rates(&same, &net, 7, &mut rng(20));
+    for l in 0..3 {
+        assert_eq!(uniform.layer(l), per_layer.layer(l), "layer {l}");
+        assert_eq!(
+            uniform.layer_scale(l),
+            per_layer.layer_scale(l),
+            "layer {l}"
+        );
+    }
+    assert!(per_layer.layer(2).is_none());
+    assert_eq!(per_layer.layer_scale(2), 1.0);
+    let wrong = DropoutRates::PerLayer(vec![Some(0.25), Some(1.0), None]);
+    assert_eq!(wrong.invalid(), Some(1.0));
+    assert!(!DropoutRates::PerLayer(vec![Some(0.1)]).fits(&net));
 }

@@ -54,6 +54,19 @@ pub fn params64(net: &Mlp) -> Params64 {
 pub fn forward64(p: &Params64, x: &[Vec<f64>], masks: Option<&DropoutMasks>) -> Vec<Vec<f64>> {
     let rows = x.len();
     let group_rows = masks.map_or(rows, |m| rows / m.groups());
+    forward64_with(p, x, |l, r, j| {
+        let m = masks?.layer(l)?;
+        Some(f64::from(m.row(r / group_rows)[j]))
+    })
+}
+
+/// [`forward64`] with the mask value of hidden layer `l`, row `r`, unit `j` given by `mask`
+/// (`None`: not masked).
+pub fn forward64_with(
+    p: &Params64,
+    x: &[Vec<f64>],
+    mask: impl Fn(usize, usize, usize) -> Option<f64>,
+) -> Vec<Vec<f64>> {
     x.iter()
         .enumerate()
         .map(|(r, xr)| {
@@ -65,12 +78,8 @@ pub fn forward64(p: &Params64, x: &[Vec<f64>], masks: Option<&DropoutMasks>) -> 
                     .map(|(wr, bi)| wr.iter().zip(&h).map(|(a, c)| a * c).sum::<f64>() + bi)
                     .collect();
                 if l + 1 < p.len() {
-                    z.iter_mut().for_each(|v| *v = v.max(0.0));
-                    if let Some(m) = masks.and_then(|m| m.layer(l)) {
-                        let mrow = m.row(r / group_rows);
-                        z.iter_mut()
-                            .zip(mrow)
-                            .for_each(|(v, &k)| *v *= f64::from(k));
+                    for (j, v) in z.iter_mut().enumerate() {
+                        *v = v.max(0.0) * mask(l, r, j).unwrap_or(1.0);
                     }
                 }
                 h = z;
