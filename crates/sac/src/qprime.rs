@@ -6,8 +6,16 @@
 //! in training and in the design search, draws dropout masks from [`QPrimeCritic::dropout`].
 //! The pop→ind copy ([`crate::Sac::copy_from`]) does not know it exists, so it cannot switch
 //! its dropout off (the trap of the reference implementation).
+//!
+//! With `concrete` set (Gal, Hron & Kendall 2017, the seed's future work), the rate of each
+//! dropped layer is learned: the U loss passes use concrete dropout's relaxed masks, the loss
+//! adds its regulariser, and Adam also steps the logits. Every other pass (the target passes
+//! and the design search) draws Bernoulli masks with the learned rates ([`QPrimeCritic::dropout`]).
 
-use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, NamedTensor, Tape, TensorMap};
+use coadapt_nn::{
+    ConcreteDropout, ConcreteSpec, DropoutMasks, DropoutRates, DropoutSpec, FlatAdam, Grads,
+    Matrix, Mlp, NamedTensor, NnError, RelaxedMasks, Tape, TensorMap,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -68,7 +76,8 @@ impl TargetUpdate {
 #[serde(default, deny_unknown_fields)]
 pub struct QPrimeParams {
     /// Dropout probability p of the hidden units, in [0, 1). p = 0 is the control run: every
-    /// pass is the same net, so σ ≡ 0 exactly.
+    /// pass is the same net, so σ ≡ 0 exactly. With `concrete`, the initial rate of every dropped
+    /// layer, in (0, 1).
     pub p: f32,
     /// Whether the last hidden layer has dropout too (`false` keeps it dropout-free).
     pub last_hidden_dropout: bool,
@@ -80,6 +89,11 @@ pub struct QPrimeParams {
     pub target_passes: usize,
     /// How the Q′ target net follows Q′.
     pub target_update: TargetUpdate,
+    /// Concrete dropout: learn each dropped layer's rate, from `p`, through relaxed masks and
+    /// the paper's regulariser. Absent: `p` stays fixed. In TOML:
+    /// `concrete = { temperature = 0.1, weight_regularizer = 1e-6, dropout_regularizer = 1e-5 }`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub concrete: Option<ConcreteSpec>,
 }
 
 impl Default for QPrimeParams {
@@ -90,6 +104,7 @@ impl Default for QPrimeParams {
             loss_passes: 1,
             target_passes: 1,
             target_update: TargetUpdate::Soft { tau: 0.005 },
+            concrete: None,
         }
     }
 }
@@ -111,6 +126,15 @@ impl QPrimeParams {
             "at least 1",
         )?;
         self.target_update.check()?;
+        if let Some(spec) = &self.concrete {
+            require(
+                self.p > 0.0,
+                "p",
+                self.p,
+                "in (0, 1) with concrete dropout (the initial rate)",
+            )?;
+            spec.check().map_err(nn_invalid)?;
+        }
         Ok(Valid::checked(self))
     }
 
@@ -122,6 +146,43 @@ impl QPrimeParams {
         }
     }
 }
+
+/// An nn setting error as the crate's, keeping the field name.
+fn nn_invalid(e: NnError) -> SacError {
+    match e {
+        NnError::Invalid {
+            field,
+            value,
+            allowed,
+        } => SacError::Invalid {
+            field,
+            value,
+            allowed,
+        },
+        other => SacError::Nn(other),
+    }
+}
+
+/// Concrete dropout's state: the logits, their optimiser, and the scratch of the loss passes.
+#[derive(Clone, Debug)]
+struct Concrete {
+    dropout: ConcreteDropout,
+    adam: FlatAdam,
+    grad_logits: Vec<f32>,
+    masks: RelaxedMasks,
+}
+
+impl Concrete {
+    /// Clamps the logits' gradients as the weights' and takes one Adam step.
+    fn step(&mut self, clamp: f32) {
+        let grads = &mut self.grad_logits;
+        grads.iter_mut().for_each(|g| *g = g.clamp(-clamp, clamp));
+        self.adam.step(self.dropout.logits_mut(), grads);
+    }
+}
+
+/// Checkpoint prefix of the logits' Adam moments.
+const LOGIT_ADAM: &str = "adam.q_prime.dropout_logit";
 
 /// Scratch of an update, kept so that steady state allocates nothing.
 #[derive(Clone, Debug, Default)]
@@ -141,12 +202,17 @@ struct Workspace {
 }
 
 /// The Q′ network, its target net and its Adam. Checkpoint names: `q_prime.*`,
-/// `q_prime_target.*`, `adam.q_prime.*`.
+/// `q_prime_target.*`, `adam.q_prime.*`; with concrete dropout also the logits
+/// `q_prime.fc{l}.dropout_logit` (hidden layer `l`'s output is dropped) and their Adam
+/// `adam.q_prime.dropout_logit.*`.
 #[derive(Clone, Debug)]
 pub struct QPrimeCritic {
     params: QPrimeParams,
     sac: SacParams,
     critic: Critic,
+    concrete: Option<Concrete>,
+    /// The rates of the Bernoulli passes: `p`, or the learned ones.
+    rates: DropoutRates,
     ws: Workspace,
 }
 
@@ -161,10 +227,25 @@ impl QPrimeCritic {
         rng: &mut impl Rng,
     ) -> Self {
         let critic = Critic::new(&q_spec(sac, obs_dim, act_dim), sac.q_lr, rng);
+        let mut rates = DropoutRates::Uniform(params.dropout());
+        let concrete = params.concrete.map(|spec| {
+            let dropout =
+                ConcreteDropout::new(spec, &critic.net, params.p, params.last_hidden_dropout)
+                    .expect("checked by QPrimeParams::check");
+            dropout.write_rates(&mut rates);
+            Concrete {
+                adam: FlatAdam::new(dropout.logits().len(), sac.q_lr),
+                grad_logits: vec![0.0; dropout.logits().len()],
+                masks: RelaxedMasks::new(),
+                dropout,
+            }
+        });
         Self {
             params: (**params).clone(),
             sac: (**sac).clone(),
             critic,
+            concrete,
+            rates,
             ws: Workspace::default(),
         }
     }
@@ -174,9 +255,16 @@ impl QPrimeCritic {
         &self.critic.net
     }
 
-    /// The dropout every pass through Q′ uses (never switched off).
-    pub fn dropout(&self) -> DropoutSpec {
-        self.params.dropout()
+    /// The dropout of every Bernoulli pass through Q′ (never switched off): `p` on every
+    /// dropped layer, or the learned rates with concrete dropout.
+    pub fn dropout(&self) -> DropoutRates {
+        self.rates.clone()
+    }
+
+    /// `(hidden layer, p)` of each dropped layer as concrete dropout has learned them; `None`
+    /// when the rate is fixed.
+    pub fn rates(&self) -> Option<Vec<(usize, f32)>> {
+        self.concrete.as_ref().map(|c| c.dropout.rates())
     }
 
     /// Updates done.
@@ -191,16 +279,18 @@ impl QPrimeCritic {
     /// - y = reward_scale·r + (1 − terminal)·γ·(V̄ − α log π(a′|s′)) (SAC's [`soft_targets`]);
     /// - U passes of Q′ on (s, a), each with fresh per-sample masks, loss `mean((Q′ − y)²)`;
     ///   the gradients of the U losses are averaged, clamped and stepped with Adam;
+    /// - with concrete dropout the U masks are relaxed ones, the regulariser is added to the
+    ///   loss once, and the logits are stepped too; the target passes use the learned rates;
     /// - then the target update.
     ///
-    /// Returns the mean loss of the U passes (`losses/q_prime`).
+    /// Returns the mean loss of the U passes (`losses/q_prime`; without the regulariser).
     ///
     /// # Panics
     /// When the batch or policy is shaped for other dimensions.
     pub fn update(&mut self, batch: &Batch, policy: &Policy, rng: &mut impl Rng) -> f32 {
-        let (p, sac, ws) = (&self.params, &self.sac, &mut self.ws);
+        let (p, sac, ws, rates) = (&self.params, &self.sac, &mut self.ws, &self.rates);
         let Critic { net, target, .. } = &mut self.critic;
-        let spec = p.dropout();
+        let mut concrete = self.concrete.as_mut();
         let rows = batch.len();
         fill_normal(&mut ws.noise, rows, policy.act_dim(), rng);
         policy.sample_no_grad(&batch.next_obs, &ws.noise, &mut ws.pi_next);
@@ -209,11 +299,13 @@ impl QPrimeCritic {
 
         // Allocated from a fixed stream, so that `rng` sees the same draws on the first update
         // of a fresh or a just-loaded Q′ (exact resume); every pass redraws the masks from `rng`.
-        let masks = ws.masks.get_or_insert_with(|| DropoutMasks::sample(&spec, net, rows, &mut ChaCha8Rng::seed_from_u64(0)));
+        let masks = ws.masks.get_or_insert_with(|| {
+            DropoutMasks::sample_rates(rates, net, rows, &mut ChaCha8Rng::seed_from_u64(0))
+        });
         ws.next_value.clear();
         ws.next_value.resize(rows, 0.0);
         for _ in 0..p.target_passes {
-            masks.resample(&spec, target, rows, rng);
+            masks.resample_rates(rates, target, rows, rng);
             target.predict(
                 &ws.q_in_next,
                 Some(&*masks),
@@ -240,14 +332,41 @@ impl QPrimeCritic {
 
         let grads = ws.grads.get_or_insert_with(|| Grads::zeros_like(net));
         grads.zero();
+        if let Some(c) = concrete.as_deref_mut() {
+            c.grad_logits.fill(0.0);
+        }
         let u = p.loss_passes as f32;
         let mut loss = 0.0;
         for _ in 0..p.loss_passes {
-            masks.resample(&spec, net, rows, rng);
-            let q = net.forward(&ws.q_in, Some(&*masks), &mut ws.tape);
+            let q = match concrete.as_deref_mut() {
+                Some(c) => {
+                    c.dropout.sample(net, rows, rng, &mut c.masks);
+                    c.dropout.forward(net, &ws.q_in, &c.masks, &mut ws.tape)
+                }
+                None => {
+                    masks.resample_rates(rates, net, rows, rng);
+                    net.forward(&ws.q_in, Some(&*masks), &mut ws.tape)
+                }
+            };
             loss += critic_loss(q, &ws.targets, &mut ws.grad_q);
             ws.grad_q.data.iter_mut().for_each(|g| *g /= u);
-            net.backward(&ws.tape, &ws.grad_q, grads, None);
+            match concrete.as_deref_mut() {
+                Some(c) => {
+                    let Concrete {
+                        dropout,
+                        masks,
+                        grad_logits,
+                        ..
+                    } = c;
+                    dropout.backward(net, &ws.tape, masks, &ws.grad_q, grads, grad_logits);
+                }
+                None => net.backward(&ws.tape, &ws.grad_q, grads, None),
+            }
+        }
+        if let Some(c) = concrete {
+            c.dropout.regularizer(net, grads, &mut c.grad_logits);
+            c.step(sac.grad_clamp);
+            c.dropout.write_rates(&mut self.rates);
         }
         self.critic.step(grads, sac.grad_clamp);
         let step = self.critic.adam.step_count();
@@ -258,11 +377,26 @@ impl QPrimeCritic {
 
     /// Every network and optimiser tensor, for checkpoints.
     pub fn named_tensors(&self) -> Vec<NamedTensor<'_>> {
-        self.critic.named_tensors("q_prime")
+        let mut t = self.critic.named_tensors("q_prime");
+        if let Some(c) = &self.concrete {
+            t.extend(c.dropout.named_tensors("q_prime"));
+            t.extend(c.adam.named_tensors(LOGIT_ADAM));
+        }
+        t
     }
 
     /// Loads what [`QPrimeCritic::named_tensors`] wrote, all or nothing.
     pub fn load_named(&mut self, tensors: &TensorMap) -> Result<(), SacError> {
-        self.critic.load_named("q_prime", tensors)
+        let mut concrete = self.concrete.clone();
+        if let Some(c) = &mut concrete {
+            c.dropout.load_named("q_prime", tensors)?;
+            c.adam.load_named(LOGIT_ADAM, tensors)?;
+        }
+        self.critic.load_named("q_prime", tensors)?;
+        if let Some(c) = &concrete {
+            c.dropout.write_rates(&mut self.rates);
+        }
+        self.concrete = concrete;
+        Ok(())
     }
 }

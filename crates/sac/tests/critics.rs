@@ -1,7 +1,9 @@
 //! Q′ and the Q-ensemble as critics: they learn, their settings are validated, their target
 //! updates do what the config says, and their checkpoints round-trip.
 
-use coadapt_nn::{Matrix, from_safetensors_bytes, to_safetensors_bytes};
+use coadapt_nn::{
+    ConcreteSpec, DropoutRates, Matrix, from_safetensors_bytes, to_safetensors_bytes,
+};
 use coadapt_sac::{
     Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacError,
     SacParams, TargetUpdate,
@@ -79,6 +81,55 @@ fn q_prime_training_reduces_its_loss_on_a_fixed_batch() {
     let (first, last) = (mean(&losses[..10]), mean(&losses[990..]));
     assert!(last < 0.5 * first, "loss {first} -> {last}");
     assert_eq!(q.updates(), 1000);
+}
+
+/// Q′ with concrete dropout from p = 0.2 on both hidden layers of [`sac`]'s Q nets.
+fn concrete_params() -> coadapt_sac::Valid<QPrimeParams> {
+    QPrimeParams {
+        p: 0.2,
+        loss_passes: 2,
+        target_passes: 2,
+        concrete: Some(ConcreteSpec::default()),
+        ..QPrimeParams::default()
+    }
+    .check()
+    .unwrap()
+}
+
+/// The test at the critic: on a small regression (γ = 0, fixed batch) the learned rates
+/// move from 0.2 and stay finite and strictly inside (0, 1), the loss falls, and the Bernoulli
+/// passes (targets, design search) use the learned rates.
+#[test]
+fn concrete_q_prime_learns_its_rates_inside_the_unit_interval() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let mut q = QPrimeCritic::new(&concrete_params(), &myopic(), OBS, ACT, &mut rng);
+    let start = q.rates().expect("concrete dropout learns its rates");
+    assert_eq!(start.iter().map(|r| r.0).collect::<Vec<_>>(), [0, 1]);
+    assert!(start.iter().all(|r| (r.1 - 0.2).abs() < 1e-6), "{start:?}");
+    let mut losses = Vec::new();
+    for _ in 0..1000 {
+        losses.push(q.update(&batch, &pi, &mut rng));
+        let rates = q.rates().unwrap();
+        assert!(
+            rates
+                .iter()
+                .all(|r| r.1.is_finite() && r.1 > 0.0 && r.1 < 1.0),
+            "a rate left (0, 1): {rates:?}"
+        );
+    }
+    let rates = q.rates().unwrap();
+    assert!(
+        rates.iter().all(|r| (r.1 - 0.2).abs() > 0.02),
+        "rates did not move: {rates:?}"
+    );
+    let (first, last) = (mean(&losses[..10]), mean(&losses[990..]));
+    assert!(
+        losses.iter().all(|l| l.is_finite()) && last < 0.5 * first,
+        "loss {first} -> {last}"
+    );
+    let per_layer = rates.iter().map(|r| Some(r.1)).collect();
+    assert_eq!(q.dropout(), DropoutRates::PerLayer(per_layer));
 }
 
 #[test]
@@ -161,6 +212,60 @@ fn checkpoints_round_trip_exactly() {
     );
 }
 
+/// A concrete Q′ checkpoint holds the logits and their Adam, and continues exactly.
+#[test]
+fn concrete_checkpoints_round_trip_exactly() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let params = concrete_params();
+    let mut q = QPrimeCritic::new(&params, &sac(), OBS, ACT, &mut rng);
+    for _ in 0..5 {
+        q.update(&batch, &pi, &mut rng);
+    }
+    let map = from_safetensors_bytes(&to_safetensors_bytes(&q.named_tensors()).unwrap()).unwrap();
+    for key in [
+        "q_prime.fc0.dropout_logit",
+        "q_prime.fc1.dropout_logit",
+        "adam.q_prime.dropout_logit.exp_avg",
+        "adam.q_prime.dropout_logit.exp_avg_sq",
+        "adam.q_prime.dropout_logit.step",
+    ] {
+        assert!(map.contains_key(key), "{key} missing");
+    }
+    let mut q2 = QPrimeCritic::new(
+        &params,
+        &sac(),
+        OBS,
+        ACT,
+        &mut ChaCha8Rng::seed_from_u64(98),
+    );
+    assert_ne!(q2.rates(), q.rates());
+    q2.load_named(&map).unwrap();
+    assert_eq!(q2.rates(), q.rates());
+    assert_eq!(q2.dropout(), q.dropout());
+    let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(7), ChaCha8Rng::seed_from_u64(7));
+    for _ in 0..3 {
+        assert_eq!(
+            q.update(&batch, &pi, &mut r1).to_bits(),
+            q2.update(&batch, &pi, &mut r2).to_bits()
+        );
+    }
+    assert_eq!(q2.rates(), q.rates());
+    // A fixed-p checkpoint lacks the logits: loading it into a concrete Q′ fails, unchanged.
+    let plain = QPrimeCritic::new(
+        &QPrimeParams::default().check().unwrap(),
+        &sac(),
+        OBS,
+        ACT,
+        &mut rng,
+    );
+    let plain_map =
+        from_safetensors_bytes(&to_safetensors_bytes(&plain.named_tensors()).unwrap()).unwrap();
+    let before = q2.rates();
+    assert!(q2.load_named(&plain_map).is_err());
+    assert_eq!(q2.rates(), before);
+}
+
 #[test]
 fn invalid_settings_name_the_field() {
     let err = |p: QPrimeParams| match p.check() {
@@ -208,6 +313,31 @@ fn invalid_settings_name_the_field() {
             ..QPrimeParams::default()
         }),
         "target_update.hard.every"
+    );
+    let concrete = |spec: ConcreteSpec| QPrimeParams {
+        concrete: Some(spec),
+        ..QPrimeParams::default()
+    };
+    assert_eq!(
+        err(QPrimeParams {
+            p: 0.0,
+            ..concrete(ConcreteSpec::default())
+        }),
+        "p"
+    );
+    assert_eq!(
+        err(concrete(ConcreteSpec {
+            temperature: -0.1,
+            ..ConcreteSpec::default()
+        })),
+        "concrete.temperature"
+    );
+    assert_eq!(
+        err(concrete(ConcreteSpec {
+            dropout_regularizer: -1.0,
+            ..ConcreteSpec::default()
+        })),
+        "concrete.dropout_regularizer"
     );
     assert!(matches!(
         EnsembleParams { members: 0 }.check(),
