@@ -3,8 +3,8 @@
 //! column is the design), the policy's mean action is exactly 0, and every transition is
 //! terminal, so the soft Bellman target is the reward y(x) and Q′/the ensemble regress y(x).
 
-use coadapt_design::{Ensemble, QPrime, Uncertainty};
-use coadapt_nn::{DropoutMasks, DropoutSpec, Matrix, Mlp, MlpSpec, Tape};
+use coadapt_design::{Ensemble, PolicyQError, QPrime, Uncertainty};
+use coadapt_nn::{ConcreteSpec, DropoutMasks, DropoutRates, DropoutSpec, Matrix, Mlp, MlpSpec, Tape};
 use coadapt_sac::{Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacParams};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -42,9 +42,13 @@ fn batch(xs: &[f32], rng: &mut ChaCha8Rng) -> Batch {
 }
 
 fn q_prime(p: f32, xs: &[f32], updates: usize, seed: u64) -> (Policy, QPrimeCritic) {
+    trained_q_prime(QPrimeParams { p, ..QPrimeParams::default() }, xs, updates, seed)
+}
+
+fn trained_q_prime(params: QPrimeParams, xs: &[f32], updates: usize, seed: u64) -> (Policy, QPrimeCritic) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let policy = zero_policy(&mut rng);
-    let params = QPrimeParams { p, ..QPrimeParams::default() }.check().unwrap();
+    let params = params.check().unwrap();
     let mut q = QPrimeCritic::new(&params, &sac_params(), 1, 1, &mut rng);
     for _ in 0..updates {
         q.update(&batch(xs, &mut rng), &policy, &mut rng);
@@ -99,6 +103,19 @@ fn mc_dropout_sigma_in_the_gap_shrinks_when_the_gap_is_filled() {
     assert!(after < 0.8 * before, "σ in the gap: {before} without data there, {after} with");
 }
 
+/// Concrete dropout's Q′: the source reads the learned per-layer rates, and its σ still
+/// separates the gap from the data.
+#[test]
+fn concrete_q_prime_sigma_is_larger_in_the_gap_than_on_the_data() {
+    let params = QPrimeParams { p: 0.2, concrete: Some(ConcreteSpec::default()), ..QPrimeParams::default() };
+    let (policy, q) = trained_q_prime(params, &data(false), 3000, 1);
+    let rates = q.rates().unwrap();
+    assert!(rates.iter().all(|r| r.1 > 0.0 && r.1 < 1.0 && (r.1 - 0.2).abs() > 1e-3), "{rates:?}");
+    assert_eq!(q.dropout(), DropoutRates::PerLayer(rates.iter().map(|r| Some(r.1)).collect()));
+    let (gap, on) = (mean(&q_prime_sigma(&q, &policy, &GAP)), mean(&q_prime_sigma(&q, &policy, &ON_DATA)));
+    assert!(gap > 1.5 * on, "σ in the gap {gap} vs on the data {on} (rates {rates:?})");
+}
+
 #[test]
 fn p_zero_gives_sigma_exactly_zero() {
     let (policy, q) = q_prime(0.0, &data(false), 300, 3);
@@ -128,25 +145,34 @@ fn identical_ensemble_members_give_sigma_exactly_zero() {
 /// values; μ and σ are their mean and population std.
 #[test]
 fn each_q_prime_pass_shares_one_mask_across_candidates_and_states() {
+    shares_one_mask_per_pass(DropoutSpec { p: 0.3, last_hidden: true }.into());
+}
+
+/// The same with per-layer rates (what concrete dropout learns): each layer's p drives its mask.
+#[test]
+fn each_q_prime_pass_with_per_layer_rates_shares_one_mask_across_candidates_and_states() {
+    shares_one_mask_per_pass(DropoutRates::PerLayer(vec![Some(0.1), Some(0.45)]));
+}
+
+fn shares_one_mask_per_pass(spec: DropoutRates) {
     let (obs, act, design) = (5, 2, 3);
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     let policy = Mlp::new(&MlpSpec::rlkit(obs, vec![16, 16], 2 * act), &mut rng);
     let q = Mlp::new(&MlpSpec { last_init: 0.5, ..MlpSpec::rlkit(obs + act, vec![32, 32], 1) }, &mut rng);
-    let spec = DropoutSpec { p: 0.3, last_hidden: true };
     let states = Matrix::from_vec(4, obs, (0..4 * obs).map(|_| rng.random_range(-1.0..1.0)).collect());
     let designs = Matrix::from_vec(6, design, (0..6 * design).map(|_| rng.random_range(0.5..1.5)).collect());
     let passes = 4;
     let (mut mu, mut sigma) = (Vec::new(), Vec::new());
     let seed_rng = ChaCha8Rng::seed_from_u64(7);
-    QPrime::new(&policy, &q, act, spec, passes).unwrap().estimate(&designs, &states, &mut seed_rng.clone(), &mut mu, &mut sigma);
+    QPrime::new(&policy, &q, act, spec.clone(), passes).unwrap().estimate(&designs, &states, &mut seed_rng.clone(), &mut mu, &mut sigma);
 
     // The same draws: one mask set per pass from the caller's stream.
     let mut r = seed_rng;
-    let mut masks = DropoutMasks::sample(&spec, &q, 1, &mut ChaCha8Rng::seed_from_u64(123));
+    let mut masks = DropoutMasks::sample_rates(&spec, &q, 1, &mut ChaCha8Rng::seed_from_u64(123));
     let mut pass_values = vec![vec![0.0f64; designs.rows]; passes];
     let mut tape = Tape::new();
     for values in &mut pass_values {
-        masks.resample(&spec, &q, 1, &mut r);
+        masks.resample_rates(&spec, &q, 1, &mut r);
         for (c, value) in values.iter_mut().enumerate() {
             for s in 0..states.rows {
                 let mut o = states.row(s).to_vec();
@@ -168,4 +194,15 @@ fn each_q_prime_pass_shares_one_mask_across_candidates_and_states() {
         assert!((f64::from(sigma[c]) - sd).abs() < 1e-4, "σ[{c}] = {} vs {sd}", sigma[c]);
         assert!(sd > 1e-3, "the passes must differ for this test to mean anything");
     }
+}
+
+#[test]
+fn per_layer_rates_for_another_net_or_outside_the_unit_interval_are_refused() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let policy = Mlp::new(&MlpSpec::rlkit(3, vec![8], 2), &mut rng);
+    let q = Mlp::new(&MlpSpec::rlkit(4, vec![8, 8], 1), &mut rng);
+    let source = |rates: Vec<Option<f32>>| QPrime::new(&policy, &q, 1, DropoutRates::PerLayer(rates), 4).err();
+    assert_eq!(source(vec![Some(0.1)]), Some(PolicyQError::DropoutLayers { hidden: 2 }));
+    assert_eq!(source(vec![Some(1.0), None]), Some(PolicyQError::DropoutP(1.0)));
+    assert_eq!(source(vec![Some(0.1), None]), None);
 }

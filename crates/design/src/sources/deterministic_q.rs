@@ -94,6 +94,12 @@ pub enum PolicyQError {
     /// A dropout probability outside [0, 1).
     #[error("dropout p = {0}: must be in [0, 1)")]
     DropoutP(f32),
+    /// Per-layer dropout rates for another number of hidden layers than Q's.
+    #[error("dropout rates are not one per hidden layer of q ({hidden})")]
+    DropoutLayers {
+        /// Q's hidden layers.
+        hidden: usize,
+    },
 }
 
 /// Rows per block: a block's policy output and Q input stay in cache. Measured on 22 400 rows,

@@ -1,8 +1,10 @@
 //! Q′ with Monte-Carlo dropout (the seed's Eq. 3.4/3.5): T passes, each ONE posterior sample.
+//! The rates are Q′'s: one p for every dropped layer, or the per-layer rates concrete dropout
+//! learned.
 
 use super::passes::{MeanActionRows, check_nets, extend_state_means, mean_std};
 use super::{PolicyQError, Uncertainty, substitute_designs};
-use coadapt_nn::{DropoutMasks, DropoutSpec, Matrix, Mlp, Tape};
+use coadapt_nn::{DropoutMasks, DropoutRates, Matrix, Mlp, Tape};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -15,7 +17,7 @@ pub struct QPrime<'a> {
     policy: &'a Mlp,
     q: &'a Mlp,
     action_dim: usize,
-    dropout: DropoutSpec,
+    dropout: DropoutRates,
     passes: usize,
     observations: Matrix,
     rows: MeanActionRows,
@@ -27,11 +29,16 @@ pub struct QPrime<'a> {
 
 impl<'a> QPrime<'a> {
     /// `policy` (π_pop: mean ++ log-std outputs), `q` (Q′ over observation ++ action), the
-    /// dropout Q′ was trained with, and T = `passes` (at least 1).
-    pub fn new(policy: &'a Mlp, q: &'a Mlp, action_dim: usize, dropout: DropoutSpec, passes: usize) -> Result<Self, PolicyQError> {
+    /// dropout Q′ was trained with (a [`coadapt_nn::DropoutSpec`] or per-layer rates), and
+    /// T = `passes` (at least 1).
+    pub fn new(policy: &'a Mlp, q: &'a Mlp, action_dim: usize, dropout: impl Into<DropoutRates>, passes: usize) -> Result<Self, PolicyQError> {
         check_nets(policy, q, action_dim)?;
-        if dropout.check().is_err() {
-            return Err(PolicyQError::DropoutP(dropout.p));
+        let dropout = dropout.into();
+        if let Some(p) = dropout.invalid() {
+            return Err(PolicyQError::DropoutP(p));
+        }
+        if !dropout.fits(q) {
+            return Err(PolicyQError::DropoutLayers { hidden: q.layers.len() - 1 });
         }
         if passes == 0 {
             return Err(PolicyQError::NoPasses);
@@ -63,8 +70,8 @@ impl Uncertainty for QPrime<'_> {
         self.pass_values.clear();
         for _ in 0..self.passes {
             // Allocated from a fixed stream (the caller's `rng` sees only the per-pass draws).
-            let masks = self.masks.get_or_insert_with(|| DropoutMasks::sample(&self.dropout, self.q, 1, &mut ChaCha8Rng::seed_from_u64(0)));
-            masks.resample(&self.dropout, self.q, 1, rng);
+            let masks = self.masks.get_or_insert_with(|| DropoutMasks::sample_rates(&self.dropout, self.q, 1, &mut ChaCha8Rng::seed_from_u64(0)));
+            masks.resample_rates(&self.dropout, self.q, 1, rng);
             self.q.predict_par(&self.rows.q_in, Some(&*masks), &mut self.q_out, &mut self.tape);
             extend_state_means(&self.q_out.data, states.rows, &mut self.pass_values);
         }
