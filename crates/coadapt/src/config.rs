@@ -31,7 +31,8 @@ pub struct Config {
     /// When checkpoints are written and how many are kept.
     pub checkpoint: CheckpointParams,
     /// Q′ (Alg. 4): an extra population critic with MC dropout, trained on the population
-    /// batches; `method.source = "q-prime"` reads it. Absent: no Q′ (the baseline).
+    /// batches; `method.source = "q-prime"` reads it. Absent: no Q′ (the baseline). With
+    /// `q_prime.concrete`, its per-layer dropout rates are learned (concrete dropout).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub q_prime: Option<QPrimeParams>,
     /// A population Q-ensemble, trained on shares of the population batches;
@@ -197,6 +198,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("qprime-2to1", include_str!("../../../configs/qprime-2to1.toml")),
     ("ensemble-3", include_str!("../../../configs/ensemble-3.toml")),
     ("explore-only", include_str!("../../../configs/explore-only.toml")),
+    ("concrete", include_str!("../../../configs/concrete.toml")),
 ];
 
 impl Config {

@@ -67,6 +67,13 @@ impl PopCritics {
         t
     }
 
+    /// `charts/q_prime_p/fc{l}`: the dropout rate concrete dropout has learned for Q′'s hidden
+    /// layer `l` (none when Q′'s rate is fixed or there is no Q′).
+    pub fn rate_metrics(&self) -> Vec<(String, f32)> {
+        let rates = self.q_prime.as_ref().and_then(QPrimeCritic::rates).unwrap_or_default();
+        rates.into_iter().map(|(l, p)| (format!("charts/q_prime_p/fc{l}"), p)).collect()
+    }
+
     /// Loads what [`PopCritics::named_tensors`] wrote.
     pub fn load_named(&mut self, tensors: &TensorMap) -> Result<(), SacError> {
         if let Some(q) = &mut self.q_prime {

@@ -112,10 +112,15 @@ fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<DesignChoic
 }
 
 /// `design/mu` and `design/sigma` of a design decision, at the episode count it was made at
-/// (nothing for a preset chosen before any start state was seen).
+/// (none for a preset chosen before any start state was seen), with Q′'s learned dropout rates.
 fn log_design_choice(dir: &mut RunDir, s: &RunState, choice: &DesignChoiceRecord) -> Result<(), RunError> {
+    let rates = s.critics.rate_metrics();
+    let mut metrics: Vec<(&str, f32)> = rates.iter().map(|(name, p)| (name.as_str(), *p)).collect();
     if let (Some(mu), Some(sigma)) = (choice.mu, choice.sigma) {
-        dir.log_metrics(s.global_episode, &[("design/mu", mu), ("design/sigma", sigma)])?;
+        metrics.extend([("design/mu", mu), ("design/sigma", sigma)]);
+    }
+    if !metrics.is_empty() {
+        dir.log_metrics(s.global_episode, &metrics)?;
     }
     Ok(())
 }

@@ -1,5 +1,5 @@
-//! Every shipped method config runs end to end under the `smoke` budget, and a Q′ run resumes
-//! exactly, its extra critic included.
+//! Every shipped method config runs end to end under the `smoke` budget, and Q′ runs (fixed and
+//! learned dropout rates) resume exactly, their extra critic included.
 
 use coadapt::{session, Config, RunState};
 use std::path::Path;
@@ -36,17 +36,19 @@ fn sigmas(state: &RunState) -> Vec<f32> {
 
 #[test]
 fn every_shipped_method_config_runs_at_smoke_size() {
-    for name in ["baseline", "qprime-p0.2", "qprime-p0", "qprime-2to1", "ensemble-3", "explore-only"] {
+    for name in ["baseline", "qprime-p0.2", "qprime-p0", "qprime-2to1", "ensemble-3", "explore-only", "concrete"] {
         let tmp = tempfile::tempdir().unwrap();
         let cfg = shipped_at_smoke_size(name);
         assert_eq!(cfg.name, name);
         let (total, has_q_prime, has_ensemble) = (cfg.designs.total, cfg.q_prime.is_some(), cfg.ensemble.is_some());
+        let learns_rates = cfg.q_prime.as_ref().is_some_and(|q| q.concrete.is_some());
         let state = run_to_end(cfg, tmp.path());
         assert_eq!(state.history.len(), total, "{name}");
         let metrics = String::from_utf8(read(tmp.path(), "metrics.jsonl")).unwrap();
         assert_eq!(metrics.contains("\"losses/q_prime\""), has_q_prime, "{name}");
         assert_eq!(metrics.contains("\"losses/ensemble\""), has_ensemble, "{name}");
         assert!(metrics.contains("\"design/mu\"") && metrics.contains("\"design/sigma\""), "{name}");
+        assert_eq!(learned_rates(&metrics).len(), if learns_rates { total } else { 0 }, "{name}: one rate line per design");
         let sigma = sigmas(&state);
         assert!(!sigma.is_empty(), "{name}");
         match name {
@@ -55,6 +57,43 @@ fn every_shipped_method_config_runs_at_smoke_size() {
             _ => assert!(sigma.iter().all(|&s| s > 0.0), "{name}: σ {sigma:?}"),
         }
     }
+}
+
+/// Q′'s learned rates of every design decision (`charts/q_prime_p/fc0`, `fc1`), in order.
+fn learned_rates(metrics: &str) -> Vec<[f64; 2]> {
+    let lines = metrics.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap());
+    let rate = |line: &serde_json::Value, l: usize| line.get(format!("charts/q_prime_p/fc{l}")).and_then(serde_json::Value::as_f64);
+    lines.filter_map(|line| Some([rate(&line, 0)?, rate(&line, 1)?])).collect()
+}
+
+/// The concrete config learns its rates: they start at p = 0.2, move, stay inside (0, 1).
+#[test]
+fn the_concrete_config_logs_its_learned_rates_per_design() {
+    let tmp = tempfile::tempdir().unwrap();
+    run_to_end(shipped_at_smoke_size("concrete"), tmp.path());
+    let rates = learned_rates(&String::from_utf8(read(tmp.path(), "metrics.jsonl")).unwrap());
+    assert!(rates[0].iter().all(|p| (p - 0.2).abs() < 1e-6), "{rates:?}");
+    assert!(rates.iter().flatten().all(|p| p.is_finite() && *p > 0.0 && *p < 1.0), "{rates:?}");
+    assert_ne!(rates.first(), rates.last(), "the rates never moved");
+}
+
+#[test]
+fn concrete_settings_are_validated_with_dotted_field_names() {
+    let cfg = shipped_at_smoke_size("concrete");
+    let refused = |edit: fn(&mut Config)| {
+        let mut cfg = cfg.clone();
+        edit(&mut cfg);
+        cfg.check().expect_err("must be refused").to_string()
+    };
+    let err = refused(|c| c.q_prime.as_mut().unwrap().concrete.as_mut().unwrap().temperature = 0.0);
+    assert!(err.contains("q_prime.concrete.temperature"), "{err}");
+    let err = refused(|c| c.q_prime.as_mut().unwrap().concrete.as_mut().unwrap().weight_regularizer = -1.0);
+    assert!(err.contains("q_prime.concrete.weight_regularizer"), "{err}");
+    let err = refused(|c| c.q_prime.as_mut().unwrap().p = 0.0);
+    assert!(err.contains("q_prime.p") && err.contains("concrete"), "{err}");
+    let text = include_str!("../../../configs/concrete.toml").replace("temperature = 0.1", "temprature = 0.1");
+    let err = Config::from_toml(&text).expect_err("must be refused").to_string();
+    assert!(err.contains("q_prime.concrete") && err.contains("temperature"), "{err}");
 }
 
 #[test]
@@ -73,15 +112,25 @@ fn source_without_its_critic_is_a_config_error() {
 /// from the checkpoint, so the results are bit-identical to the uninterrupted run.
 #[test]
 fn a_q_prime_run_resumes_exactly() {
-    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    run_to_end(shipped_at_smoke_size("qprime-p0.2"), full.path());
+    resumes_exactly("qprime-p0.2", &["q_prime.fc0.weight", "q_prime_target.last_fc.bias", "adam.q_prime.exp_avg.fc0.weight", "adam.q_prime.step"]);
+}
 
-    let mut cfg = shipped_at_smoke_size("qprime-p0.2");
+/// The same with learned rates: the logits and their Adam come back too.
+#[test]
+fn a_concrete_q_prime_run_resumes_exactly() {
+    resumes_exactly("concrete", &["q_prime.fc0.dropout_logit", "q_prime.fc1.dropout_logit", "adam.q_prime.dropout_logit.exp_avg", "adam.q_prime.dropout_logit.step"]);
+}
+
+fn resumes_exactly(name: &str, keys: &[&str]) {
+    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    run_to_end(shipped_at_smoke_size(name), full.path());
+
+    let mut cfg = shipped_at_smoke_size(name);
     let total = cfg.designs.total;
     cfg.designs.total = 2;
     run_to_end(cfg, cut.path());
     std::fs::remove_file(cut.path().join("DONE")).unwrap();
-    let mut resumed = shipped_at_smoke_size("qprime-p0.2");
+    let mut resumed = shipped_at_smoke_size(name);
     resumed.designs.total = total;
     let s = session::resume(cut.path(), Some(resumed), true).unwrap();
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
@@ -98,7 +147,7 @@ fn a_q_prime_run_resumes_exactly() {
     let final_pop = ckpt(full.path());
     assert_eq!(final_pop, ckpt(cut.path()), "final population nets (incl. Q′) differ");
     let map = coadapt_nn::from_safetensors_bytes(&final_pop).unwrap();
-    for key in ["q_prime.fc0.weight", "q_prime_target.last_fc.bias", "adam.q_prime.exp_avg.fc0.weight", "adam.q_prime.step"] {
-        assert!(map.contains_key(key), "{key} missing from the checkpoint");
+    for key in keys {
+        assert!(map.contains_key(*key), "{key} missing from the checkpoint");
     }
 }
