@@ -19,6 +19,10 @@ pub struct ReportArgs {
     /// Which evaluation return stands for a design: its best or its last.
     #[arg(long, value_enum, default_value_t = Reward::Best)]
     reward: Reward,
+    /// Also write the summary to this Markdown file (e.g. docs/results/cpu-compare.md), with
+    /// links into --out, which must be in the file's folder or below.
+    #[arg(long)]
+    markdown: Option<PathBuf>,
 }
 
 /// `--reward` values.
@@ -36,7 +40,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         Reward::Best => RewardPick::Best,
         Reward::Final => RewardPick::Final,
     };
-    let opts = ReportOptions { threshold: args.threshold, reward };
+    let opts = ReportOptions { threshold: args.threshold, reward, markdown: args.markdown.clone() };
     let report = generate(&args.dirs, &args.out, &opts)?;
     if report.partial > 0 || report.missing > 0 {
         eprintln!(

@@ -34,7 +34,8 @@ pub struct Config {
     /// Divergence detection and rollback.
     pub guard: GuardParams,
     /// Q′ (Alg. 4): an extra population critic with MC dropout, trained on the population
-    /// batches; `method.source = "q-prime"` reads it. Absent: no Q′ (the baseline).
+    /// batches; `method.source = "q-prime"` reads it. Absent: no Q′ (the baseline). With
+    /// `q_prime.concrete`, its per-layer dropout rates are learned (concrete dropout).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub q_prime: Option<QPrimeParams>,
     /// A population Q-ensemble, trained on shares of the population batches;
@@ -203,6 +204,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("explore-only", include_str!("../../../configs/explore-only.toml")),
     ("probcritic", include_str!("../../../configs/probcritic.toml")),
     ("start-state-variance", include_str!("../../../configs/start-state-variance.toml")),
+    ("concrete", include_str!("../../../configs/concrete.toml")),
 ];
 
 impl Config {

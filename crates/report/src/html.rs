@@ -98,8 +98,9 @@ fn gallery_html(g: &Gallery) -> String {
 }
 
 /// Markdown for documents (`docs/results/*.md`): the tables, the figures as PNG (SVG where a
-/// figure has no PNG) and every "not available" note, section by section.
-pub fn markdown(title: &str, intro: &str, sections: &[Section]) -> String {
+/// figure has no PNG) and every "not available" note, section by section. Figure links are
+/// `link_prefix` + the file's name in the report folder.
+pub fn markdown(title: &str, intro: &str, sections: &[Section], link_prefix: &str) -> String {
     let mut out = format!("# {title}\n\n{intro}\n\n");
     for s in sections {
         out.push_str(&format!("## {}\n\n", s.title));
@@ -109,7 +110,7 @@ pub fn markdown(title: &str, intro: &str, sections: &[Section]) -> String {
                 Item::Figure(f) => {
                     let file = f.files.iter().find(|n| n.ends_with(".png") || n.ends_with(".gif")).or(f.files.first());
                     out.push_str(&format!(
-                        "### {}\n\n![{}]({})\n\n{}\n\n",
+                        "### {}\n\n![{}]({link_prefix}{})\n\n{}\n\n",
                         f.title,
                         f.title,
                         file.map_or("", String::as_str),

@@ -42,6 +42,9 @@ pub struct ReportOptions {
     pub threshold: Option<f64>,
     /// Which evaluation return stands for a design.
     pub reward: RewardPick,
+    /// Also write the summary to this file (e.g. `docs/results/cpu-compare.md`), its figure
+    /// links relative to the file's folder, which must hold `out`.
+    pub markdown: Option<PathBuf>,
 }
 
 /// Why the report could not be written.
@@ -102,7 +105,16 @@ pub fn generate(inputs: &[PathBuf], out: &Path, opts: &ReportOptions) -> Result<
     let index = out.join("index.html");
     let summary = out.join("summary.md");
     writer.file("index.html", html::page(title, &intro, &sections).as_bytes())?;
-    writer.file("summary.md", html::markdown(title, &intro, &sections).as_bytes())?;
+    writer.file("summary.md", html::markdown(title, &intro, &sections, "").as_bytes())?;
+    if let Some(md) = &opts.markdown {
+        let folder = md.parent().unwrap_or(Path::new(""));
+        let prefix = out.strip_prefix(folder).map_err(|_| {
+            let why = format!("--out {} is not inside the markdown file's folder {}", out.display(), folder.display());
+            ReportError::io(md, std::io::Error::new(std::io::ErrorKind::InvalidInput, why))
+        })?;
+        let prefix = format!("{}/", prefix.display());
+        std::fs::write(md, html::markdown(title, &intro, &sections, &prefix)).map_err(|e| ReportError::io(md, e))?;
+    }
     Ok(Report {
         index,
         summary,

@@ -164,6 +164,21 @@ fn the_report_is_deterministic() {
     assert_eq!(read(&f.out.join("maps-baseline_seed-0.svg")), read(&again.join("maps-baseline_seed-0.svg")));
 }
 
+/// `markdown` writes the summary a second time, where documents want it, with links into the
+/// report folder beside it; a report folder outside that file's folder is refused.
+#[test]
+fn the_summary_can_be_written_for_docs_with_relative_links() {
+    let f = fixture();
+    let docs = f.out.with_file_name("docs");
+    let md = docs.join("compare.md");
+    let opts = ReportOptions { markdown: Some(md.clone()), ..ReportOptions::default() };
+    generate(std::slice::from_ref(&f.sweep), &docs.join("compare"), &opts).unwrap();
+    let text = read(&md);
+    assert!(text.contains("](compare/") && !text.contains("]()"), "{text}");
+    let outside = generate(std::slice::from_ref(&f.sweep), &f.out.with_file_name("elsewhere"), &opts).unwrap_err();
+    assert!(outside.to_string().contains("not inside"), "{outside}");
+}
+
 /// Headless Chromium opens a copy of the page with a check script and reports every image
 /// that did not load. Chromium is required: without it the test fails and says how to get it.
 #[test]
