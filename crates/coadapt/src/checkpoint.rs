@@ -17,7 +17,7 @@ use crate::fsio::{crc32c, sync_dir, write_atomic};
 use crate::rundir::{BestDesign, DesignRecord, LogLengths, RunDir};
 use crate::state::{RunState, Streams};
 use crate::RunError;
-use coadapt_nn::{from_safetensors_bytes, to_safetensors_bytes, Matrix};
+use coadapt_nn::{from_safetensors_bytes, to_safetensors_bytes, Matrix, NamedTensor, TensorMap};
 use coadapt_sac::{ReplayBuffers, Sac};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -42,13 +42,45 @@ type Manifest = BTreeMap<String, (u64, u32)>;
 const FILES: [&str; 4] = ["state.json", "pop.safetensors", "ind.safetensors", "buffers.bin"];
 
 /// Writes the state as the newest checkpoint and drops the oldest beyond `checkpoint.keep`.
+/// Refuses, leaving the last good checkpoint the newest, when a network or optimiser tensor is
+/// not finite or the disk has too little free space; a write that fails half-way leaves it too.
 pub fn save(dir: &mut RunDir, cfg: &ValidConfig, s: &mut RunState) -> Result<(), RunError> {
     let logs = dir.sync_logs()?;
     let root = dir.path("checkpoints");
     let name = format!("ckpt-{:06}", s.global_episode);
     let files = encode(s, logs)?;
+    fs::create_dir_all(&root).map_err(|e| RunError::io(&root, e))?;
+    check_free_space(&root, files.iter().map(|(_, bytes)| bytes.len() as u64).sum())?;
     write_checkpoint_dir(&root, &name, &files)?;
     rotate(&root, cfg.checkpoint.keep)
+}
+
+/// Free space a checkpoint of `bytes` needs: its files, plus a tenth and 1 MiB for the file
+/// system's own blocks and the results files written next to it.
+fn space_needed(bytes: u64) -> u64 {
+    bytes + bytes / 10 + (1 << 20)
+}
+
+/// Fails with [`RunError::DiskFull`] unless the file system of `root` has room for a
+/// checkpoint of `bytes`.
+fn check_free_space(root: &Path, bytes: u64) -> Result<(), RunError> {
+    let stats = rustix::fs::statvfs(root).map_err(|e| RunError::io(root, e.into()))?;
+    let available = stats.f_bavail.saturating_mul(stats.f_frsize);
+    let needed = space_needed(bytes);
+    if available < needed {
+        return Err(RunError::DiskFull { path: root.to_path_buf(), needed, available });
+    }
+    Ok(())
+}
+
+/// The first non-finite value among `tensors`, as the error that refuses to save it.
+fn refuse_non_finite(file: &'static str, tensors: &[NamedTensor<'_>]) -> Result<(), RunError> {
+    for t in tensors {
+        if let Some((index, &value)) = t.data.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(RunError::NonFinite { file, tensor: t.name.clone(), index, value });
+        }
+    }
+    Ok(())
 }
 
 /// The bytes of each checkpoint file.
@@ -65,39 +97,63 @@ fn encode(s: &RunState, logs: LogLengths) -> Result<Vec<(&'static str, Vec<u8>)>
     let state = serde_json::to_vec_pretty(&progress).expect("progress always serializes");
     let mut pop_tensors = s.pop.named_tensors();
     pop_tensors.extend(s.critics.named_tensors());
+    let ind_tensors = s.ind.named_tensors();
+    refuse_non_finite(FILES[1], &pop_tensors)?;
+    refuse_non_finite(FILES[2], &ind_tensors)?;
     let pop = to_safetensors_bytes(&pop_tensors)?;
-    let ind = to_safetensors_bytes(&s.ind.named_tensors())?;
+    let ind = to_safetensors_bytes(&ind_tensors)?;
     let mut buffers = Vec::new();
     s.buffers.write_to(&mut buffers)?;
     Ok(vec![(FILES[0], state), (FILES[1], pop), (FILES[2], ind), (FILES[3], buffers)])
 }
 
+/// Builds the checkpoint in a temp folder and renames it into place; on failure the temp
+/// folder is removed and the checkpoints already there are untouched.
 fn write_checkpoint_dir(root: &Path, name: &str, files: &[(&str, Vec<u8>)]) -> Result<(), RunError> {
     let tmp = root.join(format!(".{name}.tmp"));
-    let io = |e| RunError::io(&tmp, e);
     let _ = fs::remove_dir_all(&tmp);
-    fs::create_dir_all(&tmp).map_err(io)?;
-    let mut manifest = Manifest::new();
-    for (file, bytes) in files {
-        write_atomic(&tmp.join(file), bytes).map_err(io)?;
-        manifest.insert((*file).to_string(), (bytes.len() as u64, crc32c(bytes)));
+    let written = (|| {
+        injected_fault()?;
+        fs::create_dir_all(&tmp)?;
+        let mut manifest = Manifest::new();
+        for (file, bytes) in files {
+            injected_fault()?;
+            write_atomic(&tmp.join(file), bytes)?;
+            manifest.insert((*file).to_string(), (bytes.len() as u64, crc32c(bytes)));
+        }
+        let manifest = serde_json::to_vec_pretty(&manifest).expect("manifest always serializes");
+        injected_fault()?;
+        write_atomic(&tmp.join("manifest.json"), &manifest)?;
+        let target = root.join(name);
+        let _ = fs::remove_dir_all(&target);
+        injected_fault()?;
+        fs::rename(&tmp, &target)
+    })();
+    if let Err(e) = written {
+        let _ = fs::remove_dir_all(&tmp);
+        return Err(RunError::io(&tmp, e));
     }
-    let manifest = serde_json::to_vec_pretty(&manifest).expect("manifest always serializes");
-    write_atomic(&tmp.join("manifest.json"), &manifest).map_err(io)?;
-    let target = root.join(name);
-    let _ = fs::remove_dir_all(&target);
-    fs::rename(&tmp, &target).map_err(io)?;
-    sync_dir(root).map_err(|e| RunError::io(root, e))
+    injected_fault().and_then(|()| sync_dir(root)).map_err(|e| RunError::io(root, e))
 }
 
 /// Keeps the `keep` newest checkpoints.
 fn rotate(root: &Path, keep: usize) -> Result<(), RunError> {
     let names = checkpoint_names(root)?;
     for old in names.iter().take(names.len().saturating_sub(keep)) {
-        fs::remove_dir_all(root.join(old)).map_err(|e| RunError::io(&root.join(old), e))?;
+        injected_fault().and_then(|()| fs::remove_dir_all(root.join(old))).map_err(|e| RunError::io(&root.join(old), e))?;
     }
     Ok(())
 }
+
+/// A step of the writer where a test makes the disk fail ([`tests::fail_at_step`]); a no-op
+/// outside this crate's unit tests.
+#[cfg(not(test))]
+fn injected_fault() -> std::io::Result<()> {
+    Ok(())
+}
+
+#[cfg(test)]
+use tests::injected_fault;
 
 /// Complete checkpoint folders, oldest first.
 fn checkpoint_names(root: &Path) -> Result<Vec<String>, RunError> {
@@ -143,10 +199,10 @@ fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunErr
     let files = read_verified(path)?;
     let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| RunError::corrupt(path, e))?;
     let mut state = RunState::new(cfg);
-    let pop = from_safetensors_bytes(&files[1])?;
+    let pop = finite_tensors(path, from_safetensors_bytes(&files[1])?)?;
     state.pop.load_named(&pop)?;
     state.critics.load_named(&pop)?;
-    state.ind.load_named(&from_safetensors_bytes(&files[2])?)?;
+    state.ind.load_named(&finite_tensors(path, from_safetensors_bytes(&files[2])?)?)?;
     state.buffers = ReplayBuffers::read_from(&mut files[3].as_slice(), cfg.replay())?;
     state.streams = progress.streams;
     state.history = progress.history;
@@ -155,6 +211,15 @@ fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunErr
     state.best = progress.best;
     state.design_states = progress.design_states;
     Ok((state, progress.logs))
+}
+
+/// The tensors, unless one holds NaN or ±∞ (a checkpoint written before the writer refused
+/// them, or damaged in a way its checksum missed).
+fn finite_tensors(path: &Path, tensors: TensorMap) -> Result<TensorMap, RunError> {
+    match tensors.iter().find(|(_, (_, values))| values.iter().any(|v| !v.is_finite())) {
+        Some((name, _)) => Err(RunError::corrupt(path, format!("tensor `{name}` holds a non-finite value"))),
+        None => Ok(tensors),
+    }
 }
 
 /// Reads the checkpoint's files, in [`FILES`] order, after checking them against the manifest.
@@ -176,8 +241,152 @@ fn read_verified(path: &Path) -> Result<Vec<Vec<u8>>, RunError> {
 
 /// Saves the best design so far and the policy that reached it under `best/`.
 pub fn save_best(dir: &RunDir, best: &BestDesign, ind: &Sac) -> Result<(), RunError> {
+    refuse_non_finite("best/policy.safetensors", &ind.policy.named_tensors("policy"))?;
     ind.save_policy(&dir.path("best/policy.safetensors"), &best.xi)?;
     let json = serde_json::to_vec_pretty(best).expect("best design always serializes");
     dir.write("best/design.json", &json)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Config;
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Writer steps that still succeed before the injected failure (`None`: none).
+        static STEPS_BEFORE_FAULT: Cell<Option<usize>> = const { Cell::new(None) };
+    }
+
+    /// Makes the writer's step number `n` (0-based, counted by [`injected_fault`]) fail as a
+    /// full disk does.
+    fn fail_at_step(n: usize) {
+        STEPS_BEFORE_FAULT.set(Some(n));
+    }
+
+    pub(super) fn injected_fault() -> std::io::Result<()> {
+        match STEPS_BEFORE_FAULT.get() {
+            None => Ok(()),
+            Some(0) => {
+                STEPS_BEFORE_FAULT.set(None);
+                Err(std::io::Error::new(std::io::ErrorKind::StorageFull, "injected: no space left on device"))
+            }
+            Some(n) => {
+                STEPS_BEFORE_FAULT.set(Some(n - 1));
+                Ok(())
+            }
+        }
+    }
+
+    fn smoke() -> ValidConfig {
+        Config::load("smoke").unwrap().check().unwrap()
+    }
+
+    /// A fresh run directory and state of `cfg`, with checkpoints at the global episodes `at`.
+    fn run_with_checkpoints(cfg: &ValidConfig, at: &[u64]) -> (tempfile::TempDir, RunDir, RunState) {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut dir = RunDir::create(tmp.path()).unwrap();
+        let mut s = RunState::new(cfg);
+        for &episode in at {
+            s.global_episode = episode;
+            save(&mut dir, cfg, &mut s).unwrap();
+        }
+        (tmp, dir, s)
+    }
+
+    fn newest_episode(dir: &mut RunDir, cfg: &ValidConfig) -> u64 {
+        load_latest(dir, cfg).unwrap().expect("a checkpoint").global_episode
+    }
+
+    fn owned(tensors: Vec<NamedTensor<'_>>) -> TensorMap {
+        tensors.into_iter().map(|t| (t.name, (t.shape, t.data.to_vec()))).collect()
+    }
+
+    #[test]
+    fn non_finite_network_or_optimiser_tensors_are_never_written() {
+        let cfg = smoke();
+        let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1]);
+        s.global_episode = 2;
+        let good_policy = s.ind.policy.net.clone();
+        s.ind.policy.net.layers[0].weight.data[3] = f32::NAN;
+        let err = save(&mut dir, &cfg, &mut s).unwrap_err();
+        assert!(
+            matches!(&err, RunError::NonFinite { file: "ind.safetensors", tensor, index: 3, .. } if tensor == "policy.fc0.weight"),
+            "{err}"
+        );
+        assert!(err.to_string().contains("tensor `policy.fc0.weight` holds NaN"), "{err}");
+        let best = BestDesign { index: 0, episode: 0, eval_return: 1.0, xi: vec![1.0; 6] };
+        let err = save_best(&dir, &best, &s.ind).unwrap_err();
+        assert!(matches!(&err, RunError::NonFinite { file: "best/policy.safetensors", .. }), "{err}");
+        assert!(!dir.path("best/policy.safetensors").exists(), "no NaN policy on disk");
+
+        s.ind.policy.net = good_policy;
+        let mut tensors = owned(s.pop.named_tensors());
+        tensors.get_mut("adam.q2.exp_avg_sq.last_fc.bias").unwrap().1[0] = f32::INFINITY;
+        s.pop.load_named(&tensors).unwrap();
+        let err = save(&mut dir, &cfg, &mut s).unwrap_err();
+        assert!(
+            matches!(&err, RunError::NonFinite { file: "pop.safetensors", tensor, .. } if tensor == "adam.q2.exp_avg_sq.last_fc.bias"),
+            "{err}"
+        );
+        assert_eq!(checkpoint_names(&dir.path("checkpoints")).unwrap(), ["ckpt-000001"]);
+        assert_eq!(newest_episode(&mut dir, &cfg), 1, "the last good checkpoint is the newest");
+    }
+
+    #[test]
+    fn a_checkpoint_holding_non_finite_weights_is_skipped_on_load() {
+        let cfg = smoke();
+        let (_tmp, mut dir, s) = run_with_checkpoints(&cfg, &[1]);
+        // A checkpoint 2 whose files match their manifest but whose Q1 holds NaN.
+        let mut files = encode(&s, LogLengths::default()).unwrap();
+        let mut pop = owned(s.pop.named_tensors());
+        pop.get_mut("q1.fc0.bias").unwrap().1[0] = f32::NAN;
+        let views: Vec<NamedTensor<'_>> =
+            pop.iter().map(|(name, (shape, data))| NamedTensor { name: name.clone(), shape: shape.clone(), data }).collect();
+        files[1].1 = to_safetensors_bytes(&views).unwrap();
+        write_checkpoint_dir(&dir.path("checkpoints"), "ckpt-000002", &files).unwrap();
+        assert_eq!(newest_episode(&mut dir, &cfg), 1);
+    }
+
+    /// A full disk (or a read-only folder) at any step of the writer: the checkpoints already
+    /// there stay readable, the newest one is the last that completed, no temp folder is left.
+    #[test]
+    fn a_write_failing_at_any_step_keeps_the_last_good_checkpoint() {
+        let cfg = smoke();
+        let mut failed_steps = 0;
+        for step in 0.. {
+            let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1, 2]);
+            s.global_episode = 3;
+            fail_at_step(step);
+            let result = save(&mut dir, &cfg, &mut s);
+            STEPS_BEFORE_FAULT.set(None);
+            let Err(err) = result else { break };
+            failed_steps += 1;
+            assert!(err.to_string().contains("injected: no space left on device"), "step {step}: {err}");
+            let root = dir.path("checkpoints");
+            let leftovers: Vec<String> = fs::read_dir(&root)
+                .unwrap()
+                .map(|e| e.unwrap().file_name().into_string().unwrap())
+                .filter(|n| n.starts_with('.'))
+                .collect();
+            assert!(leftovers.is_empty(), "step {step}: {leftovers:?}");
+            for name in checkpoint_names(&root).unwrap() {
+                read_verified(&root.join(&name)).unwrap_or_else(|e| panic!("step {step}: {name}: {e}"));
+            }
+            // Steps 0–6 come before the rename that publishes checkpoint 3.
+            let expected = if step <= 6 { 2 } else { 3 };
+            assert_eq!(newest_episode(&mut dir, &cfg), expected, "failure at step {step}");
+        }
+        assert_eq!(failed_steps, 9, "create, four files, manifest, rename, folder sync, rotation");
+    }
+
+    #[test]
+    fn too_little_free_space_is_refused_before_writing() {
+        let tmp = tempfile::tempdir().unwrap();
+        check_free_space(tmp.path(), 4096).unwrap();
+        let err = check_free_space(tmp.path(), u64::MAX / 4).unwrap_err();
+        assert!(matches!(err, RunError::DiskFull { needed, .. } if needed > u64::MAX / 4), "{err}");
+        assert!(err.to_string().contains("not enough free disk space for a checkpoint"), "{err}");
+    }
 }

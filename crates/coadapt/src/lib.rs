@@ -83,6 +83,30 @@ pub enum RunError {
     /// Every checkpoint of the run is damaged.
     #[error("no usable checkpoint: {0}")]
     NoUsableCheckpoint(String),
+    /// A network or optimiser tensor holds NaN or ±∞: neither a checkpoint nor the best policy
+    /// is written, so the last good ones stay.
+    #[error("refusing to write {file}: tensor `{tensor}` holds {value} at index {index}; the last good checkpoint is kept")]
+    NonFinite {
+        /// The file the tensor belongs to (`pop.safetensors`, `ind.safetensors`,
+        /// `best/policy.safetensors`).
+        file: &'static str,
+        /// The tensor's checkpoint name, e.g. `policy.fc0.weight`.
+        tensor: String,
+        /// Position of the first non-finite value.
+        index: usize,
+        /// That value.
+        value: f32,
+    },
+    /// The file system holding the run has too little free space for the next checkpoint.
+    #[error("{path}: not enough free disk space for a checkpoint: {needed} bytes needed (with a margin), {available} available; the last good checkpoint is kept")]
+    DiskFull {
+        /// The checkpoint folder.
+        path: PathBuf,
+        /// Bytes the checkpoint needs, margin included.
+        needed: u64,
+        /// Bytes available to the run's user.
+        available: u64,
+    },
 }
 
 impl RunError {
