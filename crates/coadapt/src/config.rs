@@ -204,6 +204,11 @@ impl Config {
     /// error is one line naming the field (dotted path), with a "did you mean" for a misspelt key.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
         let deserializer = toml::Deserializer::parse(text).map_err(|e| ConfigError::Parse(one_line(&e, text)))?;
+        // An empty file is a mistake (a truncated copy, the wrong path), not a request for the
+        // paper's defaults; a preset gives those by name.
+        if toml::from_str::<toml::Table>(text).is_ok_and(|t| t.is_empty()) {
+            return Err(ConfigError::Parse("the config sets no field (empty file?); name a preset such as `paper` to run the defaults".into()));
+        }
         serde_path_to_error::deserialize(deserializer).map_err(|e| {
             let path = e.path().to_string();
             let inner = e.into_inner();
@@ -339,14 +344,24 @@ fn at_most(field: &str, value: usize, max: usize, why: &str) -> Result<(), Confi
     Err(ConfigError::Range { field: field.into(), value: value.to_string(), allowed: format!("must be at most {max} ({why})") })
 }
 
+/// Upper bounds of the budget's counts: far beyond any real run (the paper's is 50 designs of
+/// 100–300 episodes of 1000 steps), low enough that episode and step totals cannot overflow.
+const MAX_DESIGNS: usize = 100_000;
+const MAX_EPISODES: usize = 1_000_000;
+const MAX_STEPS: usize = 1_000_000;
+
 impl DesignBudget {
     fn check(&self, n_presets: usize) -> Result<(), ConfigError> {
         at_least("designs.total", self.total, 1)?;
+        at_most("designs.total", self.total, MAX_DESIGNS, "a sane budget")?;
         at_most("designs.presets", self.presets, n_presets, "the body's preset designs")?;
         at_most("designs.presets", self.presets, self.total, "designs.total")?;
         at_least("designs.episodes_init", self.episodes_init, 1)?;
+        at_most("designs.episodes_init", self.episodes_init, MAX_EPISODES, "a sane budget")?;
         at_least("designs.episodes", self.episodes, 1)?;
+        at_most("designs.episodes", self.episodes, MAX_EPISODES, "a sane budget")?;
         at_least("designs.steps_per_episode", self.steps_per_episode, 1)?;
+        at_most("designs.steps_per_episode", self.steps_per_episode, MAX_STEPS, "a sane budget")?;
         at_most(
             "designs.initial_episodes",
             self.initial_episodes,

@@ -60,6 +60,10 @@ pub struct EarlyStop {
     pub rel_tol: f32,
 }
 
+/// Most particles a swarm may have: the whole swarm is scored in one batch, so a typo such as
+/// `particles = 7000000000` would otherwise abort on allocation instead of failing the check.
+pub const MAX_PARTICLES: usize = 1 << 20;
+
 impl Default for PsoParams {
     fn default() -> Self {
         Self { particles: 700, iterations: 250, c1: 0.5, c2: 0.3, w: 0.9, early_stop: None }
@@ -72,6 +76,9 @@ pub enum PsoParamsError {
     /// `particles` is 0.
     #[error("pso.particles = {0}: must be at least 1")]
     Particles(usize),
+    /// `particles` is above [`MAX_PARTICLES`].
+    #[error("pso.particles = {0}: must be at most {MAX_PARTICLES} (the swarm is one batch of every network pass)")]
+    TooManyParticles(usize),
     /// `iterations` is 0.
     #[error("pso.iterations = {0}: must be at least 1")]
     Iterations(usize),
@@ -114,6 +121,9 @@ impl PsoParams {
     pub fn check(&self) -> Result<Pso, PsoParamsError> {
         if self.particles == 0 {
             return Err(PsoParamsError::Particles(self.particles));
+        }
+        if self.particles > MAX_PARTICLES {
+            return Err(PsoParamsError::TooManyParticles(self.particles));
         }
         if self.iterations == 0 {
             return Err(PsoParamsError::Iterations(self.iterations));

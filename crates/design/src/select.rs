@@ -58,6 +58,9 @@ impl Default for SelectionParams {
     }
 }
 
+/// Most start states a design estimate may average over (they are batch rows, allocated up front).
+pub const MAX_START_STATES: usize = 1 << 20;
+
 /// An invalid [`SelectionParams`] field, named as in the config, with its allowed range.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum SelectionParamsError {
@@ -75,6 +78,9 @@ pub enum SelectionParamsError {
     /// `start_states` is 0.
     #[error("start_states = {0}: must be at least 1")]
     StartStates(usize),
+    /// `start_states` is above [`MAX_START_STATES`].
+    #[error("start_states = {0}: must be at most {MAX_START_STATES} (every candidate is scored on all of them in one batch)")]
+    TooManyStartStates(usize),
     /// `passes` is 0.
     #[error("passes = 0: must be at least 1")]
     Passes,
@@ -96,6 +102,9 @@ impl SelectionParams {
         }
         if self.start_states == 0 {
             return Err(SelectionParamsError::StartStates(0));
+        }
+        if self.start_states > MAX_START_STATES {
+            return Err(SelectionParamsError::TooManyStartStates(self.start_states));
         }
         if self.passes == 0 {
             return Err(SelectionParamsError::Passes);

@@ -669,6 +669,9 @@ pub struct ReplayParams {
     pub pop_batch: usize,
 }
 
+/// Most rows a batch (or a part of one) may have.
+const MAX_BATCH: usize = 1 << 20;
+
 impl Default for ReplayParams {
     fn default() -> Self {
         Self {
@@ -689,6 +692,8 @@ impl ReplayParams {
             self.individual_capacity,
             ">= 1",
         )?;
+        // Batches are allocated whole and their two parts added: the upper bounds keep a typo
+        // from aborting on allocation or overflowing the sum.
         require(
             self.ind_batch_from_individual >= 1,
             "ind_batch_from_individual",
@@ -696,6 +701,13 @@ impl ReplayParams {
             ">= 1",
         )?;
         require(self.pop_batch >= 1, "pop_batch", self.pop_batch, ">= 1")?;
+        for (field, rows) in [
+            ("ind_batch_from_individual", self.ind_batch_from_individual),
+            ("ind_batch_from_population", self.ind_batch_from_population),
+            ("pop_batch", self.pop_batch),
+        ] {
+            require(rows <= MAX_BATCH, field, rows, "at most 1048576")?;
+        }
         Ok(Valid::checked(self))
     }
 

@@ -58,6 +58,9 @@ pub struct SacParams {
     pub policy_last_init: f32,
 }
 
+/// Widest hidden layer a config may ask for.
+const MAX_WIDTH: usize = 1 << 16;
+
 impl Default for SacParams {
     fn default() -> Self {
         Self {
@@ -80,18 +83,20 @@ impl Default for SacParams {
 impl SacParams {
     /// Checks every field; the error names the first field out of range.
     pub fn check(self) -> Result<Valid<Self>, SacError> {
-        let widths_ok = |w: &[usize]| w.iter().all(|&n| n >= 1);
+        // The upper bound turns a typo such as `[2000000000]` into an error, not an abort on
+        // allocation.
+        let widths_ok = |w: &[usize]| w.iter().all(|&n| (1..=MAX_WIDTH).contains(&n));
         require(
             widths_ok(&self.q_hidden),
             "q_hidden",
             format!("{:?}", self.q_hidden),
-            "widths >= 1",
+            "widths in 1..=65536",
         )?;
         require(
             widths_ok(&self.policy_hidden),
             "policy_hidden",
             format!("{:?}", self.policy_hidden),
-            "widths >= 1",
+            "widths in 1..=65536",
         )?;
         let positive = |v: f32| v.is_finite() && v > 0.0;
         require(positive(self.q_lr), "q_lr", self.q_lr, "finite and > 0")?;

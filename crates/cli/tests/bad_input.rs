@@ -1,0 +1,87 @@
+//! Hostile input at the command line: a malformed config (from the corpus in
+//! `crates/coadapt/tests/malformed/`) or a bad design vector exits with code 2 and one line
+//! naming the field, and runs nothing.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const COADAPT: &str = env!("CARGO_BIN_EXE_coadapt");
+
+fn corpus(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../coadapt/tests/malformed")
+        .join(name)
+}
+
+fn coadapt(args: &[&str]) -> Output {
+    Command::new(COADAPT).args(args).output().unwrap()
+}
+
+/// The usage error's message: exit code 2 and exactly one line on stderr.
+fn usage_error(out: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    stderr
+}
+
+#[test]
+fn a_malformed_config_exits_2_with_one_line_naming_the_field() {
+    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR")).join("bad-input");
+    let _ = std::fs::remove_dir_all(&tmp);
+    for (file, field) in [
+        ("range-dropout-one.toml", "q_prime.p = 1"),
+        ("count-total-zero.toml", "designs.total = 0"),
+        (
+            "pso-particles-huge.toml",
+            "method.pso.particles = 10000000000",
+        ),
+        (
+            "batch-sum-overflows.toml",
+            "buffers.ind_batch_from_individual",
+        ),
+        ("unknown-designs-field.toml", "did you mean `episodes`"),
+        ("type-total-float.toml", "designs.total"),
+        ("syntax-duplicate-key.toml", "line 3"),
+        ("empty-comments-only.toml", "sets no field"),
+    ] {
+        let out_dir = tmp.join(file);
+        let config = corpus(file);
+        let out = coadapt(&[
+            "run",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+        ]);
+        let message = usage_error(&out);
+        assert!(message.contains(field), "{file}: {message}");
+        assert!(!out_dir.exists(), "{file}: nothing may run");
+    }
+}
+
+#[test]
+fn a_design_vector_of_the_wrong_length_or_out_of_bounds_exits_2() {
+    let svg = Path::new(env!("CARGO_TARGET_TMPDIR")).join("never-written.svg");
+    for (design, expected) in [
+        ("1,1,1", "6"),
+        ("1,1,1,1,1,9", "9"),
+        ("1,1,1,1,1,nan", "NaN is outside its bounds"),
+    ] {
+        let out = coadapt(&[
+            "env",
+            "show",
+            "--design",
+            design,
+            "--out",
+            svg.to_str().unwrap(),
+        ]);
+        let message = usage_error(&out);
+        assert!(
+            message.contains("invalid --design") && message.contains(expected),
+            "{design}: {message}"
+        );
+    }
+    assert!(!svg.exists());
+}
