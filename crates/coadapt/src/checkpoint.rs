@@ -155,18 +155,19 @@ fn injected_fault() -> std::io::Result<()> {
 #[cfg(test)]
 use tests::injected_fault;
 
-/// Complete checkpoint folders, oldest first.
+/// Complete checkpoint folders, oldest first: ordered by their episode number, not by name,
+/// as `ckpt-1000000` comes after `ckpt-999999`.
 fn checkpoint_names(root: &Path) -> Result<Vec<String>, RunError> {
-    let mut names: Vec<String> = match fs::read_dir(root) {
+    let mut names: Vec<(u64, String)> = match fs::read_dir(root) {
         Ok(entries) => entries
             .filter_map(|e| e.ok()?.file_name().into_string().ok())
-            .filter(|n| n.starts_with("ckpt-"))
+            .filter_map(|n| Some((n.strip_prefix("ckpt-")?.parse().ok()?, n)))
             .collect(),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
         Err(e) => return Err(RunError::io(root, e)),
     };
     names.sort();
-    Ok(names)
+    Ok(names.into_iter().map(|(_, name)| name).collect())
 }
 
 /// Restores the newest checkpoint whose files match their manifest, cutting the logs back to
@@ -174,12 +175,14 @@ fn checkpoint_names(root: &Path) -> Result<Vec<String>, RunError> {
 pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
     let root = dir.path("checkpoints");
     let mut names = checkpoint_names(&root)?;
-    let mut failures = Vec::new();
+    let mut failures: Vec<(String, String)> = Vec::new();
     while let Some(name) = names.pop() {
         match load(&root.join(&name), cfg) {
             Ok((state, logs)) => {
+                dir.verify_results(&state.history, &logs)?;
                 for (bad, why) in &failures {
-                    eprintln!("warning: checkpoint {bad} skipped: {why}");
+                    set_aside(&root, bad)?;
+                    eprintln!("warning: checkpoint {bad} skipped and kept as damaged-{bad}: {why}");
                 }
                 dir.truncate_logs(&logs)?;
                 return Ok(Some(state));
@@ -195,10 +198,23 @@ pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunStat
     }
 }
 
+/// Renames a damaged checkpoint out of the `ckpt-*` names, so that the resumed run, which
+/// writes a checkpoint of that name again, does not overwrite the evidence.
+fn set_aside(root: &Path, name: &str) -> Result<(), RunError> {
+    let from = root.join(name);
+    let to = (0..)
+        .map(|n| root.join(if n == 0 { format!("damaged-{name}") } else { format!("damaged-{name}.{n}") }))
+        .find(|p| !p.exists())
+        .expect("some name is free");
+    fs::rename(&from, to).map_err(|e| RunError::io(&from, e))
+}
+
 fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunError> {
     let files = read_verified(path)?;
-    let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| RunError::corrupt(path, e))?;
+    let state_json = path.join(FILES[0]);
+    let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| RunError::corrupt(&state_json, e))?;
     let mut state = RunState::new(cfg);
+    check_progress(&progress, cfg, state.pop.obs_dim()).map_err(|why| RunError::corrupt(&state_json, why))?;
     let pop = finite_tensors(path, from_safetensors_bytes(&files[1])?)?;
     state.pop.load_named(&pop)?;
     state.critics.load_named(&pop)?;
@@ -211,6 +227,39 @@ fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunErr
     state.best = progress.best;
     state.design_states = progress.design_states;
     Ok((state, progress.logs))
+}
+
+/// What a state.json must satisfy for the loop to continue from it (its checksum only says it
+/// is the file that was written; this says it fits the run's config).
+fn check_progress(p: &Progress, cfg: &ValidConfig, obs_dim: usize) -> Result<(), String> {
+    let Some(current) = p.history.last() else { return Err("no design in the history".into()) };
+    if p.history.len() > cfg.designs.total {
+        return Err(format!("{} designs, more than designs.total = {}", p.history.len(), cfg.designs.total));
+    }
+    let space = cfg.env.design_space();
+    for (i, record) in p.history.iter().enumerate() {
+        if record.index != i {
+            return Err(format!("design {i} has index {}", record.index));
+        }
+        space.check(&record.xi).map_err(|e| format!("design {i}: {e}"))?;
+    }
+    if p.episode != current.returns.len() || p.episode > cfg.designs.episodes_for(p.history.len() - 1) {
+        return Err(format!("episode {} of design {} does not fit its {} returns", p.episode, current.index, current.returns.len()));
+    }
+    let episodes: usize = p.history.iter().map(|r| r.returns.len()).sum();
+    if p.global_episode != episodes as u64 {
+        return Err(format!("global episode {} but {episodes} returns in the history", p.global_episode));
+    }
+    if let Some(best) = &p.best
+        && p.history.get(best.index).is_none_or(|r| r.xi != best.xi)
+    {
+        return Err(format!("the best design {} is not in the history", best.index));
+    }
+    let states = &p.design_states;
+    if states.rows.checked_mul(states.cols) != Some(states.data.len()) || (states.rows > 0 && states.cols != obs_dim) {
+        return Err(format!("start states of {} columns, the env observes {obs_dim}", states.cols));
+    }
+    Ok(())
 }
 
 /// The tensors, unless one holds NaN or ±∞ (a checkpoint written before the writer refused
@@ -283,13 +332,30 @@ mod tests {
         Config::load("smoke").unwrap().check().unwrap()
     }
 
-    /// A fresh run directory and state of `cfg`, with checkpoints at the global episodes `at`.
-    fn run_with_checkpoints(cfg: &ValidConfig, at: &[u64]) -> (tempfile::TempDir, RunDir, RunState) {
+    /// The state after `episodes` episodes on the first preset.
+    fn set_episodes(s: &mut RunState, cfg: &ValidConfig, episodes: usize) {
+        s.history = vec![DesignRecord {
+            index: 0,
+            kind: crate::DesignKind::Preset,
+            objective: "preset".into(),
+            xi: cfg.env.presets()[0].clone(),
+            mu: None,
+            sigma: None,
+            mu_after: None,
+            sigma_after: None,
+            returns: vec![0.5; episodes],
+        }];
+        (s.episode, s.global_episode) = (episodes, episodes as u64);
+    }
+
+    /// A fresh run directory and state of `cfg`, with checkpoints after the episodes `at`.
+    fn run_with_checkpoints(cfg: &ValidConfig, at: &[usize]) -> (tempfile::TempDir, RunDir, RunState) {
         let tmp = tempfile::tempdir().unwrap();
         let mut dir = RunDir::create(tmp.path()).unwrap();
         let mut s = RunState::new(cfg);
-        for &episode in at {
-            s.global_episode = episode;
+        for &episodes in at {
+            set_episodes(&mut s, cfg, episodes);
+            dir.write_designs(&s.history).unwrap();
             save(&mut dir, cfg, &mut s).unwrap();
         }
         (tmp, dir, s)
@@ -307,7 +373,7 @@ mod tests {
     fn non_finite_network_or_optimiser_tensors_are_never_written() {
         let cfg = smoke();
         let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1]);
-        s.global_episode = 2;
+        set_episodes(&mut s, &cfg, 2);
         let good_policy = s.ind.policy.net.clone();
         s.ind.policy.net.layers[0].weight.data[3] = f32::NAN;
         let err = save(&mut dir, &cfg, &mut s).unwrap_err();
@@ -349,6 +415,30 @@ mod tests {
         assert_eq!(newest_episode(&mut dir, &cfg), 1);
     }
 
+    /// A state.json whose checksum matches but whose content cannot belong to this run (a
+    /// hand edit, another run's file): a design vector of the wrong length or out of the
+    /// body's bounds, counters that disagree with the history.
+    #[test]
+    fn a_state_json_that_does_not_fit_the_config_is_refused() {
+        let cfg = smoke();
+        type Damage = fn(&mut RunState);
+        let damages: [(Damage, &str); 4] = [
+            (|s| s.history[0].xi.truncate(3), "design 0: "),
+            (|s| s.history[0].xi[2] = 9.0, "design 0: "),
+            (|s| s.global_episode += 1, "global episode"),
+            (|s| s.history[0].index = 4, "design 0 has index 4"),
+        ];
+        for (damage, expected) in damages {
+            let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[]);
+            set_episodes(&mut s, &cfg, 2);
+            damage(&mut s);
+            let files = encode(&s, LogLengths::default()).unwrap();
+            write_checkpoint_dir(&dir.path("checkpoints"), "ckpt-000002", &files).unwrap();
+            let err = load_latest(&mut dir, &cfg).err().expect("refused").to_string();
+            assert!(err.contains("state.json: corrupt") && err.contains(expected), "{expected}: {err}");
+        }
+    }
+
     /// A full disk (or a read-only folder) at any step of the writer: the checkpoints already
     /// there stay readable, the newest one is the last that completed, no temp folder is left.
     #[test]
@@ -357,7 +447,7 @@ mod tests {
         let mut failed_steps = 0;
         for step in 0.. {
             let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1, 2]);
-            s.global_episode = 3;
+            set_episodes(&mut s, &cfg, 3);
             fail_at_step(step);
             let result = save(&mut dir, &cfg, &mut s);
             STEPS_BEFORE_FAULT.set(None);
@@ -379,6 +469,19 @@ mod tests {
             assert_eq!(newest_episode(&mut dir, &cfg), expected, "failure at step {step}");
         }
         assert_eq!(failed_steps, 9, "create, four files, manifest, rename, folder sync, rotation");
+    }
+
+    /// Bug: checkpoints were ordered by name, so past episode 999 999 `ckpt-1000000` sorted
+    /// before `ckpt-999999`: the resume took the older one and the rotation deleted the newest.
+    #[test]
+    fn checkpoints_are_ordered_by_episode_past_six_digits() {
+        let tmp = tempfile::tempdir().unwrap();
+        for name in ["ckpt-1000000", "ckpt-999998", "ckpt-999999", ".ckpt-1000001.tmp", "damaged-ckpt-999997"] {
+            fs::create_dir(tmp.path().join(name)).unwrap();
+        }
+        assert_eq!(checkpoint_names(tmp.path()).unwrap(), ["ckpt-999998", "ckpt-999999", "ckpt-1000000"]);
+        rotate(tmp.path(), 2).unwrap();
+        assert_eq!(checkpoint_names(tmp.path()).unwrap(), ["ckpt-999999", "ckpt-1000000"], "the oldest was rotated out");
     }
 
     #[test]

@@ -99,6 +99,14 @@ pub enum RunDirError {
     /// The directory holds a run that has not finished; it should be resumed, not restarted.
     #[error("{0} holds an unfinished run; continue it with `coadapt run --resume {0}`")]
     Unfinished(PathBuf),
+    /// A results file does not agree with the checkpoint a resume starts from.
+    #[error("{path}: corrupt: {reason}; nothing was overwritten (restore the file, or start the run afresh)")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// An I/O error, with the path it concerns.
     #[error("{path}: {source}")]
     Io {
@@ -179,8 +187,21 @@ impl RunDir {
         Ok(LogLengths { metrics: file_len(&metrics_path)?, tensorboard: file_len(self.tb.path())? })
     }
 
+    /// Before a resume from a checkpoint with `history` and log `lengths`: checks that the
+    /// results files hold what the checkpoint says was written, so that a damaged file stops
+    /// the resume instead of being cut or rewritten. The logs must be at least as long as
+    /// recorded, with whole JSON records up to there; `designs.csv` must hold every design of
+    /// the checkpoint, the finished ones exactly as it would write them.
+    pub fn verify_results(&self, history: &[DesignRecord], lengths: &LogLengths) -> Result<(), RunDirError> {
+        verify_metrics(&self.root.join("metrics.jsonl"), lengths.metrics)?;
+        verify_length(self.tb.path(), lengths.tensorboard)?;
+        verify_designs(&self.root.join("designs.csv"), history)
+    }
+
     /// Cuts the logs back to the lengths a checkpoint recorded (resume).
     pub fn truncate_logs(&mut self, lengths: &LogLengths) -> Result<(), RunDirError> {
+        // Records still buffered would otherwise land after the cut when this writer drops.
+        self.tb.flush().map_err(io_at(self.tb.path()))?;
         let metrics_path = self.root.join("metrics.jsonl");
         truncate(&metrics_path, lengths.metrics)?;
         truncate(self.tb.path(), lengths.tensorboard)?;
@@ -210,6 +231,86 @@ pub struct LogLengths {
 
 fn file_len(path: &Path) -> Result<u64, RunDirError> {
     std::fs::metadata(path).map(|m| m.len()).map_err(io_at(path))
+}
+
+fn corrupt(path: &Path, reason: impl Into<String>) -> RunDirError {
+    RunDirError::Corrupt { path: path.to_path_buf(), reason: reason.into() }
+}
+
+/// The file's bytes; a missing file reads as empty.
+fn read_or_empty(path: &Path) -> Result<Vec<u8>, RunDirError> {
+    match std::fs::read(path) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(Vec::new()),
+        other => other.map_err(io_at(path)),
+    }
+}
+
+fn verify_length(path: &Path, recorded: u64) -> Result<u64, RunDirError> {
+    let len = std::fs::metadata(path).map_or(0, |m| m.len());
+    if len < recorded {
+        return Err(corrupt(path, format!("{len} bytes, fewer than the {recorded} the checkpoint recorded (truncated?)")));
+    }
+    Ok(len)
+}
+
+/// Every line up to `recorded` bytes is one JSON object with a `step`.
+fn verify_metrics(path: &Path, recorded: u64) -> Result<(), RunDirError> {
+    verify_length(path, recorded)?;
+    let bytes = read_or_empty(path)?;
+    let logged = &bytes[..recorded as usize];
+    if !logged.is_empty() && !logged.ends_with(b"\n") {
+        return Err(corrupt(path, format!("byte {recorded}, where the checkpoint ends, is inside a line")));
+    }
+    for (i, line) in logged.split(|&b| b == b'\n').filter(|l| !l.is_empty()).enumerate() {
+        let record: Result<serde_json::Map<String, serde_json::Value>, _> = serde_json::from_slice(line);
+        match record {
+            Ok(map) if map.get("step").is_some_and(serde_json::Value::is_u64) => {}
+            Ok(_) => return Err(corrupt(path, format!("line {}: no `step`", i + 1))),
+            Err(e) => return Err(corrupt(path, format!("line {}: not a JSON object: {e}", i + 1))),
+        }
+    }
+    Ok(())
+}
+
+/// Fields of a `designs.csv` row up to `sigma`: fixed once the design is chosen.
+fn chosen_part(row: &str, dim: usize) -> Vec<&str> {
+    row.split(',').take(3 + dim + 2).collect()
+}
+
+/// `designs.csv` is rewritten after every episode, so it holds at least the checkpoint's
+/// designs; a finished design's row never changes again, and at most one design can have
+/// started after the checkpoint.
+fn verify_designs(path: &Path, history: &[DesignRecord]) -> Result<(), RunDirError> {
+    let bytes = read_or_empty(path)?;
+    if history.is_empty() && bytes.is_empty() {
+        return Ok(());
+    }
+    let text = std::str::from_utf8(&bytes).map_err(|e| corrupt(path, format!("not UTF-8: {e}")))?;
+    let expected = designs_csv(history);
+    let (mut want, mut have) = (expected.lines(), text.lines());
+    let header = want.next().expect("designs_csv writes a header");
+    if have.next() != Some(header) {
+        return Err(corrupt(path, "the header is not the run's"));
+    }
+    if !text.ends_with('\n') {
+        return Err(corrupt(path, "the last line is cut off (truncated?)"));
+    }
+    let fields = header.split(',').count();
+    let rows: Vec<&str> = have.collect();
+    if let Some(i) = rows.iter().position(|r| r.split(',').count() != fields) {
+        return Err(corrupt(path, format!("line {} does not have the {fields} fields of the header", i + 2)));
+    }
+    if rows.len() < history.len() || rows.len() > history.len() + 1 {
+        return Err(corrupt(path, format!("{} designs, the checkpoint has {}", rows.len(), history.len())));
+    }
+    let dim = history.first().map_or(0, |r| r.xi.len());
+    for (i, (want, have)) in want.zip(&rows).enumerate() {
+        let finished = i + 1 < history.len();
+        if (finished && want != *have) || chosen_part(want, dim) != chosen_part(have, dim) {
+            return Err(corrupt(path, format!("line {} (design {i}) differs from the checkpoint", i + 2)));
+        }
+    }
+    Ok(())
 }
 
 fn truncate(path: &Path, len: u64) -> Result<(), RunDirError> {
@@ -276,6 +377,35 @@ mod tests {
         run.truncate_logs(&mark).unwrap();
         let text = std::fs::read_to_string(run.path("metrics.jsonl")).unwrap();
         assert_eq!(text, "{\"charts/eval_return\":1.0,\"step\":0}\n");
+    }
+
+    /// Bug: TensorBoard records still buffered when the logs were cut back were flushed by the
+    /// old writer as it dropped, after the cut, so they survived the truncation.
+    #[test]
+    fn truncating_logs_drops_buffered_tensorboard_records() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut run = RunDir::create(dir.path()).unwrap();
+        run.log_metrics(0, &[("charts/eval_return", 1.0)]).unwrap();
+        let mark = run.sync_logs().unwrap();
+        run.log_metrics(1, &[("charts/eval_return", 2.0)]).unwrap();
+        run.truncate_logs(&mark).unwrap();
+        drop(run);
+        assert_eq!(std::fs::metadata(dir.path().join("tb/events.out.tfevents.coadapt")).unwrap().len(), mark.tensorboard);
+    }
+
+    /// Bug: a resume before the first checkpoint truncated the TensorBoard file to 0 bytes and
+    /// reopened it as an existing file, so it lost its leading `file_version` record for good.
+    #[test]
+    fn a_log_truncated_to_nothing_gets_its_tensorboard_header_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut run = RunDir::create(dir.path()).unwrap();
+        let has_header = |bytes: &[u8]| bytes.windows(13).any(|w| w == b"brain.Event:2");
+        let header = std::fs::read(run.tb.path()).unwrap();
+        assert!(has_header(&header));
+        run.log_metrics(0, &[("charts/eval_return", 1.0)]).unwrap();
+        run.truncate_logs(&LogLengths::default()).unwrap();
+        let reopened = std::fs::read(run.tb.path()).unwrap();
+        assert!(has_header(&reopened) && reopened.len() == header.len(), "only the header again");
     }
 
     #[test]

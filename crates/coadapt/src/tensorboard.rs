@@ -26,7 +26,8 @@ impl SummaryWriter {
     pub fn open(dir: &Path) -> io::Result<Self> {
         std::fs::create_dir_all(dir)?;
         let path = dir.join("events.out.tfevents.coadapt");
-        let fresh = !path.exists();
+        // Empty counts as fresh: a resume before the first checkpoint truncates the file to 0.
+        let fresh = std::fs::metadata(&path).map_or(true, |m| m.len() == 0);
         let file = OpenOptions::new().create(true).append(true).open(&path)?;
         let mut writer = Self { file: BufWriter::new(file), path };
         if fresh {
