@@ -210,16 +210,21 @@ fn set_aside(root: &Path, name: &str) -> Result<(), RunError> {
 }
 
 fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunError> {
-    let files = read_verified(path)?;
-    let state_json = path.join(FILES[0]);
-    let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| RunError::corrupt(&state_json, e))?;
+    decode(path, &read_verified(path)?, cfg)
+}
+
+/// The state held by the checkpoint files at `path`, read in [`FILES`] order; an error names
+/// the file at fault.
+fn decode(path: &Path, files: &[Vec<u8>], cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunError> {
+    let corrupt = |i: usize| move |e: String| RunError::corrupt(&path.join(FILES[i]), e);
+    let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| corrupt(0)(e.to_string()))?;
     let mut state = RunState::new(cfg);
-    check_progress(&progress, cfg, state.pop.obs_dim()).map_err(|why| RunError::corrupt(&state_json, why))?;
-    let pop = finite_tensors(path, from_safetensors_bytes(&files[1])?)?;
-    state.pop.load_named(&pop)?;
-    state.critics.load_named(&pop)?;
-    state.ind.load_named(&finite_tensors(path, from_safetensors_bytes(&files[2])?)?)?;
-    state.buffers = ReplayBuffers::read_from(&mut files[3].as_slice(), cfg.replay())?;
+    check_progress(&progress, cfg, state.pop.obs_dim()).map_err(corrupt(0))?;
+    let pop = finite_tensors(&files[1]).map_err(corrupt(1))?;
+    state.pop.load_named(&pop).and_then(|()| state.critics.load_named(&pop)).map_err(|e| corrupt(1)(e.to_string()))?;
+    let ind = finite_tensors(&files[2]).map_err(corrupt(2))?;
+    state.ind.load_named(&ind).map_err(|e| corrupt(2)(e.to_string()))?;
+    state.buffers = ReplayBuffers::read_from(&mut files[3].as_slice(), cfg.replay()).map_err(|e| corrupt(3)(e.to_string()))?;
     state.streams = progress.streams;
     state.history = progress.history;
     state.episode = progress.episode;
@@ -262,11 +267,12 @@ fn check_progress(p: &Progress, cfg: &ValidConfig, obs_dim: usize) -> Result<(),
     Ok(())
 }
 
-/// The tensors, unless one holds NaN or ±∞ (a checkpoint written before the writer refused
-/// them, or damaged in a way its checksum missed).
-fn finite_tensors(path: &Path, tensors: TensorMap) -> Result<TensorMap, RunError> {
+/// The tensors of safetensors `bytes`, unless one holds NaN or ±∞ (a checkpoint written
+/// before the writer refused them, or damaged in a way its checksum missed).
+fn finite_tensors(bytes: &[u8]) -> Result<TensorMap, String> {
+    let tensors = from_safetensors_bytes(bytes).map_err(|e| e.to_string())?;
     match tensors.iter().find(|(_, (_, values))| values.iter().any(|v| !v.is_finite())) {
-        Some((name, _)) => Err(RunError::corrupt(path, format!("tensor `{name}` holds a non-finite value"))),
+        Some((name, _)) => Err(format!("tensor `{name}` holds a non-finite value")),
         None => Ok(tensors),
     }
 }
@@ -296,6 +302,9 @@ pub fn save_best(dir: &RunDir, best: &BestDesign, ind: &Sac) -> Result<(), RunEr
     dir.write("best/design.json", &json)?;
     Ok(())
 }
+
+#[cfg(test)]
+mod fuzz;
 
 #[cfg(test)]
 mod tests {
