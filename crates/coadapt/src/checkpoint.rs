@@ -448,6 +448,26 @@ mod tests {
         }
     }
 
+    /// Bug: state.json went through serde_json, which writes NaN and ±∞ as `null` and then
+    /// cannot read them back as f32: a run whose evaluation or design estimate was NaN (a
+    /// diverging critic) wrote checkpoints it could never resume from.
+    #[test]
+    fn non_finite_returns_and_estimates_survive_a_checkpoint() {
+        let cfg = smoke();
+        let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[]);
+        set_episodes(&mut s, &cfg, 3);
+        let record = &mut s.history[0];
+        record.returns = vec![f32::NAN, f32::INFINITY, -1.5];
+        (record.mu, record.sigma, record.mu_after, record.sigma_after) = (Some(f32::NEG_INFINITY), Some(f32::NAN), Some(0.25), None);
+        s.best = Some(BestDesign { index: 0, episode: 0, eval_return: f32::NAN, xi: record.xi.clone() });
+        dir.write_designs(&s.history).unwrap();
+        save(&mut dir, &cfg, &mut s).unwrap();
+        let loaded = load_latest(&mut dir, &cfg).unwrap().unwrap();
+        let bits = |r: &DesignRecord| (r.returns.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), r.mu.map(f32::to_bits), r.sigma.map(f32::to_bits), r.mu_after);
+        assert_eq!(bits(&loaded.history[0]), bits(&s.history[0]));
+        assert!(loaded.best.unwrap().eval_return.is_nan());
+    }
+
     /// A full disk (or a read-only folder) at any step of the writer: the checkpoints already
     /// there stay readable, the newest one is the last that completed, no temp folder is left.
     #[test]

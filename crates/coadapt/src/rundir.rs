@@ -52,14 +52,19 @@ pub struct DesignRecord {
     /// The design vector ξ.
     pub xi: Vec<f32>,
     /// Predicted μ at selection (absent for presets and random draws).
+    #[serde(with = "any_f32::option")]
     pub mu: Option<f32>,
     /// Predicted σ at selection.
+    #[serde(with = "any_f32::option")]
     pub sigma: Option<f32>,
     /// μ of the same design on the same start states after it was trained on.
+    #[serde(with = "any_f32::option")]
     pub mu_after: Option<f32>,
     /// σ after it was trained on (did training on it shrink its uncertainty?).
+    #[serde(with = "any_f32::option")]
     pub sigma_after: Option<f32>,
     /// Deterministic evaluation return after each training episode.
+    #[serde(with = "any_f32::vec")]
     pub returns: Vec<f32>,
 }
 
@@ -78,9 +83,80 @@ pub struct BestDesign {
     /// Episode (within that design) whose policy is saved.
     pub episode: usize,
     /// Its evaluation return.
+    #[serde(with = "any_f32")]
     pub eval_return: f32,
     /// The design vector ξ.
     pub xi: Vec<f32>,
+}
+
+/// serde of f32 values that may be NaN or ±∞ (a diverging critic's estimate, a NaN return),
+/// which JSON has no numbers for: serde_json would write `null` and then fail to read it
+/// back. They are written as the strings `"NaN"`, `"inf"` and `"-inf"`; finite values stay
+/// numbers, and a `null` in an older file reads as NaN.
+mod any_f32 {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer, de::Error};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Repr {
+        Number(f32),
+        Text(String),
+        Null(()),
+    }
+
+    fn to_repr(v: f32) -> Repr {
+        match v {
+            v if v.is_finite() => Repr::Number(v),
+            v if v.is_nan() => Repr::Text("NaN".into()),
+            v if v > 0.0 => Repr::Text("inf".into()),
+            _ => Repr::Text("-inf".into()),
+        }
+    }
+
+    fn from_repr<E: Error>(r: Repr) -> Result<f32, E> {
+        match r {
+            Repr::Number(v) => Ok(v),
+            Repr::Text(t) if t == "NaN" => Ok(f32::NAN),
+            Repr::Text(t) if t == "inf" => Ok(f32::INFINITY),
+            Repr::Text(t) if t == "-inf" => Ok(f32::NEG_INFINITY),
+            Repr::Text(t) => Err(E::custom(format!("`{t}` is not a number (nor NaN, inf, -inf)"))),
+            Repr::Null(()) => Ok(f32::NAN),
+        }
+    }
+
+    pub fn serialize<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+        to_repr(*v).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+        from_repr(Repr::deserialize(d)?)
+    }
+
+    /// For `Option<f32>`: `null` is `None`.
+    pub mod option {
+        use super::*;
+
+        pub fn serialize<S: Serializer>(v: &Option<f32>, s: S) -> Result<S::Ok, S::Error> {
+            v.map(to_repr).serialize(s)
+        }
+
+        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f32>, D::Error> {
+            Option::<Repr>::deserialize(d)?.map(from_repr).transpose()
+        }
+    }
+
+    /// For `Vec<f32>`.
+    pub mod vec {
+        use super::*;
+
+        pub fn serialize<S: Serializer>(v: &[f32], s: S) -> Result<S::Ok, S::Error> {
+            s.collect_seq(v.iter().map(|&x| to_repr(x)))
+        }
+
+        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f32>, D::Error> {
+            Vec::<Repr>::deserialize(d)?.into_iter().map(from_repr).collect()
+        }
+    }
 }
 
 /// An open run directory.
@@ -281,10 +357,11 @@ fn chosen_part(row: &str, dim: usize) -> Vec<&str> {
 /// designs; a finished design's row never changes again, and at most one design can have
 /// started after the checkpoint.
 fn verify_designs(path: &Path, history: &[DesignRecord]) -> Result<(), RunDirError> {
-    let bytes = read_or_empty(path)?;
-    if history.is_empty() && bytes.is_empty() {
-        return Ok(());
-    }
+    // A missing file is written anew from the checkpoint's history after the next episode.
+    let bytes = match std::fs::read(path) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+        other => other.map_err(io_at(path))?,
+    };
     let text = std::str::from_utf8(&bytes).map_err(|e| corrupt(path, format!("not UTF-8: {e}")))?;
     let expected = designs_csv(history);
     let (mut want, mut have) = (expected.lines(), text.lines());
