@@ -18,7 +18,7 @@ use crate::fsio::{crc32c, sync_dir, write_atomic};
 use crate::rundir::{BestDesign, DesignRecord, LogLengths, RunDir};
 use crate::state::{RunState, Streams};
 use crate::RunError;
-use coadapt_nn::{from_safetensors_bytes, to_safetensors_bytes, Matrix};
+use coadapt_nn::{from_safetensors_bytes, to_safetensors_bytes, Matrix, NamedTensor, TensorMap};
 use coadapt_sac::{ReplayBuffers, Sac};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -46,13 +46,45 @@ type Manifest = BTreeMap<String, (u64, u32)>;
 const FILES: [&str; 4] = ["state.json", "pop.safetensors", "ind.safetensors", "buffers.bin"];
 
 /// Writes the state as the newest checkpoint and drops the oldest beyond `checkpoint.keep`.
+/// Refuses, leaving the last good checkpoint the newest, when a network or optimiser tensor is
+/// not finite or the disk has too little free space; a write that fails half-way leaves it too.
 pub fn save(dir: &mut RunDir, cfg: &ValidConfig, s: &mut RunState) -> Result<(), RunError> {
     let logs = dir.sync_logs()?;
     let root = dir.path("checkpoints");
     let name = format!("ckpt-{:06}", s.global_episode);
     let files = encode(s, logs)?;
+    fs::create_dir_all(&root).map_err(|e| RunError::io(&root, e))?;
+    check_free_space(&root, files.iter().map(|(_, bytes)| bytes.len() as u64).sum())?;
     write_checkpoint_dir(&root, &name, &files)?;
     rotate(&root, cfg.checkpoint.keep)
+}
+
+/// Free space a checkpoint of `bytes` needs: its files, plus a tenth and 1 MiB for the file
+/// system's own blocks and the results files written next to it.
+fn space_needed(bytes: u64) -> u64 {
+    bytes + bytes / 10 + (1 << 20)
+}
+
+/// Fails with [`RunError::DiskFull`] unless the file system of `root` has room for a
+/// checkpoint of `bytes`.
+fn check_free_space(root: &Path, bytes: u64) -> Result<(), RunError> {
+    let stats = rustix::fs::statvfs(root).map_err(|e| RunError::io(root, e.into()))?;
+    let available = stats.f_bavail.saturating_mul(stats.f_frsize);
+    let needed = space_needed(bytes);
+    if available < needed {
+        return Err(RunError::DiskFull { path: root.to_path_buf(), needed, available });
+    }
+    Ok(())
+}
+
+/// The first non-finite value among `tensors`, as the error that refuses to save it.
+fn refuse_non_finite(file: &'static str, tensors: &[NamedTensor<'_>]) -> Result<(), RunError> {
+    for t in tensors {
+        if let Some((index, &value)) = t.data.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(RunError::NonFinite { file, tensor: t.name.clone(), index, value });
+        }
+    }
+    Ok(())
 }
 
 /// The bytes of each checkpoint file.
@@ -70,101 +102,154 @@ fn encode(s: &RunState, logs: LogLengths) -> Result<Vec<(&'static str, Vec<u8>)>
     let state = serde_json::to_vec_pretty(&progress).expect("progress always serializes");
     let mut pop_tensors = s.pop.named_tensors();
     pop_tensors.extend(s.critics.named_tensors());
+    let ind_tensors = s.ind.named_tensors();
+    refuse_non_finite(FILES[1], &pop_tensors)?;
+    refuse_non_finite(FILES[2], &ind_tensors)?;
     let pop = to_safetensors_bytes(&pop_tensors)?;
-    let ind = to_safetensors_bytes(&s.ind.named_tensors())?;
+    let ind = to_safetensors_bytes(&ind_tensors)?;
     let mut buffers = Vec::new();
     s.buffers.write_to(&mut buffers)?;
     Ok(vec![(FILES[0], state), (FILES[1], pop), (FILES[2], ind), (FILES[3], buffers)])
 }
 
+/// Builds the checkpoint in a temp folder and renames it into place; on failure the temp
+/// folder is removed and the checkpoints already there are untouched.
 fn write_checkpoint_dir(root: &Path, name: &str, files: &[(&str, Vec<u8>)]) -> Result<(), RunError> {
     let tmp = root.join(format!(".{name}.tmp"));
-    let io = |e| RunError::io(&tmp, e);
     let _ = fs::remove_dir_all(&tmp);
-    fs::create_dir_all(&tmp).map_err(io)?;
-    let mut manifest = Manifest::new();
-    for (file, bytes) in files {
-        write_atomic(&tmp.join(file), bytes).map_err(io)?;
-        manifest.insert((*file).to_string(), (bytes.len() as u64, crc32c(bytes)));
+    let written = (|| {
+        injected_fault()?;
+        fs::create_dir_all(&tmp)?;
+        let mut manifest = Manifest::new();
+        for (file, bytes) in files {
+            injected_fault()?;
+            write_atomic(&tmp.join(file), bytes)?;
+            manifest.insert((*file).to_string(), (bytes.len() as u64, crc32c(bytes)));
+        }
+        let manifest = serde_json::to_vec_pretty(&manifest).expect("manifest always serializes");
+        injected_fault()?;
+        write_atomic(&tmp.join("manifest.json"), &manifest)?;
+        let target = root.join(name);
+        let _ = fs::remove_dir_all(&target);
+        injected_fault()?;
+        fs::rename(&tmp, &target)
+    })();
+    if let Err(e) = written {
+        let _ = fs::remove_dir_all(&tmp);
+        return Err(RunError::io(&tmp, e));
     }
-    let manifest = serde_json::to_vec_pretty(&manifest).expect("manifest always serializes");
-    write_atomic(&tmp.join("manifest.json"), &manifest).map_err(io)?;
-    let target = root.join(name);
-    let _ = fs::remove_dir_all(&target);
-    fs::rename(&tmp, &target).map_err(io)?;
-    sync_dir(root).map_err(|e| RunError::io(root, e))
+    injected_fault().and_then(|()| sync_dir(root)).map_err(|e| RunError::io(root, e))
 }
 
 /// Keeps the `keep` newest checkpoints.
 fn rotate(root: &Path, keep: usize) -> Result<(), RunError> {
     let names = checkpoint_names(root)?;
     for old in names.iter().take(names.len().saturating_sub(keep)) {
-        fs::remove_dir_all(root.join(old)).map_err(|e| RunError::io(&root.join(old), e))?;
+        injected_fault().and_then(|()| fs::remove_dir_all(root.join(old))).map_err(|e| RunError::io(&root.join(old), e))?;
     }
     Ok(())
 }
 
-/// Complete checkpoint folders, oldest first.
+/// A step of the writer where a test makes the disk fail ([`tests::fail_at_step`]); a no-op
+/// outside this crate's unit tests.
+#[cfg(not(test))]
+fn injected_fault() -> std::io::Result<()> {
+    Ok(())
+}
+
+#[cfg(test)]
+use tests::injected_fault;
+
+/// Complete checkpoint folders, oldest first: ordered by their episode number, not by name,
+/// as `ckpt-1000000` comes after `ckpt-999999`.
 fn checkpoint_names(root: &Path) -> Result<Vec<String>, RunError> {
-    let mut names: Vec<String> = match fs::read_dir(root) {
+    let mut names: Vec<(u64, String)> = match fs::read_dir(root) {
         Ok(entries) => entries
             .filter_map(|e| e.ok()?.file_name().into_string().ok())
-            .filter(|n| n.starts_with("ckpt-"))
+            .filter_map(|n| Some((n.strip_prefix("ckpt-")?.parse().ok()?, n)))
             .collect(),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
         Err(e) => return Err(RunError::io(root, e)),
     };
     names.sort();
-    Ok(names)
+    Ok(names.into_iter().map(|(_, name)| name).collect())
 }
 
 /// Restores the newest checkpoint whose files match their manifest, cutting the logs back to
-/// where they stood then. `None` when the run has no checkpoint yet.
+/// where they stood then; damaged newer ones are set aside (kept as `damaged-ckpt-N`). `None`
+/// when the run has no checkpoint yet.
 pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
-    let Some((state, logs)) = newest_usable(&dir.path("checkpoints"), cfg)? else { return Ok(None) };
+    let root = dir.path("checkpoints");
+    let Some(Found { state, logs, damaged }) = newest_usable(&root, cfg)? else { return Ok(None) };
+    dir.verify_results(&state.history, &logs)?;
+    for (bad, why) in &damaged {
+        set_aside(&root, bad)?;
+        eprintln!("warning: checkpoint {bad} skipped and kept as damaged-{bad}: {why}");
+    }
     dir.truncate_logs(&logs)?;
     Ok(Some(state))
 }
 
-/// The newest usable checkpoint of the run in `run_dir`, read only: the logs are left as they
-/// are (for analyses of a finished or running run).
+/// The newest usable checkpoint of the run in `run_dir`, read only: nothing in the run
+/// directory changes (for analyses of a finished or running run).
 pub fn read_latest(run_dir: &Path, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
-    Ok(newest_usable(&run_dir.join("checkpoints"), cfg)?.map(|(state, _)| state))
+    Ok(newest_usable(&run_dir.join("checkpoints"), cfg)?.map(|found| found.state))
 }
 
-/// The newest checkpoint under `root` whose files match their manifest, skipping (with a
-/// warning) newer damaged ones; an error when every one is damaged.
-fn newest_usable(root: &Path, cfg: &ValidConfig) -> Result<Option<(RunState, LogLengths)>, RunError> {
+/// The newest usable checkpoint, the log lengths it was written at, and the newer damaged
+/// ones with what is wrong with them.
+struct Found {
+    state: RunState,
+    logs: LogLengths,
+    damaged: Vec<(String, String)>,
+}
+
+/// The newest checkpoint under `root` whose files match their manifest; an error when every
+/// one is damaged.
+fn newest_usable(root: &Path, cfg: &ValidConfig) -> Result<Option<Found>, RunError> {
     let mut names = checkpoint_names(root)?;
-    let mut failures = Vec::new();
+    let mut damaged: Vec<(String, String)> = Vec::new();
     while let Some(name) = names.pop() {
         match load(&root.join(&name), cfg) {
-            Ok(found) => {
-                for (bad, why) in &failures {
-                    eprintln!("warning: checkpoint {bad} skipped: {why}");
-                }
-                return Ok(Some(found));
-            }
-            Err(e) => failures.push((name, e.to_string())),
+            Ok((state, logs)) => return Ok(Some(Found { state, logs, damaged })),
+            Err(e) => damaged.push((name, e.to_string())),
         }
     }
-    match failures.first() {
+    match damaged.first() {
         None => Ok(None),
         Some(_) => Err(RunError::NoUsableCheckpoint(
-            failures.into_iter().map(|(n, why)| format!("{n}: {why}")).collect::<Vec<_>>().join("; "),
+            damaged.into_iter().map(|(n, why)| format!("{n}: {why}")).collect::<Vec<_>>().join("; "),
         )),
     }
 }
 
+/// Renames a damaged checkpoint out of the `ckpt-*` names, so that the resumed run, which
+/// writes a checkpoint of that name again, does not overwrite the evidence.
+fn set_aside(root: &Path, name: &str) -> Result<(), RunError> {
+    let from = root.join(name);
+    let to = (0..)
+        .map(|n| root.join(if n == 0 { format!("damaged-{name}") } else { format!("damaged-{name}.{n}") }))
+        .find(|p| !p.exists())
+        .expect("some name is free");
+    fs::rename(&from, to).map_err(|e| RunError::io(&from, e))
+}
+
 fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunError> {
-    let files = read_verified(path)?;
-    let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| RunError::corrupt(path, e))?;
+    decode(path, &read_verified(path)?, cfg)
+}
+
+/// The state held by the checkpoint files at `path`, read in [`FILES`] order; an error names
+/// the file at fault.
+fn decode(path: &Path, files: &[Vec<u8>], cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunError> {
+    let corrupt = |i: usize| move |e: String| RunError::corrupt(&path.join(FILES[i]), e);
+    let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| corrupt(0)(e.to_string()))?;
     let mut state = RunState::new(cfg);
-    let pop = from_safetensors_bytes(&files[1])?;
-    state.pop.load_named(&pop)?;
-    state.critics.load_named(&pop)?;
-    state.ind.load_named(&from_safetensors_bytes(&files[2])?)?;
-    state.buffers = ReplayBuffers::read_from(&mut files[3].as_slice(), cfg.replay())?;
+    check_progress(&progress, cfg, state.pop.obs_dim()).map_err(corrupt(0))?;
+    let pop = finite_tensors(&files[1]).map_err(corrupt(1))?;
+    state.pop.load_named(&pop).and_then(|()| state.critics.load_named(&pop)).map_err(|e| corrupt(1)(e.to_string()))?;
+    let ind = finite_tensors(&files[2]).map_err(corrupt(2))?;
+    state.ind.load_named(&ind).map_err(|e| corrupt(2)(e.to_string()))?;
+    state.buffers = ReplayBuffers::read_from(&mut files[3].as_slice(), cfg.replay()).map_err(|e| corrupt(3)(e.to_string()))?;
     state.streams = progress.streams;
     state.history = progress.history;
     state.episode = progress.episode;
@@ -174,6 +259,52 @@ fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunErr
     state.guard = progress.guard;
     state.apply_lr_scale();
     Ok((state, progress.logs))
+}
+
+/// What a state.json must satisfy for the loop to continue from it (its checksum only says it
+/// is the file that was written; this says it fits the run's config).
+fn check_progress(p: &Progress, cfg: &ValidConfig, obs_dim: usize) -> Result<(), String> {
+    let Some(current) = p.history.last() else { return Err("no design in the history".into()) };
+    if p.history.len() > cfg.designs.total {
+        return Err(format!("{} designs, more than designs.total = {}", p.history.len(), cfg.designs.total));
+    }
+    let space = cfg.env.design_space();
+    for (i, record) in p.history.iter().enumerate() {
+        if record.index != i {
+            return Err(format!("design {i} has index {}", record.index));
+        }
+        space.check(&record.xi).map_err(|e| format!("design {i}: {e}"))?;
+    }
+    if p.episode != current.returns.len() || p.episode > cfg.designs.episodes_for(p.history.len() - 1) {
+        return Err(format!("episode {} of design {} does not fit its {} returns", p.episode, current.index, current.returns.len()));
+    }
+    let episodes: usize = p.history.iter().map(|r| r.returns.len()).sum();
+    if p.global_episode != episodes as u64 {
+        return Err(format!("global episode {} but {episodes} returns in the history", p.global_episode));
+    }
+    if let Some(best) = &p.best
+        && p.history.get(best.index).is_none_or(|r| r.xi != best.xi)
+    {
+        return Err(format!("the best design {} is not in the history", best.index));
+    }
+    let states = &p.design_states;
+    if states.rows.checked_mul(states.cols) != Some(states.data.len()) || (states.rows > 0 && states.cols != obs_dim) {
+        return Err(format!("start states of {} columns, the env observes {obs_dim}", states.cols));
+    }
+    if !(p.guard.lr_scale.is_finite() && p.guard.lr_scale > 0.0) {
+        return Err(format!("guard.lr_scale = {}: must be finite and > 0", p.guard.lr_scale));
+    }
+    Ok(())
+}
+
+/// The tensors of safetensors `bytes`, unless one holds NaN or ±∞ (a checkpoint written
+/// before the writer refused them, or damaged in a way its checksum missed).
+fn finite_tensors(bytes: &[u8]) -> Result<TensorMap, String> {
+    let tensors = from_safetensors_bytes(bytes).map_err(|e| e.to_string())?;
+    match tensors.iter().find(|(_, (_, values))| values.iter().any(|v| !v.is_finite())) {
+        Some((name, _)) => Err(format!("tensor `{name}` holds a non-finite value")),
+        None => Ok(tensors),
+    }
 }
 
 /// Reads the checkpoint's files, in [`FILES`] order, after checking them against the manifest.
@@ -195,8 +326,229 @@ fn read_verified(path: &Path) -> Result<Vec<Vec<u8>>, RunError> {
 
 /// Saves the best design so far and the policy that reached it under `best/`.
 pub fn save_best(dir: &RunDir, best: &BestDesign, ind: &Sac) -> Result<(), RunError> {
+    refuse_non_finite("best/policy.safetensors", &ind.policy.named_tensors("policy"))?;
     ind.save_policy(&dir.path("best/policy.safetensors"), &best.xi)?;
     let json = serde_json::to_vec_pretty(best).expect("best design always serializes");
     dir.write("best/design.json", &json)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod fuzz;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Config;
+    use std::cell::Cell;
+
+    thread_local! {
+        /// Writer steps that still succeed before the injected failure (`None`: none).
+        static STEPS_BEFORE_FAULT: Cell<Option<usize>> = const { Cell::new(None) };
+    }
+
+    /// Makes the writer's step number `n` (0-based, counted by [`injected_fault`]) fail as a
+    /// full disk does.
+    fn fail_at_step(n: usize) {
+        STEPS_BEFORE_FAULT.set(Some(n));
+    }
+
+    pub(super) fn injected_fault() -> std::io::Result<()> {
+        match STEPS_BEFORE_FAULT.get() {
+            None => Ok(()),
+            Some(0) => {
+                STEPS_BEFORE_FAULT.set(None);
+                Err(std::io::Error::new(std::io::ErrorKind::StorageFull, "injected: no space left on device"))
+            }
+            Some(n) => {
+                STEPS_BEFORE_FAULT.set(Some(n - 1));
+                Ok(())
+            }
+        }
+    }
+
+    fn smoke() -> ValidConfig {
+        Config::load("smoke").unwrap().check().unwrap()
+    }
+
+    /// The state after `episodes` episodes on the first preset.
+    fn set_episodes(s: &mut RunState, cfg: &ValidConfig, episodes: usize) {
+        s.history = vec![DesignRecord {
+            index: 0,
+            kind: crate::DesignKind::Preset,
+            objective: "preset".into(),
+            xi: cfg.env.presets()[0].clone(),
+            mu: None,
+            sigma: None,
+            mu_after: None,
+            sigma_after: None,
+            returns: vec![0.5; episodes],
+        }];
+        (s.episode, s.global_episode) = (episodes, episodes as u64);
+    }
+
+    /// A fresh run directory and state of `cfg`, with checkpoints after the episodes `at`.
+    fn run_with_checkpoints(cfg: &ValidConfig, at: &[usize]) -> (tempfile::TempDir, RunDir, RunState) {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut dir = RunDir::create(tmp.path()).unwrap();
+        let mut s = RunState::new(cfg);
+        for &episodes in at {
+            set_episodes(&mut s, cfg, episodes);
+            dir.write_designs(&s.history).unwrap();
+            save(&mut dir, cfg, &mut s).unwrap();
+        }
+        (tmp, dir, s)
+    }
+
+    fn newest_episode(dir: &mut RunDir, cfg: &ValidConfig) -> u64 {
+        load_latest(dir, cfg).unwrap().expect("a checkpoint").global_episode
+    }
+
+    fn owned(tensors: Vec<NamedTensor<'_>>) -> TensorMap {
+        tensors.into_iter().map(|t| (t.name, (t.shape, t.data.to_vec()))).collect()
+    }
+
+    #[test]
+    fn non_finite_network_or_optimiser_tensors_are_never_written() {
+        let cfg = smoke();
+        let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1]);
+        set_episodes(&mut s, &cfg, 2);
+        let good_policy = s.ind.policy.net.clone();
+        s.ind.policy.net.layers[0].weight.data[3] = f32::NAN;
+        let err = save(&mut dir, &cfg, &mut s).unwrap_err();
+        assert!(
+            matches!(&err, RunError::NonFinite { file: "ind.safetensors", tensor, index: 3, .. } if tensor == "policy.fc0.weight"),
+            "{err}"
+        );
+        assert!(err.to_string().contains("tensor `policy.fc0.weight` holds NaN"), "{err}");
+        let best = BestDesign { index: 0, episode: 0, eval_return: 1.0, xi: vec![1.0; 6] };
+        let err = save_best(&dir, &best, &s.ind).unwrap_err();
+        assert!(matches!(&err, RunError::NonFinite { file: "best/policy.safetensors", .. }), "{err}");
+        assert!(!dir.path("best/policy.safetensors").exists(), "no NaN policy on disk");
+
+        s.ind.policy.net = good_policy;
+        let mut tensors = owned(s.pop.named_tensors());
+        tensors.get_mut("adam.q2.exp_avg_sq.last_fc.bias").unwrap().1[0] = f32::INFINITY;
+        s.pop.load_named(&tensors).unwrap();
+        let err = save(&mut dir, &cfg, &mut s).unwrap_err();
+        assert!(
+            matches!(&err, RunError::NonFinite { file: "pop.safetensors", tensor, .. } if tensor == "adam.q2.exp_avg_sq.last_fc.bias"),
+            "{err}"
+        );
+        assert_eq!(checkpoint_names(&dir.path("checkpoints")).unwrap(), ["ckpt-000001"]);
+        assert_eq!(newest_episode(&mut dir, &cfg), 1, "the last good checkpoint is the newest");
+    }
+
+    #[test]
+    fn a_checkpoint_holding_non_finite_weights_is_skipped_on_load() {
+        let cfg = smoke();
+        let (_tmp, mut dir, s) = run_with_checkpoints(&cfg, &[1]);
+        // A checkpoint 2 whose files match their manifest but whose Q1 holds NaN.
+        let mut files = encode(&s, LogLengths::default()).unwrap();
+        let mut pop = owned(s.pop.named_tensors());
+        pop.get_mut("q1.fc0.bias").unwrap().1[0] = f32::NAN;
+        let views: Vec<NamedTensor<'_>> =
+            pop.iter().map(|(name, (shape, data))| NamedTensor { name: name.clone(), shape: shape.clone(), data }).collect();
+        files[1].1 = to_safetensors_bytes(&views).unwrap();
+        write_checkpoint_dir(&dir.path("checkpoints"), "ckpt-000002", &files).unwrap();
+        assert_eq!(newest_episode(&mut dir, &cfg), 1);
+    }
+
+    /// A state.json whose checksum matches but whose content cannot belong to this run (a
+    /// hand edit, another run's file): a design vector of the wrong length or out of the
+    /// body's bounds, counters that disagree with the history.
+    #[test]
+    fn a_state_json_that_does_not_fit_the_config_is_refused() {
+        let cfg = smoke();
+        type Damage = fn(&mut RunState);
+        let damages: [(Damage, &str); 4] = [
+            (|s| s.history[0].xi.truncate(3), "design 0: "),
+            (|s| s.history[0].xi[2] = 9.0, "design 0: "),
+            (|s| s.global_episode += 1, "global episode"),
+            (|s| s.history[0].index = 4, "design 0 has index 4"),
+        ];
+        for (damage, expected) in damages {
+            let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[]);
+            set_episodes(&mut s, &cfg, 2);
+            damage(&mut s);
+            let files = encode(&s, LogLengths::default()).unwrap();
+            write_checkpoint_dir(&dir.path("checkpoints"), "ckpt-000002", &files).unwrap();
+            let err = load_latest(&mut dir, &cfg).err().expect("refused").to_string();
+            assert!(err.contains("state.json: corrupt") && err.contains(expected), "{expected}: {err}");
+        }
+    }
+
+    /// Bug: state.json went through serde_json, which writes NaN and ±∞ as `null` and then
+    /// cannot read them back as f32: a run whose evaluation or design estimate was NaN (a
+    /// diverging critic) wrote checkpoints it could never resume from.
+    #[test]
+    fn non_finite_returns_and_estimates_survive_a_checkpoint() {
+        let cfg = smoke();
+        let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[]);
+        set_episodes(&mut s, &cfg, 3);
+        let record = &mut s.history[0];
+        record.returns = vec![f32::NAN, f32::INFINITY, -1.5];
+        (record.mu, record.sigma, record.mu_after, record.sigma_after) = (Some(f32::NEG_INFINITY), Some(f32::NAN), Some(0.25), None);
+        s.best = Some(BestDesign { index: 0, episode: 0, eval_return: f32::NAN, xi: record.xi.clone() });
+        dir.write_designs(&s.history).unwrap();
+        save(&mut dir, &cfg, &mut s).unwrap();
+        let loaded = load_latest(&mut dir, &cfg).unwrap().unwrap();
+        let bits = |r: &DesignRecord| (r.returns.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), r.mu.map(f32::to_bits), r.sigma.map(f32::to_bits), r.mu_after);
+        assert_eq!(bits(&loaded.history[0]), bits(&s.history[0]));
+        assert!(loaded.best.unwrap().eval_return.is_nan());
+    }
+
+    /// A full disk (or a read-only folder) at any step of the writer: the checkpoints already
+    /// there stay readable, the newest one is the last that completed, no temp folder is left.
+    #[test]
+    fn a_write_failing_at_any_step_keeps_the_last_good_checkpoint() {
+        let cfg = smoke();
+        let mut failed_steps = 0;
+        for step in 0.. {
+            let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1, 2]);
+            set_episodes(&mut s, &cfg, 3);
+            fail_at_step(step);
+            let result = save(&mut dir, &cfg, &mut s);
+            STEPS_BEFORE_FAULT.set(None);
+            let Err(err) = result else { break };
+            failed_steps += 1;
+            assert!(err.to_string().contains("injected: no space left on device"), "step {step}: {err}");
+            let root = dir.path("checkpoints");
+            let leftovers: Vec<String> = fs::read_dir(&root)
+                .unwrap()
+                .map(|e| e.unwrap().file_name().into_string().unwrap())
+                .filter(|n| n.starts_with('.'))
+                .collect();
+            assert!(leftovers.is_empty(), "step {step}: {leftovers:?}");
+            for name in checkpoint_names(&root).unwrap() {
+                read_verified(&root.join(&name)).unwrap_or_else(|e| panic!("step {step}: {name}: {e}"));
+            }
+            // Steps 0–6 come before the rename that publishes checkpoint 3.
+            let expected = if step <= 6 { 2 } else { 3 };
+            assert_eq!(newest_episode(&mut dir, &cfg), expected, "failure at step {step}");
+        }
+        assert_eq!(failed_steps, 9, "create, four files, manifest, rename, folder sync, rotation");
+    }
+
+    /// Bug: checkpoints were ordered by name, so past episode 999 999 `ckpt-1000000` sorted
+    /// before `ckpt-999999`: the resume took the older one and the rotation deleted the newest.
+    #[test]
+    fn checkpoints_are_ordered_by_episode_past_six_digits() {
+        let tmp = tempfile::tempdir().unwrap();
+        for name in ["ckpt-1000000", "ckpt-999998", "ckpt-999999", ".ckpt-1000001.tmp", "damaged-ckpt-999997"] {
+            fs::create_dir(tmp.path().join(name)).unwrap();
+        }
+        assert_eq!(checkpoint_names(tmp.path()).unwrap(), ["ckpt-999998", "ckpt-999999", "ckpt-1000000"]);
+        rotate(tmp.path(), 2).unwrap();
+        assert_eq!(checkpoint_names(tmp.path()).unwrap(), ["ckpt-999999", "ckpt-1000000"], "the oldest was rotated out");
+    }
+
+    #[test]
+    fn too_little_free_space_is_refused_before_writing() {
+        let tmp = tempfile::tempdir().unwrap();
+        check_free_space(tmp.path(), 4096).unwrap();
+        let err = check_free_space(tmp.path(), u64::MAX / 4).unwrap_err();
+        assert!(matches!(err, RunError::DiskFull { needed, .. } if needed > u64::MAX / 4), "{err}");
+        assert!(err.to_string().contains("not enough free disk space for a checkpoint"), "{err}");
+    }
 }
