@@ -52,6 +52,8 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
         obs.design_started(&s.history[index], episodes, s.episode);
         while s.episode < episodes {
             let t0 = Instant::now();
+            // Per episode, not the env's running count: a resumed run starts a fresh env.
+            let unstable_before = env.instabilities();
             let steps = collect_episode(cfg, env.as_mut(), &s.ind, &mut s.buffers, &mut s.streams, &mut acting)?; // lines 10–13
             let losses = if s.episode >= cfg.designs.initial_episodes {
                 Some(train(cfg, &mut s, &mut batches)?) // lines 14–15
@@ -64,7 +66,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             }
             let eval_return = evaluate(cfg, env.as_mut(), &s.ind, &mut s.streams, &mut acting)?;
             let sps = steps as f32 / t0.elapsed().as_secs_f32();
-            record_episode(dir, &mut s, eval_return, losses, sps, env.instabilities())?;
+            record_episode(dir, &mut s, eval_return, losses, sps, env.instabilities() - unstable_before)?;
             obs.episode_finished(index, s.episode - 1, eval_return);
             if obs.stop_requested() {
                 checkpoint::save(dir, cfg, &mut s)?;

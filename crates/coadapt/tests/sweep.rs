@@ -330,8 +330,8 @@ name = "own"
 config = "smoke"
 set.designs.total = 6
 "#;
-    let sweep = sweep(text).unwrap();
-    let designs: Vec<(usize, usize)> = sweep.runs().iter().map(|r| (r.config.designs.total, r.config.designs.episodes)).collect();
+    let expanded = sweep(text).unwrap();
+    let designs: Vec<(usize, usize)> = expanded.runs().iter().map(|r| (r.config.designs.total, r.config.designs.episodes)).collect();
     assert_eq!(designs, [(4, 5), (6, 5)]);
     let bad = sweep("seeds = 1\nset.seed = 3\n[[methods]]\nname = \"a\"\nconfig = \"smoke\"\n").unwrap_err();
     assert!(bad.to_string().contains("set.seed"), "{bad}");
