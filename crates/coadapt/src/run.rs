@@ -72,7 +72,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
                 checkpoint::save(dir, cfg, &mut s)?;
                 return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
             }
-            if cfg.checkpoint.every_episodes > 0 && s.episode % cfg.checkpoint.every_episodes == 0 && s.episode < episodes {
+            if cfg.checkpoint.every_episodes > 0 && s.episode.is_multiple_of(cfg.checkpoint.every_episodes) && s.episode < episodes {
                 checkpoint::save(dir, cfg, &mut s)?;
             }
         }

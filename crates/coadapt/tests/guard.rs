@@ -69,7 +69,8 @@ fn non_finite_and_exploding_values_are_divergences() {
     let params = GuardParams::default();
     let healthy = EpisodeLosses::default();
     assert_eq!(guard::check(&params, &healthy), None);
-    let cases: [(fn(&mut EpisodeLosses), &str); 5] = [
+    type Poison = fn(&mut EpisodeLosses);
+    let cases: [(Poison, &str); 5] = [
         (|l| l.pop.q1 = f32::NAN, "losses/pop_q1"),
         (|l| l.ind.q2 = 2e4, "losses/q2"),
         (|l| l.ind.policy = f32::INFINITY, "losses/policy"),
