@@ -13,12 +13,10 @@ use crate::load::RunData;
 use crate::page::{Item, slug};
 use crate::pca::Plane;
 use crate::stats::finite_range;
-use coadapt::{DesignKind, PopCritics};
-use coadapt_nn::{Matrix, from_safetensors_bytes};
-use coadapt_sac::{ReplayBuffers, Sac};
+use coadapt::DesignKind;
+use coadapt_nn::Matrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::path::{Path, PathBuf};
 
 /// Grid points per side of a map.
 pub const GRID: usize = 36;
@@ -41,8 +39,8 @@ pub struct Landscape {
     pub plane: Plane,
     /// The visited designs on the plane, in order, with their kinds.
     pub trajectory: Vec<([f64; 2], DesignKind)>,
-    /// The checkpoint the networks came from.
-    pub checkpoint: PathBuf,
+    /// Training episode of the checkpoint the networks came from.
+    pub checkpoint_episode: u64,
     /// The source's name.
     pub source: &'static str,
     /// Start states used.
@@ -74,16 +72,18 @@ pub fn landscape(run: &RunData) -> Result<Landscape, MapError> {
     let cfg = run.config.clone().ok_or(MapError::NoConfig)?.check().map_err(|e| MapError::Config(e.to_string()))?;
     let designs: Vec<Vec<f64>> = run.designs.iter().map(|d| d.xi.iter().map(|&x| f64::from(x)).collect()).collect();
     let plane = Plane::fit(&designs).ok_or(MapError::TooFewDesigns(designs.len()))?;
-    let env = cfg.env.build();
-    let (obs_dim, act_dim) = (env.obs_dim(), env.action_dim());
-    let (sac, critics, states, checkpoint) = newest_checkpoint(&run.dir, &cfg, obs_dim, act_dim)?;
+    // The run's own reader: the newest checkpoint whose checksums hold, read only.
+    let state = coadapt::checkpoint::read_latest(&run.dir, &cfg)
+        .map_err(|e| MapError::NoCheckpoint(e.to_string()))?
+        .ok_or_else(|| MapError::NoCheckpoint("checkpoints/ holds none".into()))?;
     let mut rng = ChaCha8Rng::seed_from_u64(SEED);
     let mut start = Matrix::default();
-    states
+    state
+        .buffers
         .start_states()
         .sample_into(cfg.selection().params().start_states, &mut rng, &mut start)
         .map_err(|e| MapError::NoCheckpoint(e.to_string()))?;
-    let mut source = coadapt::uncertainty_source(&cfg, &sac, &critics).map_err(|e| MapError::Source(e.to_string()))?;
+    let mut source = coadapt::uncertainty_source(&cfg, &state.pop, &state.critics).map_err(|e| MapError::Source(e.to_string()))?;
 
     let trajectory: Vec<([f64; 2], DesignKind)> =
         designs.iter().zip(&run.designs).map(|(x, d)| (plane.project(x), d.kind)).collect();
@@ -113,58 +113,8 @@ pub fn landscape(run: &RunData) -> Result<Landscape, MapError> {
         mu[*j][*i] = Some(f64::from(mu_out[k]));
         sigma[*j][*i] = Some(f64::from(sigma_out[k]));
     }
-    Ok(Landscape { us, vs, mu, sigma, plane, trajectory, checkpoint, source: source.name(), states: start.rows })
-}
-
-/// Population networks (with their extra critics) and buffers of the newest checkpoint that
-/// reads; older ones are tried when the newest is damaged.
-fn newest_checkpoint(
-    dir: &Path,
-    cfg: &coadapt::ValidConfig,
-    obs_dim: usize,
-    act_dim: usize,
-) -> Result<(Sac, PopCritics, ReplayBuffers, PathBuf), MapError> {
-    let root = dir.join("checkpoints");
-    let mut names: Vec<PathBuf> = std::fs::read_dir(&root)
-        .map_err(|e| MapError::NoCheckpoint(format!("{}: {e}", root.display())))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("ckpt-")))
-        .collect();
-    names.sort();
-    let mut failures = Vec::new();
-    for path in names.iter().rev() {
-        match read_checkpoint(path, cfg, obs_dim, act_dim) {
-            Ok((sac, critics, buffers)) => return Ok((sac, critics, buffers, path.clone())),
-            Err(why) => failures.push(format!("{}: {why}", path.file_name().unwrap_or_default().to_string_lossy())),
-        }
-    }
-    Err(MapError::NoCheckpoint(if failures.is_empty() {
-        "checkpoints/ holds none".into()
-    } else {
-        failures.join("; ")
-    }))
-}
-
-fn read_checkpoint(
-    path: &Path,
-    cfg: &coadapt::ValidConfig,
-    obs_dim: usize,
-    act_dim: usize,
-) -> Result<(Sac, PopCritics, ReplayBuffers), String> {
-    let bytes = std::fs::read(path.join("pop.safetensors")).map_err(|e| format!("pop.safetensors: {e}"))?;
-    let tensors = from_safetensors_bytes(&bytes).map_err(|e| format!("pop.safetensors: {e}"))?;
-    // The weights are overwritten by the checkpoint; the seed only shapes the networks.
-    let mut sac = Sac::new(cfg.sac(), obs_dim, act_dim, &mut ChaCha8Rng::seed_from_u64(0));
-    sac.load_named(&tensors).map_err(|e| format!("pop.safetensors: {e}"))?;
-    let mut critics = PopCritics::new(cfg, obs_dim, act_dim, &mut ChaCha8Rng::seed_from_u64(0));
-    critics.load_named(&tensors).map_err(|e| format!("pop.safetensors: {e}"))?;
-    let file = std::fs::File::open(path.join("buffers.bin")).map_err(|e| format!("buffers.bin: {e}"))?;
-    let buffers = ReplayBuffers::read_from(&mut std::io::BufReader::new(file), cfg.replay())
-        .map_err(|e| format!("buffers.bin: {e}"))?;
-    if buffers.start_states().is_empty() {
-        return Err("the start-state buffer is empty".into());
-    }
-    Ok((sac, critics, buffers))
+    let checkpoint_episode = state.global_episode;
+    Ok(Landscape { us, vs, mu, sigma, plane, trajectory, checkpoint_episode, source: source.name(), states: start.rows })
 }
 
 /// Grid coordinates covering the trajectory with a 15 % margin, the same extent on both axes,
@@ -200,7 +150,7 @@ fn map_figure(ctx: &Ctx<'_>, run: &RunData, map: &Landscape) -> Result<crate::pa
         sigma_chart.note(format!("σ = 0 everywhere: the {} source has no uncertainty", map.source));
     }
     let svg = grid(&[mu_chart, sigma_chart], 2);
-    let ckpt = map.checkpoint.file_name().unwrap_or_default().to_string_lossy();
+    let ckpt = format!("checkpoint at episode {}", map.checkpoint_episode);
     let caption = format!(
         "μ(ξ) and σ(ξ) of run {} as its final population networks ({ckpt}) predict them through the method's source \
          ({}), on the plane through the mean of its {} visited designs spanned by their two principal axes (PC1, PC2; \
