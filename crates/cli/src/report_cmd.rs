@@ -6,7 +6,8 @@ use std::path::PathBuf;
 /// Arguments of `coadapt report`.
 #[derive(clap::Args)]
 pub struct ReportArgs {
-    /// Run directories, or folders holding run directories up to two levels down (sweeps).
+    /// Run directories, or folders holding run directories up to three levels down (sweeps:
+    /// OUT/method/env/seed-N).
     #[arg(required = true)]
     dirs: Vec<PathBuf>,
     /// Folder to write index.html, summary.md and the figures (SVG, PNG) into.

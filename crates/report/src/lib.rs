@@ -201,7 +201,7 @@ fn runs_items(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Vec<Item> {
     }
     vec![Item::Table(Table {
         title: "Runs read".into(),
-        caption: "Every run directory found (a folder with config.toml, up to two levels below each folder given) and every \
+        caption: "Every run directory found (a folder with config.toml, up to three levels below each folder given) and every \
                   folder that should hold a run but does not. Partial: the run did not finish (no DONE) or a file is missing \
                   or damaged; the figures use what it has, and its problems are listed here."
             .into(),

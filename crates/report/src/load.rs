@@ -122,7 +122,7 @@ pub struct Loaded {
 }
 
 /// Reads every run below `inputs`: an input is a run directory (it holds `config.toml`) or a
-/// folder with run directories up to two levels down (a sweep: `SWEEP/method/seed-N`).
+/// folder with run directories up to three levels down (a sweep: `SWEEP/method/env/seed-N`).
 pub fn load(inputs: &[PathBuf]) -> Loaded {
     let mut loaded = Loaded::default();
     for input in inputs {
@@ -135,12 +135,15 @@ pub fn load(inputs: &[PathBuf]) -> Loaded {
         if loaded.runs.len() == before && !loaded.missing.iter().any(|m| m.dir.starts_with(input)) {
             loaded.missing.push(Missing {
                 dir: input.clone(),
-                reason: "no run directory (config.toml) up to 2 levels down".into(),
+                reason: format!("no run directory (config.toml) up to {MAX_DEPTH} levels down"),
             });
         }
     }
     loaded
 }
+
+/// How deep below an input runs are looked for: `coadapt sweep` writes `method/env/seed-N`.
+const MAX_DEPTH: usize = 3;
 
 fn discover(root: &Path, dir: &Path, depth: usize, loaded: &mut Loaded) {
     if dir.join("config.toml").exists() {
@@ -151,7 +154,7 @@ fn discover(root: &Path, dir: &Path, depth: usize, loaded: &mut Loaded) {
         loaded.missing.push(Missing { dir: dir.to_path_buf(), reason: "run directory without config.toml".into() });
         return;
     }
-    if depth == 2 {
+    if depth == MAX_DEPTH {
         return;
     }
     let mut children: Vec<PathBuf> = match std::fs::read_dir(dir) {

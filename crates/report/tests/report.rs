@@ -4,6 +4,7 @@
 //! must load every image in headless Chromium.
 
 use coadapt::{Config, session};
+use coadapt::analysis::{SsvParams, start_state_variance};
 use coadapt_report::{ReportOptions, generate};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -33,7 +34,8 @@ fn make_partial(dir: &Path) {
     std::fs::write(dir.join("designs.csv"), &csv[..last_row + (csv.len() - last_row) / 2]).unwrap();
 }
 
-/// Built once per test process, under cargo's per-target temp folder (recreated each run).
+/// Built once per test process, under cargo's per-target temp folder (recreated each run), in
+/// the layout `coadapt sweep` writes (`SWEEP/method/env/seed-N`).
 fn fixture() -> &'static Fixture {
     static FIXTURE: OnceLock<Fixture> = OnceLock::new();
     FIXTURE.get_or_init(|| {
@@ -41,18 +43,13 @@ fn fixture() -> &'static Fixture {
         let _ = std::fs::remove_dir_all(&root);
         let sweep = root.join("sweep");
         for seed in 0..3 {
-            smoke_run(seed, &sweep.join(format!("baseline/seed-{seed}")));
+            smoke_run(seed, &sweep.join(format!("baseline/half-cheetah/seed-{seed}")));
         }
-        make_partial(&sweep.join("baseline/seed-2"));
-        std::fs::create_dir_all(sweep.join("baseline/seed-3")).unwrap();
-        // What the start-state-variance analysis writes (its command comes with another issue).
-        let ssv = |n: usize, scale: f64| {
-            let rows: String =
-                (0..n).map(|i| format!("{i},{},{}\n", i as f64 * 0.1, scale * (1.0 + (i % 7) as f64))).collect();
-            format!("design_index,mu,std\n{rows}")
-        };
-        std::fs::write(sweep.join("baseline/seed-0/ssv_seen.csv"), ssv(30, 0.1)).unwrap();
-        std::fs::write(sweep.join("baseline/seed-0/ssv_unseen.csv"), ssv(40, 0.3)).unwrap();
+        make_partial(&sweep.join("baseline/half-cheetah/seed-2"));
+        std::fs::create_dir_all(sweep.join("baseline/half-cheetah/seed-3")).unwrap();
+        // The start-state-variance analysis, as `coadapt analyze start-state-variance` runs it.
+        let ssv = SsvParams { states: 40, actions: 5, unseen: Some(12), seed: 0 };
+        start_state_variance(&sweep.join("baseline/half-cheetah/seed-0"), &ssv).unwrap();
         let out = root.join("report");
         let report = generate(std::slice::from_ref(&sweep), &out, &ReportOptions::default()).unwrap();
         Fixture { sweep, out, report }
@@ -77,12 +74,12 @@ fn every_figure_is_written_and_readable() {
         "reward-per-design-half-cheetah.svg",
         "best-so-far-half-cheetah.svg",
         "losses-baseline.svg",
-        "maps-baseline_seed-0.svg",
-        "maps-baseline_seed-1.svg",
+        "maps-baseline_half-cheetah_seed-0.svg",
+        "maps-baseline_half-cheetah_seed-1.svg",
         "sigma-change-baseline.svg",
         "best-baseline.gif",
-        "ssv-baseline_seed-0.svg",
-        "gallery/baseline_seed-0/design-003.svg",
+        "ssv-baseline_half-cheetah_seed-0.svg",
+        "gallery/baseline_half-cheetah_seed-0/design-003.svg",
     ] {
         assert!(sources.iter().any(|s| s == name), "{name} not shown; shown: {sources:?}");
     }
@@ -111,8 +108,8 @@ fn partial_and_missing_runs_are_listed_as_such() {
         let start = html.find(&format!("<td>{label}</td>")).unwrap_or_else(|| panic!("{label} not listed"));
         html[start..start + html[start..].find("</tr>").unwrap()].to_string()
     };
-    assert!(row("baseline/seed-0").contains("class=\"complete\""), "{}", row("baseline/seed-0"));
-    let partial = row("baseline/seed-2");
+    assert!(row("baseline/half-cheetah/seed-0").contains("class=\"complete\""), "{}", row("baseline/half-cheetah/seed-0"));
+    let partial = row("baseline/half-cheetah/seed-2");
     assert!(partial.contains("class=\"partial\""), "{partial}");
     assert!(partial.contains("no DONE"), "{partial}");
     assert!(partial.contains("designs.csv line 4: truncated"), "{partial}");
@@ -121,7 +118,7 @@ fn partial_and_missing_runs_are_listed_as_such() {
     assert!(missing.contains("class=\"partial\"") && missing.contains("without config.toml"), "{missing}");
     assert_eq!(f.report.partial, 1);
     // Its two whole designs still count where they can: the caption names it among the runs.
-    assert!(html.contains("baseline: baseline/seed-0, baseline/seed-1, baseline/seed-2"));
+    assert!(html.contains("baseline: baseline/half-cheetah/seed-0, baseline/half-cheetah/seed-1, baseline/half-cheetah/seed-2"));
 }
 
 /// The summary's "best so far @last" is the mean, over the finished seeds, of the best design
@@ -130,7 +127,7 @@ fn partial_and_missing_runs_are_listed_as_such() {
 fn the_summary_table_holds_the_runs_numbers() {
     let f = fixture();
     let best_of = |seed: u64| -> f64 {
-        let csv = read(&f.sweep.join(format!("baseline/seed-{seed}/designs.csv")));
+        let csv = read(&f.sweep.join(format!("baseline/half-cheetah/seed-{seed}/designs.csv")));
         let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
         let col = header.iter().position(|c| *c == "best_return").unwrap();
         csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse::<f64>().unwrap()).fold(f64::MIN, f64::max)
@@ -161,7 +158,7 @@ fn the_report_is_deterministic() {
     let again = f.out.with_file_name("report-again");
     let report = generate(std::slice::from_ref(&f.sweep), &again, &ReportOptions::default()).unwrap();
     assert_eq!(read(&f.report.summary), read(&report.summary));
-    assert_eq!(read(&f.out.join("maps-baseline_seed-0.svg")), read(&again.join("maps-baseline_seed-0.svg")));
+    assert_eq!(read(&f.out.join("maps-baseline_half-cheetah_seed-0.svg")), read(&again.join("maps-baseline_half-cheetah_seed-0.svg")));
 }
 
 /// `markdown` writes the summary a second time, where documents want it, with links into the
