@@ -60,7 +60,15 @@ fn install_logging() {
     unsafe { coadapt_env::route_mujoco_log_to_log_crate() };
 }
 
+/// A closed stdout (`coadapt … | head`) ends the process quietly, as for any Unix tool: Rust
+/// ignores SIGPIPE, which turns the next `println!` into a panic.
+fn default_sigpipe() {
+    // SAFETY: called first thing in main, before any other thread exists.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+}
+
 fn main() -> ExitCode {
+    default_sigpipe();
     install_logging();
     let cli = Cli::parse();
     let result = match &cli.command {

@@ -85,3 +85,27 @@ fn a_design_vector_of_the_wrong_length_or_out_of_bounds_exits_2() {
     }
     assert!(!svg.exists());
 }
+
+/// Bug: `coadapt … | head -1` panicked ("failed printing to stdout: Broken pipe") once the
+/// reader had gone, because Rust ignores SIGPIPE. Now the process ends by SIGPIPE, quietly.
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    use std::os::unix::process::ExitStatusExt;
+    let sweep = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/sweeps/probcritic.toml");
+    let out = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("closed-stdout-sweep");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_coadapt"))
+        .args(["sweep", "--list", "--config"])
+        .arg(&sweep)
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let result = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    const SIGPIPE: i32 = 13;
+    assert!(result.status.success() || result.status.signal() == Some(SIGPIPE), "{:?}", result.status);
+}
