@@ -7,7 +7,7 @@
 //! `ssv_seen.csv` and `ssv_unseen.csv` in the run directory, which `coadapt report` draws.
 
 use crate::checkpoint;
-use crate::config::{Config, ConfigError};
+use crate::config::{at_least, Config};
 use crate::fsio::write_atomic;
 use crate::RunError;
 use coadapt_design::sources::mean_and_std;
@@ -63,9 +63,7 @@ pub struct SsvReport {
 /// touched) and writes the two CSV files there.
 pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, RunError> {
     for (field, value) in [("states", p.states), ("actions", p.actions), ("unseen", p.unseen.unwrap_or(1))] {
-        if value == 0 {
-            return Err(ConfigError::Range { field: field.into(), value: "0".into(), allowed: "at least 1".into() }.into());
-        }
+        at_least(field, value, 1)?;
     }
     let path = run_dir.join("config.toml");
     let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
@@ -87,7 +85,7 @@ pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, 
             .iter()
             .map(|xi| {
                 let values = source.state_values(&Matrix::from_vec(1, xi.len(), xi.clone()), &states, &mut rng);
-                let (mean, std) = mean_and_std(values);
+                let (mean, std) = mean_and_std(values.iter().copied());
                 SsvRow { xi: xi.clone(), mean, std }
             })
             .collect()

@@ -341,7 +341,8 @@ fn edit_distance(a: &str, b: &str) -> usize {
     row[b.len()]
 }
 
-fn at_least(field: &str, value: usize, min: usize) -> Result<(), ConfigError> {
+/// `field = value` must be at least `min`.
+pub(crate) fn at_least(field: &str, value: usize, min: usize) -> Result<(), ConfigError> {
     if value >= min {
         return Ok(());
     }

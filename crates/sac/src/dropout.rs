@@ -28,8 +28,13 @@ pub enum Passes {
 impl Passes {
     /// Number of forward passes.
     pub fn count(&self) -> usize {
+        self.masked().max(1)
+    }
+
+    /// Number of passes with masks (0 in test mode).
+    fn masked(&self) -> usize {
         match *self {
-            Self::TestMode => 1,
+            Self::TestMode => 0,
             Self::Mc { passes } => passes,
         }
     }
@@ -113,14 +118,10 @@ impl CriticMasks {
     /// policy passes.
     pub fn draw(&mut self, cfg: &CriticDropout, net: &Mlp, rows: usize, rng: &mut impl Rng) {
         let spec = cfg.spec();
-        let stochastic = |p: &Passes| match p {
-            Passes::TestMode => 0,
-            Passes::Mc { passes } => *passes,
-        };
         for (masks, n) in [
             (&mut self.loss, cfg.loss_passes),
-            (&mut self.target, stochastic(&cfg.targets)),
-            (&mut self.policy, stochastic(&cfg.policy)),
+            (&mut self.target, cfg.targets.masked()),
+            (&mut self.policy, cfg.policy.masked()),
         ] {
             masks.truncate(n);
             for m in masks.iter_mut() {

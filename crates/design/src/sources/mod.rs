@@ -12,7 +12,8 @@ mod start_state_variance;
 pub use deterministic_q::{DeterministicQ, PolicyQ, PolicyQError, QFunction};
 pub use ensemble::Ensemble;
 pub use q_prime::QPrime;
-pub use start_state_variance::{StartStateVariance, mean_and_std};
+pub use passes::mean_and_std;
+pub use start_state_variance::StartStateVariance;
 
 use coadapt_nn::Matrix;
 use rand_chacha::ChaCha8Rng;

@@ -60,11 +60,20 @@ pub(crate) fn mean_std(values: &[f32], candidates: usize, mu: &mut Vec<f32>, sig
     mu.clear();
     sigma.clear();
     for c in 0..candidates {
-        let first = values[c];
-        let deviation = |j: usize| f64::from(values[j * candidates + c]) - f64::from(first);
-        let mean_dev = (0..k).map(deviation).sum::<f64>() / k as f64;
-        let var = (0..k).map(|j| (deviation(j) - mean_dev).powi(2)).sum::<f64>() / k as f64;
-        mu.push((f64::from(first) + mean_dev) as f32);
-        sigma.push(var.sqrt() as f32);
+        let (m, s) = mean_and_std((0..k).map(|j| values[j * candidates + c]));
+        mu.push(m);
+        sigma.push(s);
     }
+}
+
+/// Mean and population standard deviation (1/K) of `values` (at least one), in f64 around the
+/// first value, so that K identical values give σ = 0 and μ equal to that value exactly.
+pub fn mean_and_std(values: impl Iterator<Item = f32> + Clone) -> (f32, f32) {
+    let mut all = values.clone();
+    let first = f64::from(all.next().expect("mean_and_std: no values"));
+    let k = 1 + all.count();
+    let deviations = values.map(|v| f64::from(v) - first);
+    let mean_dev = deviations.clone().sum::<f64>() / k as f64;
+    let var = deviations.map(|d| (d - mean_dev).powi(2)).sum::<f64>() / k as f64;
+    ((first + mean_dev) as f32, var.sqrt() as f32)
 }

@@ -1,7 +1,7 @@
 //! The start-state-variance heuristic (the seed's §4.2): the spread of Q_pop over the start
 //! states, taken as a proxy for how uncertain the critic is about a design.
 
-use super::passes::check_nets;
+use super::passes::{check_nets, mean_and_std};
 use super::{PolicyQError, Uncertainty, substitute_designs};
 use coadapt_nn::{Matrix, Mlp, Tape};
 use coadapt_sac::Policy;
@@ -83,7 +83,7 @@ impl Uncertainty for StartStateVariance<'_> {
         mu.clear();
         sigma.clear();
         for per_state in values.chunks_exact(n) {
-            let (m, s) = mean_and_std(per_state);
+            let (m, s) = mean_and_std(per_state.iter().copied());
             mu.push(m);
             sigma.push(s);
         }
@@ -96,12 +96,4 @@ fn repeat_rows(m: &Matrix, k: usize, out: &mut Matrix) {
     for (dst, row) in out.data.chunks_exact_mut(m.cols * k).zip(m.data.chunks_exact(m.cols)) {
         dst.chunks_exact_mut(m.cols).for_each(|d| d.copy_from_slice(row));
     }
-}
-
-/// Mean and population standard deviation, accumulated in f64.
-pub fn mean_and_std(values: &[f32]) -> (f32, f32) {
-    let n = values.len() as f64;
-    let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-    let var = values.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n;
-    (mean as f32, var.sqrt() as f32)
 }
