@@ -290,11 +290,13 @@ struct Batches {
 
 /// Alg. 2 lines 14–15 (Alg. 4 line 15 with Q′): `ind_updates` individual and `pop_updates`
 /// population SAC updates (π_pop's loss reads an ensemble member when the config says so),
-/// each population update followed by the extra critics' update on the same batch. The two sides touch disjoint networks and read the same buffers, so they run on
-/// two cores at once, each with its own random stream (the result does not depend on timing).
+/// each population update followed by the extra critics' update on the same batch (their noise
+/// from their own stream). The two sides touch disjoint networks and read the same buffers, so
+/// they run on two cores at once, each with its own random stream (the result does not depend
+/// on timing).
 fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<EpisodeLosses, RunError> {
     let buffers = &s.buffers;
-    let critics = &mut s.critics;
+    let (critics, critics_rng) = (&mut s.critics, &mut s.streams.critics);
     let mut critic_sum = CriticLosses::default();
     let (ind, pop) = rayon::join(
         || {
@@ -316,7 +318,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
                 |rng, batch| buffers.population_batch(rng, batch),
                 |pop, batch, rng| {
                     let losses = pop.update_bootstrapping(batch, rng, critics.policy_critic());
-                    critic_sum = critic_sum.add(critics.update(batch, &pop.policy, rng));
+                    critic_sum = critic_sum.add(critics.update(batch, &pop.policy, critics_rng));
                     losses
                 },
             )

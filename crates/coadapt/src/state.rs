@@ -12,8 +12,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// The run's random streams, all derived from the one seed. Separate streams keep each part
-/// reproducible on its own: the individual and population updates run on two threads, and a
-/// change to the evaluation does not shift the training noise.
+/// reproducible on its own: the individual and population updates run on two threads, a
+/// change to the evaluation does not shift the training noise, and the extra critics draw
+/// from their own stream so that adding Q′ leaves SAC's training bit for bit as the
+/// baseline's (methods compared on one seed share their presets exactly).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Streams {
     /// Reset seeds of training and evaluation episodes.
@@ -24,6 +26,9 @@ pub struct Streams {
     pub ind: ChaCha8Rng,
     /// Batches and noise of the population updates.
     pub pop: ChaCha8Rng,
+    /// Noise of the extra critics' updates (Q′'s masks and a′, ensemble shares), which train on
+    /// the population's batches.
+    pub critics: ChaCha8Rng,
     /// Design selection: random designs, start-state samples, the swarm.
     pub design: ChaCha8Rng,
 }
@@ -38,7 +43,7 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 impl Streams {
     /// The streams of `seed` (stream 0 initialises the networks).
     pub fn new(seed: u64) -> Self {
-        Self { env: stream(seed, 1), explore: stream(seed, 2), ind: stream(seed, 3), pop: stream(seed, 4), design: stream(seed, 5) }
+        Self { env: stream(seed, 1), explore: stream(seed, 2), ind: stream(seed, 3), pop: stream(seed, 4), design: stream(seed, 5), critics: stream(seed, 6) }
     }
 }
 

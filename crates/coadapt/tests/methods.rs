@@ -153,3 +153,26 @@ fn resumes_exactly(name: &str, keys: &[&str]) {
         assert!(map.contains_key(*key), "{key} missing from the checkpoint");
     }
 }
+
+/// Regression: Q′'s updates drew their masks and a′ from the population's stream, so adding Q′
+/// shifted SAC's batches and a baseline and a Q′ run of one seed already differed on the first
+/// preset (the cpu-compare sweep's presets differed by method, pure noise in a paired
+/// comparison). The extra critics now have their own stream: the presets train identically.
+#[test]
+fn extra_critics_leave_sac_training_untouched() {
+    let presets_only = |name: &str| {
+        let mut cfg = shipped_at_smoke_size(name);
+        (cfg.designs.presets, cfg.designs.total) = (2, 2);
+        let tmp = tempfile::tempdir().unwrap();
+        let state = run_to_end(cfg, tmp.path());
+        let returns: Vec<Vec<f32>> = state.history.iter().map(|r| r.returns.clone()).collect();
+        (returns, read(tmp.path(), "best/policy.safetensors"))
+    };
+    let (baseline, baseline_policy) = presets_only("baseline");
+    assert!(baseline.iter().flatten().all(|r| r.is_finite()), "{baseline:?}");
+    for name in ["qprime-p0.2", "concrete"] {
+        let (returns, policy) = presets_only(name);
+        assert_eq!(returns, baseline, "{name}: the presets' eval returns differ from the baseline's");
+        assert_eq!(policy, baseline_policy, "{name}: the best policy differs from the baseline's");
+    }
+}
