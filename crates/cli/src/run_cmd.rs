@@ -57,9 +57,21 @@ impl CliError {
 impl std::fmt::Display for CliError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Usage(e) | Self::Runtime(e) => write!(f, "{e:#}"),
+            Self::Usage(e) | Self::Runtime(e) => f.write_str(&one_line(e)),
         }
     }
+}
+
+/// The error and its causes on one line. A cause that the message before it already quotes
+/// (the library errors read "{path}: {source}") is not repeated.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut line = e.to_string();
+    for cause in e.chain().skip(1).map(ToString::to_string) {
+        if !line.contains(&cause) {
+            line = format!("{line}: {cause}");
+        }
+    }
+    line
 }
 
 impl CliError {
@@ -67,9 +79,7 @@ impl CliError {
     pub fn from_env(e: anyhow::Error) -> Self {
         if e.downcast_ref::<coadapt_env::EnvError>().is_some() { Self::Usage(e) } else { Self::Runtime(e) }
     }
-}
 
-impl CliError {
     /// Classifies a `sweep` error: a bad sweep file or task index is a usage error.
     pub fn from_sweep(e: anyhow::Error) -> Self {
         match e.downcast_ref::<coadapt::sweep::SweepError>() {

@@ -109,3 +109,18 @@ fn a_closed_stdout_is_not_a_panic() {
     const SIGPIPE: i32 = 13;
     assert!(result.status.success() || result.status.signal() == Some(SIGPIPE), "{:?}", result.status);
 }
+
+/// Bug: an I/O error printed the OS's words twice ("…/x: Not a directory (os error 20): Not a
+/// directory (os error 20)"): the message quotes its source and the CLI appended the source
+/// chain again. A cause the message already holds is now not repeated.
+#[test]
+fn an_io_error_names_the_path_and_the_os_error_once() {
+    let file = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("out-is-a-file");
+    std::fs::write(&file, b"not a folder").unwrap();
+    let out = coadapt(&["run", "--config", "smoke", "--no-report", "--out", file.join("run").to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.contains("out-is-a-file/run"), "{stderr}");
+    assert_eq!(stderr.matches("os error 20").count(), 1, "{stderr}");
+}
