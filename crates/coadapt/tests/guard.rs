@@ -1,5 +1,6 @@
-//! The divergence guard end to end: an exploding critic is rolled back to the last checkpoint
-//! with a smaller step, and a run that keeps diverging stops with a clear error.
+//! The divergence guard end to end: an exploding critic or NaN data in a batch is rolled back
+//! to the last checkpoint with a smaller step, and a run that keeps diverging stops with a
+//! clear error.
 
 use coadapt::guard::{self, GuardParams};
 use coadapt::{session, Config, EpisodeLosses, RunError};
@@ -82,4 +83,74 @@ fn non_finite_and_exploding_values_are_divergences() {
         poison(&mut l);
         assert_eq!(guard::check(&params, &l).map(|d| d.what), Some(what));
     }
+}
+
+/// A run of `cfg` cut after its second design and loaded back, about to choose its third: the
+/// session, ready to run on.
+fn cut_after_two_designs(mut cfg: Config, out: &Path) -> session::Session {
+    let total = cfg.designs.total;
+    cfg.designs.total = 2;
+    run(cfg.clone(), out).unwrap();
+    std::fs::remove_file(out.join("DONE")).unwrap();
+    cfg.designs.total = total;
+    session::resume(out, Some(cfg), true).unwrap()
+}
+
+/// Stores `n` transitions of the current design whose reward is NaN in the buffers, as a
+/// memory fault or a bug upstream of the buffers would (the envs never emit one).
+fn poison(state: &mut coadapt::RunState, n: usize) {
+    let starts = state.buffers.start_states();
+    let (obs, _) = starts.get(starts.len() - 1).unwrap();
+    let obs = obs.to_vec();
+    let action = vec![0.0; state.pop.policy.act_dim()];
+    for _ in 0..n {
+        let t = coadapt_sac::Transition { obs: &obs, action: &action, reward: f32::NAN, next_obs: &obs, terminal: false };
+        state.buffers.push(&t).unwrap();
+    }
+}
+
+/// Every tensor of the newest checkpoint's networks is finite.
+fn newest_checkpoint_is_finite(dir: &Path) -> bool {
+    let mut ckpts: Vec<_> = std::fs::read_dir(dir.join("checkpoints")).unwrap().map(|e| e.unwrap().path()).collect();
+    ckpts.sort();
+    ["pop.safetensors", "ind.safetensors"].iter().all(|file| {
+        let bytes = std::fs::read(ckpts.last().unwrap().join(file)).unwrap();
+        coadapt_nn::from_safetensors_bytes(&bytes).unwrap().values().all(|(_, v)| v.iter().all(|x| x.is_finite()))
+    })
+}
+
+/// Fault injection: NaN rewards reach the batches after the last checkpoint (the design
+/// boundary: no checkpoints inside designs here, else the next one would store them). The
+/// losses turn NaN, the guard rolls back to that clean checkpoint, and the run finishes with
+/// finite networks.
+#[test]
+fn a_nan_in_a_batch_is_rolled_back_and_the_run_finishes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = smoke();
+    cfg.checkpoint.every_episodes = 0;
+    let s = cut_after_two_designs(cfg, tmp.path());
+    let (cfg, mut dir, mut state) = (s.cfg, s.dir, s.state);
+    poison(&mut state, 500);
+    let state = coadapt::run(&cfg, &mut dir, state, &mut ()).expect("the guard recovers the run");
+    assert_eq!(state.guard.rollbacks, 1);
+    assert_eq!(rollbacks_logged(tmp.path()), [1.0]);
+    assert!(tmp.path().join("DONE").is_file());
+    assert!(newest_checkpoint_is_finite(tmp.path()));
+}
+
+/// The same NaN rewards inside the newest checkpoint: each rollback restores them, so every
+/// retry diverges again and the run stops after `max_rollbacks` with an error naming the NaN
+/// loss, its networks never written non-finite.
+#[test]
+fn a_nan_in_the_checkpointed_data_stops_the_run_after_max_rollbacks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = cut_after_two_designs(smoke(), tmp.path());
+    let (cfg, mut dir, mut state) = (s.cfg, s.dir, s.state);
+    poison(&mut state, 500);
+    coadapt::checkpoint::save(&mut dir, &cfg, &mut state).unwrap();
+    let Err(err) = coadapt::run(&cfg, &mut dir, state, &mut ()) else { panic!("a run on NaN data finished") };
+    let message = err.to_string();
+    assert!(matches!(err, RunError::Diverged { .. }), "{message}");
+    assert!(message.contains("NaN") && message.contains(&format!("after {} rollbacks", cfg.guard.max_rollbacks)), "{message}");
+    assert!(newest_checkpoint_is_finite(tmp.path()));
 }
