@@ -30,13 +30,17 @@ pub struct CriticLosses {
     pub ensemble: Option<f32>,
 }
 
-impl CriticLosses {
-    /// Elementwise `self + other` over the critics present.
-    pub fn add(self, other: Self) -> Self {
+/// Elementwise sum over the critics present (the right side says which are).
+impl std::ops::Add for CriticLosses {
+    type Output = Self;
+
+    fn add(self, other: Self) -> Self {
         let sum = |a: Option<f32>, b: Option<f32>| b.map(|b| a.unwrap_or(0.0) + b);
         Self { q_prime: sum(self.q_prime, other.q_prime), ensemble: sum(self.ensemble, other.ensemble) }
     }
+}
 
+impl CriticLosses {
     /// Every loss divided by `k`.
     pub fn scaled(self, k: f32) -> Self {
         Self { q_prime: self.q_prime.map(|v| v / k), ensemble: self.ensemble.map(|v| v / k) }

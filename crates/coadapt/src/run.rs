@@ -318,7 +318,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
                 |rng, batch| buffers.population_batch(rng, batch),
                 |pop, batch, rng| {
                     let losses = pop.update_bootstrapping(batch, rng, critics.policy_critic());
-                    critic_sum = critic_sum.add(critics.update(batch, &pop.policy, critics_rng));
+                    critic_sum = critic_sum + critics.update(batch, &pop.policy, critics_rng);
                     losses
                 },
             )

@@ -102,11 +102,11 @@ fn concrete_settings_are_validated_with_dotted_field_names() {
 fn source_without_its_critic_is_a_config_error() {
     let mut cfg = shipped_at_smoke_size("qprime-p0.2");
     cfg.q_prime = None;
-    let err = cfg.check().err().expect("must be refused").to_string();
+    let err = cfg.check().expect_err("must be refused").to_string();
     assert!(err.contains("method.source") && err.contains("[q_prime]"), "{err}");
     let mut cfg = shipped_at_smoke_size("ensemble-3");
     cfg.ensemble.as_mut().unwrap().members = cfg.buffers.pop_batch + 1;
-    let err = cfg.check().err().expect("must be refused").to_string();
+    let err = cfg.check().expect_err("must be refused").to_string();
     assert!(err.contains("ensemble.members"), "{err}");
 }
 
