@@ -149,6 +149,9 @@ fn sections_without_data_say_not_available() {
     assert!(html.contains("Not available: no dropout-rate sweep"));
     assert!(html.contains("Not available: no sweep"));
     assert!(html.contains("σ = 0 everywhere"), "the baseline's σ map is flat and says so");
+    // Seed 0 has the start-state-variance analysis; the others are named, not dropped.
+    let ssv = &html[html.find("8. Start-state variance").unwrap()..];
+    assert!(ssv.contains("not analysed") && ssv.contains("baseline/half-cheetah/seed-1"), "{ssv}");
 }
 
 /// The same runs give the same report (bootstrap and start states are seeded).

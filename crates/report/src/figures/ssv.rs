@@ -11,12 +11,15 @@ use crate::stats::{finite_range, histogram, mean_std};
 
 const BINS: usize = 24;
 
-/// Section 8: one figure per run that has the analysis.
+/// Section 8: one figure per run that has the analysis, then the runs that lack it (when
+/// some have it: a run is never dropped silently).
 pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
     let mut items = Vec::new();
+    let mut not_analysed = Vec::new();
     for run in ctx.usable_runs() {
         let (seen, unseen) = (run.ssv_seen.as_deref().unwrap_or(&[]), run.ssv_unseen.as_deref().unwrap_or(&[]));
         if seen.is_empty() && unseen.is_empty() {
+            not_analysed.push(run.label.as_str());
             continue;
         }
         let stds = |rows: &[SsvRow]| rows.iter().map(|r| r.std).collect::<Vec<f64>>();
@@ -55,6 +58,12 @@ pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
             format!("Start-state variance, seen vs unseen — {}", run.label),
             caption,
         )?));
+    }
+    if !items.is_empty() && !not_analysed.is_empty() {
+        items.push(Item::NotAvailable(format!(
+            "not analysed (no ssv_seen.csv / ssv_unseen.csv; `coadapt analyze start-state-variance RUN` writes them): {}",
+            not_analysed.join(", ")
+        )));
     }
     Ok(items)
 }
