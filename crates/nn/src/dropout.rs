@@ -126,9 +126,6 @@ impl DropoutMasks {
     /// # Panics
     /// As [`DropoutMasks::sample`].
     pub fn resample(&mut self, spec: &DropoutSpec, net: &Mlp, groups: usize, rng: &mut impl Rng) {
-        if let Err(e) = spec.check() {
-            panic!("DropoutMasks: {e}");
-        }
         self.resample_rates(&DropoutRates::Uniform(*spec), net, groups, rng);
     }
 

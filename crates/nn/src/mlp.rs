@@ -179,15 +179,6 @@ fn epilogue(out: &mut [f32], bias: &[f32], act: Act<'_>) {
     }
 }
 
-/// How backprop passes d loss / d h of a hidden layer through its ReLU and dropout.
-#[derive(Clone, Copy)]
-enum Kept<'m> {
-    /// Every kept unit (h > 0) was scaled by the same value (binary masks; 1 without dropout).
-    Scale(f32),
-    /// A relaxed mask, one value per unit, with `dlog` = (d mask / d logit) / mask.
-    Relaxed { mask: &'m Matrix, dlog: &'m Matrix },
-}
-
 /// The relaxed masks of a forward pass, for the backward of concrete dropout.
 pub(crate) struct RelaxedPass<'a> {
     /// The masks the forward pass used (per-row, `groups = rows`).
@@ -196,23 +187,6 @@ pub(crate) struct RelaxedPass<'a> {
     pub dlogs: &'a [Option<Matrix>],
     /// Receives `(hidden layer, d loss / d logit)` for every relaxed layer.
     pub grad_logit: &'a mut dyn FnMut(usize, f64),
-}
-
-/// [`relu_backward_scaled`] or [`relu_backward_relaxed`]; returns d loss / d logit (0 for a
-/// scaled layer, which has no logit).
-fn relu_backward(
-    dh: &mut Matrix,
-    h: &Matrix,
-    kept: Kept<'_>,
-    bias_grad: Option<&mut [f32]>,
-) -> f64 {
-    match kept {
-        Kept::Scale(scale) => {
-            relu_backward_scaled(dh, h, scale, bias_grad);
-            0.0
-        }
-        Kept::Relaxed { mask, dlog } => relu_backward_relaxed(dh, h, mask, dlog, bias_grad),
-    }
 }
 
 /// Backprop through a ReLU and a relaxed mask `m` in place: `dz = dh · m` where `h > 0`
@@ -476,7 +450,7 @@ impl Mlp {
             let mask = group_mask(dropout, l, x.rows, 0);
             self.layers[l].apply(View::of(input), &mut out.data, Act::Relu(mask));
             tape.scales
-                .push(mask.map_or(1.0, |_| dropout.map_or(1.0, |d| d.layer_scale(l))));
+                .push(dropout.map_or(1.0, |d| d.layer_scale(l)));
         }
         tape.relaxed = dropout.is_some_and(|d| d.relaxed);
         let input = if n_hidden == 0 {
@@ -508,20 +482,7 @@ impl Mlp {
             !tape.record.relaxed,
             "backward: a pass with relaxed masks needs ConcreteDropout::backward"
         );
-        assert_eq!(
-            grads.layers.len(),
-            self.layers.len(),
-            "backward: grads belong to another net"
-        );
-        let Grads { layers, scratch } = grads;
-        self.backprop(
-            &tape.record,
-            grad_out,
-            Some(layers),
-            grad_input,
-            scratch,
-            None,
-        );
+        self.backward_params(tape, grad_out, grads, grad_input, None);
     }
 
     /// [`Mlp::backward`] for a pass with relaxed masks: each ReLU backward multiplies by the
@@ -537,20 +498,25 @@ impl Mlp {
             tape.record.relaxed,
             "backward_relaxed: the pass had no relaxed masks"
         );
+        self.backward_params(tape, grad_out, grads, None, Some(relaxed));
+    }
+
+    /// [`Mlp::backprop`] into `grads` (checked to belong to this net).
+    fn backward_params(
+        &self,
+        tape: &Tape,
+        grad_out: &Matrix,
+        grads: &mut Grads,
+        grad_input: Option<&mut Matrix>,
+        relaxed: Option<RelaxedPass<'_>>,
+    ) {
         assert_eq!(
             grads.layers.len(),
             self.layers.len(),
             "backward: grads belong to another net"
         );
         let Grads { layers, scratch } = grads;
-        self.backprop(
-            &tape.record,
-            grad_out,
-            Some(layers),
-            None,
-            scratch,
-            Some(relaxed),
-        );
+        self.backprop(&tape.record, grad_out, Some(layers), grad_input, scratch, relaxed);
     }
 
     /// d loss / d input only, into `grad_input`: the parameter gradients are not computed,
@@ -624,17 +590,17 @@ impl Mlp {
                 dh.resize(rows, weight.cols);
                 matmul(dz_view, View::of(weight), 0.0, &mut dh.data);
                 let bias_grad = params.as_deref_mut().map(|p| p[l - 1].bias.as_mut_slice());
-                let relaxed_mask = relaxed.as_ref().and_then(|r| {
-                    let dlog = r.dlogs.get(l - 1)?.as_ref()?;
-                    Some(Kept::Relaxed {
-                        mask: r.masks.layer(l - 1)?,
-                        dlog,
-                    })
+                // A relaxed layer (mask and dlog = (d mask / d logit) / mask) also yields its
+                // logit's gradient; every other layer scaled its kept units by one value.
+                let relaxed_layer = relaxed.as_mut().and_then(|r| {
+                    let (masks, dlogs) = (r.masks, r.dlogs);
+                    Some((masks.layer(l - 1)?, dlogs.get(l - 1)?.as_ref()?, &mut *r.grad_logit))
                 });
-                let kept = relaxed_mask.unwrap_or(Kept::Scale(tape.scales[l - 1]));
-                let grad_logit = relu_backward(dh, a_prev, kept, bias_grad);
-                if let (Some(r), Kept::Relaxed { .. }) = (relaxed.as_mut(), kept) {
-                    (r.grad_logit)(l - 1, grad_logit);
+                match relaxed_layer {
+                    Some((mask, dlog, grad_logit)) => {
+                        grad_logit(l - 1, relu_backward_relaxed(dh, a_prev, mask, dlog, bias_grad));
+                    }
+                    None => relu_backward_scaled(dh, a_prev, tape.scales[l - 1], bias_grad),
                 }
                 mem::swap(dz, dh);
             } else if let Some(gi) = grad_input.as_deref_mut() {
