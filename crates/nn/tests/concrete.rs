@@ -14,7 +14,6 @@ use coadapt_nn::{
 };
 use common::*;
 
-const STEP: f64 = 1e-6;
 
 fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
@@ -85,10 +84,6 @@ impl Errors {
     }
 }
 
-fn central_difference(f: impl Fn(f64) -> f64) -> f64 {
-    (f(STEP) - f(-STEP)) / (2.0 * STEP)
-}
-
 /// Compares the engine's gradients of `data · sum(out ⊙ G) + R` (weights, biases, logits) with
 /// f64 central differences; weights, biases and logits are checked at their own scales.
 fn check_gradients(net: &Mlp, c: &ConcreteDropout, rows: usize, data: f32, seed: u64) {
@@ -133,33 +128,13 @@ fn check_gradients(net: &Mlp, c: &ConcreteDropout, rows: usize, data: f32, seed:
     let out64 = forward64_with(&p, &x64, |l, r, j| {
         masks.masks().layer(l).map(|m| f64::from(m.row(r)[j]))
     });
-    for (a, b) in tape.output().data.iter().zip(out64.iter().flatten()) {
-        assert!(
-            (f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()),
-            "forward {a} vs reference {b}"
-        );
-    }
+    assert_matches_reference(tape.output(), &out64);
 
     let (mut weights, mut biases, mut logits) =
         (Errors::default(), Errors::default(), Errors::default());
-    for (l, layer) in grads.layers.iter().enumerate() {
-        for o in 0..layer.weight.rows {
-            for i in 0..layer.weight.cols {
-                let numeric = central_difference(|h| {
-                    let mut q = p.clone();
-                    q[l].0[o][i] += h;
-                    loss(&q, &theta)
-                });
-                weights.add(layer.weight.row(o)[i], numeric);
-            }
-            let numeric = central_difference(|h| {
-                let mut q = p.clone();
-                q[l].1[o] += h;
-                loss(&q, &theta)
-            });
-            biases.add(layer.bias[o], numeric);
-        }
-    }
+    param_differences(&grads, &p, |q| loss(q, &theta), |is_bias, analytic, numeric| {
+        if is_bias { biases.add(analytic, numeric) } else { weights.add(analytic, numeric) }
+    });
     for (i, &analytic) in grad_logits.iter().enumerate() {
         let numeric = central_difference(|h| {
             let mut th = theta.clone();

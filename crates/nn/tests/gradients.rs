@@ -12,8 +12,6 @@ mod common;
 use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, Tape};
 use common::*;
 
-const STEP: f64 = 1e-6;
-
 /// Compares the engine's gradients of `L = sum(out ⊙ G)` with f64 central differences.
 fn check_gradients(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64) {
     let mut r = rng(seed);
@@ -29,14 +27,7 @@ fn check_gradients(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u
     let x64 = rows64(&x);
     let loss = |p: &Params64, x: &[Vec<f64>]| weighted_sum(&forward64(p, x, masks), &g);
 
-    // The reference forward must agree with the engine's before its differences mean anything.
-    let out64 = forward64(&p, &x64, masks);
-    for (a, b) in tape.output().data.iter().zip(out64.iter().flatten()) {
-        assert!(
-            (f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()),
-            "forward {a} vs reference {b}"
-        );
-    }
+    assert_matches_reference(tape.output(), &forward64(&p, &x64, masks));
 
     let mut max_err = 0.0f64;
     let mut max_grad = 0.0f64;
@@ -44,24 +35,7 @@ fn check_gradients(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u
         max_err = max_err.max((f64::from(analytic) - numeric).abs());
         max_grad = max_grad.max(numeric.abs());
     };
-    for (l, layer) in grads.layers.iter().enumerate() {
-        for o in 0..layer.weight.rows {
-            for i in 0..layer.weight.cols {
-                let numeric = central_difference(|h| {
-                    let mut q = p.clone();
-                    q[l].0[o][i] += h;
-                    loss(&q, &x64)
-                });
-                compare(layer.weight.row(o)[i], numeric);
-            }
-            let numeric = central_difference(|h| {
-                let mut q = p.clone();
-                q[l].1[o] += h;
-                loss(&q, &x64)
-            });
-            compare(layer.bias[o], numeric);
-        }
-    }
+    param_differences(&grads, &p, |q| loss(q, &x64), |_, analytic, numeric| compare(analytic, numeric));
     for rr in 0..rows {
         for c in 0..net.input_dim() {
             let numeric = central_difference(|h| {
@@ -98,10 +72,6 @@ fn check_input_only(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: 
     let mut again = Matrix::default();
     net.backward(&tape, &g, &mut Grads::zeros_like(net), Some(&mut again));
     assert_eq!(again, full);
-}
-
-fn central_difference(f: impl Fn(f64) -> f64) -> f64 {
-    (f(STEP) - f(-STEP)) / (2.0 * STEP)
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! Shared test helpers: random inputs and an independent f64 reference of the MLP.
 #![allow(dead_code)]
 
-use coadapt_nn::{DropoutMasks, Matrix, Mlp, MlpSpec};
+use coadapt_nn::{DropoutMasks, Grads, Matrix, Mlp, MlpSpec};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -107,4 +107,53 @@ pub fn weighted_sum(out: &[Vec<f64>], weights: &Matrix) -> f64 {
                 .sum::<f64>()
         })
         .sum()
+}
+
+/// Step of the finite-difference checks: in f64 at the nets' scales, truncation and rounding
+/// errors are ~1e-10, far below the f32 error of the analytic gradients.
+pub const STEP: f64 = 1e-6;
+
+/// `(f(h) - f(-h)) / 2h` at `h = STEP`.
+pub fn central_difference(f: impl Fn(f64) -> f64) -> f64 {
+    (f(STEP) - f(-STEP)) / (2.0 * STEP)
+}
+
+/// Every weight and bias gradient of `grads` with the central difference of `loss` at `p` in
+/// that parameter: `visit(is_bias, analytic, numeric)`, layer by layer, each output unit's
+/// weights before its bias.
+pub fn param_differences(
+    grads: &Grads,
+    p: &Params64,
+    loss: impl Fn(&Params64) -> f64,
+    mut visit: impl FnMut(bool, f32, f64),
+) {
+    for (l, layer) in grads.layers.iter().enumerate() {
+        for o in 0..layer.weight.rows {
+            for i in 0..layer.weight.cols {
+                let numeric = central_difference(|h| {
+                    let mut q = p.clone();
+                    q[l].0[o][i] += h;
+                    loss(&q)
+                });
+                visit(false, layer.weight.row(o)[i], numeric);
+            }
+            let numeric = central_difference(|h| {
+                let mut q = p.clone();
+                q[l].1[o] += h;
+                loss(&q)
+            });
+            visit(true, layer.bias[o], numeric);
+        }
+    }
+}
+
+/// The engine's forward output must agree with the f64 reference's before finite differences
+/// of the reference mean anything.
+pub fn assert_matches_reference(out: &Matrix, out64: &[Vec<f64>]) {
+    for (a, b) in out.data.iter().zip(out64.iter().flatten()) {
+        assert!(
+            (f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()),
+            "forward {a} vs reference {b}"
+        );
+    }
 }
