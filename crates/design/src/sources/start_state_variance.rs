@@ -1,7 +1,7 @@
 //! The start-state-variance heuristic (the seed's §4.2): the spread of Q_pop over the start
 //! states, taken as a proxy for how uncertain the critic is about a design.
 
-use super::passes::{check_nets, mean_and_std};
+use super::passes::{check_nets, extend_state_means, mean_and_std};
 use super::{PolicyQError, Uncertainty, substitute_designs};
 use coadapt_nn::{Matrix, Mlp, Tape};
 use coadapt_sac::Policy;
@@ -65,9 +65,8 @@ impl<'a> StartStateVariance<'a> {
         squash(&self.repeated_out, &self.noise, &mut self.sampled, &mut self.log_prob);
         q_input(&self.repeated_obs, &self.sampled, &mut self.q_in);
         self.q.predict_par(&self.q_in, None, &mut self.q_out, &mut self.tape);
-        let a = self.actions as f32;
         self.state_values.clear();
-        self.state_values.extend(self.q_out.data.chunks_exact(self.actions).map(|q| q.iter().sum::<f32>() / a));
+        extend_state_means(&self.q_out.data, self.actions, &mut self.state_values);
         &self.state_values
     }
 }
