@@ -7,7 +7,8 @@
 //! `ssv_seen.csv` and `ssv_unseen.csv` in the run directory, which `coadapt report` draws.
 
 use crate::checkpoint;
-use crate::config::{at_least, Config};
+use crate::config::at_least;
+use crate::session::saved_config;
 use crate::fsio::write_atomic;
 use crate::RunError;
 use coadapt_design::sources::mean_and_std;
@@ -65,9 +66,7 @@ pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, 
     for (field, value) in [("states", p.states), ("actions", p.actions), ("unseen", p.unseen.unwrap_or(1))] {
         at_least(field, value, 1)?;
     }
-    let path = run_dir.join("config.toml");
-    let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
-    let cfg = Config::from_toml(&text)?.check()?;
+    let cfg = saved_config(run_dir)?.check()?;
     let state = checkpoint::read_latest(run_dir, &cfg)?
         .ok_or_else(|| RunError::corrupt(run_dir, "no checkpoint yet: nothing to analyse"))?;
     let pool = start_state_pool(&state.buffers);

@@ -30,9 +30,8 @@ pub fn start(cfg: Config, out: &Path) -> Result<Session, RunError> {
 /// stopped before the first one). `requested` is the config the user passed, if any: it must
 /// equal the run's own unless `force`.
 pub fn resume(run_dir: &Path, requested: Option<Config>, force: bool) -> Result<Session, RunError> {
+    let saved = saved_config(run_dir)?;
     let path = run_dir.join("config.toml");
-    let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
-    let saved = Config::from_toml(&text)?;
     let cfg = match requested {
         Some(req) if req != saved && !force => {
             return Err(RunError::ConfigChanged { dir: run_dir.to_path_buf(), diff: config_diff(&saved, &req) });
@@ -85,4 +84,11 @@ fn flatten(cfg: &Config) -> std::collections::BTreeMap<String, String> {
     let mut out = std::collections::BTreeMap::new();
     walk("", &toml::Value::try_from(cfg).expect("a Config always serializes"), &mut out);
     out
+}
+
+/// The config the run in `run_dir` was started with (its `config.toml`), unchecked.
+pub(crate) fn saved_config(run_dir: &Path) -> Result<Config, RunError> {
+    let path = run_dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
+    Ok(Config::from_toml(&text)?)
 }
