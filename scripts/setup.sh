@@ -1,8 +1,26 @@
 #!/usr/bin/env bash
-# Idempotent setup: fetch MuJoCo's native library from the PyPI wheel into .mujoco/lib.
-# cargo then finds it through .cargo/config.toml (link dir + rpath); nothing to export.
+# Idempotent setup of everything the build, the runs and the tests need on a fresh machine:
+# - MuJoCo's native library from the PyPI wheel into .mujoco/lib (cargo then finds it through
+#   .cargo/config.toml: link dir + rpath; nothing to export);
+# - headless Chromium (Debian's `chromium`), which the report's browser test renders with.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+
+# The report test opens index.html in headless Chromium. Installed with apt-get when missing;
+# where that cannot work (no root, no apt), say so and how to get it, and go on: only that
+# one test needs it.
+install_chromium() {
+  if command -v chromium >/dev/null || command -v chromium-browser >/dev/null; then return 0; fi
+  if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
+    echo "Installing Debian's chromium (for the report's browser test)..."
+    if apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; then
+      return 0
+    fi
+  fi
+  echo "setup.sh: WARNING: could not install chromium; the report's browser test will fail." >&2
+  echo "          Install it yourself: sudo apt-get install -y chromium (Debian/Ubuntu)" >&2
+}
+install_chromium
 # The one place the MuJoCo version is pinned; it must match mujoco-rs's "+mj-X.Y.Z" suffix.
 MUJOCO_VERSION="3.17.0"
 lib_dir="$root/.mujoco/lib"
