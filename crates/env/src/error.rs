@@ -101,6 +101,6 @@ pub enum EnvError {
         what: &'static str,
     },
     /// An unknown env name.
-    #[error("unknown env {0:?}; expected one of: half-cheetah, walker2d")]
+    #[error("unknown env {0:?}; expected one of: half-cheetah, half-cheetah-gym, walker2d")]
     UnknownEnv(String),
 }

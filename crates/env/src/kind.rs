@@ -1,16 +1,19 @@
 //! The env registry: names, construction and preset designs.
 
-use crate::{DesignSpace, Env, EnvError, HalfCheetah, Walker2d, planar::Body};
+use crate::{DesignSpace, Env, EnvError, HalfCheetah, HalfCheetahGym, Walker2d, planar::Body};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
 
-/// Which body to simulate; serialised as `half-cheetah` / `walker2d`.
+/// Which body to simulate; serialised as `half-cheetah` / `half-cheetah-gym` / `walker2d`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum EnvKind {
-    /// HalfCheetah, ξ ∈ [0.8, 2.0]^6, never terminates.
+    /// HalfCheetah, ξ ∈ [0.8, 2.0]^6, never terminates: the seed's body (Luck et al.'s joint
+    /// ranges).
     HalfCheetah,
+    /// The same HalfCheetah with Gymnasium's joint ranges.
+    HalfCheetahGym,
     /// Walker2d, ξ ∈ [0.5, 1.5]^6, terminates when it falls.
     Walker2d,
 }
@@ -33,12 +36,13 @@ const WALKER_PRESETS: [[f32; 6]; 5] = [
 
 impl EnvKind {
     /// Every kind, for listings and tests.
-    pub const ALL: [EnvKind; 2] = [EnvKind::HalfCheetah, EnvKind::Walker2d];
+    pub const ALL: [EnvKind; 3] = [EnvKind::HalfCheetah, EnvKind::HalfCheetahGym, EnvKind::Walker2d];
 
     /// The env with its default design (ξ = 1).
     pub fn build(&self) -> Box<dyn Env> {
         match self {
             EnvKind::HalfCheetah => Box::new(HalfCheetah::with_default_design()),
+            EnvKind::HalfCheetahGym => Box::new(HalfCheetahGym::with_default_design()),
             EnvKind::Walker2d => Box::new(Walker2d::with_default_design()),
         }
     }
@@ -47,6 +51,7 @@ impl EnvKind {
     pub fn build_with(&self, xi: &[f32]) -> Result<Box<dyn Env>, EnvError> {
         Ok(match self {
             EnvKind::HalfCheetah => Box::new(HalfCheetah::new(xi)?),
+            EnvKind::HalfCheetahGym => Box::new(HalfCheetahGym::new(xi)?),
             EnvKind::Walker2d => Box::new(Walker2d::new(xi)?),
         })
     }
@@ -54,7 +59,7 @@ impl EnvKind {
     /// Names and bounds of the design (without building a model).
     pub fn design_space(&self) -> DesignSpace {
         match self {
-            EnvKind::HalfCheetah => crate::half_cheetah::Cheetah::design_space(),
+            EnvKind::HalfCheetah | EnvKind::HalfCheetahGym => crate::half_cheetah::design_space(),
             EnvKind::Walker2d => crate::walker2d::Walker::design_space(),
         }
     }
@@ -62,7 +67,7 @@ impl EnvKind {
     /// The five preset designs of the reference, default design first.
     pub fn presets(&self) -> Vec<Vec<f32>> {
         let table = match self {
-            EnvKind::HalfCheetah => &CHEETAH_PRESETS,
+            EnvKind::HalfCheetah | EnvKind::HalfCheetahGym => &CHEETAH_PRESETS,
             EnvKind::Walker2d => &WALKER_PRESETS,
         };
         table.iter().map(|xi| xi.to_vec()).collect()
@@ -77,6 +82,7 @@ impl EnvKind {
     pub fn name(&self) -> &'static str {
         match self {
             EnvKind::HalfCheetah => "half-cheetah",
+            EnvKind::HalfCheetahGym => "half-cheetah-gym",
             EnvKind::Walker2d => "walker2d",
         }
     }

@@ -2,7 +2,8 @@
 //!
 //! - [`DesignSpace`]: names and bounds of the limb scale factors ξ.
 //! - [`Env`]: Gymnasium-style `reset`/`step`/`set_design`, observations ending with ξ.
-//! - [`HalfCheetah`], [`Walker2d`]: MuJoCo models rebuilt from a templated MJCF per design.
+//! - [`HalfCheetah`] (the seed's joint ranges), [`HalfCheetahGym`] (Gymnasium's), [`Walker2d`]: MuJoCo
+//!   models rebuilt from a templated MJCF per design.
 //! - [`VecEnv`]: N envs stepped together, in parallel.
 //! - [`rollout`]: run a policy closure and keep frames and returns; [`render`] draws them as
 //!   SVG, animated SVG, GIF or PNG without OpenGL.
@@ -33,7 +34,7 @@ pub mod walker2d;
 pub use design::DesignSpace;
 pub use env::{Capsule, Env, Frame, Step, Transition};
 pub use error::EnvError;
-pub use half_cheetah::HalfCheetah;
+pub use half_cheetah::{HalfCheetah, HalfCheetahGym};
 pub use kind::EnvKind;
 pub use planar::PlanarEnv;
 pub use rollout::{Rollout, random_policy, rollout};

@@ -127,7 +127,7 @@ fn env_kinds_have_kebab_case_names_and_valid_presets() {
             .parse::<EnvKind>()
             .unwrap_err()
             .to_string()
-            .contains("half-cheetah, walker2d")
+            .contains("half-cheetah, half-cheetah-gym, walker2d")
     );
     for kind in EnvKind::ALL {
         let presets = kind.presets();

@@ -1,6 +1,6 @@
 //! The compiled MuJoCo models have the geometry and mass the design asks for.
 
-use coadapt_env::{Env, HalfCheetah, Walker2d, half_cheetah, walker2d};
+use coadapt_env::{Env, HalfCheetah, HalfCheetahGym, Walker2d, half_cheetah, walker2d};
 use mujoco_rs::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -131,7 +131,8 @@ fn mass_grows_with_every_limb() {
 
 #[test]
 fn torques_and_joint_limits_are_the_specified_ones() {
-    let env = HalfCheetah::new(&[1.0; 6]).unwrap();
+    // Gymnasium's limits, now the `half-cheetah-gym` variant's (the seed's are checked below).
+    let env = HalfCheetahGym::new(&[1.0; 6]).unwrap();
     let gear: Vec<f64> = env.model().actuator_gear().iter().map(|g| g[0]).collect();
     assert_eq!(gear, [108.0, 81.0, 54.0, 81.0, 54.0, 27.0]);
     assert_eq!(
@@ -155,4 +156,21 @@ fn torques_and_joint_limits_are_the_specified_ones() {
     assert_eq!(gear, [90.0, 45.0, 18.0, 90.0, 45.0, 18.0]);
     assert_eq!(walker2d::TORQUES.to_vec(), gear);
     assert!((walker.dt() - 0.0165).abs() < 1e-7 && (env.dt() - 0.0165).abs() < 1e-7);
+}
+
+/// Regression: `half-cheetah` had Gymnasium's joint ranges, not those of Luck et al.'s
+/// `half_cheetah.xml` that the seed trains (its front thigh swung forward to 0.7 rad instead of
+/// stopping at 0.007: another gait). The seed's ranges are now the default body's, and
+/// Gymnasium's are the named variant `half-cheetah-gym`; both compile into the model as given.
+#[test]
+fn cheetah_joint_ranges_are_the_seeds_and_gymnasiums_in_the_variant() {
+    let seed = [[-0.52, 1.05], [-0.87, 0.87], [-0.87, 0.87], [-1.0, 0.007], [-1.22, 0.87], [-0.488, 0.488]];
+    let gym = [[-0.52, 1.05], [-0.785, 0.785], [-0.4, 0.785], [-1.0, 0.7], [-1.2, 0.87], [-0.5, 0.5]];
+    for xi in designs(0.8, 2.0) {
+        assert_eq!(HalfCheetah::new(&xi).unwrap().joint_ranges(), seed, "half-cheetah at {xi:?}");
+        assert_eq!(HalfCheetahGym::new(&xi).unwrap().joint_ranges(), gym, "half-cheetah-gym at {xi:?}");
+    }
+    let kind: coadapt_env::EnvKind = "half-cheetah-gym".parse().unwrap();
+    assert_eq!(kind, coadapt_env::EnvKind::HalfCheetahGym);
+    assert_eq!(kind.presets(), coadapt_env::EnvKind::HalfCheetah.presets(), "one body, the same presets");
 }
