@@ -15,7 +15,7 @@ pub mod sources;
 pub use objective::{Objective, Phase, Schedule};
 pub use pso::{BoundsError, EarlyStop, Pso, PsoParams, PsoParamsError, PsoResult};
 pub use select::{
-    DesignChoice, SelectError, Selection, SelectionParams, SelectionParamsError, SourceKind, estimate_at,
+    DesignChoice, Masks, SelectError, Selection, SelectionParams, SelectionParamsError, SourceKind, estimate_at,
     random_design, sample_rows,
 };
 pub use sources::{DeterministicQ, Ensemble, PolicyQ, QPrime, StartStateVariance, PolicyQError, QFunction, Uncertainty, substitute_designs};

@@ -50,8 +50,31 @@ pub struct SelectionParams {
     /// A: policy actions sampled per start state by `start-state-variance` (seed: 50). At
     /// least 1.
     pub actions: usize,
+    /// How the design search draws a sampling source's randomness (dropout masks, policy
+    /// actions): `"per-search"` (common random numbers, the default) or `"per-evaluation"`.
+    pub masks: Masks,
     /// The search for every objective but `random`.
     pub pso: PsoParams,
+}
+
+/// How one design decision draws the randomness of its uncertainty source (dropout masks of
+/// `q-prime`/`prob-critic`, policy actions of `start-state-variance`; the deterministic and
+/// ensemble sources draw none).
+///
+/// Chosen by measurement (see `docs/results/masks.md`): on trained Q′ checkpoints the
+/// per-search draw finds designs whose objective, re-scored on fresh masks, is at least as high
+/// at equal cost, and its early stop means something.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Masks {
+    /// Common random numbers: one draw per design decision, shared by every candidate and every
+    /// swarm iteration, so the search maximises one fixed function (a sample-average
+    /// approximation of μ ± λσ).
+    #[default]
+    PerSearch,
+    /// Fresh draws at every swarm evaluation: each iteration sees another objective, and the
+    /// swarm's best is partly the luckiest draw.
+    PerEvaluation,
 }
 
 impl Default for SelectionParams {
@@ -64,6 +87,7 @@ impl Default for SelectionParams {
             start_states: 32,
             passes: 10,
             actions: 50,
+            masks: Masks::PerSearch,
             pso: PsoParams::default(),
         }
     }
@@ -161,9 +185,10 @@ pub struct DesignChoice {
     pub phase: Phase,
     /// The objective it was chosen by.
     pub objective: Objective,
-    /// μ at ξ on `start_states`.
+    /// μ at ξ on `start_states`, estimated again with fresh randomness after the search: the
+    /// draws the search maximised over would overstate the objective (a winner's curse).
     pub mu: f32,
-    /// σ at ξ on `start_states`.
+    /// σ at ξ on `start_states`, on the same fresh draws as `mu`.
     pub sigma: f32,
     /// The start states sampled for this choice: evaluate ξ on them again after training to see
     /// what training did to μ and σ, free of sampling noise.
@@ -224,19 +249,21 @@ impl Selection {
         let objective = self.objective(phase);
         let start_states = sample_rows(start_state_pool, self.params.start_states, rng);
         let mut source_rng = ChaCha8Rng::from_rng(rng);
-        let (xi, mu, sigma, search) = if objective == Objective::Random {
-            let xi = random_design(bounds, rng);
-            let (mu, sigma) = estimate_at(source, &xi, &start_states, &mut source_rng);
-            (xi, mu, sigma, None)
+        let (xi, search) = if objective == Objective::Random {
+            (random_design(bounds, rng), None)
         } else {
-            let (best, search) = self.search(objective, source, bounds, &start_states, &mut source_rng, rng)?;
-            (best.xi, best.mu, best.sigma, Some(search))
+            let search = self.search(objective, source, bounds, &start_states, &mut source_rng, rng)?;
+            (search.best.clone(), Some(search))
         };
+        // Unbiased μ, σ of the choice: draws the search never saw (a no-op for sources
+        // without randomness), on the same start states as the estimate after training.
+        let (mu, sigma) = estimate_at(source, &xi, &start_states, &mut source_rng);
         Ok(DesignChoice { xi, phase, objective, mu, sigma, start_states, search })
     }
 
-    /// PSO over `objective(source.estimate(·))`, recording μ and σ of the best candidate as the
-    /// swarm scores it (the PSO keeps the first strict maximum, and so does [`Chosen::observe`]).
+    /// PSO over `objective(source.estimate(·))`. With [`Masks::PerSearch`] every evaluation
+    /// replays one stream forked from `source_rng` (the same masks for every candidate and
+    /// iteration); with [`Masks::PerEvaluation`] each evaluation draws on from `source_rng`.
     fn search(
         &self,
         objective: Objective,
@@ -245,42 +272,24 @@ impl Selection {
         states: &Matrix,
         source_rng: &mut ChaCha8Rng,
         rng: &mut ChaCha8Rng,
-    ) -> Result<(Chosen, PsoResult), SelectError> {
+    ) -> Result<PsoResult, SelectError> {
         let (mut mu, mut sigma) = (Vec::new(), Vec::new());
-        let mut chosen = Chosen { score: f32::NEG_INFINITY, mu: f32::NAN, sigma: f32::NAN, xi: Vec::new() };
+        let common = ChaCha8Rng::from_rng(source_rng);
+        let masks = self.params.masks;
         let mut score_swarm = |particles: &Matrix, scores: &mut Vec<f32>| {
-            source.estimate(particles, states, source_rng, &mut mu, &mut sigma);
+            let draws = match masks {
+                Masks::PerSearch => &mut common.clone(),
+                Masks::PerEvaluation => &mut *source_rng,
+            };
+            source.estimate(particles, states, draws, &mut mu, &mut sigma);
             // `objective` is not Random here, so every candidate gets a score.
             scores.extend(mu.iter().zip(&sigma).filter_map(|(&m, &s)| objective.score(m, s)));
-            chosen.observe(particles, scores, &mu, &sigma);
         };
         let search = self.pso.maximize(bounds, &mut score_swarm, rng)?;
-        if chosen.xi.is_empty() {
+        if search.best_score == f32::NEG_INFINITY {
             return Err(SelectError::NoScore);
         }
-        Ok((chosen, search))
-    }
-}
-
-/// The best candidate scored so far, with the μ and σ behind its score.
-struct Chosen {
-    score: f32,
-    mu: f32,
-    sigma: f32,
-    xi: Vec<f32>,
-}
-
-impl Chosen {
-    /// Keeps the first candidate whose score strictly beats the best so far.
-    fn observe(&mut self, particles: &Matrix, scores: &[f32], mu: &[f32], sigma: &[f32]) {
-        for (i, &score) in scores.iter().enumerate() {
-            if score > self.score {
-                self.score = score;
-                (self.mu, self.sigma) = (mu[i], sigma[i]);
-                self.xi.clear();
-                self.xi.extend_from_slice(particles.row(i));
-            }
-        }
+        Ok(search)
     }
 }
 

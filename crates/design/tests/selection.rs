@@ -2,7 +2,7 @@
 //! batched evaluation, and the config.
 
 use coadapt_design::{
-    DesignChoice, DeterministicQ, Objective, Phase, PolicyQ, PolicyQError, PsoParams, Schedule, SelectError, Selection,
+    DesignChoice, DeterministicQ, Masks, Objective, Phase, PolicyQ, PolicyQError, PsoParams, Schedule, SelectError, Selection,
     SelectionParams, SelectionParamsError, Uncertainty, substitute_designs,
 };
 use coadapt_nn::{Matrix, Mlp, MlpSpec, Tape};
@@ -72,6 +72,78 @@ fn the_choice_is_the_searchs_best_with_its_mu_and_sigma() {
     assert_eq!(objective.score(choice.mu, choice.sigma), Some(search.best_score));
     assert_eq!((choice.phase, choice.objective), (Phase::Exploit, objective));
     assert_eq!(choice.start_states.rows, 32);
+}
+
+/// A sampling source as Q′ is one: each `estimate` draws one random "posterior sample" (a phase
+/// φ, as Q′ draws one mask per pass) shared by every candidate, and μ(ξ) = sin(8ξ + φ): a
+/// different function of ξ for every draw, 0 on average. It records every φ it drew.
+#[derive(Default)]
+struct OnePhasePerDraw {
+    phases: Vec<f32>,
+}
+
+impl Uncertainty for OnePhasePerDraw {
+    fn name(&self) -> &'static str {
+        "one-phase-per-draw"
+    }
+
+    fn estimate(&mut self, designs: &Matrix, _: &Matrix, rng: &mut ChaCha8Rng, mu: &mut Vec<f32>, sigma: &mut Vec<f32>) {
+        use rand::Rng;
+        let phase = rng.random_range(0.0..std::f32::consts::TAU);
+        self.phases.push(phase);
+        mu.clear();
+        mu.extend(designs.data.iter().map(|&x| (8.0 * x + phase).sin()));
+        sigma.clear();
+        sigma.resize(designs.rows, 0.0);
+    }
+}
+
+/// Chooses by μ with the given mask policy; returns the choice and the phases the source drew.
+fn choose_with_masks(masks: Masks, seed: u64) -> (DesignChoice, Vec<f32>) {
+    let pso = PsoParams { particles: 20, iterations: 15, ..PsoParams::default() };
+    let s = SelectionParams { exploit: Objective::Mean, masks, pso, ..SelectionParams::default() }.check().unwrap();
+    let mut source = OnePhasePerDraw::default();
+    let choice =
+        s.select_design(0, &mut source, &[(0.0, 1.0)], &pool(10, 3, 0), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    (choice, source.phases)
+}
+
+/// Regression (issue 10 §2): every swarm evaluation drew fresh dropout masks, so each PSO
+/// iteration maximised another function. With `masks = "per-search"` (the default) one draw
+/// serves every candidate and iteration of a search; `"per-evaluation"` keeps the old
+/// behaviour. Either way μ and σ of the choice come from one more, fresh draw.
+#[test]
+fn a_search_replays_one_draw_per_search_or_draws_anew_per_evaluation() {
+    let (choice, phases) = choose_with_masks(Masks::PerSearch, 3);
+    let (search, last) = phases.split_at(phases.len() - 1);
+    assert_eq!(search.len(), choice.search.as_ref().unwrap().iterations);
+    assert!(search.iter().all(|&p| p == search[0]), "one draw for the whole search: {search:?}");
+    assert_ne!(last[0], search[0], "the choice's μ is estimated on a fresh draw");
+    assert_eq!(choice.mu, (8.0 * choice.xi[0] + last[0]).sin());
+
+    let (_, phases) = choose_with_masks(Masks::PerEvaluation, 3);
+    let mut distinct = phases.clone();
+    distinct.sort_by(f32::total_cmp);
+    distinct.dedup();
+    assert_eq!(distinct.len(), phases.len(), "a fresh draw per evaluation");
+}
+
+/// Regression (issue 10 §2, the winner's curse): the μ logged for a chosen design was the
+/// search's own best score, the luckiest of its draws, so it overstated μ (here every draw's μ
+/// peaks at 1 while the true mean is 0 everywhere). The logged μ is now a fresh, unbiased
+/// estimate: over many searches it averages to the true 0, while the searches' best scores sit
+/// near the peak.
+#[test]
+fn the_logged_mu_is_unbiased_where_the_searchs_best_score_is_not() {
+    for masks in [Masks::PerSearch, Masks::PerEvaluation] {
+        let choices: Vec<DesignChoice> = (0..200).map(|seed| choose_with_masks(masks, seed).0).collect();
+        let best = choices.iter().map(|c| c.search.as_ref().unwrap().best_score).sum::<f32>() / 200.0;
+        let logged = choices.iter().map(|c| c.mu).sum::<f32>() / 200.0;
+        assert!(best > 0.95, "{masks:?}: the searches' best scores average {best}");
+        // μ of a fresh draw at any ξ is sin(u), u uniform: mean 0, sd 0.71, so the mean of 200
+        // is within ±0.2 with probability > 0.99995.
+        assert!(logged.abs() < 0.2, "{masks:?}: the logged μ averages {logged}");
+    }
 }
 
 #[test]

@@ -71,3 +71,28 @@ fn mu_and_sigma_are_the_per_state_mean_and_std() {
     assert_ne!(mu[0], mu[1], "the design part of the states was replaced");
     assert!(StartStateVariance::new(&policy, &q, 0).is_err(), "A = 0 is refused");
 }
+
+/// Regression (issue 10 §2): the policy-action noise was drawn per (candidate, state, action)
+/// row, so two candidates were compared on different draws and a candidate's estimate changed
+/// with its position in the swarm. The noise is now one ε per (state, action), shared by every
+/// candidate (common random numbers): a candidate's μ and σ do not depend on the others in the
+/// batch, and the same stream gives the same estimate.
+#[test]
+fn every_candidate_is_scored_on_the_same_action_draws() {
+    let (policy, q) = nets();
+    let states = states(16, 0.8, &mut ChaCha8Rng::seed_from_u64(6));
+    let xi = [1.3, 0.9];
+    let mut source = StartStateVariance::new(&policy, &q, 8).unwrap();
+    let estimate = |source: &mut StartStateVariance<'_>, designs: Vec<f32>| {
+        let (mut mu, mut sigma) = (Vec::new(), Vec::new());
+        let designs = Matrix::from_vec(designs.len() / DESIGN, DESIGN, designs);
+        source.estimate(&designs, &states, &mut ChaCha8Rng::seed_from_u64(7), &mut mu, &mut sigma);
+        (mu, sigma)
+    };
+    let (alone_mu, alone_sigma) = estimate(&mut source, xi.to_vec());
+    let (mu, sigma) = estimate(&mut source, [vec![0.8, 1.9, 1.5, 1.5], xi.to_vec()].concat());
+    // Equal up to the GEMM's rounding, which depends on the batch's row count; other draws
+    // would move σ by ~1/√A of itself.
+    let close = |a: f32, b: f32| (a - b).abs() <= 1e-5 * b.abs().max(1e-3);
+    assert!(close(mu[2], alone_mu[0]) && close(sigma[2], alone_sigma[0]), "third of three {:?} vs alone {:?}", (mu[2], sigma[2]), (alone_mu[0], alone_sigma[0]));
+}

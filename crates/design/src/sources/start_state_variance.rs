@@ -21,6 +21,7 @@ pub struct StartStateVariance<'a> {
     policy_out: Matrix,
     repeated_out: Matrix,
     repeated_obs: Matrix,
+    state_noise: Matrix,
     noise: Matrix,
     sampled: Matrix,
     log_prob: Vec<f32>,
@@ -45,6 +46,7 @@ impl<'a> StartStateVariance<'a> {
             policy_out: Matrix::default(),
             repeated_out: Matrix::default(),
             repeated_obs: Matrix::default(),
+            state_noise: Matrix::default(),
             noise: Matrix::default(),
             sampled: Matrix::default(),
             log_prob: Vec::new(),
@@ -61,7 +63,10 @@ impl<'a> StartStateVariance<'a> {
         self.policy.net.predict_par(&self.observations, None, &mut self.policy_out, &mut self.tape);
         repeat_rows(&self.policy_out, self.actions, &mut self.repeated_out);
         repeat_rows(&self.observations, self.actions, &mut self.repeated_obs);
-        fill_normal(&mut self.noise, self.repeated_obs.rows, self.policy.act_dim(), rng);
+        // One ε per (state, action sample), the same for every candidate: candidates are then
+        // compared on common random numbers, and a replayed stream replays the estimate.
+        fill_normal(&mut self.state_noise, states.rows * self.actions, self.policy.act_dim(), rng);
+        tile_rows(&self.state_noise, designs.rows, &mut self.noise);
         squash(&self.repeated_out, &self.noise, &mut self.sampled, &mut self.log_prob);
         q_input(&self.repeated_obs, &self.sampled, &mut self.q_in);
         self.q.predict_par(&self.q_in, None, &mut self.q_out, &mut self.tape);
@@ -87,6 +92,12 @@ impl Uncertainty for StartStateVariance<'_> {
             sigma.push(s);
         }
     }
+}
+
+/// All of `m`, `k` times over, into `out`.
+fn tile_rows(m: &Matrix, k: usize, out: &mut Matrix) {
+    out.resize(m.rows * k, m.cols);
+    out.data.chunks_exact_mut(m.data.len()).for_each(|d| d.copy_from_slice(&m.data));
 }
 
 /// Each row of `m` `k` times in a row, into `out`.
