@@ -50,7 +50,7 @@ pub struct Config {
 pub struct DesignBudget {
     /// Designs evaluated in the run, presets included. At least 1.
     pub total: usize,
-    /// How many of the body's preset designs open the run (0 to the number of presets).
+    /// How many of the body's preset designs open the run (1 to the number of presets).
     pub presets: usize,
     /// Training episodes on each preset design (reference: 300). At least 1.
     pub episodes_init: usize,
@@ -366,6 +366,15 @@ impl DesignBudget {
     fn check(&self, n_presets: usize) -> Result<(), ConfigError> {
         at_least("designs.total", self.total, 1)?;
         at_most("designs.total", self.total, MAX_DESIGNS, "a sane budget")?;
+        if self.presets == 0 {
+            // The first design search scores candidates on start states, and only a trained
+            // design gives those (and a Q worth searching).
+            return Err(ConfigError::Range {
+                field: "designs.presets".into(),
+                value: "0".into(),
+                allowed: "must be at least 1: the first design search needs the start states and critic of a trained preset".into(),
+            });
+        }
         at_most("designs.presets", self.presets, n_presets, "the body's preset designs")?;
         at_most("designs.presets", self.presets, self.total, "designs.total")?;
         at_least("designs.episodes_init", self.episodes_init, 1)?;

@@ -70,6 +70,12 @@ impl PopCritics {
         self.ensemble.as_ref().and_then(EnsembleCritics::policy_critic)
     }
 
+    /// The critic each new design's Q_ind starts from instead of Q_pop (net, target), if any
+    /// (an ensemble that replaces Q_pop).
+    pub fn individual_critic(&self) -> Option<(&coadapt_nn::Mlp, &coadapt_nn::Mlp)> {
+        self.ensemble.as_ref().and_then(EnsembleCritics::individual_critic)
+    }
+
     /// Sets every critic's learning rate to `scale` × its configured one.
     pub fn set_lr_scale(&mut self, scale: f32) {
         self.q_prime.iter_mut().for_each(|q| q.set_lr_scale(scale));

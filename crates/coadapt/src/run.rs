@@ -1,6 +1,5 @@
 //! The co-adaptation loop: Alg. 2 (Luck et al. 2019) and Alg. 4 (Q′) of the seed, in one function.
 
-use crate::analysis::start_state_pool;
 use crate::checkpoint;
 use crate::config::ValidConfig;
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
@@ -119,7 +118,7 @@ fn roll_back(cfg: &ValidConfig, dir: &mut RunDir, s: RunState, d: guard::Diverge
 /// PSO on Q_pop for exploitation, a random design for exploration; Alg. 4: μ ± σ of Q′).
 fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<DesignChoiceRecord, RunError> {
     let index = s.history.len();
-    let pool = start_state_pool(&s.buffers);
+    let pool = s.buffers.start_state_pool();
     let mut source = uncertainty_source(cfg, &s.pop, &s.critics)?;
     if index < cfg.designs.presets {
         let xi = cfg.env.presets()[index].to_vec();
@@ -199,9 +198,13 @@ struct DesignChoiceRecord {
 }
 
 /// Alg. 4 lines 5–8: the individual networks start as copies of the population ones (with
-/// fresh optimisers), and the individual buffer is emptied for the new design.
+/// fresh optimisers; Q_ind from an ensemble member where the ensemble replaces Q_pop), and the
+/// individual buffer is emptied for the new design.
 fn start_design(s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunError> {
     s.ind.copy_from(&s.pop);
+    if let Some((net, target)) = s.critics.individual_critic() {
+        s.ind.copy_critics_from(net, target);
+    }
     s.buffers.start_design(&choice.xi)?;
     s.history.push(DesignRecord {
         index: s.history.len(),

@@ -158,21 +158,32 @@ fn resumes_exactly(name: &str, keys: &[&str]) {
 /// shifted SAC's batches and a baseline and a Q′ run of one seed already differed on the first
 /// preset (the cpu-compare sweep's presets differed by method, pure noise in a paired
 /// comparison). The extra critics now have their own stream: the presets train identically.
+/// This holds for every critic that nothing bootstraps from: Q′, concrete Q′, and an ensemble
+/// beside SAC's twin (it used to leave the ensemble out, quietly: by default π_pop reads one of
+/// its members, as the last assertion shows).
 #[test]
 fn extra_critics_leave_sac_training_untouched() {
-    let presets_only = |name: &str| {
-        let mut cfg = shipped_at_smoke_size(name);
+    let presets_only = |name: &str, cfg: Option<coadapt::Config>| {
+        let mut cfg = cfg.unwrap_or_else(|| shipped_at_smoke_size(name));
         (cfg.designs.presets, cfg.designs.total) = (2, 2);
         let tmp = tempfile::tempdir().unwrap();
         let state = run_to_end(cfg, tmp.path());
         let returns: Vec<Vec<f32>> = state.history.iter().map(|r| r.returns.clone()).collect();
         (returns, read(tmp.path(), "best/policy.safetensors"))
     };
-    let (baseline, baseline_policy) = presets_only("baseline");
+    let (baseline, baseline_policy) = presets_only("baseline", None);
     assert!(baseline.iter().flatten().all(|r| r.is_finite()), "{baseline:?}");
-    for name in ["qprime-p0.2", "concrete"] {
-        let (returns, policy) = presets_only(name);
+    let beside = |name: &str| {
+        let mut cfg = shipped_at_smoke_size(name);
+        let ensemble = cfg.ensemble.as_mut().expect("an ensemble preset");
+        (ensemble.role, ensemble.policy_critic) = (coadapt_sac::EnsembleRole::Beside, coadapt_sac::PolicyCritic::TwinQ);
+        cfg
+    };
+    for (name, cfg) in [("qprime-p0.2", None), ("concrete", None), ("ensemble-3 beside twin-q", Some(beside("ensemble-3")))] {
+        let (returns, policy) = presets_only(name, cfg);
         assert_eq!(returns, baseline, "{name}: the presets' eval returns differ from the baseline's");
         assert_eq!(policy, baseline_policy, "{name}: the best policy differs from the baseline's");
     }
+    let (replacing, _) = presets_only("ensemble-3", None);
+    assert_ne!(replacing, baseline, "an ensemble that replaces Q_pop trains π_pop against a member");
 }

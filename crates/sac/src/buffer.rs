@@ -799,6 +799,18 @@ impl ReplayBuffers {
         &self.start_states
     }
 
+    /// Every start state seen, one full observation (ending with its ξ) per row: the pool a
+    /// design search draws its start states from.
+    pub fn start_state_pool(&self) -> Matrix {
+        let states = &self.start_states;
+        let mut pool = Matrix::zeros(states.len(), states.obs_dim());
+        for i in 0..states.len() {
+            let (obs, _) = states.get(i).expect("index below len");
+            pool.row_mut(i).copy_from_slice(obs);
+        }
+        pool
+    }
+
     /// Id of the current design, if one was started.
     pub fn current_design(&self) -> Option<DesignId> {
         self.current

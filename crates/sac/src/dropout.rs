@@ -47,6 +47,29 @@ impl Passes {
     }
 }
 
+/// How the U loss passes of a probabilistic critic train it. The seed describes both: Eq. 3.2
+/// averages the U passes inside one loss, and the text speaks of U "more gradient steps".
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UMode {
+    /// One loss, the mean over the U passes, and one gradient step (Eq. 3.2).
+    #[default]
+    Average,
+    /// U gradient steps per update on the same batch and targets, each on one pass.
+    Steps,
+}
+
+/// How the policy loss reduces the W passes of Q1 and Q2 at (s, ã).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PolicyReduce {
+    /// min(mean_w Q1_w, mean_w Q2_w): the min of the two critics' W-pass means (the seed).
+    #[default]
+    MinOfMeans,
+    /// mean_w min(Q1_w, Q2_w): the mean over the passes of each pass's min.
+    MeanOfMins,
+}
+
 /// MC dropout in SAC's Q1 and Q2 (`[sac.dropout]`; absent: deterministic critics, rlkit's SAC).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -56,13 +79,18 @@ pub struct CriticDropout {
     /// Whether the last hidden layer has dropout too (`false`: dropout off on it).
     pub last_hidden_dropout: bool,
     /// U: stochastic passes of each critic on (s, a) per update, each regressed to the same
-    /// targets; their gradients are averaged. At least 1.
+    /// targets. At least 1.
     pub loss_passes: usize,
+    /// How the U passes train: `"average"` (one loss averaged over them, Eq. 3.2; the default)
+    /// or `"steps"` (U gradient steps, one pass each).
+    pub u_mode: UMode,
     /// How the target nets give V̄(s′, a′): the mean of T stochastic passes, or test mode.
     pub targets: Passes,
-    /// How the policy loss reads min(Q1, Q2)(s, ã): the mean over W stochastic passes of the
-    /// per-pass loss, or test mode.
+    /// How the policy loss reads min(Q1, Q2)(s, ã): W stochastic passes, or test mode.
     pub policy: Passes,
+    /// How the W policy passes are reduced: `"min-of-means"` (the seed; the default) or
+    /// `"mean-of-mins"`. The same for W = 1.
+    pub policy_reduce: PolicyReduce,
 }
 
 impl Default for CriticDropout {
@@ -71,8 +99,10 @@ impl Default for CriticDropout {
             p: 0.2,
             last_hidden_dropout: true,
             loss_passes: 1,
+            u_mode: UMode::Average,
             targets: Passes::Mc { passes: 1 },
             policy: Passes::Mc { passes: 1 },
+            policy_reduce: PolicyReduce::MinOfMeans,
         }
     }
 }

@@ -1,7 +1,11 @@
-//! The Q-ensemble (the seed's §3.3): N population critics, member k trained on its own 1/N share
-//! of each population batch, with targets from its own target net and a′ from π_pop, as SAC does.
-//! Their disagreement on a design is its σ. Nothing bootstraps from them: SAC's Q_pop and π_pop
-//! never read the ensemble.
+//! The Q-ensemble: N population critics, member k trained on its own 1/N share of each
+//! population batch, with targets from its own target net and a′ from π_pop, as SAC does. Their
+//! disagreement on a design is its σ. Its [`EnsembleRole`] says what else reads it:
+//! - `replace` (the seed's §3.3, used for its Fig. 4.9; the default): the ensemble stands in for
+//!   Q_pop. π_pop's policy loss reads member `policy_critic`, and at each new design Q_ind (both
+//!   arms and their targets) starts as a copy of that member.
+//! - `beside` (§4.4): the ensemble sits beside SAC's twin Q_pop and only gives σ; with
+//!   `policy_critic = "twin-q"` nothing bootstraps from it.
 
 use coadapt_nn::{Grads, Matrix, Mlp, NamedTensor, Tape, TensorMap};
 use rand::Rng;
@@ -20,9 +24,25 @@ use crate::{SacError, SacParams};
 pub struct EnsembleParams {
     /// N: members, at least 1 and at most the population batch (each needs a row of it).
     pub members: usize,
-    /// The critic π_pop's policy loss bootstraps from: one member (the seed's §3.3), or SAC's
-    /// own twin Q.
+    /// What the ensemble stands for: `"replace"` (Q_pop's stand-in: π_pop and Q_ind read a
+    /// member; the default) or `"beside"` (beside SAC's twin Q_pop).
+    pub role: EnsembleRole,
+    /// The critic π_pop's policy loss bootstraps from: one member (`{ member = k }`, default
+    /// member 0; the only choice with `role = "replace"`), or SAC's own twin Q (`"twin-q"`).
     pub policy_critic: PolicyCritic,
+}
+
+/// What a Q-ensemble stands for in the population (`role = "replace"` or `"beside"`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EnsembleRole {
+    /// The seed's §3.3 (its Fig. 4.9): π_pop's loss reads member `policy_critic`, and each new
+    /// design's Q_ind starts as a copy of it. SAC's twin Q_pop still trains beside it, read by
+    /// nothing in the loop, so that analyses of Q_pop keep a trained critic to read.
+    #[default]
+    Replace,
+    /// The seed's §4.4: the ensemble only gives σ; SAC's twin Q_pop is the population critic.
+    Beside,
 }
 
 /// Which critic the population policy's loss reads (`policy_critic = { member = 0 }` or
@@ -38,7 +58,7 @@ pub enum PolicyCritic {
 
 impl Default for EnsembleParams {
     fn default() -> Self {
-        Self { members: 3, policy_critic: PolicyCritic::Member(0) }
+        Self { members: 3, role: EnsembleRole::Replace, policy_critic: PolicyCritic::Member(0) }
     }
 }
 
@@ -46,8 +66,14 @@ impl EnsembleParams {
     /// Checks every field.
     pub fn check(self) -> Result<Valid<Self>, SacError> {
         require(self.members >= 1, "members", self.members, "at least 1")?;
-        if let PolicyCritic::Member(k) = self.policy_critic {
-            require(k < self.members, "policy_critic.member", k, "below members (0-based)")?;
+        match self.policy_critic {
+            PolicyCritic::Member(k) => require(k < self.members, "policy_critic.member", k, "below members (0-based)")?,
+            PolicyCritic::TwinQ => require(
+                self.role == EnsembleRole::Beside,
+                "policy_critic",
+                "twin-q",
+                "a member ({ member = k }) with role = \"replace\": the ensemble stands in for SAC's twin Q",
+            )?,
         }
         Ok(Valid::checked(self))
     }
@@ -75,6 +101,7 @@ struct Workspace {
 pub struct EnsembleCritics {
     sac: SacParams,
     members: Vec<Critic>,
+    role: EnsembleRole,
     policy_critic: PolicyCritic,
     ws: Workspace,
 }
@@ -102,6 +129,7 @@ impl EnsembleCritics {
         Self {
             sac: (**sac).clone(),
             members,
+            role: params.role,
             policy_critic: params.policy_critic,
             ws: Workspace::default(),
         }
@@ -115,6 +143,15 @@ impl EnsembleCritics {
         }
     }
 
+    /// The member each new design's Q_ind starts from, net and target (`role = "replace"`;
+    /// `None` beside SAC's twin, whose Q_pop Q_ind copies).
+    pub fn individual_critic(&self) -> Option<(&Mlp, &Mlp)> {
+        match (self.role, self.policy_critic) {
+            (EnsembleRole::Replace, PolicyCritic::Member(k)) => Some((&self.members[k].net, &self.members[k].target)),
+            _ => None,
+        }
+    }
+
     /// The member networks.
     pub fn nets(&self) -> impl ExactSizeIterator<Item = &Mlp> {
         self.members.iter().map(|c| &c.net)
@@ -123,12 +160,14 @@ impl EnsembleCritics {
     /// One update of every member: a′ ~ π_pop(·|s′) for the whole batch (noise from `rng`),
     /// then member k regresses rows `k·⌊B/N⌋ .. (k+1)·⌊B/N⌋` to
     /// `y = reward_scale·r + (1 − terminal)·γ·(Q̄_k(s′, a′) − α log π(a′|s′))` and takes a
-    /// clamped Adam step, its target then following by Polyak τ. Returns the members' mean loss.
+    /// clamped Adam step, its target then following as SAC's do (Polyak τ, or a hard copy every
+    /// `sac.hard_target_every` updates). Returns the members' mean loss.
     ///
     /// # Panics
     /// When the batch has fewer rows than members, or is shaped for other dimensions.
     pub fn update(&mut self, batch: &Batch, policy: &Policy, rng: &mut impl Rng) -> f32 {
         let (sac, ws) = (&self.sac, &mut self.ws);
+        let follow = sac.target_update();
         let n = self.members.len();
         let share = batch.len() / n;
         assert!(
@@ -166,7 +205,7 @@ impl EnsembleCritics {
             grads.zero();
             member.net.backward(&ws.tape, &ws.grad_q, grads, None);
             member.step(grads, sac.grad_clamp);
-            member.target.soft_update_from(&member.net, sac.tau);
+            follow.apply(&member.net, &mut member.target, member.adam.step_count());
         }
         loss / n as f32
     }

@@ -25,8 +25,8 @@ pub use buffer::{
     Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams,
     StartStates, Transition,
 };
-pub use ensemble::{EnsembleCritics, EnsembleParams, PolicyCritic};
-pub use dropout::{CriticDropout, CriticMasks, Passes};
+pub use ensemble::{EnsembleCritics, EnsembleParams, EnsembleRole, PolicyCritic};
+pub use dropout::{CriticDropout, CriticMasks, Passes, PolicyReduce, UMode};
 pub use error::SacError;
 pub use params::Valid;
 pub use policy::{Policy, PolicySample};

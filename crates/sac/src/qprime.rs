@@ -270,6 +270,11 @@ impl QPrimeCritic {
     /// Sets the learning rate to `scale` × SAC's `q_lr` (the divergence guard's smaller step).
     pub fn set_lr_scale(&mut self, scale: f32) {
         self.critic.adam.lr = self.sac.q_lr * scale;
+        // The dropout logits' optimiser too: a rollback that left it at full rate would keep
+        // stepping the rates as fast as the step that diverged.
+        if let Some(c) = &mut self.concrete {
+            c.adam.lr = self.sac.q_lr * scale;
+        }
     }
 
     /// Updates done.

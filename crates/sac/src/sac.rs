@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::SacError;
 use crate::buffer::Batch;
-use crate::dropout::{CriticDropout, CriticMasks};
+use crate::dropout::{CriticDropout, CriticMasks, PolicyReduce, UMode};
 use crate::qprime::TargetUpdate;
 use crate::loss::{action_grads, critic_loss, min_value, policy_loss, q_input, soft_targets};
 use crate::params::{Valid, require};
@@ -85,6 +85,15 @@ impl Default for SacParams {
 }
 
 impl SacParams {
+    /// How every target net of the twin critics (and of the ensemble members) follows its
+    /// critic: a hard copy every `hard_target_every` updates when set, else Polyak τ.
+    pub fn target_update(&self) -> TargetUpdate {
+        match self.hard_target_every {
+            Some(every) => TargetUpdate::Hard { every },
+            None => TargetUpdate::Soft { tau: self.tau },
+        }
+    }
+
     /// Checks every field; the error names the first field out of range.
     pub fn check(self) -> Result<Valid<Self>, SacError> {
         // The upper bound turns a typo such as `[2000000000]` into an error, not an abort on
@@ -342,6 +351,14 @@ struct Workspace {
     grad_actions: Matrix,
     grad_log_prob: Vec<f32>,
     policy_grads: Grads,
+    pass_means: PassMeans,
+}
+
+/// Q1's and Q2's means over the W policy passes and d loss / d mean (min-of-means only).
+#[derive(Clone, Debug, Default)]
+struct PassMeans {
+    q: [Matrix; 2],
+    grad: [Matrix; 2],
 }
 
 /// Twin-Q SAC: Q networks `q1`, `q2`, their targets, the policy, and an Adam per trained net.
@@ -411,6 +428,7 @@ impl Sac {
             grad_actions: Matrix::default(),
             grad_log_prob: Vec::new(),
             policy_grads: Grads::zeros_like(&policy.net),
+            pass_means: PassMeans::default(),
         };
         Self {
             params: (**params).clone(),
@@ -581,7 +599,14 @@ impl Sac {
             p.reward_scale,
             &mut ws.targets,
         );
-        let policy = policy_loss_over_passes(&mut ws.c1, &mut ws.c2, &ws.pi.log_prob, p.alpha, &mut ws.grad_log_prob);
+        let policy = policy_loss_over_passes(
+            [&mut ws.c1, &mut ws.c2],
+            &ws.pi.log_prob,
+            p.alpha,
+            passes.reduce,
+            &mut ws.pass_means,
+            &mut ws.grad_log_prob,
+        );
 
         // Gradients at the pre-update parameters, one critic per thread (equal work): d policy
         // loss / d (s, ã) through it, and its own loss's passes with their parameter gradients.
@@ -596,13 +621,6 @@ impl Sac {
                 ws.c2.own_passes(q2, &ws.q_in, targets, &noise.q2.loss, passes.loss)
             },
         );
-        let losses = Losses {
-            q1: own1.0,
-            q2: own2.0,
-            policy,
-            q1_mean: own1.1,
-            log_pi: mean(&ws.pi.log_prob),
-        };
         action_grads(
             [&ws.c1.for_policy[0].grad_input, &ws.c2.for_policy[0].grad_input],
             batch.obs.cols,
@@ -611,10 +629,7 @@ impl Sac {
 
         // Nothing reads Q1, Q2 any more: the policy's gradient and step ∥ the critics' steps.
         let clamp = p.grad_clamp;
-        let follow = match p.hard_target_every {
-            Some(every) => TargetUpdate::Hard { every },
-            None => TargetUpdate::Soft { tau: p.tau },
-        };
+        let follow = p.target_update();
         rayon::join(
             || {
                 ws.policy_grads.zero();
@@ -648,7 +663,33 @@ impl Sac {
                 );
             },
         );
-        losses
+        // `u_mode = steps`: the further critic steps, pass u on the same batch and targets.
+        let (mut sum1, mut sum2) = (own1, own2);
+        for u in 1..=passes.extra_steps {
+            let (x, targets) = (&ws.q_in, &ws.targets);
+            let (c1, c2) = (&mut ws.c1, &mut ws.c2);
+            let (e1, e2) = rayon::join(
+                || {
+                    let l = c1.own_passes(&self.q1, x, targets, &noise.q1.loss[u..=u], 1);
+                    step_critic(&mut self.q1, &mut self.q1_target, &mut self.adam.q1, &mut c1.own.grads, clamp, follow);
+                    l
+                },
+                || {
+                    let l = c2.own_passes(&self.q2, x, targets, &noise.q2.loss[u..=u], 1);
+                    step_critic(&mut self.q2, &mut self.q2_target, &mut self.adam.q2, &mut c2.own.grads, clamp, follow);
+                    l
+                },
+            );
+            (sum1, sum2) = ((sum1.0 + e1.0, sum1.1 + e1.1), (sum2.0 + e2.0, sum2.1 + e2.1));
+        }
+        let k = (1 + passes.extra_steps) as f32;
+        Losses {
+            q1: sum1.0 / k,
+            q2: sum2.0 / k,
+            policy,
+            q1_mean: sum1.1 / k,
+            log_pi: mean(&ws.pi.log_prob),
+        }
     }
 
     /// Makes `self` an exact copy of `pop`'s networks (Q1, Q2, both targets, policy) and resets
@@ -670,6 +711,19 @@ impl Sac {
         self.adam.q1.reset();
         self.adam.q2.reset();
         self.adam.policy.reset();
+    }
+
+    /// Makes both critics copies of `net` and both target nets copies of `target` (a Q_ind
+    /// that starts from an ensemble member that replaces Q_pop). The optimisers are left as
+    /// they are: call it right after [`Sac::copy_from`], which resets them.
+    ///
+    /// # Panics
+    /// When `net` or `target` has another shape than the critics.
+    pub fn copy_critics_from(&mut self, net: &Mlp, target: &Mlp) {
+        self.q1.copy_from(net);
+        self.q2.copy_from(net);
+        self.q1_target.copy_from(target);
+        self.q2_target.copy_from(target);
     }
 
     /// Every network and optimiser tensor, for checkpoints: `q1.*`, `q2.*`, `q1_target.*`,
@@ -737,52 +791,81 @@ fn step_critic(
     follow.apply(net, target, adam.step_count());
 }
 
-/// Passes per update through each critic: U on (s, a), T of its target, W on (s, ã). All 1
-/// for deterministic critics.
+/// Passes per update through each critic: U on (s, a) (in one loss, or one per gradient step),
+/// T of its target, W on (s, ã), and how the W are reduced. All 1 for deterministic critics.
 #[derive(Clone, Copy, Debug)]
 struct PassCounts {
+    /// Passes in the one loss of the update's own gradient step.
     loss: usize,
+    /// Further gradient steps on the same batch and targets, one pass each (`u_mode = steps`).
+    extra_steps: usize,
     target: usize,
     policy: usize,
+    reduce: PolicyReduce,
 }
 
 impl PassCounts {
     fn of(dropout: Option<&CriticDropout>) -> Self {
-        dropout.map_or(Self { loss: 1, target: 1, policy: 1 }, |d| Self {
-            loss: d.loss_passes,
+        let deterministic = Self { loss: 1, extra_steps: 0, target: 1, policy: 1, reduce: PolicyReduce::MinOfMeans };
+        dropout.map_or(deterministic, |d| Self {
+            loss: if d.u_mode == UMode::Steps { 1 } else { d.loss_passes },
+            extra_steps: if d.u_mode == UMode::Steps { d.loss_passes - 1 } else { 0 },
             target: d.targets.count(),
             policy: d.policy.count(),
+            reduce: d.policy_reduce,
         })
     }
 }
 
-/// The policy loss averaged over the critics' policy passes (pass w pairs Q1's and Q2's
-/// w-th pass), with each pass's d/dQ scaled by 1/W; d/d log π is the same in every pass.
+/// The policy loss over the critics' W policy passes, with d/dQ of every pass (pass w pairs
+/// Q1's and Q2's w-th pass); d/d log π is the same in every pass.
+/// - [`PolicyReduce::MinOfMeans`]: the loss of min(mean_w Q1_w, mean_w Q2_w); each pass gets
+///   1/W of its critic's d/d mean.
+/// - [`PolicyReduce::MeanOfMins`]: the mean over w of each pass's loss, each pass's d/dQ
+///   scaled by 1/W.
 fn policy_loss_over_passes(
-    c1: &mut CriticScratch,
-    c2: &mut CriticScratch,
+    [c1, c2]: [&mut CriticScratch; 2],
     log_prob: &[f32],
     alpha: f32,
+    reduce: PolicyReduce,
+    means: &mut PassMeans,
     grad_log_prob: &mut Vec<f32>,
 ) -> f32 {
     let w = c1.for_policy.len();
-    let mut loss = 0.0;
-    for (a, b) in c1.for_policy.iter_mut().zip(&mut c2.for_policy) {
-        loss += policy_loss(
-            log_prob,
-            a.tape.output(),
-            b.tape.output(),
-            alpha,
-            &mut a.grad_q,
-            &mut b.grad_q,
-            grad_log_prob,
-        );
-        if w > 1 {
-            let k = w as f32;
-            a.grad_q.data.iter_mut().chain(&mut b.grad_q.data).for_each(|g| *g /= k);
+    if w == 1 || reduce == PolicyReduce::MeanOfMins {
+        let mut loss = 0.0;
+        for (a, b) in c1.for_policy.iter_mut().zip(&mut c2.for_policy) {
+            loss += policy_loss(log_prob, a.tape.output(), b.tape.output(), alpha, &mut a.grad_q, &mut b.grad_q, grad_log_prob);
+            scale(&mut a.grad_q, w);
+            scale(&mut b.grad_q, w);
+        }
+        return loss / w as f32;
+    }
+    for (c, mean) in [&*c1, &*c2].into_iter().zip(&mut means.q) {
+        let first = c.for_policy[0].tape.output();
+        mean.resize(first.rows, first.cols);
+        mean.data.copy_from_slice(&first.data);
+        c.for_policy[1..].iter().for_each(|pass| add_into(mean, pass.tape.output()));
+        scale(mean, w);
+    }
+    let [g1, g2] = &mut means.grad;
+    let loss = policy_loss(log_prob, &means.q[0], &means.q[1], alpha, g1, g2, grad_log_prob);
+    for (c, grad) in [c1, c2].into_iter().zip(&means.grad) {
+        for pass in &mut c.for_policy {
+            pass.grad_q.resize(grad.rows, grad.cols);
+            pass.grad_q.data.copy_from_slice(&grad.data);
+            scale(&mut pass.grad_q, w);
         }
     }
-    loss / w as f32
+    loss
+}
+
+/// `m /= k` elementwise (nothing for k = 1).
+fn scale(m: &mut Matrix, k: usize) {
+    if k > 1 {
+        let k = k as f32;
+        m.data.iter_mut().for_each(|v| *v /= k);
+    }
 }
 
 fn mean(v: &[f32]) -> f32 {

@@ -340,17 +340,81 @@ fn invalid_settings_name_the_field() {
         "concrete.dropout_regularizer"
     );
     assert!(matches!(
-        EnsembleParams { members: 0, policy_critic: coadapt_sac::PolicyCritic::TwinQ }.check(),
+        EnsembleParams { members: 0, ..EnsembleParams::default() }.check(),
         Err(SacError::Invalid {
             field: "members",
             ..
         })
     ));
     assert!(matches!(
-        EnsembleParams { members: 3, policy_critic: coadapt_sac::PolicyCritic::Member(3) }.check(),
+        EnsembleParams { members: 3, policy_critic: coadapt_sac::PolicyCritic::Member(3), ..EnsembleParams::default() }.check(),
         Err(SacError::Invalid {
             field: "policy_critic.member",
             ..
         })
     ));
+}
+
+/// The tensor `name` of a critic's checkpoint.
+fn tensor(tensors: Vec<coadapt_nn::NamedTensor<'_>>, name: &str) -> Vec<f32> {
+    let map = from_safetensors_bytes(&to_safetensors_bytes(&tensors).unwrap()).unwrap();
+    map[name].1.clone()
+}
+
+/// Regression (issue 10 §6): the ensemble's members always followed their critics by Polyak τ,
+/// silently ignoring `sac.hard_target_every`. They now follow as SAC's own targets do.
+#[test]
+fn ensemble_members_follow_sacs_hard_target_copies() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let hard = SacParams { hard_target_every: Some(3), ..sac().into_inner() }.check().unwrap();
+    let mut e = EnsembleCritics::new(&EnsembleParams::default().check().unwrap(), &hard, OBS, ACT, &mut rng);
+    for step in 1..=6 {
+        e.update(&batch, &pi, &mut rng);
+        for k in 0..3 {
+            let net = tensor(e.named_tensors(), &format!("ensemble.{k}.fc0.weight"));
+            let target = tensor(e.named_tensors(), &format!("ensemble.{k}_target.fc0.weight"));
+            assert_eq!(net == target, step % 3 == 0, "member {k} after update {step}");
+        }
+    }
+}
+
+/// `role = "replace"` (the default, the seed's §3.3) makes a member Q_ind's starting point and
+/// needs a member for π_pop; `"beside"` leaves Q_ind to Q_pop and may leave π_pop to SAC's twin.
+#[test]
+fn the_ensembles_role_says_who_reads_it() {
+    use coadapt_sac::{EnsembleRole, PolicyCritic};
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let build = |p: EnsembleParams, rng: &mut ChaCha8Rng| EnsembleCritics::new(&p.check().unwrap(), &sac(), OBS, ACT, rng);
+    let replace = build(EnsembleParams { policy_critic: PolicyCritic::Member(2), ..EnsembleParams::default() }, &mut rng);
+    let (net, target) = replace.individual_critic().expect("a replacing ensemble seeds Q_ind");
+    assert_eq!(net, replace.nets().nth(2).unwrap(), "from the member π_pop reads");
+    assert_eq!(replace.policy_critic(), Some(net));
+    assert_eq!(tensor(replace.named_tensors(), "ensemble.2_target.fc0.weight"), target.layers[0].weight.data);
+    let beside = build(EnsembleParams { role: EnsembleRole::Beside, policy_critic: PolicyCritic::TwinQ, ..EnsembleParams::default() }, &mut rng);
+    assert!(beside.individual_critic().is_none() && beside.policy_critic().is_none(), "nothing reads it but σ");
+    let err = EnsembleParams { policy_critic: PolicyCritic::TwinQ, ..EnsembleParams::default() }.check().unwrap_err();
+    assert!(matches!(err, SacError::Invalid { field: "policy_critic", .. }), "{err}");
+}
+
+/// Regression (issue 10 §6): after a rollback, concrete Q′'s dropout-logit optimiser kept its
+/// full learning rate (`set_lr_scale` scaled only the weights' Adam). At half the rate, the first
+/// step now moves every learned rate about half as far.
+#[test]
+fn a_smaller_learning_rate_also_slows_the_learned_dropout_rates() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let full = QPrimeCritic::new(&concrete_params(), &myopic(), OBS, ACT, &mut rng);
+    let mut half = full.clone();
+    half.set_lr_scale(0.5);
+    let start = full.rates().unwrap();
+    let moved = |mut q: QPrimeCritic| {
+        q.update(&batch, &pi, &mut ChaCha8Rng::seed_from_u64(7));
+        q.rates().unwrap().iter().zip(&start).map(|(a, b)| (a.1 - b.1).abs()).collect::<Vec<f32>>()
+    };
+    let (d_full, d_half) = (moved(full), moved(half));
+    for (f, h) in d_full.iter().zip(&d_half) {
+        // Adam's first step is lr × sign(g) (up to ε): half the rate, half the move.
+        assert!(*f > 0.0 && (h / f - 0.5).abs() < 0.05, "moves {d_full:?} at lr, {d_half:?} at lr/2");
+    }
 }

@@ -1,7 +1,7 @@
 //! The probabilistic SAC critic (MC dropout inside Q1/Q2): its passes, targets and learning.
 
 use coadapt_nn::Matrix;
-use coadapt_sac::{Batch, CriticDropout, CriticMasks, Noise, Passes, Sac, SacParams};
+use coadapt_sac::{Batch, CriticDropout, CriticMasks, Noise, Passes, PolicyReduce, Sac, SacParams, UMode};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -153,4 +153,50 @@ fn the_policy_can_bootstrap_from_another_critic() {
     assert_ne!(l_other.policy, l_twin.policy);
     assert_ne!(other.policy.net, twin.policy.net);
     assert_eq!(other.q1, twin.q1, "the critics' own updates do not depend on the policy's critic");
+}
+
+/// The Adam step count stored under `name` (`adam.q1.step`, …: `[hi, lo]`, hi · 2^24 + lo).
+fn adam_steps(sac: &Sac, name: &str) -> f32 {
+    sac.named_tensors().into_iter().find(|t| t.name == name).map(|t| t.data[0] * 16_777_216.0 + t.data[1]).unwrap()
+}
+
+/// `u_mode = "steps"` (the seed's "more gradient steps"): U critic steps per update, one pass
+/// each, against the same targets; the policy's one step reads the critics before any of them,
+/// so it is the policy of the averaging mode's update. `"average"` (Eq. 3.2) takes one step.
+#[test]
+fn u_steps_are_more_critic_steps_and_the_same_policy_step() {
+    let average = CriticDropout { p: 0.2, loss_passes: 3, ..Default::default() };
+    let steps = CriticDropout { u_mode: UMode::Steps, ..average.clone() };
+    let (mut a, mut s) = (new_sac(&params(Some(average))), new_sac(&params(Some(steps))));
+    let batch = random_batch(&mut ChaCha8Rng::seed_from_u64(10));
+    a.update(&batch, &mut ChaCha8Rng::seed_from_u64(11));
+    s.update(&batch, &mut ChaCha8Rng::seed_from_u64(11));
+    assert_eq!((adam_steps(&a, "adam.q1.step"), adam_steps(&a, "adam.policy.step")), (1.0, 1.0));
+    assert_eq!((adam_steps(&s, "adam.q1.step"), adam_steps(&s, "adam.q2.step"), adam_steps(&s, "adam.policy.step")), (3.0, 3.0, 1.0));
+    assert_eq!(a.policy.net, s.policy.net, "one policy step, from the same critics");
+    assert_ne!(a.q1, s.q1, "three steps move Q1 elsewhere than one");
+}
+
+/// The W policy passes: the seed's loss is α log π − min(mean_w Q1_w, mean_w Q2_w); the mean of
+/// per-pass mins is never above the min of the means, so its loss is never below. With Q2 a
+/// copy of Q1, only the masks decide which arm is the smaller, pass by pass, so the two differ.
+#[test]
+fn the_policy_loss_is_the_min_of_the_pass_means() {
+    let of = |reduce| CriticDropout { p: 0.4, policy: mc(4), policy_reduce: reduce, ..Default::default() };
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    for _ in 0..5 {
+        let batch = random_batch(&mut rng);
+        let seed = rng.random();
+        let twin = |reduce| {
+            let mut sac = new_sac(&params(Some(of(reduce))));
+            sac.q2 = sac.q1.clone();
+            sac
+        };
+        let (mut thesis, mut ours) = (twin(PolicyReduce::MinOfMeans), twin(PolicyReduce::MeanOfMins));
+        let l_thesis = thesis.update(&batch, &mut ChaCha8Rng::seed_from_u64(seed)).policy;
+        let l_ours = ours.update(&batch, &mut ChaCha8Rng::seed_from_u64(seed)).policy;
+        assert!(l_thesis < l_ours, "min of means {l_thesis} vs mean of mins {l_ours}");
+        assert_ne!(thesis.policy.net, ours.policy.net);
+        assert_eq!(thesis.q1, ours.q1, "the critics' own losses do not read the policy passes");
+    }
 }
