@@ -20,6 +20,11 @@ pub struct ReportArgs {
     /// Which evaluation return stands for a design: its best or its last.
     #[arg(long, value_enum, default_value_t = Reward::Best)]
     reward: Reward,
+    /// Start states each point of the μ/σ maps is averaged over, drawn from the run's start
+    /// states (default: the seed's 256; 32, as the `cpu` preset's design search uses, is faster).
+    #[arg(long, value_name = "N", default_value_t = coadapt_report::MAP_STATES,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    map_states: usize,
     /// Also write the summary to this Markdown file (e.g. docs/results/cpu-compare.md), with
     /// links into --out, which must be in the file's folder or below.
     #[arg(long)]
@@ -41,7 +46,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         Reward::Best => RewardPick::Best,
         Reward::Final => RewardPick::Final,
     };
-    let opts = ReportOptions { threshold: args.threshold, reward, markdown: args.markdown.clone() };
+    let opts = ReportOptions { threshold: args.threshold, reward, markdown: args.markdown.clone(), map_states: args.map_states };
     let report = generate(&args.dirs, &args.out, &opts)?;
     if report.partial > 0 || report.missing > 0 {
         eprintln!(

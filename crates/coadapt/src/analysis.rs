@@ -1,12 +1,16 @@
 //! Analyses of finished (or running) runs, read from their run directories only.
 //!
-//! The start-state-variance analysis (the seed's §4.2, Fig. 4.4 and 6.1): is the spread of
-//! Q_pop over start states larger for designs the run never trained on? For every seen design
-//! (the run's history) and as many random unseen ones, Q̄(s, ξ) (Q_pop1 averaged over A policy
-//! actions) on the same N start states; their mean and standard deviation go to
-//! `ssv_seen.csv` and `ssv_unseen.csv` in the run directory, which `coadapt report` draws.
+//! The start-state-variance analysis (the seed's §4.2, Fig. 4.3, 4.4 and 6.1): is the spread
+//! of Q_pop over start states larger for designs the run never trained on? For every seen
+//! design (the run's history) and as many random unseen ones, Q̄(s, ξ) (Q_pop1 averaged over A
+//! policy actions) on the same N start states; their mean and standard deviation go to
+//! `ssv_seen.csv` and `ssv_unseen.csv` in the run directory, each value to `ssv_states.csv`,
+//! and `coadapt report` draws them. It reads the newest checkpoint, or with
+//! [`SsvParams::at_design`] the networks as they were after that many designs (the seed trains
+//! Q on 10 designs, then compares seen and unseen ones), whose files then carry the count in
+//! their name (`ssv_seen-at-design-10.csv`).
 
-use crate::checkpoint;
+use crate::checkpoint::{self, Networks};
 use crate::config::at_least;
 use crate::session::saved_config;
 use crate::fsio::write_atomic;
@@ -14,6 +18,7 @@ use crate::RunError;
 use coadapt_design::sources::mean_and_std;
 use coadapt_design::{sample_rows, StartStateVariance};
 use coadapt_nn::Matrix;
+use coadapt_sac::StartStates;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::fmt::Write as _;
@@ -30,11 +35,14 @@ pub struct SsvParams {
     pub unseen: Option<usize>,
     /// Seed of the states, the unseen designs and the actions.
     pub seed: u64,
+    /// Analyse the networks after this many designs (their design-boundary snapshot), the
+    /// first this many designs being the seen ones; `None`: the newest checkpoint.
+    pub at_design: Option<usize>,
 }
 
 impl Default for SsvParams {
     fn default() -> Self {
-        Self { states: 500, actions: 50, unseen: None, seed: 0 }
+        Self { states: 500, actions: 50, unseen: None, seed: 0, at_design: None }
     }
 }
 
@@ -47,6 +55,9 @@ pub struct SsvRow {
     pub mean: f32,
     /// Population standard deviation of Q̄(s, ξ) over the states.
     pub std: f32,
+    /// Q̄(s, ξ) on each start state, in the order of the draw (the same states for every
+    /// design).
+    pub values: Vec<f32>,
 }
 
 /// What the analysis found and wrote.
@@ -56,45 +67,61 @@ pub struct SsvReport {
     pub seen: Vec<SsvRow>,
     /// The random designs.
     pub unseen: Vec<SsvRow>,
-    /// `ssv_seen.csv` and `ssv_unseen.csv`.
-    pub files: [PathBuf; 2],
+    /// Training episodes the analysed networks had had.
+    pub global_episode: u64,
+    /// `ssv_seen.csv`, `ssv_unseen.csv` and `ssv_states.csv` (with the design count in their
+    /// names for [`SsvParams::at_design`]).
+    pub files: [PathBuf; 3],
 }
 
-/// Runs the analysis on the newest usable checkpoint of the run in `run_dir` (its logs are not
-/// touched) and writes the two CSV files there.
+/// The analysis's file `stem` (`ssv_seen`, …) for the networks after `at_design` designs.
+pub fn ssv_file_name(stem: &str, at_design: Option<usize>) -> String {
+    match at_design {
+        None => format!("{stem}.csv"),
+        Some(k) => format!("{stem}-at-design-{k}.csv"),
+    }
+}
+
+/// Runs the analysis on the newest usable checkpoint of the run in `run_dir`, or on its
+/// snapshot after `p.at_design` designs (its logs are not touched), and writes the three CSV
+/// files there.
 pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, RunError> {
-    for (field, value) in [("states", p.states), ("actions", p.actions), ("unseen", p.unseen.unwrap_or(1))] {
+    for (field, value) in [("states", p.states), ("actions", p.actions), ("unseen", p.unseen.unwrap_or(1)), ("at_design", p.at_design.unwrap_or(1))] {
         at_least(field, value, 1)?;
     }
     let cfg = saved_config(run_dir)?.check()?;
-    let state = checkpoint::read_latest(run_dir, &cfg)?
-        .ok_or_else(|| RunError::corrupt(run_dir, "no checkpoint yet: nothing to analyse"))?;
-    let pool = start_state_pool(&state.buffers);
-    if pool.rows == 0 || state.history.is_empty() {
+    let networks = match p.at_design {
+        Some(k) => checkpoint::read_snapshot(run_dir, &cfg, k)?,
+        None => checkpoint::read_latest(run_dir, &cfg)?
+            .ok_or_else(|| RunError::corrupt(run_dir, "no checkpoint yet: nothing to analyse"))?,
+    };
+    let Networks { pop, start_states, designs: seen, global_episode, .. } = networks;
+    let pool = states_matrix(&start_states);
+    if pool.rows == 0 || seen.is_empty() {
         return Err(RunError::corrupt(run_dir, "the checkpoint holds no start states or designs yet"));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
     let states = sample_rows(&pool, p.states, &mut rng);
-    let seen: Vec<Vec<f32>> = state.history.iter().map(|r| r.xi.clone()).collect();
     let space = cfg.env.design_space();
     let unseen: Vec<Vec<f32>> = (0..p.unseen.unwrap_or(seen.len())).map(|_| space.sample(&mut rng)).collect();
-    let mut source = StartStateVariance::new(&state.pop.policy, &state.pop.q1, p.actions)?;
+    let mut source = StartStateVariance::new(&pop.policy, &pop.q1, p.actions)?;
     let mut rows = |designs: &[Vec<f32>]| -> Vec<SsvRow> {
         designs
             .iter()
             .map(|xi| {
-                let values = source.state_values(&Matrix::from_vec(1, xi.len(), xi.clone()), &states, &mut rng);
+                let values = source.state_values(&Matrix::from_vec(1, xi.len(), xi.clone()), &states, &mut rng).to_vec();
                 let (mean, std) = mean_and_std(values.iter().copied());
-                SsvRow { xi: xi.clone(), mean, std }
+                SsvRow { xi: xi.clone(), mean, std, values }
             })
             .collect()
     };
     let (seen, unseen) = (rows(&seen), rows(&unseen));
-    let files = [run_dir.join("ssv_seen.csv"), run_dir.join("ssv_unseen.csv")];
-    for (file, rows) in files.iter().zip([&seen, &unseen]) {
-        write_atomic(file, csv(rows, space.dim()).as_bytes()).map_err(|e| RunError::io(file, e))?;
+    let files = ["ssv_seen", "ssv_unseen", "ssv_states"].map(|stem| run_dir.join(ssv_file_name(stem, p.at_design)));
+    let texts = [csv(&seen, space.dim()), csv(&unseen, space.dim()), states_csv(&seen, &unseen)];
+    for (file, text) in files.iter().zip(texts) {
+        write_atomic(file, text.as_bytes()).map_err(|e| RunError::io(file, e))?;
     }
-    Ok(SsvReport { seen, unseen, files })
+    Ok(SsvReport { seen, unseen, global_episode, files })
 }
 
 /// `design,xi_0,…,mean,std`, one line per design.
@@ -110,9 +137,27 @@ fn csv(rows: &[SsvRow], dim: usize) -> String {
     out
 }
 
+/// `set,design,state,q`: Q̄(s, ξ) of every design (numbered as in its set's CSV) on every
+/// start state, for the distribution over start states (the seed's Fig. 4.3).
+fn states_csv(seen: &[SsvRow], unseen: &[SsvRow]) -> String {
+    let mut out = String::from("set,design,state,q\n");
+    for (set, rows) in [("seen", seen), ("unseen", unseen)] {
+        for (i, r) in rows.iter().enumerate() {
+            for (s, q) in r.values.iter().enumerate() {
+                writeln!(out, "{set},{i},{s},{q}").expect("writing to a String");
+            }
+        }
+    }
+    out
+}
+
 /// Every start state of the buffers, one per row.
 pub(crate) fn start_state_pool(buffers: &coadapt_sac::ReplayBuffers) -> Matrix {
-    let states = buffers.start_states();
+    states_matrix(buffers.start_states())
+}
+
+/// The start states, one per row.
+fn states_matrix(states: &StartStates) -> Matrix {
     let mut pool = Matrix::zeros(states.len(), states.obs_dim());
     for i in 0..states.len() {
         let (obs, _) = states.get(i).expect("index below len");

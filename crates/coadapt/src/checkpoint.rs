@@ -6,11 +6,21 @@
 //! checkpoints/ckpt-000123/pop.safetensors   population networks (+ Q′ / ensemble) with Adam moments
 //! checkpoints/ckpt-000123/ind.safetensors   individual networks with their Adam moments
 //! checkpoints/ckpt-000123/buffers.bin       individual, population and start-state buffers
+//! checkpoints/ckpt-000123/start_states.bin  the start states again, on their own
 //! checkpoints/ckpt-000123/manifest.json     size and CRC-32C of each file above
+//! snapshots/design-0003/snapshot.json       after the 3rd design: the designs trained on, episode
+//! snapshots/design-0003/pop.safetensors     population networks (+ Q′ / ensemble), no Adam moments
+//! snapshots/design-0003/start_states.bin    the start states of those designs
+//! snapshots/design-0003/manifest.json       size and CRC-32C of each file above
 //! ```
 //! A checkpoint is built in a temp folder and renamed into place, so a folder named
 //! `ckpt-*` is always complete; one whose files do not match their manifest (a torn disk write)
 //! is skipped for the previous one.
+//!
+//! Only the newest `checkpoint.keep` checkpoints are kept; the snapshot of every design boundary
+//! stays (its networks without optimiser moments), so that an analysis can ask what the population networks were after
+//! any design ([`read_snapshot`]). Analyses and the report read [`Networks`] only: never the
+//! buffers (GBs at paper scale) nor the individual networks.
 
 use crate::guard::GuardState;
 use crate::config::ValidConfig;
@@ -18,8 +28,9 @@ use crate::fsio::{crc32c, sync_dir, write_atomic};
 use crate::rundir::{BestDesign, DesignRecord, LogLengths, RunDir};
 use crate::state::{RunState, Streams};
 use crate::RunError;
+use crate::critics::PopCritics;
 use coadapt_nn::{from_safetensors_bytes, to_safetensors_bytes, Matrix, NamedTensor, TensorMap};
-use coadapt_sac::{ReplayBuffers, Sac};
+use coadapt_sac::{ReplayBuffers, Sac, StartStates};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs;
@@ -43,20 +54,51 @@ struct Progress {
 /// Name → (bytes, CRC-32C) of each file of a checkpoint.
 type Manifest = BTreeMap<String, (u64, u32)>;
 
+/// The files a resume reads, in the order [`decode`] takes them.
 const FILES: [&str; 4] = ["state.json", "pop.safetensors", "ind.safetensors", "buffers.bin"];
 
-/// Writes the state as the newest checkpoint and drops the oldest beyond `checkpoint.keep`.
-/// Refuses, leaving the last good checkpoint the newest, when a network or optimiser tensor is
-/// not finite or the disk has too little free space; a write that fails half-way leaves it too.
+/// The start states on their own (they are in `buffers.bin` too, which the resume reads), so
+/// that readers of [`Networks`] need not decode the buffers. Checkpoints written before it
+/// existed lack it: their readers fall back to `buffers.bin`.
+const START_STATES: &str = "start_states.bin";
+
+/// The files of a design-boundary snapshot, in the order [`decode_snapshot`] takes them.
+const SNAPSHOT_FILES: [&str; 3] = ["snapshot.json", "pop.safetensors", START_STATES];
+
+/// Folder of the design-boundary snapshots in a run directory: beside `checkpoints/`, whose
+/// every folder is a checkpoint.
+pub const SNAPSHOTS: &str = "snapshots";
+
+/// Writes the state as the newest checkpoint and drops the oldest beyond `checkpoint.keep`; at
+/// a design boundary it first writes that design's snapshot. Refuses, leaving the last good
+/// checkpoint the newest, when a network or optimiser tensor is not finite or the disk has too
+/// little free space; a write that fails half-way leaves it too.
 pub fn save(dir: &mut RunDir, cfg: &ValidConfig, s: &mut RunState) -> Result<(), RunError> {
     let logs = dir.sync_logs()?;
     let root = dir.path("checkpoints");
     let name = format!("ckpt-{:06}", s.global_episode);
     let files = encode(s, logs)?;
+    let snapshot = if at_design_boundary(cfg, s) { encode_snapshot(s)? } else { Vec::new() };
     fs::create_dir_all(&root).map_err(|e| RunError::io(&root, e))?;
-    check_free_space(&root, files.iter().map(|(_, bytes)| bytes.len() as u64).sum())?;
+    check_free_space(&root, files.iter().chain(&snapshot).map(|(_, bytes)| bytes.len() as u64).sum())?;
+    // The snapshot first: a kill between the two leaves the older checkpoint the newest, so
+    // the resumed run trains the design again and writes the same snapshot again.
+    if !snapshot.is_empty() {
+        write_checkpoint_dir(&dir.path(SNAPSHOTS), &snapshot_name(s.history.len()), &snapshot)?;
+    }
     write_checkpoint_dir(&root, &name, &files)?;
     rotate(&root, cfg.checkpoint.keep)
+}
+
+/// Every episode of the newest design is done (the loop's own boundary test; a save after an
+/// interrupt or a rollback can land there too, and then rewrites the same snapshot).
+fn at_design_boundary(cfg: &ValidConfig, s: &RunState) -> bool {
+    !s.history.is_empty() && s.episode >= cfg.designs.episodes_for(s.history.len() - 1)
+}
+
+/// Folder name of the snapshot after `designs` designs.
+fn snapshot_name(designs: usize) -> String {
+    format!("design-{designs:04}")
 }
 
 /// Free space a checkpoint of `bytes` needs: its files, plus a tenth and 1 MiB for the file
@@ -109,8 +151,41 @@ fn encode(s: &RunState, logs: LogLengths) -> Result<Vec<(&'static str, Vec<u8>)>
     let ind = to_safetensors_bytes(&ind_tensors)?;
     let mut buffers = Vec::new();
     s.buffers.write_to(&mut buffers)?;
-    Ok(vec![(FILES[0], state), (FILES[1], pop), (FILES[2], ind), (FILES[3], buffers)])
+    let start_states = encode_start_states(s.buffers.start_states())?;
+    Ok(vec![(FILES[0], state), (FILES[1], pop), (FILES[2], ind), (FILES[3], buffers), (START_STATES, start_states)])
 }
+
+fn encode_start_states(states: &StartStates) -> Result<Vec<u8>, RunError> {
+    let mut bytes = Vec::new();
+    states.write_to(&mut bytes)?;
+    Ok(bytes)
+}
+
+/// snapshot.json: what the networks of a snapshot had been trained on.
+#[derive(Serialize, Deserialize)]
+struct SnapshotInfo {
+    /// ξ of every design trained on, in order.
+    designs: Vec<Vec<f32>>,
+    /// Training episodes done by then.
+    global_episode: u64,
+}
+
+/// The bytes of each snapshot file: the population networks without their Adam moments (an
+/// analysis never trains), so its networks take less than half of `pop.safetensors`.
+fn encode_snapshot(s: &RunState) -> Result<Vec<(&'static str, Vec<u8>)>, RunError> {
+    let info = SnapshotInfo { designs: s.history.iter().map(|r| r.xi.clone()).collect(), global_episode: s.global_episode };
+    let info = serde_json::to_vec_pretty(&info).expect("snapshot info always serializes");
+    let mut tensors = s.pop.named_tensors();
+    tensors.extend(s.critics.named_tensors());
+    tensors.retain(|t| !t.name.starts_with(ADAM_PREFIX));
+    refuse_non_finite(SNAPSHOT_FILES[1], &tensors)?;
+    let pop = to_safetensors_bytes(&tensors)?;
+    let start_states = encode_start_states(s.buffers.start_states())?;
+    Ok(vec![(SNAPSHOT_FILES[0], info), (SNAPSHOT_FILES[1], pop), (SNAPSHOT_FILES[2], start_states)])
+}
+
+/// Prefix of every optimiser tensor's name (`adam.q1.exp_avg…`, `adam.ensemble.0…`).
+const ADAM_PREFIX: &str = "adam.";
 
 /// Builds the checkpoint in a temp folder and renames it into place; on failure the temp
 /// folder is removed and the checkpoints already there are untouched.
@@ -180,7 +255,7 @@ fn checkpoint_names(root: &Path) -> Result<Vec<String>, RunError> {
 /// when the run has no checkpoint yet.
 pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
     let root = dir.path("checkpoints");
-    let Some(Found { state, logs, damaged }) = newest_usable(&root, cfg)? else { return Ok(None) };
+    let Some(((state, logs), damaged)) = newest(&root, |path| load(path, cfg))? else { return Ok(None) };
     dir.verify_results(&state.history, &logs)?;
     for (bad, why) in &damaged {
         set_aside(&root, bad)?;
@@ -190,28 +265,136 @@ pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunStat
     Ok(Some(state))
 }
 
-/// The newest usable checkpoint of the run in `run_dir`, read only: nothing in the run
-/// directory changes (for analyses of a finished or running run).
-pub fn read_latest(run_dir: &Path, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
-    Ok(newest_usable(&run_dir.join("checkpoints"), cfg)?.map(|found| found.state))
+/// The population networks of a checkpoint or snapshot, with the start states and the designs
+/// they had seen: all that the analyses and the report's maps read.
+pub struct Networks {
+    /// Population networks (Q_pop, π_pop); a snapshot's optimiser state is a fresh one.
+    pub pop: Sac,
+    /// The population's extra critics (Q′, ensemble).
+    pub critics: PopCritics,
+    /// The first state of every training episode so far.
+    pub start_states: StartStates,
+    /// ξ of every design so far, in order (in a checkpoint taken mid-design, the current one
+    /// last).
+    pub designs: Vec<Vec<f32>>,
+    /// Training episodes done.
+    pub global_episode: u64,
 }
 
-/// The newest usable checkpoint, the log lengths it was written at, and the newer damaged
-/// ones with what is wrong with them.
-struct Found {
-    state: RunState,
-    logs: LogLengths,
-    damaged: Vec<(String, String)>,
+/// The networks of the newest usable checkpoint of the run in `run_dir`, read only: nothing in
+/// the run directory changes (for analyses of a finished or running run). Reads state.json,
+/// pop.safetensors and start_states.bin, or buffers.bin in a checkpoint older than that file.
+/// `None` when the run has no checkpoint yet.
+pub fn read_latest(run_dir: &Path, cfg: &ValidConfig) -> Result<Option<Networks>, RunError> {
+    Ok(newest(&run_dir.join("checkpoints"), |path| read_checkpoint_networks(path, cfg))?.map(|(networks, _)| networks))
 }
 
-/// The newest checkpoint under `root` whose files match their manifest; an error when every
-/// one is damaged.
-fn newest_usable(root: &Path, cfg: &ValidConfig) -> Result<Option<Found>, RunError> {
+/// The networks after the first `designs` designs (1: after the first), from the run's
+/// snapshot of that design boundary; a usage error naming `at_design` when there is none.
+pub fn read_snapshot(run_dir: &Path, cfg: &ValidConfig, designs: usize) -> Result<Networks, RunError> {
+    let available = snapshot_designs(run_dir)?;
+    if !available.contains(&designs) {
+        let allowed = match (available.first(), available.last()) {
+            (Some(first), Some(last)) => format!("the run has snapshots after designs {first} to {last}"),
+            _ => format!("the run has no snapshot in {SNAPSHOTS}/ (written at design boundaries since this version)"),
+        };
+        return Err(crate::ConfigError::Range { field: "at_design".into(), value: designs.to_string(), allowed }.into());
+    }
+    let path = run_dir.join(SNAPSHOTS).join(snapshot_name(designs));
+    let files = read_listed(&path, &read_manifest(&path)?, &SNAPSHOT_FILES)?;
+    let networks = decode_snapshot(&path, &files, cfg)?;
+    if networks.designs.len() != designs {
+        let why = format!("{} designs in a snapshot named after {designs}", networks.designs.len());
+        return Err(RunError::corrupt(&path.join(SNAPSHOT_FILES[0]), why));
+    }
+    Ok(networks)
+}
+
+/// The design counts that have a snapshot, ascending (a temp folder of a write in progress is
+/// not one).
+pub fn snapshot_designs(run_dir: &Path) -> Result<Vec<usize>, RunError> {
+    let root = run_dir.join(SNAPSHOTS);
+    let mut designs: Vec<usize> = match fs::read_dir(&root) {
+        Ok(entries) => entries
+            .filter_map(|e| e.ok()?.file_name().into_string().ok()?.strip_prefix("design-")?.parse().ok())
+            .collect(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => return Err(RunError::io(&root, e)),
+    };
+    designs.sort_unstable();
+    Ok(designs)
+}
+
+/// A checkpoint's networks, start states and designs, without decoding its buffers (unless it
+/// predates `start_states.bin`) or its individual networks.
+fn read_checkpoint_networks(path: &Path, cfg: &ValidConfig) -> Result<Networks, RunError> {
+    let manifest = read_manifest(path)?;
+    let states_file = if manifest.contains_key(START_STATES) { START_STATES } else { FILES[3] };
+    let files = read_listed(path, &manifest, &[FILES[0], FILES[1], states_file])?;
+    let corrupt = |name: &str| {
+        let file = path.join(name);
+        move |e: String| RunError::corrupt(&file, e)
+    };
+    let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| corrupt(FILES[0])(e.to_string()))?;
+    let (pop, critics) = load_pop(cfg, &files[1]).map_err(corrupt(FILES[1]))?;
+    check_progress(&progress, cfg, pop.obs_dim()).map_err(corrupt(FILES[0]))?;
+    let start_states = if states_file == START_STATES {
+        StartStates::read_from(&mut files[2].as_slice())
+    } else {
+        ReplayBuffers::read_from(&mut files[2].as_slice(), cfg.replay()).map(|b| b.start_states().clone())
+    };
+    let start_states = start_states.map_err(|e| corrupt(states_file)(e.to_string()))?;
+    check_start_states(&start_states, pop.obs_dim()).map_err(corrupt(states_file))?;
+    let designs = progress.history.into_iter().map(|r| r.xi).collect();
+    Ok(Networks { pop, critics, start_states, designs, global_episode: progress.global_episode })
+}
+
+/// A snapshot's networks from its files, in [`SNAPSHOT_FILES`] order; an error names the file
+/// at fault.
+fn decode_snapshot(path: &Path, files: &[Vec<u8>], cfg: &ValidConfig) -> Result<Networks, RunError> {
+    let corrupt = |i: usize| move |e: String| RunError::corrupt(&path.join(SNAPSHOT_FILES[i]), e);
+    let info: SnapshotInfo = serde_json::from_slice(&files[0]).map_err(|e| corrupt(0)(e.to_string()))?;
+    let space = cfg.env.design_space();
+    for (i, xi) in info.designs.iter().enumerate() {
+        space.check(xi).map_err(|e| corrupt(0)(format!("design {}: {e}", i + 1)))?;
+    }
+    let (pop, critics) = load_pop(cfg, &files[1]).map_err(corrupt(1))?;
+    let start_states = StartStates::read_from(&mut files[2].as_slice()).map_err(|e| corrupt(2)(e.to_string()))?;
+    check_start_states(&start_states, pop.obs_dim()).map_err(corrupt(2))?;
+    Ok(Networks { pop, critics, start_states, designs: info.designs, global_episode: info.global_episode })
+}
+
+fn check_start_states(states: &StartStates, obs_dim: usize) -> Result<(), String> {
+    if states.obs_dim() != obs_dim {
+        return Err(format!("start states of {} columns, the env observes {obs_dim}", states.obs_dim()));
+    }
+    Ok(())
+}
+
+/// The population networks and extra critics of the run's config, loaded from the tensors of
+/// a `pop.safetensors`; tensors it lacks (a snapshot leaves out the Adam moments) keep their
+/// fresh values, as an analysis never trains.
+fn load_pop(cfg: &ValidConfig, bytes: &[u8]) -> Result<(Sac, PopCritics), String> {
+    let RunState { mut pop, mut critics, .. } = RunState::new(cfg);
+    let mut tensors = finite_tensors(bytes)?;
+    for t in pop.named_tensors().into_iter().chain(critics.named_tensors()) {
+        tensors.entry(t.name).or_insert_with(|| (t.shape, t.data.to_vec()));
+    }
+    pop.load_named(&tensors).and_then(|()| critics.load_named(&tensors)).map_err(|e| e.to_string())?;
+    Ok((pop, critics))
+}
+
+/// The newest folder under `root` that `read` accepts, and the newer ones it refused with
+/// why; an error when it refuses every one.
+fn newest<T>(
+    root: &Path,
+    read: impl Fn(&Path) -> Result<T, RunError>,
+) -> Result<Option<(T, Vec<(String, String)>)>, RunError> {
     let mut names = checkpoint_names(root)?;
     let mut damaged: Vec<(String, String)> = Vec::new();
     while let Some(name) = names.pop() {
-        match load(&root.join(&name), cfg) {
-            Ok((state, logs)) => return Ok(Some(Found { state, logs, damaged })),
+        match read(&root.join(&name)) {
+            Ok(found) => return Ok(Some((found, damaged))),
             Err(e) => damaged.push((name, e.to_string())),
         }
     }
@@ -309,12 +492,22 @@ fn finite_tensors(bytes: &[u8]) -> Result<TensorMap, String> {
 
 /// Reads the checkpoint's files, in [`FILES`] order, after checking them against the manifest.
 fn read_verified(path: &Path) -> Result<Vec<Vec<u8>>, RunError> {
-    let read = |name: &str| fs::read(path.join(name)).map_err(|e| RunError::io(&path.join(name), e));
-    let manifest: Manifest = serde_json::from_slice(&read("manifest.json")?).map_err(|e| RunError::corrupt(path, e))?;
-    FILES
+    read_listed(path, &read_manifest(path)?, &FILES)
+}
+
+/// The manifest of the checkpoint or snapshot at `path`.
+fn read_manifest(path: &Path) -> Result<Manifest, RunError> {
+    let file = path.join("manifest.json");
+    let bytes = fs::read(&file).map_err(|e| RunError::io(&file, e))?;
+    serde_json::from_slice(&bytes).map_err(|e| RunError::corrupt(path, e))
+}
+
+/// Reads the files `names` at `path`, in that order, each checked against `manifest`.
+fn read_listed(path: &Path, manifest: &Manifest, names: &[&str]) -> Result<Vec<Vec<u8>>, RunError> {
+    names
         .iter()
         .map(|&name| {
-            let bytes = read(name)?;
+            let bytes = fs::read(path.join(name)).map_err(|e| RunError::io(&path.join(name), e))?;
             let expected = manifest.get(name).ok_or_else(|| RunError::corrupt(path, format!("{name} not in manifest")))?;
             if (bytes.len() as u64, crc32c(&bytes)) != *expected {
                 return Err(RunError::corrupt(path, format!("{name} does not match its checksum (torn write?)")));
@@ -499,35 +692,95 @@ mod tests {
     }
 
     /// A full disk (or a read-only folder) at any step of the writer: the checkpoints already
-    /// there stay readable, the newest one is the last that completed, no temp folder is left.
+    /// there stay readable, the newest one is the last that completed, no temp folder is left;
+    /// the design's snapshot, written first, is whole or absent.
     #[test]
     fn a_write_failing_at_any_step_keeps_the_last_good_checkpoint() {
         let cfg = smoke();
         let mut failed_steps = 0;
         for step in 0.. {
             let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1, 2]);
-            set_episodes(&mut s, &cfg, 3);
+            set_episodes(&mut s, &cfg, 3); // the end of the first design: a snapshot too
             fail_at_step(step);
             let result = save(&mut dir, &cfg, &mut s);
             STEPS_BEFORE_FAULT.set(None);
             let Err(err) = result else { break };
             failed_steps += 1;
             assert!(err.to_string().contains("injected: no space left on device"), "step {step}: {err}");
+            for folder in ["checkpoints", SNAPSHOTS] {
+                let leftovers: Vec<String> = fs::read_dir(dir.path(folder))
+                    .map(|d| d.map(|e| e.unwrap().file_name().into_string().unwrap()).filter(|n| n.starts_with('.')).collect())
+                    .unwrap_or_default();
+                assert!(leftovers.is_empty(), "step {step}: {folder}/{leftovers:?}");
+            }
             let root = dir.path("checkpoints");
-            let leftovers: Vec<String> = fs::read_dir(&root)
-                .unwrap()
-                .map(|e| e.unwrap().file_name().into_string().unwrap())
-                .filter(|n| n.starts_with('.'))
-                .collect();
-            assert!(leftovers.is_empty(), "step {step}: {leftovers:?}");
             for name in checkpoint_names(&root).unwrap() {
                 read_verified(&root.join(&name)).unwrap_or_else(|e| panic!("step {step}: {name}: {e}"));
             }
-            // Steps 0–6 come before the rename that publishes checkpoint 3.
-            let expected = if step <= 6 { 2 } else { 3 };
+            // Steps 0–6 write the snapshot (create, three files, manifest, rename, folder
+            // sync), 7–15 the checkpoint, whose rename is step 14; 16 is the rotation.
+            let snapshot = read_snapshot(dir.root(), &cfg, 1);
+            assert_eq!(snapshot.is_ok(), step >= 6, "failure at step {step}: {:?}", snapshot.err());
+            let expected = if step <= 13 { 2 } else { 3 };
             assert_eq!(newest_episode(&mut dir, &cfg), expected, "failure at step {step}");
         }
-        assert_eq!(failed_steps, 9, "create, four files, manifest, rename, folder sync, rotation");
+        assert_eq!(failed_steps, 17, "snapshot: create, three files, manifest, rename, sync; checkpoint: create, five files, manifest, rename, sync; rotation");
+    }
+
+    /// A save inside a design writes no snapshot; the one at its end writes the snapshot of
+    /// that design, with the population networks as they are then, less the Adam moments.
+    #[test]
+    fn a_snapshot_is_written_at_design_boundaries_only_and_holds_the_networks() {
+        let cfg = smoke();
+        let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1, 2]);
+        assert_eq!(snapshot_designs(dir.root()).unwrap(), Vec::<usize>::new(), "episodes 1 and 2 of 3: inside the design");
+        set_episodes(&mut s, &cfg, 3);
+        s.buffers.start_design(&s.history[0].xi).unwrap();
+        s.buffers.push_start_state(&vec![0.25; s.pop.obs_dim()]).unwrap();
+        save(&mut dir, &cfg, &mut s).unwrap();
+        assert_eq!(snapshot_designs(dir.root()).unwrap(), [1]);
+        let snapshot = read_snapshot(dir.root(), &cfg, 1).unwrap();
+        assert_eq!(snapshot.designs, [s.history[0].xi.clone()]);
+        assert_eq!((snapshot.global_episode, &snapshot.start_states), (3, s.buffers.start_states()));
+        let weights = |sac: &Sac| owned(sac.named_tensors().into_iter().filter(|t| !t.name.starts_with(ADAM_PREFIX)).collect());
+        assert_eq!(weights(&snapshot.pop), weights(&s.pop));
+        let size = |path: std::path::PathBuf| fs::metadata(path).unwrap().len();
+        let (snap, full) = (size(dir.path("snapshots/design-0001/pop.safetensors")), size(dir.path("checkpoints/ckpt-000003/pop.safetensors")));
+        assert!(2 * snap < full, "no optimiser moments in a snapshot: {snap} bytes against {full}");
+        let err = read_snapshot(dir.root(), &cfg, 2).err().expect("no snapshot after design 2").to_string();
+        assert!(err.contains("at_design = 2") && err.contains("after designs 1 to 1"), "{err}");
+    }
+
+    /// What the report and the analyses read of a checkpoint: the start states from their own
+    /// file (buffers.bin is not opened), and from buffers.bin in a checkpoint older than that
+    /// file, whose manifest does not list it.
+    #[test]
+    fn the_networks_are_read_without_the_buffers_and_from_checkpoints_older_than_start_states_bin() {
+        let cfg = smoke();
+        let (tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[]);
+        set_episodes(&mut s, &cfg, 2);
+        s.buffers.start_design(&s.history[0].xi).unwrap();
+        for v in [0.5, -1.5] {
+            s.buffers.push_start_state(&vec![v; s.pop.obs_dim()]).unwrap();
+        }
+        dir.write_designs(&s.history).unwrap();
+        save(&mut dir, &cfg, &mut s).unwrap();
+        let ckpt = dir.path("checkpoints/ckpt-000002");
+        let whole = fs::read(ckpt.join(FILES[3])).unwrap();
+        fs::remove_file(ckpt.join(FILES[3])).unwrap();
+        let read = read_latest(tmp.path(), &cfg).unwrap().expect("a checkpoint");
+        assert_eq!(&read.start_states, s.buffers.start_states());
+        assert_eq!((read.designs, read.global_episode), (vec![s.history[0].xi.clone()], 2));
+        assert_eq!(owned(read.pop.named_tensors()), owned(s.pop.named_tensors()), "a checkpoint's networks load with their optimisers");
+
+        // As written before start_states.bin existed.
+        fs::write(ckpt.join(FILES[3]), &whole).unwrap();
+        fs::remove_file(ckpt.join(START_STATES)).unwrap();
+        let mut manifest = read_manifest(&ckpt).unwrap();
+        manifest.remove(START_STATES);
+        fs::write(ckpt.join("manifest.json"), serde_json::to_vec(&manifest).unwrap()).unwrap();
+        assert_eq!(&read_latest(tmp.path(), &cfg).unwrap().unwrap().start_states, s.buffers.start_states());
+        assert_eq!(load_latest(&mut dir, &cfg).unwrap().unwrap().buffers, s.buffers, "and it still resumes");
     }
 
     /// Bug: checkpoints were ordered by name, so past episode 999 999 `ckpt-1000000` sorted

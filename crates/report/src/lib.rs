@@ -34,8 +34,11 @@ use figures::Ctx;
 use page::{Item, Section, Table, Writer};
 use std::path::{Path, PathBuf};
 
+/// Start states of the μ/σ maps by default: the seed's number (Fig. 4.11/4.12).
+pub const MAP_STATES: usize = 256;
+
 /// What the user can choose.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ReportOptions {
     /// Reward threshold of the "designs to reach" column; `None`: 80 % of the median final
     /// best-so-far of all runs of the body.
@@ -45,6 +48,14 @@ pub struct ReportOptions {
     /// Also write the summary to this file (e.g. `docs/results/cpu-compare.md`), its figure
     /// links relative to the file's folder, which must hold `out`.
     pub markdown: Option<PathBuf>,
+    /// Start states each point of the μ/σ maps averages over ([`MAP_STATES`] by default).
+    pub map_states: usize,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        Self { threshold: None, reward: RewardPick::default(), markdown: None, map_states: MAP_STATES }
+    }
 }
 
 /// Why the report could not be written.
@@ -160,7 +171,7 @@ fn sections(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Result<Vec<Section>, Re
             no_runs,
         ),
         Section::new(
-            "8. Start-state variance, seen vs unseen designs (Fig. 4.4, 6.1)",
+            "8. Start-state variance, seen vs unseen designs (Fig. 4.3, 4.4, 6.1)",
             figures::ssv::figures(ctx)?,
             || "no run has ssv_seen.csv / ssv_unseen.csv (written by the start-state-variance analysis)".into(),
         ),

@@ -1,6 +1,7 @@
 //! Reading run directories into typed data, tolerantly: whatever is missing or damaged is
 //! recorded in [`RunData::problems`] (and shown in the report), never a panic, never dropped.
 
+use coadapt::analysis::ssv_file_name;
 use coadapt::rundir::BestDesign;
 use coadapt::{Config, DesignKind, DesignRecord};
 use std::collections::BTreeMap;
@@ -27,6 +28,32 @@ pub struct SsvRow {
     pub std: f64,
 }
 
+/// Q̄(s, ξ) of one design on each start state of an analysis (a block of `ssv_states.csv`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateValues {
+    /// A seen design (else an unseen one).
+    pub seen: bool,
+    /// Its row in `ssv_seen.csv` / `ssv_unseen.csv` (from 0).
+    pub design: usize,
+    /// Q̄ on each start state, in the order of the draw.
+    pub q: Vec<f64>,
+}
+
+/// One start-state-variance analysis of a run: `ssv_seen.csv`, `ssv_unseen.csv`,
+/// `ssv_states.csv`, or the same with `-at-design-K` in their names.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SsvAnalysis {
+    /// The design count whose snapshot it analysed (`--at-design K`); `None`: the run's newest
+    /// checkpoint.
+    pub at_design: Option<usize>,
+    /// `ssv_seen*.csv`, empty when absent.
+    pub seen: Vec<SsvRow>,
+    /// `ssv_unseen*.csv`, empty when absent.
+    pub unseen: Vec<SsvRow>,
+    /// `ssv_states*.csv`, empty when absent (written since the seed's Fig. 4.3 is drawn).
+    pub states: Vec<StateValues>,
+}
+
 /// A run directory as far as it could be read.
 #[derive(Clone, Debug)]
 pub struct RunData {
@@ -46,10 +73,8 @@ pub struct RunData {
     pub done: bool,
     /// Everything missing or damaged, in words (empty for a complete run).
     pub problems: Vec<String>,
-    /// `ssv_seen.csv`, when the start-state-variance analysis wrote it.
-    pub ssv_seen: Option<Vec<SsvRow>>,
-    /// `ssv_unseen.csv`.
-    pub ssv_unseen: Option<Vec<SsvRow>>,
+    /// The start-state-variance analyses found, by design count, the newest checkpoint's last.
+    pub ssv: Vec<SsvAnalysis>,
 }
 
 impl RunData {
@@ -213,8 +238,7 @@ pub fn read_run(dir: &Path, label: &str) -> RunData {
     if let Some(cfg) = &config {
         check_budget(cfg, &designs, done, &mut problems);
     }
-    let ssv_seen = read_ssv(dir, "ssv_seen.csv", &mut problems);
-    let ssv_unseen = read_ssv(dir, "ssv_unseen.csv", &mut problems);
+    let ssv = read_ssv_analyses(dir, &mut problems);
     RunData {
         dir: dir.to_path_buf(),
         label: label.to_string(),
@@ -224,8 +248,7 @@ pub fn read_run(dir: &Path, label: &str) -> RunData {
         best,
         done,
         problems,
-        ssv_seen,
-        ssv_unseen,
+        ssv,
     }
 }
 
@@ -411,16 +434,78 @@ fn parse_metric_line(line: &str) -> Option<MetricRow> {
     Some(MetricRow { step, values })
 }
 
-/// A start-state-variance CSV of the run ([`parse_ssv`]). Absent file: `None`, not a problem.
-fn read_ssv(dir: &Path, name: &str, problems: &mut Vec<String>) -> Option<Vec<SsvRow>> {
-    let text = std::fs::read_to_string(dir.join(name)).ok()?;
-    match parse_ssv(&text) {
-        Ok(rows) => Some(rows),
-        Err(why) => {
-            problems.push(format!("{name}: {why}"));
-            None
+/// Every start-state-variance analysis in the run directory: one per `ssv_seen*.csv` or
+/// `ssv_unseen*.csv` name, in order of design count, the newest checkpoint's (no count) last.
+fn read_ssv_analyses(dir: &Path, problems: &mut Vec<String>) -> Vec<SsvAnalysis> {
+    let names: Vec<String> = std::fs::read_dir(dir)
+        .map(|d| d.filter_map(|e| e.ok()?.file_name().into_string().ok()).collect())
+        .unwrap_or_default();
+    let mut counts: Vec<Option<usize>> = names.iter().filter_map(|n| ssv_design_count(n)).collect();
+    counts.sort_by_key(|k| k.unwrap_or(usize::MAX));
+    counts.dedup();
+    counts
+        .into_iter()
+        .map(|at_design| {
+            let read = |stem: &str| {
+                let name = ssv_file_name(stem, at_design);
+                std::fs::read_to_string(dir.join(&name)).ok().map(|text| (name, text))
+            };
+            let (seen, unseen, states) = (read("ssv_seen"), read("ssv_unseen"), read("ssv_states"));
+            let mut rows = |file: Option<(String, String)>| {
+                file.map_or_else(Vec::new, |(name, text)| {
+                    parse_ssv(&text).unwrap_or_else(|why| {
+                        problems.push(format!("{name}: {why}"));
+                        Vec::new()
+                    })
+                })
+            };
+            let (seen, unseen) = (rows(seen), rows(unseen));
+            let states = states.map_or_else(Vec::new, |(name, text)| {
+                parse_ssv_states(&text).unwrap_or_else(|why| {
+                    problems.push(format!("{name}: {why}"));
+                    Vec::new()
+                })
+            });
+            SsvAnalysis { at_design, seen, unseen, states }
+        })
+        .collect()
+}
+
+/// `Some(None)` for `ssv_seen.csv` / `ssv_unseen.csv`, `Some(Some(K))` for their
+/// `-at-design-K` forms, `None` for any other name.
+fn ssv_design_count(name: &str) -> Option<Option<usize>> {
+    let stem = name.strip_suffix(".csv")?;
+    let rest = stem.strip_prefix("ssv_seen").or_else(|| stem.strip_prefix("ssv_unseen"))?;
+    match rest {
+        "" => Some(None),
+        _ => Some(Some(rest.strip_prefix("-at-design-")?.parse().ok()?)),
+    }
+}
+
+/// Parses `ssv_states.csv` (`set,design,state,q`): one block of values per design, the
+/// states in file order.
+pub fn parse_ssv_states(text: &str) -> Result<Vec<StateValues>, String> {
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header = lines.next().ok_or("empty")?;
+    if header.trim() != "set,design,state,q" {
+        return Err(format!("unexpected header `{header}`"));
+    }
+    let mut blocks: Vec<StateValues> = Vec::new();
+    for (n, line) in lines.enumerate() {
+        let bad = || format!("line {}: `{line}` is not set,design,state,q", n + 2);
+        let [set, design, _state, q] = line.split(',').map(str::trim).collect::<Vec<_>>()[..] else { return Err(bad()) };
+        let seen = match set {
+            "seen" => true,
+            "unseen" => false,
+            _ => return Err(bad()),
+        };
+        let (design, q): (usize, f64) = (design.parse().map_err(|_| bad())?, q.parse().map_err(|_| bad())?);
+        match blocks.last_mut() {
+            Some(b) if b.seen == seen && b.design == design => b.q.push(q),
+            _ => blocks.push(StateValues { seen, design, q: vec![q] }),
         }
     }
+    Ok(blocks)
 }
 
 /// Parses a start-state-variance CSV: the std column (`std`, `sigma`, or any name containing
@@ -506,5 +591,30 @@ mod tests {
         let rows = parse_ssv("design,q_std\n0,0.1\n").unwrap();
         assert_eq!(rows[0].std, 0.1);
         assert!(parse_ssv("a,b\n1,2\n").is_err());
+    }
+
+    #[test]
+    fn ssv_states_csv_reads_into_one_block_per_design() {
+        let text = "set,design,state,q\nseen,0,0,1.5\nseen,0,1,2\nseen,1,0,-1\nunseen,0,0,4\n";
+        let blocks = parse_ssv_states(text).unwrap();
+        assert_eq!(
+            blocks,
+            [
+                StateValues { seen: true, design: 0, q: vec![1.5, 2.0] },
+                StateValues { seen: true, design: 1, q: vec![-1.0] },
+                StateValues { seen: false, design: 0, q: vec![4.0] },
+            ]
+        );
+        assert!(parse_ssv_states("set,design,state,q\nother,0,0,1\n").unwrap_err().contains("line 2"));
+        assert!(parse_ssv_states("design,q\n").is_err());
+    }
+
+    #[test]
+    fn analyses_at_a_design_count_are_told_apart_from_the_newest() {
+        assert_eq!(ssv_design_count("ssv_seen.csv"), Some(None));
+        assert_eq!(ssv_design_count("ssv_unseen-at-design-10.csv"), Some(Some(10)));
+        for other in ["ssv_states.csv", "ssv_seen-at-design-x.csv", "ssv_seen.csv.tmp", "designs.csv"] {
+            assert_eq!(ssv_design_count(other), None, "{other}");
+        }
     }
 }

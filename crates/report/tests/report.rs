@@ -5,6 +5,7 @@
 
 use coadapt::{Config, session};
 use coadapt::analysis::{SsvParams, start_state_variance};
+use coadapt_report::page::num;
 use coadapt_report::{ReportOptions, generate};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -47,9 +48,18 @@ fn fixture() -> &'static Fixture {
         }
         make_partial(&sweep.join("baseline/half-cheetah/seed-2"));
         std::fs::create_dir_all(sweep.join("baseline/half-cheetah/seed-3")).unwrap();
-        // The start-state-variance analysis, as `coadapt analyze start-state-variance` runs it.
-        let ssv = SsvParams { states: 40, actions: 5, unseen: Some(12), seed: 0 };
+        // The start-state-variance analysis, as `coadapt analyze start-state-variance` runs it,
+        // on the newest checkpoint and after the first design.
+        let ssv = SsvParams { states: 40, actions: 5, unseen: Some(12), seed: 0, at_design: None };
         start_state_variance(&sweep.join("baseline/half-cheetah/seed-0"), &ssv).unwrap();
+        start_state_variance(&sweep.join("baseline/half-cheetah/seed-0"), &SsvParams { at_design: Some(1), ..ssv }).unwrap();
+        // The report reads the checkpoints' networks and start states, never their buffers.
+        for seed in 0..3 {
+            let root = sweep.join(format!("baseline/half-cheetah/seed-{seed}/checkpoints"));
+            for ckpt in std::fs::read_dir(root).unwrap() {
+                std::fs::remove_file(ckpt.unwrap().path().join("buffers.bin")).unwrap();
+            }
+        }
         let out = root.join("report");
         let report = generate(std::slice::from_ref(&sweep), &out, &ReportOptions::default()).unwrap();
         Fixture { sweep, out, report }
@@ -79,6 +89,11 @@ fn every_figure_is_written_and_readable() {
         "sigma-change-baseline.svg",
         "best-baseline.gif",
         "ssv-baseline_half-cheetah_seed-0.svg",
+        "ssv-mean-baseline_half-cheetah_seed-0.svg",
+        "ssv-states-baseline_half-cheetah_seed-0.svg",
+        "ssv-baseline_half-cheetah_seed-0-at-design-1.svg",
+        "ssv-mean-baseline_half-cheetah_seed-0-at-design-1.svg",
+        "ssv-states-baseline_half-cheetah_seed-0-at-design-1.svg",
         "gallery/baseline_half-cheetah_seed-0/design-003.svg",
     ] {
         assert!(sources.iter().any(|s| s == name), "{name} not shown; shown: {sources:?}");
@@ -97,7 +112,7 @@ fn every_figure_is_written_and_readable() {
     assert!(png.starts_with(b"\x89PNG"));
     assert_eq!(f.report.runs, 3);
     assert_eq!(f.report.missing, 1);
-    assert!(f.report.figures >= 9, "{} figures", f.report.figures);
+    assert!(f.report.figures >= 14, "{} figures", f.report.figures);
 }
 
 #[test]
@@ -152,6 +167,73 @@ fn sections_without_data_say_not_available() {
     // Seed 0 has the start-state-variance analysis; the others are named, not dropped.
     let ssv = &html[html.find("8. Start-state variance").unwrap()..];
     assert!(ssv.contains("not analysed") && ssv.contains("baseline/half-cheetah/seed-1"), "{ssv}");
+}
+
+/// The caption of the figure titled `title`.
+fn caption<'a>(html: &'a str, title: &str) -> &'a str {
+    let at = html.find(&format!("<h3>{title}</h3>")).unwrap_or_else(|| panic!("no figure `{title}`"));
+    let start = at + html[at..].find("<figcaption>").unwrap() + "<figcaption>".len();
+    &html[start..start + html[start..].find("</figcaption>").unwrap()]
+}
+
+/// A column of a CSV file, by name.
+fn column(csv: &str, name: &str) -> Vec<String> {
+    let col = csv.lines().next().unwrap().split(',').position(|c| c == name).unwrap();
+    csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().to_string()).collect()
+}
+
+/// Fig. 6.1 and 4.3 of seed 0 show the analysis's numbers, recomputed here from its files:
+/// the mean over designs of the per-design means, and for the seen design of median std its
+/// mean over the 40 start states of `ssv_states.csv`.
+#[test]
+fn the_start_state_figures_hold_the_analysis_numbers() {
+    let f = fixture();
+    let html = read(&f.report.index);
+    let run = f.sweep.join("baseline/half-cheetah/seed-0");
+    let label = "baseline/half-cheetah/seed-0";
+    let (seen, unseen) = (read(&run.join("ssv_seen.csv")), read(&run.join("ssv_unseen.csv")));
+    let floats = |csv: &str, name: &str| column(csv, name).iter().map(|v| v.parse::<f64>().unwrap()).collect::<Vec<f64>>();
+    let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let fig61 = caption(&html, &format!("Per-design mean of Q, seen vs unseen — {label}"));
+    let (seen_means, unseen_means) = (floats(&seen, "mean"), floats(&unseen, "mean"));
+    assert!(fig61.contains(&format!("seen (trained on): 3 designs, mean {} (", num(mean_of(&seen_means)))), "{fig61}");
+    assert!(fig61.contains(&format!("unseen (random): 12 designs, mean {} (", num(mean_of(&unseen_means)))), "{fig61}");
+
+    let stds = floats(&seen, "std");
+    let mut order: Vec<usize> = (0..stds.len()).collect();
+    order.sort_by(|&a, &b| stds[a].total_cmp(&stds[b]));
+    let median = order[stds.len() / 2];
+    let states = read(&run.join("ssv_states.csv"));
+    let q: Vec<f64> = states
+        .lines()
+        .skip(1)
+        .filter(|l| l.starts_with(&format!("seen,{median},")))
+        .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(q.len(), 40);
+    let fig43 = caption(&html, &format!("Q over start states — {label}"));
+    let expected = format!("seen design {} (median std of its set): mean {}, std {} over 40 start states", median + 1, num(mean_of(&q)), num(stds[median]));
+    assert!(fig43.contains(&expected), "{expected}\nnot in: {fig43}");
+    assert!(fig43.contains("unseen design "), "{fig43}");
+
+    let at1 = caption(&html, &format!("Per-design mean of Q, seen vs unseen — {label}, after design 1"));
+    assert!(at1.contains("seen (trained on): 1 designs") && at1.contains("after design 1 (its design-boundary snapshot"), "{at1}");
+}
+
+/// The μ/σ maps average over the seed's 256 start states unless told otherwise.
+#[test]
+fn the_maps_average_over_256_start_states_by_default_and_32_on_request() {
+    let f = fixture();
+    let html = read(&f.report.index);
+    let title = "μ(ξ) and σ(ξ) maps — baseline/half-cheetah/seed-0";
+    assert!(caption(&html, title).contains("averages over 256 start states"), "{}", caption(&html, title));
+    let out = f.out.with_file_name("report-32");
+    let opts = ReportOptions { map_states: 32, ..ReportOptions::default() };
+    let report = generate(std::slice::from_ref(&f.sweep), &out, &opts).unwrap();
+    let html32 = read(&report.index);
+    assert!(caption(&html32, title).contains("averages over 32 start states"), "{}", caption(&html32, title));
+    let map = "maps-baseline_half-cheetah_seed-0.svg";
+    assert_ne!(read(&f.out.join(map)), read(&out.join(map)), "other start states, other values");
 }
 
 /// The same runs give the same report (bootstrap and start states are seeded).

@@ -2,9 +2,10 @@
 //! run's visited designs (PCA), computed by the run's final population networks (its newest
 //! readable checkpoint) through the method's uncertainty source, with the design trajectory.
 //!
-//! Start states: the method's own number (`method.start-states`) drawn with a fixed seed from
-//! the checkpoint's start-state buffer, i.e. the first states of the run's own training
-//! episodes, as the design search itself does.
+//! Start states: [`ReportOptions::map_states`](crate::ReportOptions::map_states) of them (the
+//! seed's 256 by default), drawn with a fixed seed from the checkpoint's start states, i.e. the
+//! first states of the run's own training episodes, as the design search itself does. Only the
+//! checkpoint's networks and `start_states.bin` are read, never its buffers.
 
 use super::Ctx;
 use crate::ReportError;
@@ -65,25 +66,28 @@ pub enum MapError {
     /// The networks do not fit the source.
     #[error("{0}")]
     Source(String),
+    /// Asked for maps over no start states.
+    #[error("map_states = 0: must be at least 1")]
+    NoStates,
 }
 
-/// The map of one run.
-pub fn landscape(run: &RunData) -> Result<Landscape, MapError> {
+/// The map of one run, each point averaged over `states` start states.
+pub fn landscape(run: &RunData, states: usize) -> Result<Landscape, MapError> {
+    if states == 0 {
+        return Err(MapError::NoStates);
+    }
     let cfg = run.config.clone().ok_or(MapError::NoConfig)?.check().map_err(|e| MapError::Config(e.to_string()))?;
     let designs: Vec<Vec<f64>> = run.designs.iter().map(|d| d.xi.iter().map(|&x| f64::from(x)).collect()).collect();
     let plane = Plane::fit(&designs).ok_or(MapError::TooFewDesigns(designs.len()))?;
     // The run's own reader: the newest checkpoint whose checksums hold, read only.
-    let state = coadapt::checkpoint::read_latest(&run.dir, &cfg)
+    let networks = coadapt::checkpoint::read_latest(&run.dir, &cfg)
         .map_err(|e| MapError::NoCheckpoint(e.to_string()))?
         .ok_or_else(|| MapError::NoCheckpoint("checkpoints/ holds none".into()))?;
     let mut rng = ChaCha8Rng::seed_from_u64(SEED);
     let mut start = Matrix::default();
-    state
-        .buffers
-        .start_states()
-        .sample_into(cfg.selection().params().start_states, &mut rng, &mut start)
-        .map_err(|e| MapError::NoCheckpoint(e.to_string()))?;
-    let mut source = coadapt::uncertainty_source(&cfg, &state.pop, &state.critics).map_err(|e| MapError::Source(e.to_string()))?;
+    networks.start_states.sample_into(states, &mut rng, &mut start).map_err(|e| MapError::NoCheckpoint(e.to_string()))?;
+    let mut source =
+        coadapt::uncertainty_source(&cfg, &networks.pop, &networks.critics).map_err(|e| MapError::Source(e.to_string()))?;
 
     let trajectory: Vec<([f64; 2], DesignKind)> =
         designs.iter().zip(&run.designs).map(|(x, d)| (plane.project(x), d.kind)).collect();
@@ -113,7 +117,7 @@ pub fn landscape(run: &RunData) -> Result<Landscape, MapError> {
         mu[*j][*i] = Some(f64::from(mu_out[k]));
         sigma[*j][*i] = Some(f64::from(sigma_out[k]));
     }
-    let checkpoint_episode = state.global_episode;
+    let checkpoint_episode = networks.global_episode;
     Ok(Landscape { us, vs, mu, sigma, plane, trajectory, checkpoint_episode, source: source.name(), states: start.rows })
 }
 
@@ -134,7 +138,7 @@ fn grid_axes(trajectory: &[([f64; 2], DesignKind)]) -> (Vec<f64>, Vec<f64>) {
 pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
     let mut items = Vec::new();
     for run in ctx.usable_runs() {
-        match landscape(run) {
+        match landscape(run, ctx.opts.map_states) {
             Ok(map) => items.push(Item::Figure(map_figure(ctx, run, &map)?)),
             Err(why) => items.push(Item::NotAvailable(format!("{}: μ/σ maps not available: {why}", run.label))),
         }
@@ -156,7 +160,8 @@ fn map_figure(ctx: &Ctx<'_>, run: &RunData, map: &Landscape) -> Result<crate::pa
          ({}), on the plane through the mean of its {} visited designs spanned by their two principal axes (PC1, PC2; \
          the plane holds {:.0} % of their variance). Each grid point is lifted back to a {}-D design; grey cells lie \
          outside the design bounds. Designs are drawn at their projection onto the plane, so one that lies off the \
-         plane can sit on a grey cell. {} start states drawn with a fixed seed from the checkpoint's start-state buffer. \
+         plane can sit on a grey cell. Each point averages over {} start states drawn with a fixed seed from the \
+         checkpoint's start states (`coadapt report --map-states N`; the seed's maps used 256). \
          Arrows: the order the designs were visited (numbers: design evaluation), orange exploration, blue \
          exploitation, grey presets.{}",
         run.label,

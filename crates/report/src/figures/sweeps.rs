@@ -296,8 +296,7 @@ mod tests {
             best: None,
             done: true,
             problems: Vec::new(),
-            ssv_seen: None,
-            ssv_unseen: None,
+            ssv: Vec::new(),
         }
     }
 
