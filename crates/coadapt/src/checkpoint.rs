@@ -721,7 +721,7 @@ mod tests {
             // sync), 7–15 the checkpoint, whose rename is step 14; 16 is the rotation.
             let snapshot = read_snapshot(dir.root(), &cfg, 1);
             assert_eq!(snapshot.is_ok(), step >= 6, "failure at step {step}: {:?}", snapshot.err());
-            let expected = if step <= 13 { 2 } else { 3 };
+            let expected = if step <= 14 { 2 } else { 3 };
             assert_eq!(newest_episode(&mut dir, &cfg), expected, "failure at step {step}");
         }
         assert_eq!(failed_steps, 17, "snapshot: create, three files, manifest, rename, sync; checkpoint: create, five files, manifest, rename, sync; rotation");

@@ -102,7 +102,7 @@ fn states_figure(ctx: &Ctx<'_>, run: &RunData, a: &SsvAnalysis) -> Result<Item, 
         )));
     }
     let q = |p: Option<Typical<'_>>| p.map_or_else(Vec::new, |(_, _, v)| v.q.clone());
-    let title = format!("Q over start states, one seen and one unseen design — {}", naming(run, a).1);
+    let title = format!("Q over start states — {}", naming(run, a).1);
     let (chart, _) = seen_vs_unseen(&title, "Q on a start state (mean over policy actions)", "share of start states", &q(seen), &q(unseen), "states", "mean");
     let describe = |p: Option<Typical<'_>>, name: &str| match p {
         Some((i, row, v)) => format!(
@@ -124,7 +124,7 @@ fn states_figure(ctx: &Ctx<'_>, run: &RunData, a: &SsvAnalysis) -> Result<Item, 
         describe(unseen, "unseen")
     );
     let stem = format!("ssv-states-{}", naming(run, a).0);
-    let figure = ctx.out.chart(&stem, &chart.to_svg(), format!("Q over start states — {}", naming(run, a).1), caption)?;
+    let figure = ctx.out.chart(&stem, &chart.to_svg(), title, caption)?;
     Ok(Item::Figure(figure))
 }
 
