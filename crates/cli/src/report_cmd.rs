@@ -23,7 +23,7 @@ pub struct ReportArgs {
     /// Start states each point of the μ/σ maps is averaged over, drawn from the run's start
     /// states (default: the seed's 256; 32, as the `cpu` preset's design search uses, is faster).
     #[arg(long, value_name = "N", default_value_t = coadapt_report::MAP_STATES,
-          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=65_536))]
     map_states: usize,
     /// Also write the summary to this Markdown file (e.g. docs/results/cpu-compare.md), with
     /// links into --out, which must be in the file's folder or below.
