@@ -384,14 +384,14 @@ fn load_pop(cfg: &ValidConfig, bytes: &[u8]) -> Result<(Sac, PopCritics), String
     Ok((pop, critics))
 }
 
+/// Checkpoint folders a reader refused: (name, why).
+type Refused = Vec<(String, String)>;
+
 /// The newest folder under `root` that `read` accepts, and the newer ones it refused with
 /// why; an error when it refuses every one.
-fn newest<T>(
-    root: &Path,
-    read: impl Fn(&Path) -> Result<T, RunError>,
-) -> Result<Option<(T, Vec<(String, String)>)>, RunError> {
+fn newest<T>(root: &Path, read: impl Fn(&Path) -> Result<T, RunError>) -> Result<Option<(T, Refused)>, RunError> {
     let mut names = checkpoint_names(root)?;
-    let mut damaged: Vec<(String, String)> = Vec::new();
+    let mut damaged = Refused::new();
     while let Some(name) = names.pop() {
         match read(&root.join(&name)) {
             Ok(found) => return Ok(Some((found, damaged))),
