@@ -15,9 +15,9 @@ pub struct AnalyzeArgs {
 
 #[derive(clap::Subcommand)]
 enum AnalyzeCommand {
-    /// Std of Q_pop over start states for seen (trained-on) and unseen (random) designs: writes
-    /// RUN/ssv_seen.csv, RUN/ssv_unseen.csv and each design's value per start state to
-    /// RUN/ssv_states.csv (the seed's Fig. 4.3, 4.4, 6.1); with --at-design K, to
+    /// Mean and std of Q_pop over start states for seen (trained-on) and unseen (random)
+    /// designs: writes RUN/ssv_seen.csv, RUN/ssv_unseen.csv and each design's value per start
+    /// state to RUN/ssv_states.csv (the seed's Fig. 4.3, 4.4, 6.1); with --at-design K, to
     /// RUN/ssv_seen-at-design-K.csv and so on.
     StartStateVariance {
         /// The run directory (its newest usable checkpoint is read; nothing else is changed).
