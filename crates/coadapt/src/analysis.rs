@@ -18,7 +18,6 @@ use crate::RunError;
 use coadapt_design::sources::mean_and_std;
 use coadapt_design::{sample_rows, StartStateVariance};
 use coadapt_nn::Matrix;
-use coadapt_sac::StartStates;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::fmt::Write as _;
@@ -96,7 +95,7 @@ pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, 
             .ok_or_else(|| RunError::corrupt(run_dir, "no checkpoint yet: nothing to analyse"))?,
     };
     let Networks { pop, start_states, designs: seen, global_episode, .. } = networks;
-    let pool = states_matrix(&start_states);
+    let pool = start_states.to_matrix();
     if pool.rows == 0 || seen.is_empty() {
         return Err(RunError::corrupt(run_dir, "the checkpoint holds no start states or designs yet"));
     }
@@ -151,17 +150,3 @@ fn states_csv(seen: &[SsvRow], unseen: &[SsvRow]) -> String {
     out
 }
 
-/// Every start state of the buffers, one per row.
-pub(crate) fn start_state_pool(buffers: &coadapt_sac::ReplayBuffers) -> Matrix {
-    states_matrix(buffers.start_states())
-}
-
-/// The start states, one per row.
-fn states_matrix(states: &StartStates) -> Matrix {
-    let mut pool = Matrix::zeros(states.len(), states.obs_dim());
-    for i in 0..states.len() {
-        let (obs, _) = states.get(i).expect("index below len");
-        pool.row_mut(i).copy_from_slice(obs);
-    }
-    pool
-}

@@ -569,6 +569,16 @@ pub struct StartStates {
 const START_MAGIC: &[u8; 8] = b"CAD-STA\0";
 
 impl StartStates {
+    /// Every start state, one full observation (ending with its ξ) per row.
+    pub fn to_matrix(&self) -> Matrix {
+        let mut m = Matrix::zeros(self.len(), self.obs_dim());
+        for i in 0..self.len() {
+            let (obs, _) = self.get(i).expect("index below len");
+            m.row_mut(i).copy_from_slice(obs);
+        }
+        m
+    }
+
     /// An empty set of `obs_dim`-sized start states.
     pub fn new(obs_dim: usize) -> Self {
         Self {
@@ -802,13 +812,7 @@ impl ReplayBuffers {
     /// Every start state seen, one full observation (ending with its ξ) per row: the pool a
     /// design search draws its start states from.
     pub fn start_state_pool(&self) -> Matrix {
-        let states = &self.start_states;
-        let mut pool = Matrix::zeros(states.len(), states.obs_dim());
-        for i in 0..states.len() {
-            let (obs, _) = states.get(i).expect("index below len");
-            pool.row_mut(i).copy_from_slice(obs);
-        }
-        pool
+        self.start_states.to_matrix()
     }
 
     /// Id of the current design, if one was started.
