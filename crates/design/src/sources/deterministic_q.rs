@@ -114,7 +114,9 @@ const BLOCK_ROWS: usize = 512;
 ///
 /// Rows are split into one contiguous part per rayon thread, at least 512 rows each (the design
 /// search is the one big inference batch of a run), and each part runs in blocks of 512 rows
-/// through policy → tanh → Q, so a block's activations never leave the core's cache.
+/// through policy → tanh → Q, so a block's activations never leave the core's cache. Parts are
+/// whole blocks, so every block is the one a single thread computes and the result does not
+/// depend on the number of threads (as in `Mlp::predict_par`).
 pub struct PolicyQ<'a> {
     policy: &'a Mlp,
     q: &'a Mlp,
@@ -150,7 +152,8 @@ impl QFunction for PolicyQ<'_> {
         }
         // Small batches (one design's estimate) stay on one thread: splitting them costs more.
         let parts = (observations.rows / BLOCK_ROWS).clamp(1, self.workers.len());
-        let part = observations.rows.div_ceil(parts);
+        // A GEMM's last bits depend on its row count: a part must not cut a block.
+        let part = observations.rows.div_ceil(parts).next_multiple_of(BLOCK_ROWS);
         let (policy, q_net, action_dim) = (self.policy, self.q, self.action_dim);
         q.par_chunks_mut(part).zip(self.workers.par_iter_mut()).enumerate().for_each(|(i, (out, worker))| {
             let first = i * part;
