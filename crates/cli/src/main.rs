@@ -31,29 +31,39 @@ enum Command {
     Analyze(analyze_cmd::AnalyzeArgs),
 }
 
-/// Prints warnings and errors of the library crates (MuJoCo's among them) to stderr.
+/// Prints the library crates' (MuJoCo's among them) log lines to stderr: warnings and errors,
+/// or down to the level `RUST_LOG` names (`info`, `debug`: one line as each episode, design
+/// choice and checkpoint write starts; `trace`).
 struct StderrLogger;
 
 impl log::Log for StderrLogger {
     fn enabled(&self, metadata: &log::Metadata<'_>) -> bool {
         // Our crates and MuJoCo only: the SVG rasteriser warns about harmless empty shapes.
         let ours = ["coadapt", "mujoco"].iter().any(|p| metadata.target().starts_with(p));
-        ours && metadata.level() <= log::Level::Warn
+        ours && metadata.level() <= log::max_level()
     }
 
     fn log(&self, record: &log::Record<'_>) {
         if self.enabled(record.metadata()) {
-            eprintln!("{}: {}", record.level().as_str().to_lowercase(), record.args());
+            // One write per line: a reader of the pipe never sees half a line of a process
+            // that was killed, nor two threads' lines interleaved.
+            let line = format!("{}: {}\n", record.level().as_str().to_lowercase(), record.args());
+            let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
         }
     }
 
     fn flush(&self) {}
 }
 
+/// `RUST_LOG` as a level name; warnings and errors when it is unset or not a level.
+fn log_level() -> log::LevelFilter {
+    std::env::var("RUST_LOG").ok().and_then(|level| level.parse().ok()).unwrap_or(log::LevelFilter::Warn)
+}
+
 fn install_logging() {
     static LOGGER: StderrLogger = StderrLogger;
     if log::set_logger(&LOGGER).is_ok() {
-        log::set_max_level(log::LevelFilter::Warn);
+        log::set_max_level(log_level());
     }
     // SAFETY: called once, first thing in main, before any MuJoCo model exists. Without it
     // MuJoCo writes MUJOCO_LOG.TXT into the user's working directory.

@@ -137,9 +137,11 @@ pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
     };
     progress.finish();
     if let Some(best) = &final_state.best {
+        // Numbered as the progress lines, designs.csv and the report number it: from 1.
         println!(
-            "best design #{} ({}) eval return {:.2}; policy in {}",
-            best.index,
+            "best design {}/{} [{}] eval return {:.2}; policy in {}",
+            best.index + 1,
+            cfg.designs.total,
             best.xi.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(","),
             best.eval_return,
             dir.path("best/policy.safetensors").display()

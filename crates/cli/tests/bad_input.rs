@@ -7,10 +7,19 @@ use std::process::{Command, Output};
 
 const COADAPT: &str = env!("CARGO_BIN_EXE_coadapt");
 
-fn corpus(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../coadapt/tests/malformed")
-        .join(name)
+/// Every config of the malformed corpus, sorted.
+fn corpus() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../coadapt/tests/malformed");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    files
+}
+
+/// The part of the error a corpus file expects, from its first line `# expect: …`.
+fn expectation(path: &Path) -> String {
+    let text = String::from_utf8_lossy(&std::fs::read(path).unwrap()).into_owned();
+    let first = text.lines().next().unwrap_or_default();
+    first.strip_prefix("# expect: ").unwrap_or_else(|| panic!("{}: no `# expect:` line", path.display())).to_string()
 }
 
 fn coadapt(args: &[&str]) -> Output {
@@ -26,37 +35,22 @@ fn usage_error(out: &Output) -> String {
     stderr
 }
 
+/// Bug: only 8 of the corpus's files went through the binary; the others were checked with
+/// `Config::load` alone, so an error that the library names but `coadapt run` garbles, spreads
+/// over lines or answers with the wrong exit code went unseen. Every file now goes through
+/// `coadapt run`.
 #[test]
-fn a_malformed_config_exits_2_with_one_line_naming_the_field() {
+fn every_malformed_config_exits_2_with_one_line_naming_the_field() {
     let tmp = Path::new(env!("CARGO_TARGET_TMPDIR")).join("bad-input");
     let _ = std::fs::remove_dir_all(&tmp);
-    for (file, field) in [
-        ("range-dropout-one.toml", "q_prime.p = 1"),
-        ("count-total-zero.toml", "designs.total = 0"),
-        (
-            "pso-particles-huge.toml",
-            "method.pso.particles = 10000000000",
-        ),
-        (
-            "batch-sum-overflows.toml",
-            "buffers.ind_batch_from_individual",
-        ),
-        ("unknown-designs-field.toml", "did you mean `episodes`"),
-        ("type-total-float.toml", "designs.total"),
-        ("syntax-duplicate-key.toml", "line 3"),
-        ("empty-comments-only.toml", "sets no field"),
-    ] {
-        let out_dir = tmp.join(file);
-        let config = corpus(file);
-        let out = coadapt(&[
-            "run",
-            "--config",
-            config.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-        ]);
+    let files = corpus();
+    assert!(files.len() >= 100, "the corpus has {} files", files.len());
+    for config in &files {
+        let file = config.file_name().unwrap().to_string_lossy().into_owned();
+        let out_dir = tmp.join(&file);
+        let out = coadapt(&["run", "--config", config.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
         let message = usage_error(&out);
-        assert!(message.contains(field), "{file}: {message}");
+        assert!(message.contains(&expectation(config)), "{file}: {message}");
         assert!(!out_dir.exists(), "{file}: nothing may run");
     }
 }

@@ -97,13 +97,13 @@ pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, 
     Ok(SsvReport { seen, unseen, files })
 }
 
-/// `design,xi_0,…,mean,std`, one line per design.
+/// `design,xi_0,…,mean,std`, one line per design, numbered from 1 (seen ones as in `designs.csv`).
 fn csv(rows: &[SsvRow], dim: usize) -> String {
     let mut out = String::from("design");
     (0..dim).for_each(|i| write!(out, ",xi_{i}").expect("writing to a String"));
     out.push_str(",mean,std\n");
     for (i, r) in rows.iter().enumerate() {
-        write!(out, "{i}").expect("writing to a String");
+        write!(out, "{}", i + 1).expect("writing to a String");
         r.xi.iter().for_each(|x| write!(out, ",{x}").expect("writing to a String"));
         writeln!(out, ",{},{}", r.mean, r.std).expect("writing to a String");
     }

@@ -49,6 +49,7 @@ const FILES: [&str; 4] = ["state.json", "pop.safetensors", "ind.safetensors", "b
 /// Refuses, leaving the last good checkpoint the newest, when a network or optimiser tensor is
 /// not finite or the disk has too little free space; a write that fails half-way leaves it too.
 pub fn save(dir: &mut RunDir, cfg: &ValidConfig, s: &mut RunState) -> Result<(), RunError> {
+    log::debug!("writing the checkpoint of episode {}", s.global_episode);
     let logs = dir.sync_logs()?;
     let root = dir.path("checkpoints");
     let name = format!("ckpt-{:06}", s.global_episode);

@@ -42,6 +42,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             if s.history.len() == cfg.designs.total {
                 break;
             }
+            log::debug!("choosing design {}", s.history.len() + 1);
             let choice = choose_next_design(cfg, &mut s)?;
             log_design_choice(dir, &s, &choice)?;
             start_design(&mut s, choice)?; // Alg. 4 lines 5–8
@@ -51,6 +52,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
         let episodes = cfg.designs.episodes_for(index);
         obs.design_started(&s.history[index], episodes, s.episode);
         while s.episode < episodes {
+            log::debug!("design {}, episode {}", index + 1, s.episode + 1);
             let t0 = Instant::now();
             // Per episode, not the env's running count: a resumed run starts a fresh env.
             let unstable_before = env.instabilities();

@@ -75,10 +75,12 @@ impl DesignRecord {
     }
 }
 
-/// The best design of the run so far, as written to `best/design.json`.
+/// The best design of the run so far, as written to `best/design.json`, where it is numbered
+/// from 1 (`"design"`), as in `designs.csv` and the CLI.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "BestDesignJson", into = "BestDesignJson")]
 pub struct BestDesign {
-    /// Index of the design in `designs.csv`.
+    /// Position of the design in the run, presets first (0-based, as [`DesignRecord::index`]).
     pub index: usize,
     /// Episode (within that design) whose policy is saved.
     pub episode: usize,
@@ -87,6 +89,40 @@ pub struct BestDesign {
     pub eval_return: f32,
     /// The design vector ξ.
     pub xi: Vec<f32>,
+}
+
+/// [`BestDesign`] as JSON: `design` numbers it from 1; files written before that numbered it
+/// from 0, as `index`, and still read.
+#[derive(Serialize, Deserialize)]
+struct BestDesignJson {
+    #[serde(default)]
+    design: Option<usize>,
+    #[serde(default, skip_serializing)]
+    index: Option<usize>,
+    episode: usize,
+    #[serde(with = "any_f32")]
+    eval_return: f32,
+    xi: Vec<f32>,
+}
+
+impl From<BestDesign> for BestDesignJson {
+    fn from(b: BestDesign) -> Self {
+        Self { design: Some(b.index + 1), index: None, episode: b.episode, eval_return: b.eval_return, xi: b.xi }
+    }
+}
+
+impl TryFrom<BestDesignJson> for BestDesign {
+    type Error = String;
+
+    fn try_from(j: BestDesignJson) -> Result<Self, String> {
+        let index = match (j.design, j.index) {
+            (Some(0), _) => return Err("design = 0: designs are numbered from 1".into()),
+            (Some(design), _) => design - 1,
+            (None, Some(index)) => index,
+            (None, None) => return Err("missing field `design`".into()),
+        };
+        Ok(Self { index, episode: j.episode, eval_return: j.eval_return, xi: j.xi })
+    }
 }
 
 /// serde of f32 values that may be NaN or ±∞ (a diverging critic's estimate, a NaN return),
@@ -363,6 +399,7 @@ fn verify_designs(path: &Path, history: &[DesignRecord]) -> Result<(), RunDirErr
         other => other.map_err(io_at(path))?,
     };
     let text = std::str::from_utf8(&bytes).map_err(|e| corrupt(path, format!("not UTF-8: {e}")))?;
+    let text = numbered_from_one(text);
     let expected = designs_csv(history);
     let (mut want, mut have) = (expected.lines(), text.lines());
     let header = want.next().expect("designs_csv writes a header");
@@ -384,10 +421,29 @@ fn verify_designs(path: &Path, history: &[DesignRecord]) -> Result<(), RunDirErr
     for (i, (want, have)) in want.zip(&rows).enumerate() {
         let finished = i + 1 < history.len();
         if (finished && want != *have) || chosen_part(want, dim) != chosen_part(have, dim) {
-            return Err(corrupt(path, format!("line {} (design {i}) differs from the checkpoint", i + 2)));
+            return Err(corrupt(path, format!("line {} (design {}) differs from the checkpoint", i + 2, i + 1)));
         }
     }
     Ok(())
+}
+
+/// A `designs.csv` as this version writes it: one written before designs were numbered from 1
+/// (first column `index`, from 0) is renumbered, so that a run started then still resumes (and
+/// its next rewrite of the file numbers it from 1). Rows whose first field is not a number are
+/// left as they are, for the comparison to reject.
+fn numbered_from_one(text: &str) -> std::borrow::Cow<'_, str> {
+    let Some(rest) = text.strip_prefix("index,") else {
+        return text.into();
+    };
+    let mut lines = rest.split_inclusive('\n');
+    let mut out = format!("design,{}", lines.next().unwrap_or_default());
+    for line in lines {
+        match line.split_once(',').and_then(|(index, tail)| Some((index.parse::<usize>().ok()?, tail))) {
+            Some((index, tail)) => out.push_str(&format!("{},{tail}", index + 1)),
+            None => out.push_str(line),
+        }
+    }
+    out.into()
 }
 
 fn truncate(path: &Path, len: u64) -> Result<(), RunDirError> {
@@ -401,10 +457,11 @@ fn json_number(value: f32) -> serde_json::Value {
     serde_json::Number::from_f64(f64::from(value)).map_or(serde_json::Value::Null, serde_json::Value::Number)
 }
 
-/// `designs.csv`: one row per design; `returns` holds every evaluation, `;`-separated.
+/// `designs.csv`: one row per design, numbered from 1 (`design`, as the CLI and the report
+/// number them); `returns` holds every evaluation, `;`-separated.
 pub fn designs_csv(history: &[DesignRecord]) -> String {
     let dim = history.first().map_or(0, |r| r.xi.len());
-    let mut out = String::from("index,kind,objective");
+    let mut out = String::from("design,kind,objective");
     for i in 0..dim {
         out.push_str(&format!(",xi_{i}"));
     }
@@ -416,7 +473,7 @@ pub fn designs_csv(history: &[DesignRecord]) -> String {
         let returns: Vec<String> = r.returns.iter().map(|v| v.to_string()).collect();
         out.push_str(&format!(
             "{},{},{}{xi},{},{},{},{},{},{},{last},{}\n",
-            r.index,
+            r.index + 1,
             r.kind.as_str(),
             r.objective,
             opt(r.mu),
@@ -501,8 +558,60 @@ mod tests {
         let csv = designs_csv(&[rec]);
         assert_eq!(
             csv,
-            "index,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
-             0,preset,preset,1,1.5,,,0.5,,3,3,2,1;3;2\n"
+            "design,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
+             1,preset,preset,1,1.5,,,0.5,,3,3,2,1;3;2\n"
         );
+    }
+
+    fn two_designs() -> Vec<DesignRecord> {
+        (0..2)
+            .map(|index| DesignRecord {
+                index,
+                kind: if index == 0 { DesignKind::Preset } else { DesignKind::Exploit },
+                objective: if index == 0 { "preset".into() } else { "mean".into() },
+                xi: vec![1.0 + index as f32, 1.5],
+                mu: None,
+                sigma: None,
+                mu_after: None,
+                sigma_after: None,
+                returns: vec![1.0, 2.0],
+            })
+            .collect()
+    }
+
+    /// Bug: `designs.csv` numbered designs from 0 while `coadapt run` printed "design 7/10"
+    /// for the 7th (and "best design #6" for it at the end). Designs are now numbered from 1
+    /// everywhere; a run directory written before still resumes.
+    #[test]
+    fn a_designs_csv_numbered_from_0_still_resumes() {
+        let history = two_designs();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("designs.csv");
+        let csv = designs_csv(&history);
+        assert!(csv.lines().nth(1).unwrap().starts_with("1,preset,") && csv.lines().nth(2).unwrap().starts_with("2,exploit,"));
+        let legacy = "index,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
+                      0,preset,preset,1,1.5,,,,,2,2,2,1;2\n\
+                      1,exploit,mean,2,1.5,,,,,2,2,2,1;2\n";
+        assert_eq!(numbered_from_one(legacy), csv);
+        std::fs::write(&path, legacy).unwrap();
+        verify_designs(&path, &history).unwrap();
+        let shifted = legacy.replace("\n1,exploit", "\n2,exploit");
+        std::fs::write(&path, shifted).unwrap();
+        assert!(verify_designs(&path, &history).unwrap_err().to_string().contains("(design 2) differs"));
+    }
+
+    /// `best/design.json` names the design as `designs.csv` does, from 1; one written before,
+    /// with `index` from 0, reads as the same design.
+    #[test]
+    fn best_design_json_numbers_from_1_and_reads_the_old_index() {
+        let best = BestDesign { index: 6, episode: 2, eval_return: 1.5, xi: vec![1.0, 2.0] };
+        let json = serde_json::to_value(&best).unwrap();
+        assert_eq!(json["design"], 7);
+        assert!(json.get("index").is_none());
+        assert_eq!(serde_json::from_value::<BestDesign>(json).unwrap(), best);
+        let old = r#"{"index": 6, "episode": 2, "eval_return": 1.5, "xi": [1.0, 2.0]}"#;
+        assert_eq!(serde_json::from_str::<BestDesign>(old).unwrap(), best);
+        let zero = r#"{"design": 0, "episode": 2, "eval_return": 1.5, "xi": [1.0, 2.0]}"#;
+        assert!(serde_json::from_str::<BestDesign>(zero).unwrap_err().to_string().contains("numbered from 1"));
     }
 }

@@ -156,7 +156,7 @@ fn a_truncated_or_corrupt_designs_csv_stops_the_resume() {
                 .replacen(",3,", ",9,", 1)
                 .into_bytes()
         },
-        "design 0) differs",
+        "design 1) differs",
     );
     assert_refused(
         "designs.csv",

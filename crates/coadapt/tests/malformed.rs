@@ -89,6 +89,8 @@ fn the_corpus_covers_every_section() {
         "[checkpoint]",
         "[q_prime]",
         "[ensemble]",
+        "[guard]",
+        "[sac.dropout]",
     ] {
         assert!(
             texts.iter().any(|t| t.contains(section)),

@@ -302,10 +302,12 @@ struct CsvLayout {
     width: usize,
     xi: Vec<usize>,
     at: BTreeMap<&'static str, usize>,
+    /// The column that numbers the designs, and the number of the first: `design` from 1, or
+    /// `index` from 0 in files written before designs were numbered from 1.
+    number: (usize, usize),
 }
 
-const DESIGN_COLUMNS: [&str; 11] = [
-    "index",
+const DESIGN_COLUMNS: [&str; 10] = [
     "kind",
     "objective",
     "mu",
@@ -323,7 +325,9 @@ impl CsvLayout {
         let at: Option<BTreeMap<&'static str, usize>> =
             DESIGN_COLUMNS.iter().map(|&name| Some((name, columns.iter().position(|c| *c == name)?))).collect();
         let xi = (0..).map_while(|i| columns.iter().position(|c| *c == format!("xi_{i}"))).collect();
-        Some(Self { width: columns.len(), xi, at: at? })
+        let column = |name: &str| columns.iter().position(|c| *c == name);
+        let number = column("design").map(|c| (c, 1)).or_else(|| column("index").map(|c| (c, 0)))?;
+        Some(Self { width: columns.len(), xi, at: at?, number })
     }
 
     fn parse(&self, line: &str) -> Result<DesignRecord, String> {
@@ -338,7 +342,12 @@ impl CsvLayout {
             "exploit" => DesignKind::Exploit,
             other => return Err(format!("unknown kind `{other}`")),
         };
-        let index: usize = get("index").parse().map_err(|_| format!("index `{}` is not a number", get("index")))?;
+        let (column, first) = self.number;
+        let index = fields[column]
+            .parse::<usize>()
+            .ok()
+            .and_then(|n| n.checked_sub(first))
+            .ok_or_else(|| format!("design `{}` is not a number from {first}", fields[column]))?;
         let xi = self.xi.iter().map(|&i| number(fields[i], "xi")).collect::<Result<Vec<f32>, String>>()?;
         let returns: Vec<f32> = match get("returns") {
             "" => Vec::new(),
@@ -448,9 +457,24 @@ pub fn parse_ssv(text: &str) -> Result<Vec<SsvRow>, String> {
 mod tests {
     use super::*;
 
-    const CSV: &str = "index,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
-                       0,preset,preset,1,1.5,,,0.5,,3,3,2,1;3;2\n\
-                       1,exploit,mean,1.2,0.9,4.5,0,4,0,2,5,5,1;5\n";
+    const CSV: &str = "design,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
+                       1,preset,preset,1,1.5,,,0.5,,3,3,2,1;3;2\n\
+                       2,exploit,mean,1.2,0.9,4.5,0,4,0,2,5,5,1;5\n";
+
+    /// Bug: `designs.csv` numbered designs from 0 (`index`) while the CLI and the report
+    /// numbered them from 1. It now writes `design` from 1; a file of an older run still reads
+    /// as the same designs.
+    #[test]
+    fn a_designs_csv_numbered_from_0_reads_as_the_same_designs() {
+        let legacy = CSV.replacen("design,", "index,", 1).replace("\n1,preset", "\n0,preset").replace("\n2,exploit", "\n1,exploit");
+        let (mut problems, mut legacy_problems) = (Vec::new(), Vec::new());
+        let rows = parse_designs(CSV, &mut problems);
+        assert_eq!(parse_designs(&legacy, &mut legacy_problems), rows);
+        assert!(problems.is_empty() && legacy_problems.is_empty(), "{problems:?} {legacy_problems:?}");
+        assert_eq!(rows.iter().map(|r| r.index).collect::<Vec<_>>(), [0, 1]);
+        let zero = CSV.replace("\n1,preset", "\n0,preset");
+        assert!(parse_designs(&zero, &mut problems).len() == 1 && problems[0].contains("not a number from 1"), "{problems:?}");
+    }
 
     #[test]
     fn a_whole_designs_csv_reads_back_every_field() {
@@ -482,8 +506,8 @@ mod tests {
     #[test]
     fn a_cut_returns_list_is_caught_by_the_episode_count() {
         let mut problems = Vec::new();
-        let text = "index,kind,objective,xi_0,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
-                    0,preset,preset,1,,,,,3,3,2,1;3\n";
+        let text = "design,kind,objective,xi_0,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
+                    1,preset,preset,1,,,,,3,3,2,1;3\n";
         assert!(parse_designs(text, &mut problems).is_empty());
         assert!(problems[0].contains("episodes = 3"), "{problems:?}");
     }

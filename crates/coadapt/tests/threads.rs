@@ -1,0 +1,68 @@
+//! A whole run does not depend on the number of threads: the same config in a 1-thread and a
+//! 2-thread rayon pool writes the same designs and the same networks.
+
+use coadapt::{Config, session};
+use coadapt_design::{Objective, SourceKind};
+use coadapt_sac::QPrimeParams;
+use std::path::Path;
+
+/// The smoke budget with design searches big enough to be split across threads: 128
+/// particles × 36 start states = 4608 rows, two parts on two threads, neither a whole number
+/// of 512-row blocks when split in halves.
+fn config(source: SourceKind) -> Config {
+    let mut cfg = Config::load("smoke").unwrap();
+    cfg.method.pso.particles = 128;
+    cfg.method.start_states = 36;
+    if source == SourceKind::QPrime {
+        cfg.method.source = source;
+        cfg.method.explore = Objective::Ucb { lambda: 1.0 };
+        cfg.q_prime = Some(QPrimeParams::default());
+    }
+    cfg
+}
+
+/// Runs `cfg` to its end in `out`, inside a rayon pool of `threads` threads.
+fn run_with_threads(cfg: Config, out: &Path, threads: usize) {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let s = session::start(cfg, out).unwrap();
+        let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+        coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
+    });
+}
+
+/// The files that hold what a run chose and learnt: its designs, its best policy and the
+/// networks, optimiser moments and buffers of its final checkpoint.
+fn results(run: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut checkpoints: Vec<String> = std::fs::read_dir(run.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    checkpoints.sort();
+    let last = format!("checkpoints/{}", checkpoints.last().unwrap());
+    ["designs.csv".to_string(), "best/policy.safetensors".into(), "best/design.json".into()]
+        .into_iter()
+        .chain(["pop.safetensors", "ind.safetensors", "buffers.bin"].map(|f| format!("{last}/{f}")))
+        .map(|name| {
+            let bytes = std::fs::read(run.join(&name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+            (name, bytes)
+        })
+        .collect()
+}
+
+/// Bug: the baseline's design search split its rows into equal halves on two threads, which
+/// cut its 512-row blocks, so Q of some rows came out of another GEMM shape and differed in
+/// the last bits: a run on 2 threads could choose other designs than on 1. Every source's
+/// search (deterministic Q_pop and Q′ here) now gives the same run on any number of threads.
+#[test]
+fn a_run_on_one_thread_equals_the_run_on_two() {
+    for source in [SourceKind::DeterministicQ, SourceKind::QPrime] {
+        let tmp = tempfile::tempdir().unwrap();
+        let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
+        run_with_threads(config(source), &one, 1);
+        run_with_threads(config(source), &two, 2);
+        for ((name, a), (_, b)) in results(&one).iter().zip(results(&two)) {
+            assert!(*a == b, "{source:?}: {name} differs between 1 and 2 threads");
+        }
+    }
+}
