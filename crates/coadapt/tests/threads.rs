@@ -50,10 +50,12 @@ fn results(run: &Path) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
-/// Bug: the baseline's design search split its rows into equal halves on two threads, which
-/// cut its 512-row blocks, so Q of some rows came out of another GEMM shape and differed in
-/// the last bits: a run on 2 threads could choose other designs than on 1. Every source's
-/// search (deterministic Q_pop and Q′ here) now gives the same run on any number of threads.
+/// Determinism across thread counts was tested per component only. The baseline's search
+/// did depend on it (its rows were split in halves that cut the 512-row blocks; shown in
+/// `coadapt-design`'s `tests/threads.rs`), though not visibly in this smoke run: with its
+/// 32-wide nets the last bits happened to agree, and this test passed before that fix too.
+/// It checks the whole run: every source's search (deterministic Q_pop and Q′ here), the
+/// updates and the files, on 1 and on 2 threads.
 #[test]
 fn a_run_on_one_thread_equals_the_run_on_two() {
     for source in [SourceKind::DeterministicQ, SourceKind::QPrime] {
