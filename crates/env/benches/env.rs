@@ -1,7 +1,7 @@
-//! Env throughput: steps/s of one env, and the cost of a design change + reset.
+//! Env throughput: steps/s of one env and of a VecEnv, and the cost of a design change + reset.
 //! Run: `cargo bench -p coadapt-env`.
 
-use coadapt_env::{EnvKind, random_policy};
+use coadapt_env::{EnvKind, VecEnv, random_policy};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 
@@ -34,6 +34,31 @@ fn single_env(c: &mut Criterion) {
     group.finish();
 }
 
+fn vec_env(c: &mut Criterion) {
+    let mut group = c.benchmark_group("vec_env_step");
+    for n in [1usize, 2] {
+        let designs = EnvKind::HalfCheetah.presets()[..n].to_vec();
+        let mut envs = VecEnv::with_designs(EnvKind::HalfCheetah, &designs).unwrap();
+        let table = actions(1000, n * 6);
+        let mut obs = vec![0.0; n * envs.obs_dim()];
+        envs.reset(&vec![0; n], &mut obs).unwrap();
+        let mut k = 0;
+        group.throughput(Throughput::Elements(n as u64));
+        group.bench_function(format!("half-cheetah/{n}"), |b| {
+            b.iter(|| {
+                let a = &table[(k % 1000) * n * 6..(k % 1000 + 1) * n * 6];
+                k += 1;
+                // Cheetah episodes only end at 1000 steps: reset them all together.
+                if envs.step(a, &mut obs).unwrap()[0].done() {
+                    envs.reset(&vec![k as u64; n], &mut obs).unwrap();
+                }
+                black_box(&obs);
+            })
+        });
+    }
+    group.finish();
+}
+
 fn design_change(c: &mut Criterion) {
     let mut group = c.benchmark_group("design_change_and_reset");
     for kind in EnvKind::ALL {
@@ -51,5 +76,5 @@ fn design_change(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, single_env, design_change);
+criterion_group!(benches, single_env, vec_env, design_change);
 criterion_main!(benches);

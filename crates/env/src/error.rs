@@ -69,7 +69,7 @@ pub enum EnvError {
     /// An output buffer of the wrong length.
     #[error("observation buffer has {got} values, expected {expected}")]
     ObsLength {
-        /// `obs_dim()`.
+        /// `obs_dim()` (times the number of envs for a `VecEnv`).
         expected: usize,
         /// Length of the buffer given.
         got: usize,
@@ -80,6 +80,26 @@ pub enum EnvError {
     /// MuJoCo refused the generated model.
     #[error("MuJoCo could not compile the model: {0}")]
     Compile(String),
+    /// A vector env over envs that do not share observation and action sizes.
+    #[error("env {index} has obs/action dims {got:?}, the first env has {expected:?}")]
+    VecEnvMismatch {
+        /// Index of the mismatching env.
+        index: usize,
+        /// (obs_dim, action_dim) of env 0.
+        expected: (usize, usize),
+        /// (obs_dim, action_dim) of env `index`.
+        got: (usize, usize),
+    },
+    /// A vector env call with the wrong number of seeds/designs, or an empty vector env.
+    #[error("vector env has {envs} envs, got {got} {what}")]
+    VecEnvCount {
+        /// Number of envs.
+        envs: usize,
+        /// Number of items given.
+        got: usize,
+        /// What was given (seeds, designs, actions).
+        what: &'static str,
+    },
     /// An unknown env name.
     #[error("unknown env {0:?}; expected one of: half-cheetah, half-cheetah-gym, walker2d")]
     UnknownEnv(String),

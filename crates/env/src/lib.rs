@@ -4,6 +4,7 @@
 //! - [`Env`]: Gymnasium-style `reset`/`step`/`set_design`, observations ending with ξ.
 //! - [`HalfCheetah`] (the seed's joint ranges), [`HalfCheetahGym`] (Gymnasium's), [`Walker2d`]: MuJoCo
 //!   models rebuilt from a templated MJCF per design.
+//! - [`VecEnv`]: N envs stepped together, in parallel.
 //! - [`rollout`]: run a policy closure and keep frames and returns; [`render`] draws them as
 //!   SVG, animated SVG, GIF or PNG without OpenGL.
 //!
@@ -27,6 +28,7 @@ mod kind;
 pub mod planar;
 pub mod render;
 mod rollout;
+mod vec_env;
 pub mod walker2d;
 
 pub use design::DesignSpace;
@@ -36,6 +38,7 @@ pub use half_cheetah::{HalfCheetah, HalfCheetahGym};
 pub use kind::EnvKind;
 pub use planar::PlanarEnv;
 pub use rollout::{Rollout, random_policy, rollout};
+pub use vec_env::VecEnv;
 pub use walker2d::Walker2d;
 
 /// Routes MuJoCo's own messages (such as "Nan, Inf or huge value in QACC") to the [`log`]

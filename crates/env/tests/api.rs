@@ -1,6 +1,6 @@
 //! Clear errors for bad designs and actions, clipping, registry names and presets.
 
-use coadapt_env::{DesignSpace, Env, EnvError, EnvKind, HalfCheetah};
+use coadapt_env::{DesignSpace, Env, EnvError, EnvKind, HalfCheetah, VecEnv};
 
 #[test]
 fn bad_designs_name_the_limb_and_the_bound() {
@@ -145,4 +145,28 @@ fn env_kinds_have_kebab_case_names_and_valid_presets() {
     }
     assert_eq!(EnvKind::HalfCheetah.design_space().lower(), [0.8; 6]);
     assert_eq!(EnvKind::Walker2d.design_space().upper(), [1.5; 6]);
+}
+
+#[test]
+fn vec_env_rejects_mismatched_inputs() {
+    let mut v = VecEnv::with_designs(EnvKind::HalfCheetah, &[vec![1.0; 6], vec![2.0; 6]]).unwrap();
+    let mut obs = vec![0.0; 46];
+    assert!(matches!(
+        v.reset(&[1], &mut obs),
+        Err(EnvError::VecEnvCount {
+            envs: 2,
+            got: 1,
+            ..
+        })
+    ));
+    v.reset(&[1, 2], &mut obs).unwrap();
+    assert!(matches!(
+        v.step(&[0.0; 6], &mut obs),
+        Err(EnvError::ActionLength {
+            expected: 12,
+            got: 6
+        })
+    ));
+    assert!(VecEnv::new(vec![]).is_err());
+    assert!(VecEnv::with_designs(EnvKind::Walker2d, &[vec![1.0; 6], vec![1.7; 6]]).is_err());
 }

@@ -2,7 +2,7 @@
 //! checked against MuJoCo's own quantities, resting pose, falling walker.
 
 use coadapt_env::{
-    Env, EnvKind, HalfCheetah, PlanarEnv, Walker2d, planar::Body, random_policy, rollout,
+    Env, EnvKind, HalfCheetah, PlanarEnv, VecEnv, Walker2d, planar::Body, random_policy, rollout,
     walker2d,
 };
 use mujoco_rs::prelude::*;
@@ -291,4 +291,57 @@ fn design_change_leaves_no_trace() {
     assert!(env.set_design(&[3.0; 6]).is_err());
     assert_eq!(env.design(), &a);
     assert_eq!(trajectory(&mut env), expected);
+}
+
+#[test]
+fn vec_env_equals_independent_envs() {
+    for kind in EnvKind::ALL {
+        let designs = kind.presets();
+        let seeds: Vec<u64> = (0..designs.len() as u64).collect();
+        let mut vec_env = VecEnv::with_designs(kind, &designs).unwrap();
+        let mut singles: Vec<Box<dyn Env>> = designs
+            .iter()
+            .map(|xi| kind.build_with(xi).unwrap())
+            .collect();
+        let (od, ad, n) = (vec_env.obs_dim(), vec_env.action_dim(), vec_env.len());
+        let mut obs = vec![0.0; n * od];
+        vec_env.reset(&seeds, &mut obs).unwrap();
+        for (i, env) in singles.iter_mut().enumerate() {
+            assert_eq!(env.reset(seeds[i]), obs[i * od..(i + 1) * od]);
+        }
+        let mut policy = random_policy(1);
+        let mut actions = vec![0.0; n * ad];
+        let mut alive = vec![true; n];
+        for _ in 0..50 {
+            policy(&[], &mut actions);
+            // Finished envs get a neutral action; their transitions are not compared.
+            let steps: Vec<_> = (0..n)
+                .map(|i| alive[i].then(|| singles[i].step(&actions[i * ad..(i + 1) * ad]).unwrap()))
+                .collect();
+            if alive.iter().any(|a| !a) {
+                for (i, env) in vec_env.envs_mut().iter_mut().enumerate() {
+                    if !alive[i] {
+                        env.reset(0);
+                    }
+                }
+            }
+            let transitions = vec_env.step(&actions, &mut obs).unwrap().to_vec();
+            for i in 0..n {
+                if let Some(step) = &steps[i] {
+                    assert_eq!(step.obs, obs[i * od..(i + 1) * od], "{kind} env {i}");
+                    assert_eq!(
+                        (step.reward, step.terminated, step.truncated),
+                        (
+                            transitions[i].reward,
+                            transitions[i].terminated,
+                            transitions[i].truncated
+                        )
+                    );
+                    if step.terminated || step.truncated {
+                        alive[i] = false;
+                    }
+                }
+            }
+        }
+    }
 }
