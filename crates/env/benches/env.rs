@@ -36,8 +36,10 @@ fn single_env(c: &mut Criterion) {
 
 fn vec_env(c: &mut Criterion) {
     let mut group = c.benchmark_group("vec_env_step");
-    for n in [1usize, 2] {
-        let designs = EnvKind::HalfCheetah.presets()[..n].to_vec();
+    // 1 and 2 step in place; 16 and 64 split into runs of MIN_ENVS_PER_TASK across threads.
+    for n in [1usize, 2, 16, 64] {
+        let presets = EnvKind::HalfCheetah.presets();
+        let designs: Vec<Vec<f32>> = (0..n).map(|i| presets[i % presets.len()].clone()).collect();
         let mut envs = VecEnv::with_designs(EnvKind::HalfCheetah, &designs).unwrap();
         let table = actions(1000, n * 6);
         let mut obs = vec![0.0; n * envs.obs_dim()];

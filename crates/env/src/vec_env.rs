@@ -3,6 +3,10 @@
 use crate::{Env, EnvError, EnvKind, Transition};
 use rayon::prelude::*;
 
+/// Fewest envs one parallel task steps (and half the fewest a step splits across threads):
+/// 2 envs on 2 threads, one task each, stepped at 0.45× the rate of one env stepped in place.
+pub const MIN_ENVS_PER_TASK: usize = 8;
+
 /// One env's share of a vector step: (env, its transition), (its action, its observation).
 type Item<'a> = (
     (&'a mut Box<dyn Env>, &'a mut Transition),
@@ -94,11 +98,13 @@ impl VecEnv {
             .par_iter_mut()
             .zip(obs.par_chunks_mut(od))
             .zip(seeds)
+            .with_min_len(MIN_ENVS_PER_TASK)
             .for_each(|((env, o), &seed)| o.copy_from_slice(&env.reset(seed)));
         Ok(())
     }
 
-    /// Steps every env with its action, in parallel when there is more than one.
+    /// Steps every env with its action: in place for fewer than 2 × [`MIN_ENVS_PER_TASK`] envs,
+    /// else in parallel runs of at least that many.
     /// Finished envs are not reset: reset them through [`VecEnv::envs_mut`].
     pub fn step(&mut self, actions: &[f32], obs: &mut [f32]) -> Result<&[Transition], EnvError> {
         if actions.len() != self.len() * self.action_dim {
@@ -113,8 +119,10 @@ impl VecEnv {
             *t = env.step_into(a, o)?;
             Ok(())
         };
-        // A single env is stepped in place: a thread pool would only add latency.
-        if self.envs.len() == 1 {
+        // Few envs are stepped in place: one MuJoCo step (~20 µs) is not worth a dispatch to
+        // the pool. More are split into contiguous runs of at least `MIN_ENVS_PER_TASK`, one
+        // task each, so a dispatch pays for many steps.
+        if self.envs.len() < 2 * MIN_ENVS_PER_TASK {
             let items = self.envs.iter_mut().zip(self.transitions.iter_mut());
             items
                 .zip(actions.chunks(ad).zip(obs.chunks_mut(od)))
@@ -126,6 +134,7 @@ impl VecEnv {
                 .zip(self.transitions.par_iter_mut());
             items
                 .zip(actions.par_chunks(ad).zip(obs.par_chunks_mut(od)))
+                .with_min_len(MIN_ENVS_PER_TASK)
                 .try_for_each(step)?;
         }
         Ok(&self.transitions)
