@@ -35,6 +35,7 @@
 #![warn(missing_docs)]
 
 mod adam;
+mod amx;
 mod concrete;
 mod dropout;
 mod error;
@@ -42,6 +43,7 @@ mod gemm;
 mod io;
 mod matrix;
 mod mlp;
+mod precision;
 
 pub use adam::{Adam, FlatAdam};
 pub use concrete::{ConcreteDropout, ConcreteSpec, RelaxedMasks};
@@ -53,3 +55,4 @@ pub use io::{
 };
 pub use matrix::Matrix;
 pub use mlp::{Grads, Linear, Mlp, MlpSpec, PAR_MIN_ROWS, Tape};
+pub use precision::{NO_AMX_ENV, Precision, amx_available};

@@ -16,9 +16,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::dropout::DropoutMasks;
 use crate::error::NnError;
-use crate::gemm::{View, matmul};
+use crate::gemm::{Prepared, View, matmul_at};
 use crate::io::{NamedTensor, TensorMap};
 use crate::matrix::Matrix;
+use crate::precision::Precision;
 
 /// Rows per block in [`Mlp::predict`]: big enough for efficient matmuls, small enough that a
 /// block's activations stay in L2 cache.
@@ -126,10 +127,21 @@ impl Linear {
         [&mut self.weight.data, &mut self.bias]
     }
 
-    /// `out = act(x · Wᵀ + b)` for the rows of `x`; `out` is contiguous `x.rows × out`.
-    fn apply(&self, x: View<'_>, out: &mut [f32], act: Act<'_>) {
-        matmul(x, View::of(&self.weight).t(), 0.0, out);
+    /// `out = act(x · Wᵀ + b)` for the rows of `x`; `out` is contiguous `x.rows × out`, and
+    /// `rhs` holds `Wᵀ` as [`Linear::prepare`] left it.
+    fn apply(&self, x: View<'_>, rhs: &Prepared, out: &mut [f32], act: Act<'_>) {
+        rhs.matmul(x, self.forward_rhs(), 0.0, out);
         epilogue(out, &self.bias, act);
+    }
+
+    /// `Wᵀ`, the right operand of the forward product.
+    fn forward_rhs(&self) -> View<'_> {
+        View::of(&self.weight).t()
+    }
+
+    /// Readies `rhs` for [`Linear::apply`] at `precision` (packs `Wᵀ` once for all row blocks).
+    fn prepare(&self, precision: Precision, rhs: &mut Prepared) {
+        rhs.prepare(precision, self.forward_rhs());
     }
 }
 
@@ -270,6 +282,8 @@ pub struct Tape {
     blocks: [Matrix; 2],
     /// One pair of blocks per extra worker of [`Mlp::predict_par`].
     workers: Vec<[Matrix; 2]>,
+    /// Each layer's forward operand as the last pass prepared it (bf16-packed weights).
+    prepared: Vec<Prepared>,
 }
 
 /// The activations of one forward pass.
@@ -354,6 +368,10 @@ impl Grads {
 pub struct Mlp {
     /// Hidden layers, then the output layer (`hidden.len() + 1` in all).
     pub layers: Vec<Linear>,
+    /// Arithmetic of the matrix products, resolved (never `Auto`); an engine setting, so
+    /// neither serialised nor in checkpoints, and kept by [`Mlp::copy_from`].
+    #[serde(skip)]
+    precision: Precision,
 }
 
 impl Mlp {
@@ -392,7 +410,40 @@ impl Mlp {
                 layer
             })
             .collect();
-        Self { layers }
+        Self::from_layers(layers)
+    }
+
+    /// A net of the given layers (hidden ones, then the output layer), at fp32.
+    pub fn from_layers(layers: Vec<Linear>) -> Self {
+        Self {
+            layers,
+            precision: Precision::F32,
+        }
+    }
+
+    /// The same net with its products at `precision` ([`Mlp::set_precision`]).
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        self.set_precision(precision);
+        self
+    }
+
+    /// Runs this net's products at `precision` from now on (`Auto` is resolved here). The
+    /// parameters are untouched: they stay fp32 at every precision.
+    pub fn set_precision(&mut self, precision: Precision) {
+        self.precision = precision.resolve();
+    }
+
+    /// The precision of this net's products (resolved: `F32` or `Bf16`).
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// Prepares every layer's forward operand in `prepared` (one per layer).
+    fn prepare(&self, prepared: &mut Vec<Prepared>) {
+        prepared.resize_with(self.layers.len(), Prepared::default);
+        for (layer, rhs) in self.layers.iter().zip(prepared) {
+            layer.prepare(self.precision, rhs);
+        }
     }
 
     /// Input width.
@@ -437,7 +488,12 @@ impl Mlp {
     ) -> &'t Matrix {
         self.check_input(x, dropout);
         let n_hidden = self.layers.len() - 1;
-        let tape = &mut tape.record;
+        let Tape {
+            record: tape,
+            prepared,
+            ..
+        } = tape;
+        self.prepare(prepared);
         tape.input.resize(x.rows, x.cols);
         tape.input.data.copy_from_slice(&x.data);
         tape.hidden.resize_with(n_hidden, Matrix::default);
@@ -448,7 +504,7 @@ impl Mlp {
             let out = &mut rest[0];
             out.resize(x.rows, self.layers[l].output_dim());
             let mask = group_mask(dropout, l, x.rows, 0);
-            self.layers[l].apply(View::of(input), &mut out.data, Act::Relu(mask));
+            self.layers[l].apply(View::of(input), &prepared[l], &mut out.data, Act::Relu(mask));
             tape.scales
                 .push(dropout.map_or(1.0, |d| d.layer_scale(l)));
         }
@@ -459,7 +515,12 @@ impl Mlp {
             &tape.hidden[n_hidden - 1]
         };
         tape.output.resize(x.rows, self.output_dim());
-        self.layers[n_hidden].apply(View::of(input), &mut tape.output.data, Act::Linear);
+        self.layers[n_hidden].apply(
+            View::of(input),
+            &prepared[n_hidden],
+            &mut tape.output.data,
+            Act::Linear,
+        );
         &tape.output
     }
 
@@ -584,11 +645,11 @@ impl Mlp {
                     weight.shape(),
                     "backward: grads belong to another net"
                 );
-                matmul(dz_view.t(), View::of(a_prev), 1.0, &mut p[l].weight.data);
+                matmul_at(self.precision, dz_view.t(), View::of(a_prev), 1.0, &mut p[l].weight.data);
             }
             if l > 0 {
                 dh.resize(rows, weight.cols);
-                matmul(dz_view, View::of(weight), 0.0, &mut dh.data);
+                matmul_at(self.precision, dz_view, View::of(weight), 0.0, &mut dh.data);
                 let bias_grad = params.as_deref_mut().map(|p| p[l - 1].bias.as_mut_slice());
                 // A relaxed layer (mask and dlog = (d mask / d logit) / mask) also yields its
                 // logit's gradient; every other layer scaled its kept units by one value.
@@ -605,7 +666,7 @@ impl Mlp {
                 mem::swap(dz, dh);
             } else if let Some(gi) = grad_input.as_deref_mut() {
                 gi.resize(rows, weight.cols);
-                matmul(dz_view, View::of(weight), 0.0, &mut gi.data);
+                matmul_at(self.precision, dz_view, View::of(weight), 0.0, &mut gi.data);
             }
         }
     }
@@ -626,7 +687,11 @@ impl Mlp {
     ) {
         self.check_input(x, dropout);
         out.resize(x.rows, self.output_dim());
-        self.predict_rows(x, 0..x.rows, dropout, &mut out.data, &mut scratch.blocks);
+        self.prepare(&mut scratch.prepared);
+        let Tape {
+            blocks, prepared, ..
+        } = scratch;
+        self.predict_rows(x, 0..x.rows, dropout, prepared, &mut out.data, blocks);
     }
 
     /// [`Mlp::predict`] with the rows split into contiguous parts run on rayon's threads (at
@@ -647,29 +712,39 @@ impl Mlp {
         let parts = rayon::current_num_threads()
             .min(x.rows / PAR_MIN_ROWS)
             .max(1);
+        self.prepare(&mut scratch.prepared);
+        let Tape {
+            blocks,
+            workers,
+            prepared,
+            ..
+        } = scratch;
         if parts == 1 {
-            return self.predict_rows(x, 0..x.rows, dropout, &mut out.data, &mut scratch.blocks);
+            return self.predict_rows(x, 0..x.rows, dropout, prepared, &mut out.data, blocks);
         }
         // Parts are whole numbers of blocks, so every block is the one `predict` would compute
         // and the results are bit-identical.
         let part_rows = x.rows.div_ceil(parts).next_multiple_of(PREDICT_CHUNK);
-        scratch.workers.resize_with(parts, Default::default);
+        workers.resize_with(parts, Default::default);
+        let prepared = &*prepared;
         out.data
             .par_chunks_mut(part_rows * self.output_dim())
-            .zip(scratch.workers.par_iter_mut())
+            .zip(workers.par_iter_mut())
             .enumerate()
             .for_each(|(i, (out_part, blocks))| {
                 let rows = i * part_rows..((i + 1) * part_rows).min(x.rows);
-                self.predict_rows(x, rows, dropout, out_part, blocks);
+                self.predict_rows(x, rows, dropout, prepared, out_part, blocks);
             });
     }
 
-    /// [`Mlp::predict`] for `rows` of `x` only, into `out` (those rows' outputs).
+    /// [`Mlp::predict`] for `rows` of `x` only, into `out` (those rows' outputs), with the
+    /// layers' operands in `prepared`.
     fn predict_rows(
         &self,
         x: &Matrix,
         rows: Range<usize>,
         dropout: Option<&DropoutMasks>,
+        prepared: &[Prepared],
         out: &mut [f32],
         blocks: &mut [Matrix; 2],
     ) {
@@ -684,11 +759,11 @@ impl Mlp {
                 let input = if l == 0 { block_in } else { View::of(cur) };
                 if l == n_layers - 1 {
                     let o = (start - rows.start) * out_dim;
-                    layer.apply(input, &mut out[o..o + n * out_dim], Act::Linear);
+                    layer.apply(input, &prepared[l], &mut out[o..o + n * out_dim], Act::Linear);
                 } else {
                     next.resize(n, layer.output_dim());
                     let mask = group_mask(dropout, l, x.rows, start);
-                    layer.apply(input, &mut next.data, Act::Relu(mask));
+                    layer.apply(input, &prepared[l], &mut next.data, Act::Relu(mask));
                     mem::swap(cur, next);
                 }
             }

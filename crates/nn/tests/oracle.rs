@@ -1,11 +1,11 @@
 //! Oracle: the same MLP forward and backward computed by candle's autograd must agree with the
 //! engine to ~1e-5 relative, at the hot shape of coadapt (3×200 ReLU, batch 256), with and
-//! without per-sample dropout masks.
+//! without per-sample dropout masks; and to [`BF16_TOL`] at `Precision::Bf16`.
 
 mod common;
 
 use candle_core::{Device, Tensor, Var};
-use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Tape};
+use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape};
 use common::*;
 
 fn tensor(m: &Matrix) -> Tensor {
@@ -44,7 +44,17 @@ fn assert_close(what: &str, a: &[f32], b: &[f32], tol: f32) {
     );
 }
 
-fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64) {
+/// Largest error allowed at bf16, relative to the largest value of each result: tests/bf16.rs
+/// derives ≈ 1.5e-2 of the rms for the largest error, and the largest value is above the rms.
+const BF16_TOL: f32 = 3e-2;
+
+fn check_against_candle(
+    net: &Mlp,
+    rows: usize,
+    masks: Option<&DropoutMasks>,
+    seed: u64,
+    tol: f32,
+) {
     let mut r = rng(seed);
     let x = random_matrix(rows, net.input_dim(), 1.0, &mut r);
     let g = random_matrix(rows, net.output_dim(), 1.0, &mut r);
@@ -83,26 +93,26 @@ fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, se
     let loss = (&h * tensor(&g)).unwrap().sum_all().unwrap();
     let store = loss.backward().unwrap();
 
-    assert_close("output", &tape.output().data, &flat(&h), 1e-5);
+    assert_close("output", &tape.output().data, &flat(&h), tol);
     for (l, (w, b)) in params.iter().enumerate() {
         assert_close(
             &format!("layer {l} weight grad"),
             &grads.layers[l].weight.data,
             &flat(store.get(w).unwrap()),
-            1e-5,
+            tol,
         );
         assert_close(
             &format!("layer {l} bias grad"),
             &grads.layers[l].bias,
             &flat(store.get(b).unwrap()),
-            1e-5,
+            tol,
         );
     }
     assert_close(
         "input grad",
         &grad_x.data,
         &flat(store.get(&xv).unwrap()),
-        1e-5,
+        tol,
     );
 }
 
@@ -112,7 +122,13 @@ fn q_net(seed: u64) -> Mlp {
 
 #[test]
 fn mlp_forward_and_backward_agree_with_candle() {
-    check_against_candle(&q_net(1), 256, None, 2);
+    check_against_candle(&q_net(1), 256, None, 2, 1e-5);
+}
+
+#[test]
+fn bf16_forward_and_backward_agree_with_candle_within_bf16_tolerance() {
+    let net = q_net(1).with_precision(Precision::Bf16);
+    check_against_candle(&net, 256, None, 2, BF16_TOL);
 }
 
 #[test]
@@ -133,7 +149,7 @@ fn mlp_with_per_sample_dropout_agrees_with_candle() {
         256,
         &mut rng(4),
     );
-    check_against_candle(&net, 256, Some(&masks), 5);
+    check_against_candle(&net, 256, Some(&masks), 5, 1e-5);
 }
 
 #[test]
@@ -148,5 +164,5 @@ fn mlp_with_grouped_dropout_agrees_with_candle() {
         8,
         &mut rng(7),
     );
-    check_against_candle(&net, 256, Some(&masks), 8);
+    check_against_candle(&net, 256, Some(&masks), 8, 1e-5);
 }

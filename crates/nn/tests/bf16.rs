@@ -1,0 +1,116 @@
+//! `Precision::Bf16`: every product in bf16 stays within a bf16 tolerance of the fp32 path
+//! (tests/oracle.rs checks the same against candle), inference is bit-identical to training's
+//! forward and independent of the thread count, and fp32 nets are untouched.
+//!
+//! The tolerance: bf16 keeps 8 significant bits, so rounding an operand moves it by at most
+//! 2⁻⁹ ≈ 2e-3 relative (rms ≈ 1.1e-3); the products accumulate in fp32, which adds nothing
+//! visible. Both operands of each of the 4 products are rounded, so a layer's output errs by
+//! ≈ 1.6e-3 of its rms and the errors of 4 layers add up to ≈ 3e-3 rms, ≈ 1.5e-2 at the largest
+//! of 256 × 200 values (about 4.5 σ). The tests allow a mean absolute error of 5e-3 and a
+//! largest one of 5e-2 of the reference's rms: a wrong layout or an fp32 value read as bf16
+//! errs by O(1).
+
+mod common;
+
+use coadapt_nn::{
+    DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape, amx_available,
+};
+use common::*;
+
+/// Allowed mean absolute error of a bf16 result, relative to the fp32 result's rms.
+const MEAN_TOL: f64 = 5e-3;
+/// Allowed largest absolute error of a bf16 result, relative to the fp32 result's rms.
+const MAX_TOL: f64 = 5e-2;
+
+/// Output, every parameter gradient and the input gradient of one forward and backward.
+fn pass(net: &Mlp, x: &Matrix, g: &Matrix, masks: Option<&DropoutMasks>) -> Vec<(String, Vec<f32>)> {
+    let (mut tape, mut grads, mut grad_x) = (Tape::new(), Grads::zeros_like(net), Matrix::default());
+    let out = net.forward(x, masks, &mut tape).data.clone();
+    net.backward(&tape, g, &mut grads, Some(&mut grad_x));
+    let mut all = vec![("output".to_owned(), out), ("input grad".to_owned(), grad_x.data)];
+    for (l, layer) in grads.layers.iter().enumerate() {
+        all.push((format!("layer {l} weight grad"), layer.weight.data.clone()));
+        all.push((format!("layer {l} bias grad"), layer.bias.clone()));
+    }
+    all
+}
+
+/// Asserts `got` is within the bf16 tolerance of `want`; returns the mean error over the rms.
+fn assert_bf16_close(what: &str, got: &[f32], want: &[f32]) -> f64 {
+    let n = want.len() as f64;
+    let rms = (want.iter().map(|&v| f64::from(v).powi(2)).sum::<f64>() / n).sqrt();
+    assert!(rms > 0.0, "{what}: the reference is all zeros; the check would be vacuous");
+    let errs: Vec<f64> = got.iter().zip(want).map(|(a, b)| f64::from(a - b).abs() / rms).collect();
+    let (mean, max) = (errs.iter().sum::<f64>() / n, errs.iter().fold(0.0f64, |m, &e| m.max(e)));
+    assert!(mean <= MEAN_TOL && max <= MAX_TOL, "{what}: mean error {mean:e}, max {max:e} of rms");
+    mean
+}
+
+fn check_against_fp32(net: &Mlp, masks: Option<&DropoutMasks>, seed: u64) {
+    let mut r = rng(seed);
+    let x = random_matrix(256, net.input_dim(), 1.0, &mut r);
+    let g = random_matrix(256, net.output_dim(), 1.0, &mut r);
+    let reference = pass(net, &x, &g, masks);
+    let bf16 = pass(&net.clone().with_precision(Precision::Bf16), &x, &g, masks);
+    let mut total = 0.0;
+    for ((what, got), (_, want)) in bf16.iter().zip(&reference) {
+        total += assert_bf16_close(what, got, want);
+    }
+    if amx_available() {
+        assert!(total > 0.0, "bf16 gave the fp32 results exactly: it did not run");
+    } else {
+        assert_eq!(bf16, reference, "without AMX, Bf16 must be the fp32 path exactly");
+    }
+}
+
+#[test]
+fn q_net_forward_and_backward_stay_within_bf16_tolerance_of_fp32() {
+    check_against_fp32(&Mlp::new(&MlpSpec::rlkit(29, vec![200; 3], 1), &mut rng(1)), None, 2);
+}
+
+#[test]
+fn policy_with_per_sample_dropout_stays_within_bf16_tolerance_of_fp32() {
+    let net = small_net(23, &[200, 200, 200], 12, 3);
+    let spec = DropoutSpec { p: 0.1, last_hidden: true };
+    let masks = DropoutMasks::sample(&spec, &net, 256, &mut rng(4));
+    check_against_fp32(&net, Some(&masks), 5);
+}
+
+#[test]
+fn precision_is_an_engine_setting_kept_by_copies_and_out_of_the_parameters() {
+    let net = small_net(29, &[64, 64], 1, 6);
+    let bf16 = net.clone().with_precision(Precision::Bf16);
+    assert_eq!(bf16.layers, net.layers);
+    assert_eq!(net.precision(), Precision::F32);
+    let expected = if amx_available() { Precision::Bf16 } else { Precision::F32 };
+    assert_eq!(net.clone().with_precision(Precision::Auto).precision(), expected);
+    // copy_from takes the parameters only: the destination keeps its own precision.
+    let mut dst = small_net(29, &[64, 64], 1, 7).with_precision(Precision::Bf16);
+    dst.copy_from(&net);
+    assert_eq!(dst, bf16);
+}
+
+#[test]
+fn bf16_inference_is_bit_identical_to_forward_and_to_itself_on_any_thread_count() {
+    let net = small_net(29, &[200, 200, 200], 3, 8).with_precision(Precision::Bf16);
+    let spec = DropoutSpec { p: 0.2, last_hidden: false };
+    for rows in [1, 7, 1300, 2 * coadapt_nn::PAR_MIN_ROWS + 3] {
+        let x = random_matrix(rows, 29, 1.0, &mut rng(rows as u64));
+        let masks = DropoutMasks::sample(&spec, &net, 1, &mut rng(9));
+        let mut tape = Tape::new();
+        let forward = net.forward(&x, Some(&masks), &mut tape).clone();
+        let (mut out, mut scratch) = (Matrix::default(), Tape::new());
+        net.predict(&x, Some(&masks), &mut out, &mut scratch);
+        assert_eq!(out, forward, "predict, {rows} rows");
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut par = Matrix::default();
+            pool.install(|| net.predict_par(&x, Some(&masks), &mut par, &mut Tape::new()));
+            assert_eq!(par, forward, "predict_par, {rows} rows, {threads} threads");
+        }
+        // A row's value does not depend on the batch around it.
+        let mut one = Matrix::default();
+        net.predict(&Matrix::from_vec(1, 29, x.row(rows - 1).to_vec()), Some(&masks), &mut one, &mut scratch);
+        assert_eq!(one.data, forward.row(rows - 1), "last row alone, {rows} rows");
+    }
+}
