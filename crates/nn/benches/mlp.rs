@@ -1,7 +1,7 @@
 //! Hot paths of coadapt's networks: forward+backward of a 3×200 ReLU net at SAC's batch size,
 //! and chunked inference at the design search's batch sizes.
 
-use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Tape};
+use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -124,5 +124,39 @@ fn inference(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, training, split_batch, inference);
+/// fp32 and bf16 side by side in one process: Q's training pass at SAC's batch and the design
+/// search's inference batch (700 particles × 32 start states), on 1 and on all threads.
+fn precision(c: &mut Criterion) {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut group = c.benchmark_group("precision");
+    group.sample_size(20);
+    let q = Mlp::new(&MlpSpec::rlkit(29, vec![200; 3], 1), &mut rng);
+    let (x, g) = (
+        random_matrix(256, 29, &mut rng),
+        random_matrix(256, 1, &mut rng),
+    );
+    let search = random_matrix(22_400, 29, &mut rng);
+    for precision in [Precision::F32, Precision::Bf16] {
+        let net = q.clone().with_precision(precision);
+        let name = format!("{precision:?}").to_lowercase();
+        let (mut tape, mut grads, mut grad_x) =
+            (Tape::new(), Grads::zeros_like(&net), Matrix::default());
+        group.bench_function(format!("q_forward_backward_b256/{name}"), |b| {
+            b.iter(|| {
+                net.forward(&x, None, &mut tape);
+                net.backward(&tape, &g, &mut grads, Some(&mut grad_x));
+            })
+        });
+        let mut out = Matrix::default();
+        group.bench_function(format!("q_predict_22400/{name}"), |b| {
+            b.iter(|| net.predict(&search, None, &mut out, &mut tape))
+        });
+        group.bench_function(format!("q_predict_22400_par/{name}"), |b| {
+            b.iter(|| net.predict_par(&search, None, &mut out, &mut tape))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, training, split_batch, inference, precision);
 criterion_main!(benches);

@@ -155,13 +155,41 @@ mod ffi {
     pub unsafe fn coadapt_amx_enable() -> i32 {
         -1
     }
-    pub unsafe fn coadapt_amx_pack_a(_: *const f32, _: isize, _: isize, _: usize, _: usize, _: *mut u16, _: usize, _: usize) {
+    pub unsafe fn coadapt_amx_pack_a(
+        _: *const f32,
+        _: isize,
+        _: isize,
+        _: usize,
+        _: usize,
+        _: *mut u16,
+        _: usize,
+        _: usize,
+    ) {
         unreachable!("{ABSENT}")
     }
-    pub unsafe fn coadapt_amx_pack_b(_: *const f32, _: isize, _: isize, _: usize, _: usize, _: *mut u32, _: usize, _: usize) {
+    pub unsafe fn coadapt_amx_pack_b(
+        _: *const f32,
+        _: isize,
+        _: isize,
+        _: usize,
+        _: usize,
+        _: *mut u32,
+        _: usize,
+        _: usize,
+    ) {
         unreachable!("{ABSENT}")
     }
-    pub unsafe fn coadapt_amx_matmul(_: *const u16, _: *const u32, _: usize, _: usize, _: usize, _: usize, _: *mut f32, _: usize, _: f32) {
+    pub unsafe fn coadapt_amx_matmul(
+        _: *const u16,
+        _: *const u32,
+        _: usize,
+        _: usize,
+        _: usize,
+        _: usize,
+        _: *mut f32,
+        _: usize,
+        _: f32,
+    ) {
         unreachable!("{ABSENT}")
     }
 }

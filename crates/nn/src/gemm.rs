@@ -105,10 +105,7 @@ const MIN_BF16_WIDTH: usize = 16;
 /// Whether a product of inner width `k` and output width `n` runs in bf16 at `precision`. It
 /// does not depend on the row count, so a row's result never depends on the batch around it.
 fn takes_bf16(precision: Precision, k: usize, n: usize) -> bool {
-    precision == Precision::Bf16
-        && k >= MIN_BF16_WIDTH
-        && n >= MIN_BF16_WIDTH
-        && amx_available()
+    precision == Precision::Bf16 && k >= MIN_BF16_WIDTH && n >= MIN_BF16_WIDTH && amx_available()
 }
 
 /// [`matmul`] at `precision`: in bf16 where [`Precision::Bf16`] says so, else in fp32.
@@ -186,7 +183,11 @@ mod tests {
             for (va, vb) in views {
                 for beta in [0.0, 1.0] {
                     let old = values(m * n, 3);
-                    let mut c = if beta == 0.0 { vec![f32::NAN; m * n] } else { old.clone() };
+                    let mut c = if beta == 0.0 {
+                        vec![f32::NAN; m * n]
+                    } else {
+                        old.clone()
+                    };
                     matmul_at(Precision::Bf16, va, vb, beta, &mut c);
                     for i in 0..m {
                         for j in 0..n {
@@ -215,7 +216,13 @@ mod tests {
         for (m, k, n) in [(64, 200, 1), (64, 12, 200), (64, 200, 15)] {
             let (a, b) = (values(m * k, 4), values(k * n, 5));
             let (mut c16, mut c32) = (vec![0.0; m * n], vec![0.0; m * n]);
-            matmul_at(Precision::Bf16, View::new(&a, m, k), View::new(&b, k, n), 0.0, &mut c16);
+            matmul_at(
+                Precision::Bf16,
+                View::new(&a, m, k),
+                View::new(&b, k, n),
+                0.0,
+                &mut c16,
+            );
             matmul(View::new(&a, m, k), View::new(&b, k, n), 0.0, &mut c32);
             assert_eq!(c16, c32, "{m}x{k}x{n}");
         }

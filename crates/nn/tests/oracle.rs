@@ -1,6 +1,7 @@
 //! Oracle: the same MLP forward and backward computed by candle's autograd must agree with the
 //! engine to ~1e-5 relative, at the hot shape of coadapt (3×200 ReLU, batch 256), with and
-//! without per-sample dropout masks; and to [`BF16_TOL`] at `Precision::Bf16`.
+//! without per-sample dropout masks; and to [`BF16_TOL`] at `Precision::Bf16` (tests/bf16.rs
+//! holds bf16 to tighter, per-result bounds against the fp32 path).
 
 mod common;
 
@@ -44,17 +45,12 @@ fn assert_close(what: &str, a: &[f32], b: &[f32], tol: f32) {
     );
 }
 
-/// Largest error allowed at bf16, relative to the largest value of each result: tests/bf16.rs
-/// derives ≈ 1.5e-2 of the rms for the largest error, and the largest value is above the rms.
-const BF16_TOL: f32 = 3e-2;
+/// Largest error allowed at bf16, relative to the largest value of each result. tests/bf16.rs
+/// derives the bounds: ≤ 2e-2 of the rms for the output, but up to 1 rms for one gradient
+/// element where a ReLU flips; the largest value of a result is ≥ 2 rms at these sizes.
+const BF16_TOL: f32 = 0.5;
 
-fn check_against_candle(
-    net: &Mlp,
-    rows: usize,
-    masks: Option<&DropoutMasks>,
-    seed: u64,
-    tol: f32,
-) {
+fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64, tol: f32) {
     let mut r = rng(seed);
     let x = random_matrix(rows, net.input_dim(), 1.0, &mut r);
     let g = random_matrix(rows, net.output_dim(), 1.0, &mut r);
