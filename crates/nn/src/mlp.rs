@@ -504,13 +504,9 @@ impl Mlp {
             let out = &mut rest[0];
             out.resize(x.rows, self.layers[l].output_dim());
             let mask = group_mask(dropout, l, x.rows, 0);
-            self.layers[l].apply(
-                View::of(input),
-                &prepared[l],
-                &mut out.data,
-                Act::Relu(mask),
-            );
-            tape.scales.push(dropout.map_or(1.0, |d| d.layer_scale(l)));
+            self.layers[l].apply(View::of(input), &prepared[l], &mut out.data, Act::Relu(mask));
+            tape.scales
+                .push(dropout.map_or(1.0, |d| d.layer_scale(l)));
         }
         tape.relaxed = dropout.is_some_and(|d| d.relaxed);
         let input = if n_hidden == 0 {
@@ -581,14 +577,7 @@ impl Mlp {
             "backward: grads belong to another net"
         );
         let Grads { layers, scratch } = grads;
-        self.backprop(
-            &tape.record,
-            grad_out,
-            Some(layers),
-            grad_input,
-            scratch,
-            relaxed,
-        );
+        self.backprop(&tape.record, grad_out, Some(layers), grad_input, scratch, relaxed);
     }
 
     /// d loss / d input only, into `grad_input`: the parameter gradients are not computed,
@@ -656,13 +645,8 @@ impl Mlp {
                     weight.shape(),
                     "backward: grads belong to another net"
                 );
-                matmul_at(
-                    self.precision,
-                    dz_view.t(),
-                    View::of(a_prev),
-                    1.0,
-                    &mut p[l].weight.data,
-                );
+                let dw = &mut p[l].weight.data;
+                matmul_at(self.precision, dz_view.t(), View::of(a_prev), 1.0, dw);
             }
             if l > 0 {
                 dh.resize(rows, weight.cols);
@@ -672,18 +656,11 @@ impl Mlp {
                 // logit's gradient; every other layer scaled its kept units by one value.
                 let relaxed_layer = relaxed.as_mut().and_then(|r| {
                     let (masks, dlogs) = (r.masks, r.dlogs);
-                    Some((
-                        masks.layer(l - 1)?,
-                        dlogs.get(l - 1)?.as_ref()?,
-                        &mut *r.grad_logit,
-                    ))
+                    Some((masks.layer(l - 1)?, dlogs.get(l - 1)?.as_ref()?, &mut *r.grad_logit))
                 });
                 match relaxed_layer {
                     Some((mask, dlog, grad_logit)) => {
-                        grad_logit(
-                            l - 1,
-                            relu_backward_relaxed(dh, a_prev, mask, dlog, bias_grad),
-                        );
+                        grad_logit(l - 1, relu_backward_relaxed(dh, a_prev, mask, dlog, bias_grad));
                     }
                     None => relu_backward_scaled(dh, a_prev, tape.scales[l - 1], bias_grad),
                 }
@@ -783,12 +760,7 @@ impl Mlp {
                 let input = if l == 0 { block_in } else { View::of(cur) };
                 if l == n_layers - 1 {
                     let o = (start - rows.start) * out_dim;
-                    layer.apply(
-                        input,
-                        &prepared[l],
-                        &mut out[o..o + n * out_dim],
-                        Act::Linear,
-                    );
+                    layer.apply(input, &prepared[l], &mut out[o..o + n * out_dim], Act::Linear);
                 } else {
                     next.resize(n, layer.output_dim());
                     let mask = group_mask(dropout, l, x.rows, start);

@@ -14,6 +14,7 @@ use coadapt_nn::{
 };
 use common::*;
 
+
 fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
 }
@@ -131,18 +132,9 @@ fn check_gradients(net: &Mlp, c: &ConcreteDropout, rows: usize, data: f32, seed:
 
     let (mut weights, mut biases, mut logits) =
         (Errors::default(), Errors::default(), Errors::default());
-    param_differences(
-        &grads,
-        &p,
-        |q| loss(q, &theta),
-        |is_bias, analytic, numeric| {
-            if is_bias {
-                biases.add(analytic, numeric)
-            } else {
-                weights.add(analytic, numeric)
-            }
-        },
-    );
+    param_differences(&grads, &p, |q| loss(q, &theta), |is_bias, analytic, numeric| {
+        if is_bias { biases.add(analytic, numeric) } else { weights.add(analytic, numeric) }
+    });
     for (i, &analytic) in grad_logits.iter().enumerate() {
         let numeric = central_difference(|h| {
             let mut th = theta.clone();

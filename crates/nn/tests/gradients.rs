@@ -35,12 +35,7 @@ fn check_gradients(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u
         max_err = max_err.max((f64::from(analytic) - numeric).abs());
         max_grad = max_grad.max(numeric.abs());
     };
-    param_differences(
-        &grads,
-        &p,
-        |q| loss(q, &x64),
-        |_, analytic, numeric| compare(analytic, numeric),
-    );
+    param_differences(&grads, &p, |q| loss(q, &x64), |_, analytic, numeric| compare(analytic, numeric));
     for rr in 0..rows {
         for c in 0..net.input_dim() {
             let numeric = central_difference(|h| {

@@ -1,7 +1,7 @@
 //! One extra critic with its target net and Adam: the building block of Q′ and the ensemble.
 //! These critics only learn from the population batches; nothing in [`crate::Sac`] reads them.
 
-use coadapt_nn::{Adam, Grads, Mlp, MlpSpec, NamedTensor, TensorMap};
+use coadapt_nn::{Adam, Grads, Mlp, MlpSpec, NamedTensor, Precision, TensorMap};
 use rand::Rng;
 
 use crate::{SacError, SacParams};
@@ -26,8 +26,8 @@ pub(crate) struct Critic {
 }
 
 impl Critic {
-    pub fn new(spec: &MlpSpec, lr: f32, rng: &mut impl Rng) -> Self {
-        let net = Mlp::new(spec, rng);
+    pub fn new(spec: &MlpSpec, lr: f32, precision: Precision, rng: &mut impl Rng) -> Self {
+        let net = Mlp::new(spec, rng).with_precision(precision);
         let adam = Adam::new(&net, lr);
         Self {
             target: net.clone(),

@@ -97,7 +97,7 @@ impl EnsembleCritics {
     ) -> Self {
         let spec = q_spec(sac, obs_dim, act_dim);
         let members = (0..params.members)
-            .map(|_| Critic::new(&spec, sac.q_lr, rng))
+            .map(|_| Critic::new(&spec, sac.q_lr, sac.precision, rng))
             .collect();
         Self {
             sac: (**sac).clone(),

@@ -281,7 +281,7 @@ impl Policy {
             )));
         }
         let mut policy = Self {
-            net: Mlp { layers },
+            net: Mlp::from_layers(layers),
         };
         policy.load_named(prefix, tensors)?;
         Ok(policy)

@@ -226,7 +226,7 @@ impl QPrimeCritic {
         act_dim: usize,
         rng: &mut impl Rng,
     ) -> Self {
-        let critic = Critic::new(&q_spec(sac, obs_dim, act_dim), sac.q_lr, rng);
+        let critic = Critic::new(&q_spec(sac, obs_dim, act_dim), sac.q_lr, sac.precision, rng);
         let mut rates = DropoutRates::Uniform(params.dropout());
         let concrete = params.concrete.map(|spec| {
             let dropout =

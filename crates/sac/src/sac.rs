@@ -10,7 +10,9 @@
 
 use std::path::Path;
 
-use coadapt_nn::{Adam, DropoutMasks, Grads, Matrix, Mlp, MlpSpec, NamedTensor, Tape, TensorMap};
+use coadapt_nn::{
+    Adam, DropoutMasks, Grads, Matrix, Mlp, MlpSpec, NamedTensor, Precision, Tape, TensorMap,
+};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +32,11 @@ pub struct SacParams {
     pub q_hidden: Vec<usize>,
     /// Hidden ReLU layer widths of the policy network.
     pub policy_hidden: Vec<usize>,
+    /// Arithmetic of every network's matrix products: `"f32"`, `"bf16"` (bf16 operands with
+    /// fp32 accumulation on AMX, for the products at least 16 wide; fp32 on a CPU without AMX)
+    /// or `"auto"` (bf16 where the CPU has AMX, else f32). Weights, Adam state, targets and
+    /// checkpoints stay fp32 at every precision, so a checkpoint loads under any of them.
+    pub precision: Precision,
     /// Adam learning rate of the Q networks.
     pub q_lr: f32,
     /// Adam learning rate of the policy.
@@ -68,6 +75,7 @@ impl Default for SacParams {
         Self {
             q_hidden: vec![200; 3],
             policy_hidden: vec![200; 3],
+            precision: Precision::F32,
             q_lr: 3e-4,
             policy_lr: 3e-4,
             discount: 0.99,
@@ -384,8 +392,9 @@ impl Sac {
             hidden_bias: params.hidden_bias_init,
             last_init: params.q_last_init,
         };
-        let [q1, q2, q1_target, q2_target] = std::array::from_fn(|_| Mlp::new(&q_spec, rng));
-        let policy = Policy::new(
+        let [q1, q2, q1_target, q2_target] =
+            std::array::from_fn(|_| Mlp::new(&q_spec, rng).with_precision(params.precision));
+        let mut policy = Policy::new(
             obs_dim,
             act_dim,
             params.policy_hidden.clone(),
@@ -393,6 +402,7 @@ impl Sac {
             params.policy_last_init,
             rng,
         );
+        policy.net.set_precision(params.precision);
         let adam = Optimizers {
             q1: Adam::new(&q1, params.q_lr),
             q2: Adam::new(&q2, params.q_lr),

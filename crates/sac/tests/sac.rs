@@ -1,6 +1,6 @@
 //! SAC behaviour: pop → ind copy, determinism, checkpoint round trip, settings, and learning.
 
-use coadapt_nn::{Matrix, from_safetensors_bytes, to_safetensors_bytes};
+use coadapt_nn::{Matrix, Precision, amx_available, from_safetensors_bytes, to_safetensors_bytes};
 use coadapt_sac::{
     Batch, Dims, Policy, PolicySample, ReplayBuffers, ReplayParams, Sac, SacError, SacParams,
     Transition,
@@ -20,8 +20,17 @@ fn small_params() -> SacParams {
 }
 
 fn new_sac(seed: u64) -> Sac {
+    new_sac_at(seed, Precision::F32)
+}
+
+fn new_sac_at(seed: u64, precision: Precision) -> Sac {
     Sac::new(
-        &small_params().check().unwrap(),
+        &SacParams {
+            precision,
+            ..small_params()
+        }
+        .check()
+        .unwrap(),
         OBS,
         ACT,
         &mut ChaCha8Rng::seed_from_u64(seed),
@@ -115,13 +124,28 @@ fn copy_from_population_is_exact_and_resets_the_optimisers() {
 
 #[test]
 fn same_seed_same_weights_whatever_the_thread_count() {
+    same_weights_whatever_the_thread_count(Precision::F32);
+}
+
+#[test]
+fn same_seed_same_weights_whatever_the_thread_count_in_bf16() {
+    let bf16 = same_weights_whatever_the_thread_count(Precision::Bf16);
+    if amx_available() {
+        let f32 = same_weights_whatever_the_thread_count(Precision::F32);
+        assert_ne!(bf16, f32, "bf16 trained exactly as fp32: it did not run");
+    }
+}
+
+/// At `precision`, 1 and 2 threads give the same bits, and another seed other weights;
+/// returns the state after training.
+fn same_weights_whatever_the_thread_count(precision: Precision) -> Vec<(String, Vec<f32>)> {
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
         pool.install(|| {
-            let mut sac = new_sac(7);
+            let mut sac = new_sac_at(7, precision);
             train(&mut sac, &mut ChaCha8Rng::seed_from_u64(7), 20);
             state(&sac)
         })
@@ -129,18 +153,37 @@ fn same_seed_same_weights_whatever_the_thread_count() {
     let one = run(1);
     assert_bitwise_equal(&one, &run(2));
     assert_bitwise_equal(&one, &run(2));
-    let mut other = new_sac(8);
+    let mut other = new_sac_at(8, precision);
     train(&mut other, &mut ChaCha8Rng::seed_from_u64(8), 20);
     assert_ne!(one, state(&other), "another seed gives other weights");
+    one
 }
 
 #[test]
 fn checkpoint_round_trip_continues_exactly() {
+    round_trip_continues_exactly(Precision::F32);
+}
+
+/// A bf16 run resumes exactly from its checkpoint, and an fp32 checkpoint loads under bf16
+/// (checkpoints hold no precision).
+#[test]
+fn checkpoint_round_trip_continues_exactly_in_bf16() {
+    round_trip_continues_exactly(Precision::Bf16);
+    let mut sac = new_sac_at(4, Precision::F32);
+    train(&mut sac, &mut ChaCha8Rng::seed_from_u64(4), 2);
+    let bytes = to_safetensors_bytes(&sac.named_tensors()).unwrap();
+    let mut bf16 = new_sac_at(5, Precision::Bf16);
+    bf16.load_named(&from_safetensors_bytes(&bytes).unwrap()).unwrap();
+    assert_bitwise_equal(&state(&bf16), &state(&sac));
+}
+
+/// Trains at `precision`, checkpoints, loads into a fresh Sac; both go on alike.
+fn round_trip_continues_exactly(precision: Precision) {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
-    let mut sac = new_sac(4);
+    let mut sac = new_sac_at(4, precision);
     train(&mut sac, &mut rng, 10);
     let bytes = to_safetensors_bytes(&sac.named_tensors()).unwrap();
-    let mut restored = new_sac(99);
+    let mut restored = new_sac_at(99, precision);
     restored
         .load_named(&from_safetensors_bytes(&bytes).unwrap())
         .unwrap();
