@@ -6,7 +6,7 @@
 //! injector), `update/in-pool` from inside a 2-thread pool (how the loop should call it),
 //! `update/one-thread` inside a 1-thread pool (no parallelism: the cost of the work alone).
 
-use coadapt_nn::Matrix;
+use coadapt_nn::{Matrix, Precision};
 use coadapt_sac::{Batch, Dims, ReplayBuffers, ReplayParams, Sac, SacParams, Transition};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
@@ -62,6 +62,30 @@ fn updates(c: &mut Criterion) {
     group.finish();
 }
 
+/// fp32 and bf16 side by side in one process, each in a 2-thread pool (how the loop calls it).
+fn precision(c: &mut Criterion) {
+    let mut group = c.benchmark_group("update-precision");
+    group.throughput(Throughput::Elements(1));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    for precision in [Precision::F32, Precision::Bf16] {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let params = SacParams {
+            precision,
+            ..SacParams::default()
+        };
+        let mut sac = Sac::new(&params.check().unwrap(), DIMS.obs(), DIMS.action, &mut rng);
+        let batch = random_batch(&mut rng);
+        let name = format!("{precision:?}").to_lowercase();
+        group.bench_function(name, |b| {
+            pool.install(|| b.iter(|| sac.update(&batch, &mut rng)))
+        });
+    }
+    group.finish();
+}
+
 /// Drawing a 256-row population batch from 10⁶ transitions of 100 designs (the rebuild of
 /// observations from robot part + ξ included).
 fn sampling(c: &mut Criterion) {
@@ -97,5 +121,5 @@ fn sampling(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, updates, sampling);
+criterion_group!(benches, updates, sampling, precision);
 criterion_main!(benches);
