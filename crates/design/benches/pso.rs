@@ -14,7 +14,7 @@
 use coadapt_design::{
     DeterministicQ, EarlyStop, Objective, PolicyQ, PsoParams, QPrime, Schedule, Selection, SelectionParams, Uncertainty,
 };
-use coadapt_nn::{Adam, DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Tape};
+use coadapt_nn::{Adam, DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -202,6 +202,9 @@ fn report_q_prime_search(policy: &Mlp, q: &Mlp, pool: &Matrix) {
         let (mu, sigma, iterations, seconds) = q_prime_search_once(&swarm_selection(lcb, pso), policy, q, pool, 7);
         eprintln!("q_prime search {label}: mu {mu:.5} +- sigma {sigma:.5} (mu - sigma {:.5}), {iterations} iterations, {seconds:.1} s", mu - sigma);
     }
+    let [policy, q] = [policy, q].map(|net| net.clone().with_precision(Precision::Bf16));
+    let (mu, sigma, iterations, seconds) = q_prime_search_once(&swarm_selection(lcb, PsoParams::default()), &policy, &q, pool, 7);
+    eprintln!("q_prime search 700x250 (full) at bf16: mu {mu:.5} +- sigma {sigma:.5}, {iterations} iterations, {seconds:.1} s");
 }
 
 fn q_prime(c: &mut Criterion) {
@@ -218,6 +221,11 @@ fn q_prime(c: &mut Criterion) {
     group.sample_size(10);
     group.bench_function("estimate/700x32xT10", |b| {
         report.call_once(|| report_q_prime_search(&policy, &q, &pool));
+        b.iter(|| source.estimate(&designs, &states, &mut rng, &mut mu, &mut sigma))
+    });
+    let [policy, q] = [&policy, &q].map(|net| net.clone().with_precision(Precision::Bf16));
+    let mut source = QPrime::new(&policy, &q, ACTION, Q_PRIME_DROPOUT, 10).expect("matching nets");
+    group.bench_function("estimate/700x32xT10/bf16", |b| {
         b.iter(|| source.estimate(&designs, &states, &mut rng, &mut mu, &mut sigma))
     });
     group.finish();

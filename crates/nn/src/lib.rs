@@ -8,7 +8,9 @@
 //!
 //! All matrices are row-major `f32`, one sample per row. The matrix products go through one small
 //! internal module (`gemm`), so a GPU backend could replace it without touching callers. It uses
-//! the `gemm` crate with its AVX-512 kernels chosen at run time; bias, ReLU and the dropout mask
+//! the `gemm` crate with its AVX-512 kernels chosen at run time, or, for a net at
+//! [`Precision::Bf16`] on a CPU with AMX, a small C kernel that multiplies bf16 operands with fp32
+//! accumulation (weights, gradients and outputs stay fp32); bias, ReLU and the dropout mask
 //! are applied in one pass over each product's output, and every buffer lives in a [`Tape`] or
 //! [`Grads`], so steady-state training allocates nothing.
 //!
