@@ -74,6 +74,7 @@ pub(crate) fn matmul_packed(a: View<'_>, b: &PackedB, beta: f32, c: &mut [f32]) 
     SCRATCH.with_borrow_mut(|s| multiply(&mut s.a, a, b, beta, c));
 }
 
+/// Packs `a` into `a_lines` and runs the kernel: `c = a · b + beta · c`.
 fn multiply(a_lines: &mut Vec<Line>, a: View<'_>, b: &PackedB, beta: f32, c: &mut [f32]) {
     assert_eq!(a.cols, b.k, "gemm: inner dimensions differ");
     assert_eq!(c.len(), a.rows * b.n, "gemm: output has the wrong size");
