@@ -11,6 +11,12 @@ fn smoke(seed: u64) -> Config {
     cfg
 }
 
+fn smoke_at(seed: u64, precision: coadapt_nn::Precision) -> Config {
+    let mut cfg = smoke(seed);
+    cfg.sac.precision = precision;
+    cfg
+}
+
 fn run_to_end(cfg: Config, out: &Path) -> coadapt::RunState {
     let s = session::start(cfg, out).unwrap();
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
@@ -71,16 +77,29 @@ fn one_seed_gives_an_identical_run() {
 /// Stopping after any design boundary and resuming gives the same results, bit for bit.
 #[test]
 fn resume_from_a_design_boundary_is_exact() {
-    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    run_to_end(smoke(5), full.path());
+    resume_from_a_design_boundary_is_exact_at(coadapt_nn::Precision::F32);
+}
 
-    let mut cfg = smoke(5);
+/// The same at bf16, whose setting the run's config.toml records.
+#[test]
+fn resume_from_a_design_boundary_is_exact_in_bf16() {
+    let dir = resume_from_a_design_boundary_is_exact_at(coadapt_nn::Precision::Bf16);
+    let config = String::from_utf8(read(dir.path(), "config.toml")).unwrap();
+    assert!(config.contains("precision = \"bf16\""), "{config}");
+}
+
+/// Runs `smoke` whole and cut after design 2 then resumed, at `precision`; returns the latter.
+fn resume_from_a_design_boundary_is_exact_at(precision: coadapt_nn::Precision) -> tempfile::TempDir {
+    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    run_to_end(smoke_at(5, precision), full.path());
+
+    let mut cfg = smoke_at(5, precision);
     let total = cfg.designs.total;
     cfg.designs.total = 2;
     run_to_end(cfg, cut.path());
     // Pretend the run was cut off after design 2 of 3: drop DONE and restore the real budget.
     std::fs::remove_file(cut.path().join("DONE")).unwrap();
-    let mut resumed_cfg = smoke(5);
+    let mut resumed_cfg = smoke_at(5, precision);
     resumed_cfg.designs.total = total;
     let s = session::resume(cut.path(), Some(resumed_cfg), true).unwrap();
     assert_eq!(s.state.history.len(), 2);
@@ -91,6 +110,7 @@ fn resume_from_a_design_boundary_is_exact() {
         assert_eq!(read(full.path(), name), read(cut.path(), name), "{name} differs after resume");
     }
     assert_eq!(metrics_without_timing(full.path()), metrics_without_timing(cut.path()));
+    cut
 }
 
 #[test]
