@@ -10,6 +10,9 @@ use coadapt_env::EnvKind;
 use coadapt_sac::{EnsembleParams, QPrimeParams, ReplayParams, SacParams, Valid};
 use serde::{Deserialize, Serialize};
 
+mod inherit;
+pub(crate) use inherit::merge;
+
 /// A whole co-adaptation run: one body, one method, one seed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -210,39 +213,25 @@ pub const PRESETS: &[(&str, &str)] = &[
 impl Config {
     /// Parses a TOML config; absent fields take their defaults (the reference values). The
     /// error is one line naming the field (dotted path), with a "did you mean" for a misspelt key.
+    /// A top-level `base = "NAME"` inherits a shipped preset (see [`inherit`]); a `base` path
+    /// is relative to the current directory here.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let deserializer = toml::Deserializer::parse(text).map_err(|e| ConfigError::Parse(one_line(&e, text)))?;
-        // An empty file is a mistake (a truncated copy, the wrong path), not a request for the
-        // paper's defaults; a preset gives those by name.
-        if toml::from_str::<toml::Table>(text).is_ok_and(|t| t.is_empty()) {
-            return Err(ConfigError::Parse("the config sets no field (empty file?); name a preset such as `paper` to run the defaults".into()));
-        }
-        serde_path_to_error::deserialize(deserializer).map_err(|e| {
-            let path = e.path().to_string();
-            let inner = e.into_inner();
-            let message = format!("{}{}", inner.message(), did_you_mean(inner.message()));
-            ConfigError::Parse(match (path.as_str(), line_of(&inner, text)) {
-                (".", Some(line)) => format!("line {line}: {message}"),
-                (".", None) => message,
-                (field, Some(line)) => format!("{field} (line {line}): {message}"),
-                (field, None) => format!("{field}: {message}"),
-            })
-        })
+        inherit::resolve(text, inherit::Origin::Text)
     }
 
     /// Loads `name_or_path`: a file if one exists there, else a shipped preset of that name.
+    /// A file's `base` path is relative to the file's folder.
     pub fn load(name_or_path: &str) -> Result<Self, ConfigError> {
         let path = std::path::Path::new(name_or_path);
         if path.is_file() {
             let text = std::fs::read_to_string(path)
                 .map_err(|e| ConfigError::Parse(format!("{}: {e}", path.display())))?;
-            return Self::from_toml(&text)
-                .map_err(|e| ConfigError::Parse(format!("{}: {e}", path.display())));
+            return inherit::resolve(&text, inherit::Origin::File(path.to_path_buf()));
         }
         PRESETS
             .iter()
             .find(|(name, _)| *name == name_or_path)
-            .map(|(_, text)| Self::from_toml(text))
+            .map(|(name, text)| inherit::resolve(text, inherit::Origin::Preset(*name)))
             .unwrap_or_else(|| Err(ConfigError::UnknownPreset(name_or_path.to_string())))
     }
 

@@ -31,7 +31,7 @@
 //!
 //! The env level is there even with one body, so that adding a body never moves a result.
 
-use crate::config::{Config, ConfigError};
+use crate::config::{merge, Config, ConfigError};
 use crate::session::config_diff;
 use coadapt_env::EnvKind;
 use serde::Deserialize;
@@ -327,18 +327,6 @@ impl MethodSpec {
             .map_err(|e: toml::de::Error| err(ConfigError::Parse(format!("set: {}", e.to_string().trim_end()))))?;
         cfg.name = self.name.clone();
         Ok(cfg)
-    }
-}
-
-/// Overrides `base` with `over`, table by table (a value replaces, a table merges).
-fn merge(base: &mut toml::Table, over: &toml::Table) {
-    for (key, value) in over {
-        match (base.get_mut(key), value) {
-            (Some(toml::Value::Table(inner)), toml::Value::Table(over_inner)) => merge(inner, over_inner),
-            _ => {
-                base.insert(key.clone(), value.clone());
-            }
-        }
     }
 }
 
