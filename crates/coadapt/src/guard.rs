@@ -1,7 +1,8 @@
 //! The divergence guard: after each episode's updates, a non-finite or exploding critic loss
 //! or Q value rolls the run back to its last checkpoint with smaller learning rates, and stops
 //! it with a clear error after `max_rollbacks` rollbacks (the seed reports Q-loss blow-ups with
-//! dropout critics).
+//! dropout critics). A reproduction reports divergence instead of repairing it:
+//! `guard.action = "log"` records it and trains on, `"stop"` ends the run at the first one.
 
 use crate::run::EpisodeLosses;
 use serde::{Deserialize, Serialize};
@@ -21,11 +22,29 @@ pub struct GuardParams {
     pub lr_factor: f32,
     /// Rollbacks allowed in a run; the next divergence stops it with an error.
     pub max_rollbacks: u32,
+    /// What a divergence does: "rollback" (the default), "log" or "stop".
+    pub action: GuardAction,
+}
+
+/// The guard's answer to a divergence (`guard.action`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuardAction {
+    /// Back to the last checkpoint with every learning rate × `lr_factor`; an error after
+    /// `max_rollbacks`.
+    #[default]
+    Rollback,
+    /// Record the divergence (`guard/diverged_value`, `guard/diverged_at`) and train on, so that
+    /// the losses show the blow-up as it happened (the seed's Fig. 4.6; its probabilistic-critic
+    /// sweeps ran this way).
+    Log,
+    /// End the run with an error naming the diverged value.
+    Stop,
 }
 
 impl Default for GuardParams {
     fn default() -> Self {
-        Self { max_critic_loss: 1e4, max_abs_q: 1e5, lr_factor: 0.5, max_rollbacks: 3 }
+        Self { max_critic_loss: 1e4, max_abs_q: 1e5, lr_factor: 0.5, max_rollbacks: 3, action: GuardAction::Rollback }
     }
 }
 

@@ -7,7 +7,7 @@ use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
 use crate::state::{RunState, Streams};
 use crate::RunError;
 use crate::critics::{uncertainty_source, CriticLosses};
-use crate::guard::{self, GuardState};
+use crate::guard::{self, GuardAction, GuardState};
 use coadapt_design::{estimate_at, sample_rows, DesignChoice, Objective, Phase};
 use coadapt_env::Env;
 use coadapt_nn::Matrix;
@@ -61,8 +61,14 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
                 None
             };
             if let Some(d) = losses.as_ref().and_then(|l| guard::check(&cfg.guard, l)) {
-                s = roll_back(cfg, dir, s, d)?;
-                continue 'designs;
+                match cfg.guard.action {
+                    GuardAction::Rollback => {
+                        s = roll_back(cfg, dir, s, d)?;
+                        continue 'designs;
+                    }
+                    GuardAction::Log => log_divergence(dir, &s, d)?,
+                    GuardAction::Stop => return Err(diverged(dir, &s, d, "(guard.action = \"stop\")".into())),
+                }
             }
             let eval_return = evaluate(cfg, env.as_mut(), &s.ind, &mut s.streams, &mut acting)?;
             let sps = steps as f32 / t0.elapsed().as_secs_f32();
@@ -88,14 +94,12 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
 /// by `guard.lr_factor`, logged as `guard/*` metrics and checkpointed again; an error after
 /// `guard.max_rollbacks`.
 fn roll_back(cfg: &ValidConfig, dir: &mut RunDir, s: RunState, d: guard::Divergence) -> Result<RunState, RunError> {
-    let root = dir.root().to_path_buf();
-    let diverged = |why: String| RunError::Diverged { dir: root.clone(), what: d.what, value: d.value, episode: s.global_episode, why };
     if s.guard.rollbacks >= cfg.guard.max_rollbacks {
-        return Err(diverged(format!("again after {} rollbacks (guard.max_rollbacks)", s.guard.rollbacks)));
+        return Err(diverged(dir, &s, d, format!("again after {} rollbacks (guard.max_rollbacks)", s.guard.rollbacks)));
     }
     let guard = GuardState { lr_scale: s.guard.lr_scale * cfg.guard.lr_factor, rollbacks: s.guard.rollbacks + 1 };
     let Some(mut restored) = checkpoint::load_latest(dir, cfg)? else {
-        return Err(diverged("before the first checkpoint, so there is nothing to roll back to".into()));
+        return Err(diverged(dir, &s, d, "before the first checkpoint, so there is nothing to roll back to".into()));
     };
     log::warn!(
         "{} = {} at episode {}: rolling back to episode {} with learning rates × {} (rollback {} of {})",
@@ -113,6 +117,20 @@ fn roll_back(cfg: &ValidConfig, dir: &mut RunDir, s: RunState, d: guard::Diverge
     // Keeps the event and the smaller step even if an earlier checkpoint is restored later.
     checkpoint::save(dir, cfg, &mut restored)?;
     Ok(restored)
+}
+
+/// `guard.action = "log"`: the divergence as `guard/*` metrics of the episode it happened in;
+/// the run trains on, its losses logged as they are.
+fn log_divergence(dir: &mut RunDir, s: &RunState, d: guard::Divergence) -> Result<(), RunError> {
+    log::warn!("{} = {} at episode {}: logged, training goes on (guard.action = \"log\")", d.what, d.value, s.global_episode);
+    // At the step the episode's own metrics get (record_episode counts it first).
+    dir.log_metrics(s.global_episode + 1, &[("guard/diverged_value", d.value), ("guard/diverged_at", s.global_episode as f32)])?;
+    Ok(())
+}
+
+/// The error that ends a diverged run: the value, where, and `why` the guard gave up.
+fn diverged(dir: &RunDir, s: &RunState, d: guard::Divergence, why: String) -> RunError {
+    RunError::Diverged { dir: dir.root().to_path_buf(), what: d.what, value: d.value, episode: s.global_episode, why }
 }
 
 /// The design at position `history.len()`: a preset, else the method's choice (Alg. 2 line 16:

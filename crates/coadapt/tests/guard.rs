@@ -1,8 +1,8 @@
 //! The divergence guard end to end: an exploding critic or NaN data in a batch is rolled back
 //! to the last checkpoint with a smaller step, and a run that keeps diverging stops with a
-//! clear error.
+//! clear error; `guard.action` = "log" records a divergence and trains on, "stop" ends the run.
 
-use coadapt::guard::{self, GuardParams};
+use coadapt::guard::{self, GuardAction, GuardParams};
 use coadapt::{session, Config, EpisodeLosses, RunError};
 use std::path::Path;
 
@@ -153,4 +153,55 @@ fn a_nan_in_the_checkpointed_data_stops_the_run_after_max_rollbacks() {
     assert!(matches!(err, RunError::Diverged { .. }), "{message}");
     assert!(message.contains("NaN") && message.contains(&format!("after {} rollbacks", cfg.guard.max_rollbacks)), "{message}");
     assert!(newest_checkpoint_is_finite(tmp.path()));
+}
+
+/// Lines of metrics.jsonl that carry `key`.
+fn lines_with(dir: &Path, key: &str) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
+    text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()).filter(|v| v.get(key).is_some()).collect()
+}
+
+/// `guard.action = "log"` under a limit no loss stays under: every training episode is a
+/// divergence, recorded in the episode it happened in, and the run trains on to the end with
+/// its losses logged as they were (before, every divergence was rolled back, so a
+/// reproduction could not show a blow-up as it happened).
+#[test]
+fn a_logged_divergence_is_recorded_and_training_goes_on() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = smoke();
+    cfg.guard = GuardParams { max_critic_loss: 1e-30, action: GuardAction::Log, ..GuardParams::default() };
+    let state = run(cfg.clone(), tmp.path()).expect("a logged divergence does not stop the run");
+    assert!(tmp.path().join("DONE").is_file());
+    assert_eq!(state.guard, coadapt::guard::GuardState::default(), "nothing rolled back, no learning rate cut");
+    assert!(rollbacks_logged(tmp.path()).is_empty());
+    let trained: Vec<u64> = lines_with(tmp.path(), "losses/q1").iter().map(|v| v["step"].as_u64().unwrap()).collect();
+    let logged: Vec<u64> = lines_with(tmp.path(), "guard/diverged_at").iter().map(|v| v["step"].as_u64().unwrap()).collect();
+    assert!(!trained.is_empty());
+    assert_eq!(logged, trained, "one divergence per training episode, at its step");
+}
+
+/// `guard.action = "stop"`: the first divergence ends the run with the error naming the
+/// loss, no rollback tried.
+#[test]
+fn a_divergence_stops_the_run_when_the_action_is_stop() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = smoke();
+    cfg.guard = GuardParams { max_critic_loss: 1e-30, action: GuardAction::Stop, ..GuardParams::default() };
+    let Err(err) = run(cfg, tmp.path()) else { panic!("a run under an impossible limit finished") };
+    let message = err.to_string();
+    assert!(matches!(err, RunError::Diverged { .. }), "{message}");
+    assert!(message.contains("losses/q1") && message.contains("guard.action = \"stop\""), "{message}");
+    assert!(rollbacks_logged(tmp.path()).is_empty());
+    assert!(!tmp.path().join("DONE").exists());
+}
+
+/// The action reads from a config file, "rollback" when absent; another word is refused
+/// with the field named.
+#[test]
+fn the_action_reads_from_the_guard_section() {
+    assert_eq!(Config::load("smoke").unwrap().guard.action, GuardAction::Rollback);
+    let cfg = Config::from_toml("base = \"smoke\"\n[guard]\naction = \"log\"\n").unwrap();
+    assert_eq!(cfg.guard.action, GuardAction::Log);
+    let err = Config::from_toml("base = \"smoke\"\n[guard]\naction = \"repair\"\n").unwrap_err().to_string();
+    assert!(err.contains("guard.action (line 3)") && err.contains("rollback"), "{err}");
 }
