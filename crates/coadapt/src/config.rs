@@ -194,7 +194,8 @@ impl std::ops::Deref for ValidConfig {
     }
 }
 
-/// The configs shipped in `configs/`, loadable by name.
+/// The configs shipped in `configs/`, loadable by name: the file's path under `configs/`
+/// without `.toml` (`paper/qprime-p0.2` is `configs/paper/qprime-p0.2.toml`).
 pub const PRESETS: &[(&str, &str)] = &[
     ("paper", include_str!("../../../configs/paper.toml")),
     ("cpu", include_str!("../../../configs/cpu.toml")),
@@ -208,6 +209,13 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("probcritic", include_str!("../../../configs/probcritic.toml")),
     ("start-state-variance", include_str!("../../../configs/start-state-variance.toml")),
     ("concrete", include_str!("../../../configs/concrete.toml")),
+    ("paper/baseline", include_str!("../../../configs/paper/baseline.toml")),
+    ("paper/qprime-p0.2", include_str!("../../../configs/paper/qprime-p0.2.toml")),
+    ("paper/qprime-p0", include_str!("../../../configs/paper/qprime-p0.toml")),
+    ("paper/qprime-2to1", include_str!("../../../configs/paper/qprime-2to1.toml")),
+    ("paper/ensemble-3", include_str!("../../../configs/paper/ensemble-3.toml")),
+    ("paper/probcritic-first", include_str!("../../../configs/paper/probcritic-first.toml")),
+    ("paper/probcritic", include_str!("../../../configs/paper/probcritic.toml")),
 ];
 
 impl Config {

@@ -336,3 +336,42 @@ set.designs.total = 6
     let bad = sweep("seeds = 1\nset.seed = 3\n[[methods]]\nname = \"a\"\nconfig = \"smoke\"\n").unwrap_err();
     assert!(bad.to_string().contains("set.seed"), "{bad}");
 }
+
+/// Bug: configs/sweeps/schedules.toml, labelled the seed's Fig. 6.11, ran the baseline at 2:1
+/// against the baseline at 1:1. Fig. 6.11 is Q′ 2:1 against Q′ 1:1: both methods read Q′, and
+/// they differ in the schedule only.
+#[test]
+fn the_schedules_sweep_is_q_prime_two_to_one_against_one_to_one() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/sweeps/schedules.toml");
+    let sweep = Sweep::load(&path).unwrap();
+    let (one, two) = (&sweep.runs()[0].config, &sweep.runs()[sweep.runs().len() - 1].config);
+    assert_eq!((one.method.source, two.method.source), (coadapt_design::SourceKind::QPrime, coadapt_design::SourceKind::QPrime));
+    assert_eq!(one.method.schedule, coadapt_design::Schedule::Alternate);
+    assert_eq!(two.method.schedule, coadapt_design::Schedule::Ratio { explore: 2 });
+    let mut two_at_one_to_one = two.clone();
+    (two_at_one_to_one.method.schedule, two_at_one_to_one.name, two_at_one_to_one.seed) = (one.method.schedule, one.name.clone(), one.seed);
+    assert_eq!(&two_at_one_to_one, one);
+}
+
+/// The thesis's probabilistic-critic figure sweeps log divergences instead of rolling them
+/// back, and paper-compare runs the three methods at the paper's budget.
+#[test]
+fn figure_sweeps_log_divergences_and_paper_compare_is_at_the_paper_budget() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/sweeps");
+    let mut figures = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.file_name().unwrap().to_str().unwrap().starts_with("fig") {
+            let sweep = Sweep::load(&path).unwrap();
+            assert!(sweep.runs().iter().all(|r| r.config.guard.action == coadapt::guard::GuardAction::Log), "{}", path.display());
+            figures += 1;
+        }
+    }
+    assert_eq!(figures, 6);
+    let compare = Sweep::load(&dir.join("paper-compare.toml")).unwrap();
+    let paper = coadapt::Config::load("paper").unwrap();
+    let methods: std::collections::BTreeSet<&str> = compare.runs().iter().map(|r| r.method.as_str()).collect();
+    assert_eq!(methods, std::collections::BTreeSet::from(["baseline", "qprime-p0.2", "qprime-p0"]));
+    assert_eq!(compare.runs().len(), 15);
+    assert!(compare.runs().iter().all(|r| r.config.designs == paper.designs && r.config.method.pso == paper.method.pso));
+}
