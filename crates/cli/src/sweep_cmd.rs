@@ -1,9 +1,9 @@
 //! `coadapt sweep`: many runs from one sweep file, as local processes or a Slurm job array.
 
 use anyhow::Context;
-use coadapt::sweep::{Outcome, Run, RunStatus, Runner, SlurmOptions, Sweep, SweepObserver, SweepSummary};
+use coadapt::sweep::{Calibration, Outcome, Run, RunStatus, Runner, SlurmOptions, Sweep, SweepObserver, SweepSummary};
 use indicatif::{ProgressBar, ProgressStyle};
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -25,6 +25,11 @@ pub struct SweepArgs {
     /// List every run with its task index, directory and status; run nothing.
     #[arg(long, conflicts_with_all = ["emit", "task_index"])]
     list: bool,
+    /// Print each run's expected hours on one core, from a short calibration of each method
+    /// here (a few episodes, updates and swarm iterations at its sizes); run nothing. Sizes a
+    /// Slurm allocation (--time) before --emit slurm.
+    #[arg(long, conflicts_with_all = ["emit", "task_index", "list"])]
+    estimate: bool,
     /// Write a job script instead of running: `slurm` writes OUT/sweep.sbatch, a job array.
     #[arg(long, value_enum, conflicts_with = "task_index")]
     emit: Option<Emit>,
@@ -57,6 +62,10 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<ExitCode> {
     let sweep = Sweep::load(&args.config)?;
     if args.list {
         list(&sweep, &args.out);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if args.estimate {
+        estimate(&sweep, &args.out)?;
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(Emit::Slurm) = args.emit {
@@ -102,6 +111,36 @@ fn list(sweep: &Sweep, out: &Path) {
         };
         println!("{:>5}  {:<width$}  {status}", run.index, run.rel_dir().display().to_string());
     }
+}
+
+/// `--estimate`: one calibration per method and body (seeds cost alike), then every run's hours.
+fn estimate(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
+    let mut calibrations: BTreeMap<(&str, &str), Calibration> = BTreeMap::new();
+    for run in sweep.runs() {
+        let key = (run.method.as_str(), run.env.name());
+        if !calibrations.contains_key(&key) {
+            eprintln!("calibrating {} on {} (one core) ...", key.0, key.1);
+            let scratch = out.join(".sweep/calibration").join(key.0).join(key.1);
+            let _ = std::fs::remove_dir_all(&scratch); // a calibration cut short before
+            let calibration = Calibration::measure(&run.config, &scratch).with_context(|| format!("calibrating {}", run.rel_dir().display()))?;
+            calibrations.insert(key, calibration);
+        }
+    }
+    let width = sweep.runs().iter().map(|r| r.rel_dir().as_os_str().len()).max().unwrap_or(0);
+    println!("{:>5}  {:<width$}  hours on one core", "task", "run");
+    let mut hours = Vec::new();
+    for run in sweep.runs() {
+        let h = calibrations[&(run.method.as_str(), run.env.name())].hours(&run.config);
+        println!("{:>5}  {:<width$}  {h:.2}", run.index, run.rel_dir().display().to_string());
+        hours.push(h);
+    }
+    let longest = hours.iter().copied().fold(0.0, f64::max);
+    println!(
+        "total {:.1} core-hours over {} runs; the longest run {longest:.2} h (--time for --cpus-per-task 1; searches counted in full, an early stop only shortens them)",
+        hours.iter().sum::<f64>(),
+        hours.len()
+    );
+    Ok(())
 }
 
 fn emit_slurm(sweep: &Sweep, args: &SweepArgs) -> anyhow::Result<()> {

@@ -1,6 +1,7 @@
 //! `coadapt sweep` end to end with the real binary and `smoke` runs: a task run alone (as a
 //! Slurm array task would run it), a half-finished sweep finished by a restart that skips the
-//! finished run and resumes the unfinished one, and a failing run that does not stop the rest.
+//! finished run and resumes the unfinished one, a failing run that does not stop the rest, and
+//! `--estimate`.
 
 use coadapt::sweep::Sweep;
 use std::path::{Path, PathBuf};
@@ -131,4 +132,26 @@ fn list_shows_task_indices_and_a_bad_task_index_is_an_error() {
     assert!(!bad.status.success());
     assert!(text(&bad).contains("task index 2 is out of range: the sweep has 2 runs"), "{}", text(&bad));
     assert!(!out.join("smoke").exists(), "nothing ran");
+}
+
+/// `--estimate` calibrates the method once (its two seeds cost alike), prints every run's
+/// hours and the total, runs nothing and leaves no scratch run behind.
+#[test]
+fn estimate_prints_the_hours_of_every_run_and_runs_nothing() {
+    let dir = scratch("estimate");
+    let (sweep, out) = (smoke_sweep(&dir, 2), dir.join("out"));
+    let estimated = coadapt_sweep(&sweep, &out, &["--estimate"]);
+    let report = text(&estimated);
+    assert!(estimated.status.success(), "{report}");
+    assert_eq!(report.matches("calibrating smoke on half-cheetah").count(), 1, "{report}");
+    let hours: Vec<f64> = report
+        .lines()
+        .filter(|l| l.contains("smoke/half-cheetah/seed-"))
+        .map(|l| l.split_whitespace().last().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(hours.len(), 2, "{report}");
+    assert!(hours.iter().all(|&h| h > 0.0) && hours[0] == hours[1], "{report}");
+    assert!(report.contains("core-hours over 2 runs"), "{report}");
+    assert!(!out.join("smoke").exists(), "nothing ran");
+    assert!(!out.join(".sweep/calibration/smoke").exists(), "the scratch run is removed");
 }

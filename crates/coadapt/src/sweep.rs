@@ -31,6 +31,10 @@
 //!
 //! The env level is there even with one body, so that adding a body never moves a result.
 
+mod estimate;
+
+pub use estimate::Calibration;
+
 use crate::config::{merge, Config, ConfigError};
 use crate::session::config_diff;
 use coadapt_env::EnvKind;

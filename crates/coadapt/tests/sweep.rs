@@ -375,3 +375,26 @@ fn figure_sweeps_log_divergences_and_paper_compare_is_at_the_paper_budget() {
     assert_eq!(compare.runs().len(), 15);
     assert!(compare.runs().iter().all(|r| r.config.designs == paper.designs && r.config.method.pso == paper.method.pso));
 }
+
+/// The extrapolation of `--estimate`, on a made-up calibration: a budget of 3 designs (1 preset
+/// of 4 episodes, then 2 of 3; 1 collect-only episode each), a checkpoint every 2 episodes, 5
+/// swarm iterations. Alternate 1:1 with a random exploration searches only the first chosen
+/// design; ucb/lcb search both.
+#[test]
+fn the_estimate_extrapolates_a_calibration_to_the_budget() {
+    use coadapt::sweep::Calibration;
+    let cal = Calibration { collect_episode_s: 1.0, train_episode_s: 10.0, checkpoint_s: 100.0, search_iteration_s: 1000.0 };
+    let mut cfg = Config::load("smoke").unwrap();
+    (cfg.designs.total, cfg.designs.presets, cfg.designs.episodes_init, cfg.designs.episodes, cfg.designs.initial_episodes) = (3, 1, 4, 3, 1);
+    cfg.checkpoint.every_episodes = 2;
+    cfg.method.pso.iterations = 5;
+    // Episodes: preset 1 + 3·10, chosen 2 × (1 + 2·10) = 31 + 42. Checkpoints: the preset's
+    // after episode 2 and its boundary, each chosen design's after episode 2 and its boundary:
+    // 6 × 100. One search (exploit; the exploration is random): 5 × 1000.
+    let hours = |cfg: &Config| (cal.hours(cfg) * 3600.0 * 1e6).round() / 1e6;
+    assert_eq!(hours(&cfg), 73.0 + 600.0 + 5000.0);
+    cfg.method.explore = coadapt_design::Objective::Ucb { lambda: 1.0 };
+    assert_eq!(hours(&cfg), 73.0 + 600.0 + 10000.0);
+    cfg.checkpoint.every_episodes = 0;
+    assert_eq!(hours(&cfg), 73.0 + 300.0 + 10000.0);
+}
