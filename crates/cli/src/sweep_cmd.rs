@@ -115,32 +115,41 @@ fn list(sweep: &Sweep, out: &Path) {
 
 /// `--estimate`: one calibration per method and body (seeds cost alike), then every run's hours.
 fn estimate(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
+    let scratch_root = out.join(".sweep/calibration");
     let mut calibrations: BTreeMap<(&str, &str), Calibration> = BTreeMap::new();
     for run in sweep.runs() {
         let key = (run.method.as_str(), run.env.name());
         if !calibrations.contains_key(&key) {
             eprintln!("calibrating {} on {} (one core) ...", key.0, key.1);
-            let scratch = out.join(".sweep/calibration").join(key.0).join(key.1);
+            let scratch = scratch_root.join(key.0).join(key.1);
             let _ = std::fs::remove_dir_all(&scratch); // a calibration cut short before
             let calibration = Calibration::measure(&run.config, &scratch).with_context(|| format!("calibrating {}", run.rel_dir().display()))?;
             calibrations.insert(key, calibration);
         }
     }
+    let _ = std::fs::remove_dir_all(&scratch_root);
     let width = sweep.runs().iter().map(|r| r.rel_dir().as_os_str().len()).max().unwrap_or(0);
-    println!("{:>5}  {:<width$}  hours on one core", "task", "run");
+    println!("{:>5}  {:<width$}  {:>9}  on one core (--time)", "task", "run", "hours");
     let mut hours = Vec::new();
     for run in sweep.runs() {
         let h = calibrations[&(run.method.as_str(), run.env.name())].hours(&run.config);
-        println!("{:>5}  {:<width$}  {h:.2}", run.index, run.rel_dir().display().to_string());
+        println!("{:>5}  {:<width$}  {h:>9.2}  {}", run.index, run.rel_dir().display().to_string(), slurm_time(h));
         hours.push(h);
     }
     let longest = hours.iter().copied().fold(0.0, f64::max);
     println!(
-        "total {:.1} core-hours over {} runs; the longest run {longest:.2} h (--time for --cpus-per-task 1; searches counted in full, an early stop only shortens them)",
+        "total {:.1} core-hours over {} runs; the longest run {} (--time for --cpus-per-task 1; searches counted in full, an early stop only shortens them)",
         hours.iter().sum::<f64>(),
-        hours.len()
+        hours.len(),
+        slurm_time(longest)
     );
     Ok(())
+}
+
+/// `hours` as Slurm's `HH:MM:SS`, rounded up to the next second.
+fn slurm_time(hours: f64) -> String {
+    let seconds = (hours * 3600.0).ceil() as u64;
+    format!("{:02}:{:02}:{:02}", seconds / 3600, seconds / 60 % 60, seconds % 60)
 }
 
 fn emit_slurm(sweep: &Sweep, args: &SweepArgs) -> anyhow::Result<()> {

@@ -144,14 +144,11 @@ fn estimate_prints_the_hours_of_every_run_and_runs_nothing() {
     let report = text(&estimated);
     assert!(estimated.status.success(), "{report}");
     assert_eq!(report.matches("calibrating smoke on half-cheetah").count(), 1, "{report}");
-    let hours: Vec<f64> = report
-        .lines()
-        .filter(|l| l.contains("smoke/half-cheetah/seed-"))
-        .map(|l| l.split_whitespace().last().unwrap().parse().unwrap())
-        .collect();
-    assert_eq!(hours.len(), 2, "{report}");
-    assert!(hours.iter().all(|&h| h > 0.0) && hours[0] == hours[1], "{report}");
+    // The last column, Slurm's HH:MM:SS, rounded up: a smoke run is seconds, not zero.
+    let times: Vec<&str> = report.lines().filter(|l| l.contains("smoke/half-cheetah/seed-")).map(|l| l.split_whitespace().last().unwrap()).collect();
+    assert_eq!(times.len(), 2, "{report}");
+    assert!(times[0] == times[1] && times[0] != "00:00:00" && times[0].len() == 8, "{report}");
     assert!(report.contains("core-hours over 2 runs"), "{report}");
     assert!(!out.join("smoke").exists(), "nothing ran");
-    assert!(!out.join(".sweep/calibration/smoke").exists(), "the scratch run is removed");
+    assert!(!out.join(".sweep/calibration").exists(), "the scratch runs are removed");
 }
