@@ -5,7 +5,9 @@
 //! The calibration runs the real loop on a copy of the config cut to a few episodes: one
 //! collect-only and one training episode on each of (up to) two presets, then one design search
 //! of a few swarm iterations. Networks, batches, steps per episode, updates per episode, start
-//! states, passes and particles stay the run's, so each piece costs what it will cost.
+//! states, passes and particles stay the run's, so each piece costs what it will cost. The
+//! times are wall clock on one thread: on a loaded machine (other jobs sharing the cores) the
+//! estimate is high by about the load's share, so calibrate on a quiet one.
 
 use crate::config::Config;
 use crate::rundir::DesignRecord;
