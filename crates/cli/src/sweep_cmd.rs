@@ -119,12 +119,11 @@ fn estimate(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
     let mut calibrations: BTreeMap<(&str, &str), Calibration> = BTreeMap::new();
     for run in sweep.runs() {
         let key = (run.method.as_str(), run.env.name());
-        if !calibrations.contains_key(&key) {
+        if let std::collections::btree_map::Entry::Vacant(slot) = calibrations.entry(key) {
             eprintln!("calibrating {} on {} (one core) ...", key.0, key.1);
             let scratch = scratch_root.join(key.0).join(key.1);
             let _ = std::fs::remove_dir_all(&scratch); // a calibration cut short before
-            let calibration = Calibration::measure(&run.config, &scratch).with_context(|| format!("calibrating {}", run.rel_dir().display()))?;
-            calibrations.insert(key, calibration);
+            slot.insert(Calibration::measure(&run.config, &scratch).with_context(|| format!("calibrating {}", run.rel_dir().display()))?);
         }
     }
     let _ = std::fs::remove_dir_all(&scratch_root);

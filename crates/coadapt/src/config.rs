@@ -239,7 +239,7 @@ impl Config {
         PRESETS
             .iter()
             .find(|(name, _)| *name == name_or_path)
-            .map(|(name, text)| inherit::resolve(text, inherit::Origin::Preset(*name)))
+            .map(|(name, text)| inherit::resolve(text, inherit::Origin::Preset(name)))
             .unwrap_or_else(|| Err(ConfigError::UnknownPreset(name_or_path.to_string())))
     }
 

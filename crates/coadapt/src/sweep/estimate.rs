@@ -46,7 +46,7 @@ impl Calibration {
             let episodes = d.episodes_for(index);
             let collect = d.initial_episodes.min(episodes);
             let every = cfg.checkpoint.every_episodes;
-            let inner_checkpoints = if every == 0 { 0 } else { episodes.saturating_sub(1) / every };
+            let inner_checkpoints = episodes.saturating_sub(1).checked_div(every).unwrap_or(0);
             seconds += collect as f64 * self.collect_episode_s
                 + (episodes - collect) as f64 * self.train_episode_s
                 + (1 + inner_checkpoints) as f64 * self.checkpoint_s;
