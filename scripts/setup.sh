@@ -3,6 +3,7 @@
 # - MuJoCo's native library from the PyPI wheel into .mujoco/lib (cargo then finds it through
 #   .cargo/config.toml: link dir + rpath; nothing to export);
 # - headless Chromium (Debian's `chromium`), which the report's browser test renders with.
+# - the Python package in .venv (scripts/setup-python.sh), which the Python tests import.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -28,7 +29,8 @@ so="$lib_dir/libmujoco.so.$MUJOCO_VERSION"
 
 if [[ -f "$so" && -L "$lib_dir/libmujoco.so" ]]; then
   echo "MuJoCo $MUJOCO_VERSION already set up in $lib_dir"
-  exit 0
+  # The Python package (.venv): the last step, as at the end of this script.
+  exec "$root/scripts/setup-python.sh"
 fi
 
 python="$(command -v python3 || command -v python || true)"
@@ -55,3 +57,7 @@ os.replace(tmp, os.path.join(out, f"libmujoco.so.{version}"))
 PY
 ln -sfn "libmujoco.so.$MUJOCO_VERSION" "$lib_dir/libmujoco.so"
 echo "MuJoCo $MUJOCO_VERSION installed in $lib_dir"
+
+# ---- The Python package: a .venv with coadapt built and installed (needs MuJoCo's library
+# above to link). Kept in its own script; see scripts/setup-python.sh.
+"$root/scripts/setup-python.sh"

@@ -87,7 +87,7 @@ fn flatten(cfg: &Config) -> std::collections::BTreeMap<String, String> {
 }
 
 /// The config the run in `run_dir` was started with (its `config.toml`), unchecked.
-pub(crate) fn saved_config(run_dir: &Path) -> Result<Config, RunError> {
+pub fn saved_config(run_dir: &Path) -> Result<Config, RunError> {
     let path = run_dir.join("config.toml");
     let text = std::fs::read_to_string(&path).map_err(|e| RunError::io(&path, e))?;
     Ok(Config::from_toml(&text)?)

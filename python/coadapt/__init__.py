@@ -1,0 +1,168 @@
+"""coadapt: co-adaptation of robot morphology and controller, from Python.
+
+- Gymnasium environments with a design space, registered on import::
+
+      import gymnasium, coadapt
+      env = gymnasium.make("coadapt/HalfCheetah-v0", design=[1.2] * 6)
+
+  (also ``coadapt/Walker2d-v0`` and ``coadapt/HalfCheetahGym-v0``, the cheetah with
+  Gymnasium's joint ranges); ``env.unwrapped.design_space``, ``set_design``, the design in
+  ``info``. :class:`DesignBatchEnv` steps N bodies with N designs at once.
+- The co-adaptation loop of the CLI: :func:`run`, :func:`resume`; its results:
+  :func:`load_run` (pandas DataFrames) and :func:`load_policy` (a deterministic callable).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional, Union
+
+import gymnasium
+import numpy as np
+import pandas as pd
+
+from ._native import core
+from .envs import CoadaptEnv, DesignBatchEnv, design_names, design_space
+
+__all__ = [
+    "CoadaptEnv",
+    "DesignBatchEnv",
+    "ENV_IDS",
+    "Policy",
+    "Run",
+    "design_names",
+    "design_space",
+    "load_policy",
+    "load_run",
+    "random_rollout",
+    "resume",
+    "run",
+]
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+#: Gymnasium id → coadapt body (the env's name in configs and the CLI).
+ENV_IDS = {
+    "coadapt/HalfCheetah-v0": "half-cheetah",
+    "coadapt/HalfCheetahGym-v0": "half-cheetah-gym",
+    "coadapt/Walker2d-v0": "walker2d",
+}
+
+
+def _register() -> None:
+    for env_id, name in ENV_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                env_id,
+                entry_point="coadapt.envs:CoadaptEnv",
+                vector_entry_point="coadapt.envs:DesignBatchEnv",
+                kwargs={"env": name},
+                max_episode_steps=1000,
+            )
+
+
+_register()
+
+
+def random_rollout(
+    env: str, design: Any, seed: int, steps: int, policy_seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Rust library's own rollout of a uniform random policy (``policy_seed``) on body
+    ``env`` with ``design`` from ``reset(seed)``, at most ``steps`` steps: ``(obs, actions,
+    rewards)``, row t of ``obs`` (ξ included) being what the policy saw before action t."""
+    xi = [float(x) for x in np.asarray(design, np.float64).ravel()]
+    return core.random_rollout(env, xi, seed, steps, policy_seed)
+
+
+def run(
+    config: str = "cpu",
+    seed: Optional[int] = None,
+    out: Optional[PathLike] = None,
+    progress: bool = True,
+) -> Path:
+    """Runs one co-adaptation experiment, exactly as ``coadapt run --config CONFIG --seed
+    SEED --out OUT`` does, and returns its run directory.
+
+    ``config`` is a TOML file or a preset (``paper``, ``cpu``, ``smoke``, the methods'
+    names); ``seed`` overrides its seed; ``out`` defaults to ``runs/<config>-seed<seed>``.
+    The loop runs in Rust without the GIL. Ctrl-C stops it at the end of the episode after a
+    checkpoint and raises ``KeyboardInterrupt``; continue with :func:`resume`. A bad config
+    raises ``ValueError`` with the CLI's message.
+    """
+    return Path(core.run(config, seed, None if out is None else os.fspath(out), progress))
+
+
+def resume(run_dir: PathLike, progress: bool = True) -> Path:
+    """Continues the unfinished run in ``run_dir`` from its newest checkpoint (``coadapt run
+    --resume``) and returns its directory."""
+    return Path(core.resume(os.fspath(run_dir), progress))
+
+
+@dataclass(frozen=True)
+class Run:
+    """A run directory's results."""
+
+    #: The run directory.
+    path: Path
+    #: The resolved config (every field), as in ``config.toml``.
+    config: dict[str, Any]
+    #: ``designs.csv``: one row per design (index, kind, objective, ``xi_0``…, μ/σ, returns
+    #: as a list of floats per design, best and final return).
+    designs: pd.DataFrame
+    #: ``metrics.jsonl``: one row per episode (``step``, ``charts/eval_return``, losses, …).
+    metrics: pd.DataFrame
+
+
+def load_run(run_dir: PathLike) -> Run:
+    """Reads a run directory (finished or not) into pandas: designs, metrics and config."""
+    root = Path(run_dir)
+    config = json.loads(core.load_config(os.fspath(root)))
+    return Run(path=root, config=config, designs=_read_designs(root / "designs.csv"), metrics=_read_metrics(root / "metrics.jsonl"))
+
+
+def _read_designs(path: Path) -> pd.DataFrame:
+    if not path.exists():
+        return pd.DataFrame()
+    # round_trip: the same float32 values the run wrote, not pandas' faster approximation.
+    designs = pd.read_csv(path, dtype={"returns": str, "objective": str}, keep_default_na=False, na_values=[""], float_precision="round_trip")
+    designs["returns"] = [[float(v) for v in str(r).split(";")] if isinstance(r, str) and r else [] for r in designs["returns"]]
+    return designs
+
+
+def _read_metrics(path: Path) -> pd.DataFrame:
+    if not path.exists() or path.stat().st_size == 0:
+        return pd.DataFrame()
+    return pd.read_json(path, lines=True)
+
+
+class Policy:
+    """A policy trained by a run, as a deterministic callable: ``policy(obs, design) ->
+    action`` (tanh of the mean), on NumPy arrays.
+
+    ``obs`` holds the robot values (``(17,)`` or ``(rows, 17)``, without ξ: an env's
+    observation with ``design_in_obs=False``); ``design`` is ξ (``(6,)``, or one row per
+    observation). Defaults to the design it was trained on.
+    """
+
+    def __init__(self, path: PathLike) -> None:
+        self._core = core.Policy(os.fspath(path))
+        #: The design the policy was trained on.
+        self.design = np.array(self._core.design, np.float32)
+
+    def __call__(self, obs: np.ndarray, design: Optional[np.ndarray] = None) -> np.ndarray:
+        obs = np.asarray(obs, np.float32)
+        rows = np.ascontiguousarray(np.atleast_2d(obs))
+        xi = self.design if design is None else np.asarray(design, np.float32)
+        xi = np.ascontiguousarray(np.broadcast_to(np.atleast_2d(xi), (rows.shape[0], xi.shape[-1])))
+        actions = self._core.act(rows, xi)
+        return actions[0] if obs.ndim == 1 else actions
+
+
+def load_policy(run_dir: PathLike) -> Policy:
+    """The best policy of a run (``RUN/best/policy.safetensors``; a path to a policy file
+    works too)."""
+    path = Path(run_dir)
+    return Policy(path if path.is_file() else path / "best" / "policy.safetensors")
