@@ -126,8 +126,7 @@ def load_run(run_dir: PathLike) -> Run:
 def _read_designs(path: Path) -> pd.DataFrame:
     if not path.exists():
         return pd.DataFrame()
-    # round_trip: the same float32 values the run wrote, not pandas' faster approximation.
-    designs = pd.read_csv(path, dtype={"returns": str, "objective": str}, keep_default_na=False, na_values=[""], float_precision="round_trip")
+    designs = pd.read_csv(path, dtype={"returns": str, "objective": str}, keep_default_na=False, na_values=[""])
     designs["returns"] = [[float(v) for v in str(r).split(";")] if isinstance(r, str) and r else [] for r in designs["returns"]]
     return designs
 

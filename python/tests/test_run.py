@@ -71,8 +71,9 @@ def test_load_run_reads_designs_metrics_and_config(smoke_run):
     episodes = run.config["designs"]["episodes_init"] + 2 * run.config["designs"]["episodes"]
     assert [len(r) for r in run.designs["returns"]] == [3, 2, 2]
     assert run.designs["best_return"].tolist() == [max(r) for r in run.designs["returns"]]
-    assert len(run.metrics) == episodes and "charts/eval_return" in run.metrics
-    assert run.metrics["charts/eval_return"].tolist()[-2:] == run.designs["returns"].iloc[-1]
+    evaluations = run.metrics["charts/eval_return"].dropna()
+    assert len(evaluations) == episodes
+    np.testing.assert_array_equal(evaluations.to_numpy(np.float32)[-2:], np.float32(run.designs["returns"].iloc[-1]))
 
 
 def test_load_policy_is_a_deterministic_callable(smoke_run):

@@ -38,7 +38,10 @@ impl PyEnv {
             Some(xi) => kind.build_with(&xi).map_err(env_error)?,
             None => kind.build(),
         };
-        Ok(Self { kind, env: Mutex::new(env) })
+        Ok(Self {
+            kind,
+            env: Mutex::new(env),
+        })
     }
 
     /// The env's serialised name.
@@ -101,13 +104,23 @@ impl PyEnv {
         action: PyReadonlyArray1<'py, f32>,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, f32, bool, bool)> {
         // Copied: Python code may write to the array while the GIL is released.
-        let action = action.as_slice().map_err(|_| not_contiguous("action"))?.to_vec();
-        let (obs, t) = py.detach(|| {
-            let mut env = lock(&self.env);
-            let mut obs = vec![0.0; env.obs_dim()];
-            env.step_into(&action, &mut obs).map(|t| (obs, t))
-        }).map_err(env_error)?;
-        Ok((PyArray1::from_vec(py, obs), t.reward, t.terminated, t.truncated))
+        let action = action
+            .as_slice()
+            .map_err(|_| not_contiguous("action"))?
+            .to_vec();
+        let (obs, t) = py
+            .detach(|| {
+                let mut env = lock(&self.env);
+                let mut obs = vec![0.0; env.obs_dim()];
+                env.step_into(&action, &mut obs).map(|t| (obs, t))
+            })
+            .map_err(env_error)?;
+        Ok((
+            PyArray1::from_vec(py, obs),
+            t.reward,
+            t.terminated,
+            t.truncated,
+        ))
     }
 
     /// The body drawn by the env's rasteriser (camera on the torso), as a `(height, width, 3)`
@@ -118,7 +131,11 @@ impl PyEnv {
         let png = render::frame_png(&frame).map_err(|e| failed(e.to_string()))?;
         let pixmap = tiny_skia::Pixmap::decode_png(&png).map_err(|e| failed(e.to_string()))?;
         // The picture is opaque, so premultiplied RGBA is plain RGBA: drop the alpha.
-        let rgb: Vec<u8> = pixmap.data().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        let rgb: Vec<u8> = pixmap
+            .data()
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
         let shape = [pixmap.height() as usize, pixmap.width() as usize, 3];
         PyArray1::from_vec(py, rgb).reshape(shape)
     }
@@ -149,8 +166,14 @@ pub fn random_rollout<'py>(
     seed: u64,
     steps: usize,
     policy_seed: u64,
-) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)> {
-    let mut body = env_kind(env).and_then(|k| k.build_with(&design)).map_err(env_error)?;
+) -> PyResult<(
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f32>>,
+)> {
+    let mut body = env_kind(env)
+        .and_then(|k| k.build_with(&design))
+        .map_err(env_error)?;
     let (od, ad) = (body.obs_dim(), body.action_dim());
     let (mut seen, mut actions) = (Vec::new(), Vec::new());
     let mut policy = random_policy(policy_seed);

@@ -2,8 +2,8 @@
 
 use coadapt::RunError;
 use coadapt_env::EnvError;
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::PyErr;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 
 /// A rejected design, action or env name is a `ValueError`; stepping an episode that has
 /// ended (or a body whose design just changed) is a `RuntimeError`, as calling a method in the
