@@ -141,9 +141,19 @@ impl PyEnv {
     }
 }
 
+/// A design space as Python gets it: names, lower bounds, upper bounds, default.
+type SpaceParts = (Vec<String>, Vec<f32>, Vec<f32>, Vec<f32>);
+
+/// A rollout as Python gets it: observations, actions, rewards.
+type Trajectory<'py> = (
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f32>>,
+);
+
 /// The names, lower bounds, upper bounds and default of env `env`'s design space.
 #[pyfunction]
-pub fn design_space(env: &str) -> PyResult<(Vec<String>, Vec<f32>, Vec<f32>, Vec<f32>)> {
+pub fn design_space(env: &str) -> PyResult<SpaceParts> {
     let space = env_kind(env).map_err(env_error)?.design_space();
     Ok((
         space.names().to_vec(),
@@ -166,11 +176,7 @@ pub fn random_rollout<'py>(
     seed: u64,
     steps: usize,
     policy_seed: u64,
-) -> PyResult<(
-    Bound<'py, PyArray2<f32>>,
-    Bound<'py, PyArray2<f32>>,
-    Bound<'py, PyArray1<f32>>,
-)> {
+) -> PyResult<Trajectory<'py>> {
     let mut body = env_kind(env)
         .and_then(|k| k.build_with(&design))
         .map_err(env_error)?;
