@@ -29,13 +29,13 @@ fn main() -> Result<(), Box<dyn Error>> {
     let cfg = Config::load(run_dir.join("config.toml").to_str().ok_or("path is not UTF-8")?)?.check()?;
     let s = checkpoint::read_latest(&run_dir, &cfg)?.ok_or("the run has no checkpoint")?;
     let q_prime = s.critics.q_prime.as_ref().ok_or("the run has no Q′ ([q_prime])")?;
-    let pool = s.buffers.start_state_pool();
+    let pool = s.start_states.to_matrix();
     let space = cfg.env.design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
     let mut rescorer = QPrime::new(&s.pop.policy.net, q_prime.net(), s.pop.act_dim(), q_prime.dropout(), RESCORE_PASSES)?;
 
     println!("Run `{}`, after {} designs; {searches} searches per cell, PSO {}×{}{}; T = {} passes in the search, {RESCORE_PASSES} to re-score.\n",
-        run_dir.display(), s.history.len(), cfg.method.pso.particles, cfg.method.pso.iterations,
+        run_dir.display(), s.designs.len(), cfg.method.pso.particles, cfg.method.pso.iterations,
         if no_early_stop { ", no early stop" } else { " with the config's early stop" }, cfg.method.passes);
     println!("| objective | masks | re-scored objective, mean [95 % CI] | per-search − per-evaluation, paired mean [95 % CI] | mean iterations |");
     println!("|---|---|---|---|---|");
