@@ -255,8 +255,9 @@ impl Selection {
             let search = self.search(objective, source, bounds, &start_states, &mut source_rng, rng)?;
             (search.best.clone(), Some(search))
         };
-        // Unbiased μ, σ of the choice: draws the search never saw (a no-op for sources
-        // without randomness), on the same start states as the estimate after training.
+        // Unbiased μ, σ of the choice: draws the search never saw (for a source that draws
+        // nothing, the search's value up to rounding), on the start states the estimate after
+        // training uses too.
         let (mu, sigma) = estimate_at(source, &xi, &start_states, &mut source_rng);
         Ok(DesignChoice { xi, phase, objective, mu, sigma, start_states, search })
     }
