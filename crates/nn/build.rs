@@ -14,14 +14,7 @@ fn main() {
     let mut build = cc::Build::new();
     build.file("src/amx.c").opt_level(3);
     // The whole file runs only after run-time detection, so it may use these everywhere.
-    for flag in [
-        "-mavx512f",
-        "-mavx512bw",
-        "-mavx512vl",
-        "-mavx512bf16",
-        "-mamx-tile",
-        "-mamx-bf16",
-    ] {
+    for flag in ["-mavx512f", "-mavx512bw", "-mavx512vl", "-mavx512bf16", "-mamx-tile", "-mamx-bf16"] {
         build.flag(flag);
     }
     match build.try_compile("coadapt_amx") {

@@ -1,7 +1,7 @@
 //! `coadapt analyze`: analyses of a run directory that the report then draws.
 
-use coadapt::analysis::{SsvParams, start_state_variance};
 use coadapt::RunError;
+use coadapt::analysis::{SsvParams, start_state_variance};
 use std::path::PathBuf;
 
 use crate::run_cmd::CliError;

@@ -85,25 +85,14 @@ pub fn run(args: &EnvArgs) -> Result<()> {
             render::save_frame(out, &env.frame(), &title)?;
             println!("wrote {}", out.display());
         }
-        EnvCommand::Rollout {
-            body,
-            policy,
-            steps,
-            out,
-        } => {
+        EnvCommand::Rollout { body, policy, steps, out } => {
             let mut env = body.build()?;
             let run = match policy {
-                Policy::Random => {
-                    rollout(env.as_mut(), body.seed, *steps, random_policy(body.seed))?
-                }
+                Policy::Random => rollout(env.as_mut(), body.seed, *steps, random_policy(body.seed))?,
                 Policy::Zero => rollout(env.as_mut(), body.seed, *steps, |_, a| a.fill(0.0))?,
             };
             render::save_rollout(out, &run)?;
-            let ended = if run.terminated {
-                " (terminated: the body fell)"
-            } else {
-                ""
-            };
+            let ended = if run.terminated { " (terminated: the body fell)" } else { "" };
             println!(
                 "wrote {}: {} steps{ended}, distance {:.2} m, return {:.3}",
                 out.display(),
@@ -117,8 +106,5 @@ pub fn run(args: &EnvArgs) -> Result<()> {
 }
 
 fn join(xi: &[f32]) -> String {
-    xi.iter()
-        .map(|x| format!("{x}"))
-        .collect::<Vec<_>>()
-        .join(",")
+    xi.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(",")
 }

@@ -197,7 +197,9 @@ impl Progress {
     fn new(sweep: &Sweep, out: &Path, indices: &[usize], jobs: usize) -> Self {
         let bar = ProgressBar::new(indices.len() as u64);
         bar.set_style(
-            ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} runs, {elapsed} | {msg}").expect("valid template").progress_chars("=> "),
+            ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} runs, {elapsed} | {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
         );
         let done = indices.iter().filter(|&&i| matches!(sweep.runs()[i].status(out), Ok(RunStatus::Done))).count();
         let progress = Self { bar, running: BTreeSet::new(), failed: 0 };

@@ -2,25 +2,13 @@
 //! `crates/coadapt/tests/malformed/`) or a bad design vector exits with code 2 and one line
 //! naming the field, and runs nothing.
 
-use std::path::{Path, PathBuf};
+#[path = "../../coadapt/tests/common/mod.rs"]
+mod common;
+
+use std::path::Path;
 use std::process::{Command, Output};
 
 const COADAPT: &str = env!("CARGO_BIN_EXE_coadapt");
-
-/// Every config of the malformed corpus, sorted.
-fn corpus() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../coadapt/tests/malformed");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
-    files.sort();
-    files
-}
-
-/// The part of the error a corpus file expects, from its first line `# expect: …`.
-fn expectation(path: &Path) -> String {
-    let text = String::from_utf8_lossy(&std::fs::read(path).unwrap()).into_owned();
-    let first = text.lines().next().unwrap_or_default();
-    first.strip_prefix("# expect: ").unwrap_or_else(|| panic!("{}: no `# expect:` line", path.display())).to_string()
-}
 
 fn coadapt(args: &[&str]) -> Output {
     Command::new(COADAPT).args(args).output().unwrap()
@@ -43,14 +31,14 @@ fn usage_error(out: &Output) -> String {
 fn every_malformed_config_exits_2_with_one_line_naming_the_field() {
     let tmp = Path::new(env!("CARGO_TARGET_TMPDIR")).join("bad-input");
     let _ = std::fs::remove_dir_all(&tmp);
-    let files = corpus();
+    let files = common::corpus();
     assert!(files.len() >= 100, "the corpus has {} files", files.len());
     for config in &files {
         let file = config.file_name().unwrap().to_string_lossy().into_owned();
         let out_dir = tmp.join(&file);
         let out = coadapt(&["run", "--config", config.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
         let message = usage_error(&out);
-        assert!(message.contains(&expectation(config)), "{file}: {message}");
+        assert!(message.contains(&common::expectation(config)), "{file}: {message}");
         assert!(!out_dir.exists(), "{file}: nothing may run");
     }
 }
@@ -58,24 +46,10 @@ fn every_malformed_config_exits_2_with_one_line_naming_the_field() {
 #[test]
 fn a_design_vector_of_the_wrong_length_or_out_of_bounds_exits_2() {
     let svg = Path::new(env!("CARGO_TARGET_TMPDIR")).join("never-written.svg");
-    for (design, expected) in [
-        ("1,1,1", "6"),
-        ("1,1,1,1,1,9", "9"),
-        ("1,1,1,1,1,nan", "NaN is outside its bounds"),
-    ] {
-        let out = coadapt(&[
-            "env",
-            "show",
-            "--design",
-            design,
-            "--out",
-            svg.to_str().unwrap(),
-        ]);
+    for (design, expected) in [("1,1,1", "6"), ("1,1,1,1,1,9", "9"), ("1,1,1,1,1,nan", "NaN is outside its bounds")] {
+        let out = coadapt(&["env", "show", "--design", design, "--out", svg.to_str().unwrap()]);
         let message = usage_error(&out);
-        assert!(
-            message.contains("invalid --design") && message.contains(expected),
-            "{design}: {message}"
-        );
+        assert!(message.contains("invalid --design") && message.contains(expected), "{design}: {message}");
     }
     assert!(!svg.exists());
 }

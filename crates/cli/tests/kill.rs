@@ -14,6 +14,9 @@
 //! a phase (episode, design search, checkpoint write) has had fewer than two, waits for that
 //! phase to start instead and lands 0–2 ms into it.
 
+#[path = "../../coadapt/tests/common/mod.rs"]
+mod common;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
@@ -227,10 +230,7 @@ fn copy_dir(from: &Path, to: &Path) {
 /// Checkpoint folders of a run, oldest first (temp folders included).
 fn checkpoint_folders(run: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(run.join("checkpoints"))
-        .map(|d| {
-            d.map(|e| e.unwrap().file_name().into_string().unwrap())
-                .collect()
-        })
+        .map(|d| d.map(|e| e.unwrap().file_name().into_string().unwrap()).collect())
         .unwrap_or_default();
     names.sort();
     names
@@ -256,23 +256,6 @@ fn aim(turn: usize, landed: &BTreeMap<Phase, usize>, designs_chosen: usize, tota
         .map(|i| PHASES[(turn + i) % PHASES.len()])
         .filter(|p| *p != Phase::DesignSearch || designs_chosen + 2 <= total)
         .find(|p| landed.get(p).copied().unwrap_or(0) < 2)
-}
-
-fn read(dir: &Path, name: &str) -> Vec<u8> {
-    std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{}: {e}", dir.join(name).display()))
-}
-
-/// metrics.jsonl without `charts/sps`, the one wall-clock figure.
-fn metrics_without_timing(dir: &Path) -> Vec<serde_json::Value> {
-    String::from_utf8(read(dir, "metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|line| {
-            let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
-            v.as_object_mut().unwrap().remove("charts/sps");
-            v
-        })
-        .collect()
 }
 
 /// Bug: the header promised four design searches where the config has six; `KILLS = 25` was
@@ -353,13 +336,7 @@ fn sigkill_at_random_moments_then_resume_is_bit_identical() {
         format!("{ckpt}/ind.safetensors"),
         format!("{ckpt}/buffers.bin"),
     ] {
-        assert!(
-            read(&reference, &name) == read(&killed, &name),
-            "{name} differs after {kills} kills"
-        );
+        assert!(common::read(&reference, &name) == common::read(&killed, &name), "{name} differs after {kills} kills");
     }
-    assert_eq!(
-        metrics_without_timing(&reference),
-        metrics_without_timing(&killed)
-    );
+    assert_eq!(common::metrics_without_timing(&reference), common::metrics_without_timing(&killed));
 }

@@ -45,8 +45,7 @@ fn the_best_design_has_the_number_its_progress_line_gave_it() {
     // "best design 2/3 [1.000,…] eval return -0.12; policy in …"
     let best_line = stdout.lines().find_map(|l| l.strip_prefix("best design ")).unwrap_or_else(|| panic!("{stdout}"));
     let best_number = best_line.split(' ').next().unwrap();
-    let best: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("best/design.json")).unwrap()).unwrap();
+    let best: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("best/design.json")).unwrap()).unwrap();
     assert_eq!(format!("{}/{total}", best["design"]), best_number, "{best}");
     let row = &rows[best["design"].as_u64().unwrap() as usize - 1];
     let xi: Vec<f64> = row[xi_0..xi_0 + 6].iter().map(|x| x.parse().unwrap()).collect();

@@ -3,6 +3,9 @@
 //! finished run and resumes the unfinished one, a failing run that does not stop the rest, and
 //! `--estimate`.
 
+#[path = "../../coadapt/tests/common/mod.rs"]
+mod common;
+
 use coadapt::sweep::Sweep;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -49,17 +52,6 @@ fn designs(dir: &Path) -> usize {
     std::fs::read_to_string(dir.join("designs.csv")).unwrap().lines().skip(1).filter(|l| !l.is_empty()).count()
 }
 
-/// Newest checkpoint folder of a run.
-fn newest_checkpoint(dir: &Path) -> PathBuf {
-    let mut ckpts: Vec<PathBuf> = std::fs::read_dir(dir.join("checkpoints"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("ckpt-"))
-        .collect();
-    ckpts.sort();
-    ckpts.pop().expect("a checkpoint")
-}
-
 #[test]
 fn half_finished_sweep_resumes_and_skips_finished_runs() {
     let dir = scratch("resume");
@@ -80,7 +72,7 @@ fn half_finished_sweep_resumes_and_skips_finished_runs() {
     let task1 = coadapt_sweep(&sweep, &out, &["--task-index", "1"]);
     assert!(task1.status.success(), "{}", text(&task1));
     std::fs::remove_file(run_dir(&out, 1).join("DONE")).unwrap();
-    std::fs::remove_dir_all(newest_checkpoint(&run_dir(&out, 1))).unwrap();
+    std::fs::remove_dir_all(common::newest_checkpoint(&run_dir(&out, 1))).unwrap();
 
     let finished = [run_dir(&out, 0).join("DONE"), run_dir(&out, 0).join("designs.csv"), run_dir(&out, 0).join("run.log")];
     let before: Vec<SystemTime> = finished.iter().map(|p| mtime(p)).collect();
@@ -145,7 +137,8 @@ fn estimate_prints_the_hours_of_every_run_and_runs_nothing() {
     assert!(estimated.status.success(), "{report}");
     assert_eq!(report.matches("calibrating smoke on half-cheetah").count(), 1, "{report}");
     // The last column, Slurm's HH:MM:SS, rounded up: a smoke run is seconds, not zero.
-    let times: Vec<&str> = report.lines().filter(|l| l.contains("smoke/half-cheetah/seed-")).map(|l| l.split_whitespace().last().unwrap()).collect();
+    let times: Vec<&str> =
+        report.lines().filter(|l| l.contains("smoke/half-cheetah/seed-")).map(|l| l.split_whitespace().last().unwrap()).collect();
     assert_eq!(times.len(), 2, "{report}");
     assert!(times[0] == times[1] && times[0] != "00:00:00" && times[0].len() == 8, "{report}");
     assert!(report.contains("core-hours over 2 runs"), "{report}");

@@ -5,8 +5,8 @@
 //! Each sample runs one design of two episodes: the first only collects (`initial_episodes` =
 //! 1), the second is the full cycle; the collect-only episode adds ~2 % to the figure.
 
-use coadapt::{session, Config};
-use criterion::{criterion_group, criterion_main, Criterion};
+use coadapt::{Config, session};
+use criterion::{Criterion, criterion_group, criterion_main};
 use std::time::Duration;
 
 fn cycle_config() -> Config {

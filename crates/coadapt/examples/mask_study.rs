@@ -11,8 +11,8 @@
 //! ```
 //! Prints a Markdown table (docs/results/masks.md holds the committed one).
 
-use coadapt::{checkpoint, uncertainty_source, Config};
-use coadapt_design::{estimate_at, Masks, Objective, QPrime, Schedule, SelectionParams};
+use coadapt::{Config, checkpoint, uncertainty_source};
+use coadapt_design::{Masks, Objective, Schedule, SelectionParams, SourceKind, estimate_at};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::error::Error;
@@ -28,21 +28,29 @@ fn main() -> Result<(), Box<dyn Error>> {
     let no_early_stop = args.iter().any(|a| a == "--no-early-stop");
     let cfg = Config::load(run_dir.join("config.toml").to_str().ok_or("path is not UTF-8")?)?.check()?;
     let s = checkpoint::read_latest(&run_dir, &cfg)?.ok_or("the run has no checkpoint")?;
-    let q_prime = s.critics.q_prime.as_ref().ok_or("the run has no Q′ ([q_prime])")?;
     let pool = s.start_states.to_matrix();
     let space = cfg.env.design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
-    let mut rescorer = QPrime::new(&s.pop.policy.net, q_prime.net(), s.pop.act_dim(), q_prime.dropout(), RESCORE_PASSES)?;
+    let mut rescorer = s.critics.source(SourceKind::QPrime, &s.pop, RESCORE_PASSES).ok_or("the run has no Q′ ([q_prime])")??;
 
-    println!("Run `{}`, after {} designs; {searches} searches per cell, PSO {}×{}{}; T = {} passes in the search, {RESCORE_PASSES} to re-score.\n",
-        run_dir.display(), s.designs.len(), cfg.method.pso.particles, cfg.method.pso.iterations,
-        if no_early_stop { ", no early stop" } else { " with the config's early stop" }, cfg.method.passes);
-    println!("| objective | masks | re-scored objective, mean [95 % CI] | per-search − per-evaluation, paired mean [95 % CI] | mean iterations |");
+    println!(
+        "Run `{}`, after {} designs; {searches} searches per cell, PSO {}×{}{}; T = {} passes in the search, {RESCORE_PASSES} to re-score.\n",
+        run_dir.display(),
+        s.designs.len(),
+        cfg.method.pso.particles,
+        cfg.method.pso.iterations,
+        if no_early_stop { ", no early stop" } else { " with the config's early stop" },
+        cfg.method.passes
+    );
+    println!(
+        "| objective | masks | re-scored objective, mean [95 % CI] | per-search − per-evaluation, paired mean [95 % CI] | mean iterations |"
+    );
     println!("|---|---|---|---|---|");
     for objective in [Objective::Lcb { lambda: 1.0 }, Objective::Ucb { lambda: 1.0 }] {
         let mut scores = Vec::new();
         for masks in [Masks::PerSearch, Masks::PerEvaluation] {
-            let mut params = SelectionParams { explore: objective, exploit: objective, schedule: Schedule::Alternate, masks, ..cfg.method.clone() };
+            let mut params =
+                SelectionParams { explore: objective, exploit: objective, schedule: Schedule::Alternate, masks, ..cfg.method.clone() };
             if no_early_stop {
                 params.pso.early_stop = None;
             }
@@ -52,7 +60,8 @@ fn main() -> Result<(), Box<dyn Error>> {
                 let mut source = uncertainty_source(&cfg, &s.pop, &s.critics)?;
                 let choice = selection.select_design(0, source.as_mut(), &bounds, &pool, &mut ChaCha8Rng::seed_from_u64(r))?;
                 iterations += choice.search.as_ref().map_or(0, |x| x.iterations);
-                let (mu, sigma) = estimate_at(&mut rescorer, &choice.xi, &choice.start_states, &mut ChaCha8Rng::seed_from_u64(1_000_000 + r));
+                let (mu, sigma) =
+                    estimate_at(rescorer.as_mut(), &choice.xi, &choice.start_states, &mut ChaCha8Rng::seed_from_u64(1_000_000 + r));
                 rescored.push(f64::from(objective.score(mu, sigma).expect("not random")));
             }
             scores.push(rescored);
@@ -64,7 +73,12 @@ fn main() -> Result<(), Box<dyn Error>> {
             } else {
                 String::new()
             };
-            println!("| {objective:?} | {masks:?} | {m:.4} [{:.4}, {:.4}] | {paired} | {:.1} |", m - h, m + h, iterations as f64 / searches as f64);
+            println!(
+                "| {objective:?} | {masks:?} | {m:.4} [{:.4}, {:.4}] | {paired} | {:.1} |",
+                m - h,
+                m + h,
+                iterations as f64 / searches as f64
+            );
         }
     }
     Ok(())

@@ -10,13 +10,13 @@
 //! Q on 10 designs, then compares seen and unseen ones), whose files then carry the count in
 //! their name (`ssv_seen-at-design-10.csv`).
 
+use crate::RunError;
 use crate::checkpoint::{self, Networks};
 use crate::config::at_least;
-use crate::session::saved_config;
 use crate::fsio::write_atomic;
-use crate::RunError;
+use crate::session::saved_config;
 use coadapt_design::sources::mean_and_std;
-use coadapt_design::{sample_rows, StartStateVariance};
+use coadapt_design::{StartStateVariance, sample_rows};
 use coadapt_nn::Matrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -85,14 +85,17 @@ pub fn ssv_file_name(stem: &str, at_design: Option<usize>) -> String {
 /// snapshot after `p.at_design` designs (its logs are not touched), and writes the three CSV
 /// files there.
 pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, RunError> {
-    for (field, value) in [("states", p.states), ("actions", p.actions), ("unseen", p.unseen.unwrap_or(1)), ("at_design", p.at_design.unwrap_or(1))] {
+    for (field, value) in
+        [("states", p.states), ("actions", p.actions), ("unseen", p.unseen.unwrap_or(1)), ("at_design", p.at_design.unwrap_or(1))]
+    {
         at_least(field, value, 1)?;
     }
     let cfg = saved_config(run_dir)?.check()?;
     let networks = match p.at_design {
         Some(k) => checkpoint::read_snapshot(run_dir, &cfg, k)?,
-        None => checkpoint::read_latest(run_dir, &cfg)?
-            .ok_or_else(|| RunError::corrupt(run_dir, "no checkpoint yet: nothing to analyse"))?,
+        None => {
+            checkpoint::read_latest(run_dir, &cfg)?.ok_or_else(|| RunError::corrupt(run_dir, "no checkpoint yet: nothing to analyse"))?
+        }
     };
     let Networks { pop, start_states, designs: seen, global_episode, .. } = networks;
     let pool = start_states.to_matrix();
@@ -149,4 +152,3 @@ fn states_csv(seen: &[SsvRow], unseen: &[SsvRow]) -> String {
     }
     out
 }
-

@@ -22,14 +22,14 @@
 //! any design ([`read_snapshot`]). Analyses and the report read [`Networks`] only: never the
 //! buffers (GBs at paper scale) nor the individual networks.
 
-use crate::guard::GuardState;
+use crate::RunError;
 use crate::config::ValidConfig;
+use crate::critics::PopCritics;
 use crate::fsio::{crc32c, sync_dir, write_atomic};
+use crate::guard::GuardState;
 use crate::rundir::{BestDesign, DesignRecord, LogLengths, RunDir};
 use crate::state::{RunState, Streams};
-use crate::RunError;
-use crate::critics::PopCritics;
-use coadapt_nn::{from_safetensors_bytes, to_safetensors_bytes, Matrix, NamedTensor, TensorMap};
+use coadapt_nn::{Matrix, NamedTensor, TensorMap, from_safetensors_bytes, to_safetensors_bytes};
 use coadapt_sac::{ReplayBuffers, Sac, StartStates};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -316,9 +316,7 @@ pub fn read_snapshot(run_dir: &Path, cfg: &ValidConfig, designs: usize) -> Resul
 pub fn snapshot_designs(run_dir: &Path) -> Result<Vec<usize>, RunError> {
     let root = run_dir.join(SNAPSHOTS);
     let mut designs: Vec<usize> = match fs::read_dir(&root) {
-        Ok(entries) => entries
-            .filter_map(|e| e.ok()?.file_name().into_string().ok()?.strip_prefix("design-")?.parse().ok())
-            .collect(),
+        Ok(entries) => entries.filter_map(|e| e.ok()?.file_name().into_string().ok()?.strip_prefix("design-")?.parse().ok()).collect(),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
         Err(e) => return Err(RunError::io(&root, e)),
     };
@@ -401,9 +399,9 @@ fn newest<T>(root: &Path, read: impl Fn(&Path) -> Result<T, RunError>) -> Result
     }
     match damaged.first() {
         None => Ok(None),
-        Some(_) => Err(RunError::NoUsableCheckpoint(
-            damaged.into_iter().map(|(n, why)| format!("{n}: {why}")).collect::<Vec<_>>().join("; "),
-        )),
+        Some(_) => {
+            Err(RunError::NoUsableCheckpoint(damaged.into_iter().map(|(n, why)| format!("{n}: {why}")).collect::<Vec<_>>().join("; ")))
+        }
     }
 }
 
@@ -687,7 +685,9 @@ mod tests {
         dir.write_designs(&s.history).unwrap();
         save(&mut dir, &cfg, &mut s).unwrap();
         let loaded = load_latest(&mut dir, &cfg).unwrap().unwrap();
-        let bits = |r: &DesignRecord| (r.returns.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), r.mu.map(f32::to_bits), r.sigma.map(f32::to_bits), r.mu_after);
+        let bits = |r: &DesignRecord| {
+            (r.returns.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), r.mu.map(f32::to_bits), r.sigma.map(f32::to_bits), r.mu_after)
+        };
         assert_eq!(bits(&loaded.history[0]), bits(&s.history[0]));
         assert!(loaded.best.unwrap().eval_return.is_nan());
     }
@@ -725,7 +725,10 @@ mod tests {
             let expected = if step <= 14 { 2 } else { 3 };
             assert_eq!(newest_episode(&mut dir, &cfg), expected, "failure at step {step}");
         }
-        assert_eq!(failed_steps, 17, "snapshot: create, three files, manifest, rename, sync; checkpoint: create, five files, manifest, rename, sync; rotation");
+        assert_eq!(
+            failed_steps, 17,
+            "snapshot: create, three files, manifest, rename, sync; checkpoint: create, five files, manifest, rename, sync; rotation"
+        );
     }
 
     /// A save inside a design writes no snapshot; the one at its end writes the snapshot of
@@ -746,7 +749,8 @@ mod tests {
         let weights = |sac: &Sac| owned(sac.named_tensors().into_iter().filter(|t| !t.name.starts_with(ADAM_PREFIX)).collect());
         assert_eq!(weights(&snapshot.pop), weights(&s.pop));
         let size = |path: std::path::PathBuf| fs::metadata(path).unwrap().len();
-        let (snap, full) = (size(dir.path("snapshots/design-0001/pop.safetensors")), size(dir.path("checkpoints/ckpt-000003/pop.safetensors")));
+        let (snap, full) =
+            (size(dir.path("snapshots/design-0001/pop.safetensors")), size(dir.path("checkpoints/ckpt-000003/pop.safetensors")));
         assert!(2 * snap < full, "no optimiser moments in a snapshot: {snap} bytes against {full}");
         let err = read_snapshot(dir.root(), &cfg, 2).err().expect("no snapshot after design 2").to_string();
         assert!(err.contains("at_design = 2") && err.contains("after designs 1 to 1"), "{err}");

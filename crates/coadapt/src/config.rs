@@ -4,6 +4,7 @@
 //! the only way to get a [`ValidConfig`], which is what [`crate::run`] takes. Every error names
 //! the field, its value and the allowed range.
 
+pub use crate::error::ConfigError;
 use crate::guard::GuardParams;
 use coadapt_design::{Selection, SelectionParams, SourceKind};
 use coadapt_env::EnvKind;
@@ -119,30 +120,6 @@ impl Default for CheckpointParams {
     }
 }
 
-/// A config field that is out of its allowed range, or a file that is not a config.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    /// The TOML does not parse or does not match the schema (unknown key, wrong type).
-    #[error("{0}")]
-    Parse(String),
-    /// A field's value is outside its allowed range.
-    #[error("{field} = {value}: {allowed}")]
-    Range {
-        /// Dotted path of the field, as in the file.
-        field: String,
-        /// The rejected value.
-        value: String,
-        /// The allowed range, in words.
-        allowed: String,
-    },
-    /// A nested part's own validation failed (SAC, PSO, method).
-    #[error("{0}")]
-    Nested(String),
-    /// `--config NAME` names neither a file nor a shipped preset.
-    #[error("no config file or preset named '{0}' (presets: {presets})", presets = PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", "))]
-    UnknownPreset(String),
-}
-
 /// A config whose every field was checked: the only input [`crate::run`] accepts. It carries
 /// the validated parts that the lower crates take.
 #[derive(Clone, Debug)]
@@ -232,15 +209,19 @@ impl Config {
     pub fn load(name_or_path: &str) -> Result<Self, ConfigError> {
         let path = std::path::Path::new(name_or_path);
         if path.is_file() {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| ConfigError::Parse(format!("{}: {e}", path.display())))?;
+            let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Parse(format!("{}: {e}", path.display())))?;
             return inherit::resolve(&text, inherit::Origin::File(path.to_path_buf()));
         }
         PRESETS
             .iter()
             .find(|(name, _)| *name == name_or_path)
             .map(|(name, text)| inherit::resolve(text, inherit::Origin::Preset(name)))
-            .unwrap_or_else(|| Err(ConfigError::UnknownPreset(name_or_path.to_string())))
+            .unwrap_or_else(|| {
+                Err(ConfigError::UnknownPreset {
+                    name: name_or_path.to_string(),
+                    known: PRESETS.iter().map(|p| p.0).collect::<Vec<_>>().join(", "),
+                })
+            })
     }
 
     /// The config as TOML, every field written out (the run directory's `config.toml`).
@@ -380,12 +361,7 @@ impl DesignBudget {
         at_most("designs.episodes", self.episodes, MAX_EPISODES, "a sane budget")?;
         at_least("designs.steps_per_episode", self.steps_per_episode, 1)?;
         at_most("designs.steps_per_episode", self.steps_per_episode, MAX_STEPS, "a sane budget")?;
-        at_most(
-            "designs.initial_episodes",
-            self.initial_episodes,
-            self.episodes.min(self.episodes_init),
-            "episodes per design",
-        )
+        at_most("designs.initial_episodes", self.initial_episodes, self.episodes.min(self.episodes_init), "episodes per design")
     }
 
     /// Training episodes on the design at `index` (presets first).

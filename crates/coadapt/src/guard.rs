@@ -4,7 +4,8 @@
 //! dropout critics). A reproduction reports divergence instead of repairing it:
 //! `guard.action = "log"` records it and trains on, `"stop"` ends the run at the first one.
 
-use crate::run::EpisodeLosses;
+use crate::error::ConfigError;
+use crate::losses::{EpisodeLosses, MetricKind};
 use serde::{Deserialize, Serialize};
 
 /// When an episode's updates count as diverged and what to do about it (`[guard]`).
@@ -74,28 +75,26 @@ pub struct Divergence {
 }
 
 /// The first diverged value of an episode's losses, if any: a critic loss over
-/// `max_critic_loss`, a non-finite policy loss, or a |mean Q1(s, a)| over `max_abs_q`.
+/// `max_critic_loss`, a non-finite policy loss, or a |mean Q1(s, a)| over `max_abs_q`
+/// (checked in that order).
 pub fn check(params: &GuardParams, l: &EpisodeLosses) -> Option<Divergence> {
-    let mut critic_losses = vec![("losses/q1", l.ind.q1), ("losses/q2", l.ind.q2), ("losses/pop_q1", l.pop.q1), ("losses/pop_q2", l.pop.q2)];
-    critic_losses.extend(l.critics.q_prime.map(|v| ("losses/q_prime", v)));
-    critic_losses.extend(l.critics.ensemble.map(|v| ("losses/ensemble", v)));
-    let policy_losses = [("losses/policy", l.ind.policy), ("losses/pop_policy", l.pop.policy)];
-    let q_means = [("charts/q1_mean", l.ind.q1_mean), ("charts/pop_q1_mean", l.pop.q1_mean)];
-    let over = |limit: f32| {
-        move |&(what, value): &(&'static str, f32)| (!value.is_finite() || value.abs() > limit).then_some(Divergence { what, value })
-    };
-    critic_losses
-        .iter()
-        .find_map(over(params.max_critic_loss))
-        .or_else(|| policy_losses.iter().find_map(over(f32::INFINITY)))
-        .or_else(|| q_means.iter().find_map(over(params.max_abs_q)))
+    let metrics = l.metrics();
+    let limits =
+        [(MetricKind::CriticLoss, params.max_critic_loss), (MetricKind::PolicyLoss, f32::INFINITY), (MetricKind::QMean, params.max_abs_q)];
+    limits.into_iter().find_map(|(kind, limit)| {
+        metrics
+            .iter()
+            .filter(|m| m.kind == kind)
+            .find(|m| !m.value.is_finite() || m.value.abs() > limit)
+            .map(|m| Divergence { what: m.name, value: m.value })
+    })
 }
 
 impl GuardParams {
     /// Checks every field; the error names it.
-    pub fn check(&self) -> Result<(), crate::config::ConfigError> {
+    pub fn check(&self) -> Result<(), ConfigError> {
         let range = |field: &str, value: f32, allowed: &str| {
-            Err(crate::config::ConfigError::Range { field: format!("guard.{field}"), value: value.to_string(), allowed: allowed.into() })
+            Err(ConfigError::Range { field: format!("guard.{field}"), value: value.to_string(), allowed: allowed.into() })
         };
         let positive = |v: f32| v.is_finite() && v > 0.0;
         if !positive(self.max_critic_loss) {

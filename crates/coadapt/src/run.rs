@@ -1,13 +1,14 @@
 //! The co-adaptation loop: Alg. 2 (Luck et al. 2019) and Alg. 4 (Q′) of the seed, in one function.
 
+use crate::RunError;
 use crate::checkpoint;
 use crate::config::ValidConfig;
+use crate::critics::uncertainty_source;
+use crate::guard::{self, GuardAction, GuardState};
+use crate::losses::{CriticLosses, EpisodeLosses};
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
 use crate::state::{RunState, Streams};
-use crate::RunError;
-use crate::critics::{uncertainty_source, CriticLosses};
-use crate::guard::{self, GuardAction, GuardState};
-use coadapt_design::{estimate_at, sample_rows, DesignChoice, Objective, Phase};
+use coadapt_design::{DesignChoice, Objective, Phase, estimate_at, sample_rows};
 use coadapt_env::Env;
 use coadapt_nn::Matrix;
 use coadapt_sac::{Batch, Losses, PolicySample, ReplayBuffers, Sac, Transition};
@@ -73,8 +74,10 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             }
             let eval_return = evaluate(cfg, env.as_mut(), &s.ind, &mut s.streams, &mut acting)?;
             let sps = steps as f32 / t0.elapsed().as_secs_f32();
-            record_episode(dir, &mut s, eval_return, losses, sps, env.instabilities() - unstable_before)?;
-            obs.episode_finished(index, s.episode - 1, eval_return);
+            let episode = s.episode;
+            (s.episode, s.global_episode) = (episode + 1, s.global_episode + 1);
+            record_episode(dir, &mut s, episode, eval_return, losses, sps, env.instabilities() - unstable_before)?;
+            obs.episode_finished(index, episode, eval_return);
             if obs.stop_requested() {
                 checkpoint::save(dir, cfg, &mut s)?;
                 return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
@@ -104,7 +107,13 @@ fn roll_back(cfg: &ValidConfig, dir: &mut RunDir, s: RunState, d: guard::Diverge
     };
     log::warn!(
         "{} = {} at episode {}: rolling back to episode {} with learning rates × {} (rollback {} of {})",
-        d.what, d.value, s.global_episode, restored.global_episode, guard.lr_scale, guard.rollbacks, cfg.guard.max_rollbacks
+        d.what,
+        d.value,
+        s.global_episode,
+        restored.global_episode,
+        guard.lr_scale,
+        guard.rollbacks,
+        cfg.guard.max_rollbacks
     );
     restored.guard = guard;
     restored.apply_lr_scale();
@@ -124,7 +133,7 @@ fn roll_back(cfg: &ValidConfig, dir: &mut RunDir, s: RunState, d: guard::Diverge
 /// the run trains on, its losses logged as they are.
 fn log_divergence(dir: &mut RunDir, s: &RunState, d: guard::Divergence) -> Result<(), RunError> {
     log::warn!("{} = {} at episode {}: logged, training goes on (guard.action = \"log\")", d.what, d.value, s.global_episode);
-    // At the step the episode's own metrics get (record_episode counts it first).
+    // At the step the episode's own metrics get (the loop counts it before recording it).
     dir.log_metrics(s.global_episode + 1, &[("guard/diverged_value", d.value), ("guard/diverged_at", s.global_episode as f32)])?;
     Ok(())
 }
@@ -293,17 +302,6 @@ fn collect_episode(
     Ok(steps)
 }
 
-/// Losses averaged over one episode's updates.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct EpisodeLosses {
-    /// Individual networks.
-    pub ind: Losses,
-    /// Population networks.
-    pub pop: Losses,
-    /// The population's extra critics (Q′, ensemble), when the run has them.
-    pub critics: CriticLosses,
-}
-
 /// Reused batch buffers of the individual and population updates.
 #[derive(Default)]
 struct Batches {
@@ -341,7 +339,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
                 |rng, batch| buffers.population_batch(rng, batch),
                 |pop, batch, rng| {
                     let losses = pop.update_bootstrapping(batch, rng, critics.policy_critic());
-                    critic_sum = critic_sum + critics.update(batch, &pop.policy, critics_rng);
+                    critic_sum.accumulate(&critics.update(batch, &pop.policy, critics_rng));
                     losses
                 },
             )
@@ -388,10 +386,12 @@ fn evaluate(cfg: &ValidConfig, env: &mut dyn Env, ind: &Sac, streams: &mut Strea
     Ok(total)
 }
 
-/// Logs an episode: its return in the design's history, metrics, and the best policy so far.
+/// Logs episode `episode` of the current design, just counted: its return in the design's
+/// history, metrics (at the run's new episode count), and the best policy so far.
 fn record_episode(
     dir: &mut RunDir,
     s: &mut RunState,
+    episode: usize,
     eval_return: f32,
     losses: Option<EpisodeLosses>,
     sps: f32,
@@ -400,9 +400,6 @@ fn record_episode(
     let index = s.history.len() - 1;
     let record = &mut s.history[index];
     record.returns.push(eval_return);
-    let episode = s.episode;
-    s.episode += 1;
-    s.global_episode += 1;
     let mut metrics = vec![
         ("charts/eval_return", eval_return),
         ("charts/sps", sps),
@@ -410,18 +407,7 @@ fn record_episode(
         ("charts/instabilities", instabilities as f32),
     ];
     if let Some(l) = losses {
-        metrics.extend([
-            ("losses/q1", l.ind.q1),
-            ("losses/q2", l.ind.q2),
-            ("losses/policy", l.ind.policy),
-            ("losses/pop_q1", l.pop.q1),
-            ("losses/pop_q2", l.pop.q2),
-            ("losses/pop_policy", l.pop.policy),
-            ("charts/q1_mean", l.ind.q1_mean),
-            ("charts/pop_q1_mean", l.pop.q1_mean),
-        ]);
-        metrics.extend(l.critics.q_prime.map(|v| ("losses/q_prime", v)));
-        metrics.extend(l.critics.ensemble.map(|v| ("losses/ensemble", v)));
+        metrics.extend(l.metrics().into_iter().map(|m| (m.name, m.value)));
     }
     dir.log_metrics(s.global_episode, &metrics)?;
     dir.write_designs(&s.history)?;

@@ -1,10 +1,10 @@
 //! Starting a run in a fresh directory, or picking one up from its newest checkpoint.
 
+use crate::RunError;
 use crate::checkpoint;
 use crate::config::{Config, ValidConfig};
 use crate::rundir::{LogLengths, RunDir};
 use crate::state::RunState;
-use crate::RunError;
 use std::path::Path;
 
 /// A run ready to go: its checked config, its directory and the state to continue from.

@@ -1,9 +1,9 @@
 //! Everything that changes during a run. A checkpoint is exactly a [`RunState`], so a resumed
 //! run continues as if it had never stopped.
 
-use crate::guard::GuardState;
 use crate::config::ValidConfig;
 use crate::critics::PopCritics;
+use crate::guard::GuardState;
 use crate::rundir::{BestDesign, DesignRecord};
 use coadapt_nn::Matrix;
 use coadapt_sac::{Dims, ReplayBuffers, Sac};
@@ -43,7 +43,14 @@ fn stream(seed: u64, id: u64) -> ChaCha8Rng {
 impl Streams {
     /// The streams of `seed` (stream 0 initialises the networks).
     pub fn new(seed: u64) -> Self {
-        Self { env: stream(seed, 1), explore: stream(seed, 2), ind: stream(seed, 3), pop: stream(seed, 4), design: stream(seed, 5), critics: stream(seed, 6) }
+        Self {
+            env: stream(seed, 1),
+            explore: stream(seed, 2),
+            ind: stream(seed, 3),
+            pop: stream(seed, 4),
+            design: stream(seed, 5),
+            critics: stream(seed, 6),
+        }
     }
 }
 

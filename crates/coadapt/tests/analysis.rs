@@ -2,8 +2,8 @@
 //! pure function of the run directory and its seed, that `at_design` reads the networks of
 //! that design boundary, and that it never reads the checkpoints' buffers.
 
-use coadapt::analysis::{start_state_variance, SsvParams, SsvRow};
-use coadapt::{session, Config};
+use coadapt::analysis::{SsvParams, SsvRow, start_state_variance};
+use coadapt::{Config, session};
 use std::path::Path;
 
 /// Mean and population std (f64) of the values in `ssv_states.csv` of one design.
@@ -70,7 +70,9 @@ fn the_analysis_writes_seen_and_unseen_designs_and_is_reproducible() {
     assert_eq!(again.seen, report.seen);
     assert_eq!(again.unseen, report.unseen);
     assert_eq!(std::fs::read(tmp.path().join("metrics.jsonl")).unwrap(), metrics_before, "the run's logs are untouched");
-    for (field, bad) in [("states", SsvParams { states: 0, ..params.clone() }), ("at_design", SsvParams { at_design: Some(0), ..params.clone() })] {
+    for (field, bad) in
+        [("states", SsvParams { states: 0, ..params.clone() }), ("at_design", SsvParams { at_design: Some(0), ..params.clone() })]
+    {
         assert!(start_state_variance(tmp.path(), &bad).unwrap_err().to_string().contains(field), "{field}");
     }
 }

@@ -2,8 +2,8 @@
 //! validates, the presets rewritten to inherit resolve to exactly what they did before, and a
 //! child states only its differences, with errors that name the file, field and line.
 
-use coadapt::config::PRESETS;
 use coadapt::Config;
+use coadapt::config::PRESETS;
 use std::path::{Path, PathBuf};
 
 fn configs_dir() -> PathBuf {
@@ -79,7 +79,10 @@ fn every_shipped_config_resolves_validates_and_is_a_preset() {
 fn a_child_states_only_its_differences() {
     let tmp = folder(&[
         ("mid.toml", "base = \"cpu\"\nname = \"mid\"\n[designs]\ntotal = 7\n[method]\nexplore = { ucb = { lambda = 2.0 } }\n"),
-        ("sub/child.toml", "# a comment\nbase = \"../mid.toml\"\n\n[designs]\nepisodes = 9\n[method]\nexplore = \"random\"\n[method.pso]\nearly_stop = { patience = 3 }\n"),
+        (
+            "sub/child.toml",
+            "# a comment\nbase = \"../mid.toml\"\n\n[designs]\nepisodes = 9\n[method]\nexplore = \"random\"\n[method.pso]\nearly_stop = { patience = 3 }\n",
+        ),
     ]);
     let child = load(tmp.path(), "sub/child.toml").unwrap();
     let mut want = Config::load("cpu").unwrap();

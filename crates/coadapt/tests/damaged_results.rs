@@ -3,6 +3,8 @@
 //! was; a damaged newest checkpoint is set aside (never overwritten) and the previous one
 //! continues the run exactly.
 
+mod common;
+
 use coadapt::{Config, RunError, session};
 use std::path::Path;
 
@@ -29,9 +31,7 @@ impl coadapt::Observer for StopAfter {
 fn stopped_run(out: &Path) {
     let s = session::start(smoke(), out).unwrap();
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
-    let err = coadapt::run(&cfg, &mut dir, state, &mut StopAfter(4))
-        .err()
-        .expect("stops");
+    let err = coadapt::run(&cfg, &mut dir, state, &mut StopAfter(4)).err().expect("stops");
     assert!(matches!(err, RunError::Interrupted { .. }), "{err}");
 }
 
@@ -48,21 +48,6 @@ fn resume_error(dir: &Path) -> String {
     }
 }
 
-fn newest_checkpoint(dir: &Path) -> std::path::PathBuf {
-    let mut ckpts: Vec<_> = std::fs::read_dir(dir.join("checkpoints"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.file_name()
-                .unwrap()
-                .to_string_lossy()
-                .starts_with("ckpt-")
-        })
-        .collect();
-    ckpts.sort();
-    ckpts.pop().unwrap()
-}
-
 /// Damages `file` of a fresh stopped run with `damage`, then checks that the resume fails
 /// with an error containing `expected` and that the file is untouched.
 fn assert_refused(file: &str, damage: impl Fn(&[u8]) -> Vec<u8>, expected: &str) {
@@ -72,15 +57,8 @@ fn assert_refused(file: &str, damage: impl Fn(&[u8]) -> Vec<u8>, expected: &str)
     let damaged = damage(&std::fs::read(&path).unwrap());
     std::fs::write(&path, &damaged).unwrap();
     let err = resume_error(tmp.path());
-    assert!(
-        err.contains(file) && err.contains(expected),
-        "{file}: {err}"
-    );
-    assert_eq!(
-        std::fs::read(&path).unwrap(),
-        damaged,
-        "{file} was changed by the failed resume"
-    );
+    assert!(err.contains(file) && err.contains(expected), "{file}: {err}");
+    assert_eq!(std::fs::read(&path).unwrap(), damaged, "{file} was changed by the failed resume");
 }
 
 fn cut(bytes: &[u8], keep: usize) -> Vec<u8> {
@@ -106,63 +84,23 @@ fn a_truncated_or_corrupt_metrics_log_stops_the_resume() {
             replace_line(b, n, &line.replacen(from, to, 1))
         }
     };
-    assert_refused(
-        "metrics.jsonl",
-        edit_line(1, "{", "["),
-        "line 2: not a JSON object",
-    );
-    assert_refused(
-        "metrics.jsonl",
-        edit_line(0, "\"step\"", "\"stap\""),
-        "line 1: no `step`",
-    );
-    assert_refused(
-        "tb/events.out.tfevents.coadapt",
-        |b| cut(b, 40),
-        "fewer than the",
-    );
+    assert_refused("metrics.jsonl", edit_line(1, "{", "["), "line 2: not a JSON object");
+    assert_refused("metrics.jsonl", edit_line(0, "\"step\"", "\"stap\""), "line 1: no `step`");
+    assert_refused("tb/events.out.tfevents.coadapt", |b| cut(b, 40), "fewer than the");
 }
 
 #[test]
 fn a_truncated_or_corrupt_designs_csv_stops_the_resume() {
+    assert_refused("designs.csv", |b| cut(b, b.len() - 3), "the last line is cut off");
+    assert_refused("designs.csv", |b| replace_line(b, 1, "0,preset,preset,1,1,1"), "line 2 does not have the");
     assert_refused(
         "designs.csv",
-        |b| cut(b, b.len() - 3),
-        "the last line is cut off",
-    );
-    assert_refused(
-        "designs.csv",
-        |b| replace_line(b, 1, "0,preset,preset,1,1,1"),
-        "line 2 does not have the",
-    );
-    assert_refused(
-        "designs.csv",
-        |b| {
-            String::from_utf8_lossy(b)
-                .lines()
-                .take(2)
-                .map(|l| format!("{l}\n"))
-                .collect::<String>()
-                .into_bytes()
-        },
+        |b| String::from_utf8_lossy(b).lines().take(2).map(|l| format!("{l}\n")).collect::<String>().into_bytes(),
         "1 designs, the checkpoint has 2",
     );
     // A finished design's return changed: the file is not the run's any more.
-    assert_refused(
-        "designs.csv",
-        |b| {
-            String::from_utf8(b.to_vec())
-                .unwrap()
-                .replacen(",3,", ",9,", 1)
-                .into_bytes()
-        },
-        "design 1) differs",
-    );
-    assert_refused(
-        "designs.csv",
-        |b| [b"index,kind\n".as_slice(), b].concat(),
-        "the header is not the run's",
-    );
+    assert_refused("designs.csv", |b| String::from_utf8(b.to_vec()).unwrap().replacen(",3,", ",9,", 1).into_bytes(), "design 1) differs");
+    assert_refused("designs.csv", |b| [b"index,kind\n".as_slice(), b].concat(), "the header is not the run's");
 }
 
 #[test]
@@ -175,11 +113,7 @@ fn a_run_whose_every_state_json_is_damaged_is_not_resumed() {
         std::fs::write(&path, &bytes[..bytes.len() / 3]).unwrap();
     }
     let err = resume_error(tmp.path());
-    assert!(
-        err.starts_with("no usable checkpoint")
-            && err.contains("state.json does not match its checksum"),
-        "{err}"
-    );
+    assert!(err.starts_with("no usable checkpoint") && err.contains("state.json does not match its checksum"), "{err}");
 }
 
 /// The newest checkpoint's state.json is damaged: the resume continues from the one before,
@@ -189,34 +123,18 @@ fn a_damaged_newest_checkpoint_is_kept_aside_and_the_previous_one_resumes_exactl
     let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     run_to_end(full.path());
     stopped_run(cut.path());
-    let newest = newest_checkpoint(cut.path());
+    let newest = common::newest_checkpoint(cut.path());
     let state = newest.join("state.json");
-    let damaged = String::from_utf8(std::fs::read(&state).unwrap())
-        .unwrap()
-        .replacen("\"episode\"", "\"epizode\"", 1);
+    let damaged = String::from_utf8(std::fs::read(&state).unwrap()).unwrap().replacen("\"episode\"", "\"epizode\"", 1);
     std::fs::write(&state, &damaged).unwrap();
 
     let s = session::resume(cut.path(), None, false).unwrap();
-    let kept = newest.with_file_name(format!(
-        "damaged-{}",
-        newest.file_name().unwrap().to_string_lossy()
-    ));
-    assert_eq!(
-        std::fs::read_to_string(kept.join("state.json")).unwrap(),
-        damaged,
-        "set aside as it was"
-    );
+    let kept = newest.with_file_name(format!("damaged-{}", newest.file_name().unwrap().to_string_lossy()));
+    assert_eq!(std::fs::read_to_string(kept.join("state.json")).unwrap(), damaged, "set aside as it was");
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
     coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
-    assert!(
-        kept.is_dir(),
-        "the run wrote its own checkpoint of that name, next to the damaged one"
-    );
+    assert!(kept.is_dir(), "the run wrote its own checkpoint of that name, next to the damaged one");
     for name in ["designs.csv", "best/policy.safetensors"] {
-        assert_eq!(
-            std::fs::read(full.path().join(name)).unwrap(),
-            std::fs::read(cut.path().join(name)).unwrap(),
-            "{name}"
-        );
+        assert_eq!(std::fs::read(full.path().join(name)).unwrap(), std::fs::read(cut.path().join(name)).unwrap(), "{name}");
     }
 }

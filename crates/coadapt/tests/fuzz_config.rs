@@ -11,12 +11,7 @@ use proptest::prelude::*;
 fn parse_and_check(text: &str) -> Result<(), TestCaseError> {
     if let Ok(valid) = Config::from_toml(text).and_then(Config::check) {
         let again = Config::from_toml(&valid.to_toml());
-        prop_assert_eq!(
-            again.as_ref().ok(),
-            Some(valid.get()),
-            "config.toml does not read back: {:?}",
-            again.as_ref().err()
-        );
+        prop_assert_eq!(again.as_ref().ok(), Some(valid.get()), "config.toml does not read back: {:?}", again.as_ref().err());
     }
     Ok(())
 }
@@ -116,19 +111,11 @@ fn toml_value() -> impl Strategy<Value = toml::Value> {
     prop_oneof![
         any::<i64>().prop_map(Value::Integer),
         any::<f64>().prop_map(Value::Float),
-        prop_oneof![
-            Just(f64::NAN),
-            Just(f64::INFINITY),
-            Just(-0.0),
-            Just(1.0),
-            Just(0.5)
-        ]
-        .prop_map(Value::Float),
+        prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(-0.0), Just(1.0), Just(0.5)].prop_map(Value::Float),
         (-3i64..1000).prop_map(Value::Integer),
         any::<bool>().prop_map(Value::Boolean),
         ".{0,12}".prop_map(Value::String),
-        prop::collection::vec(-2i64..100, 0..4)
-            .prop_map(|v| Value::Array(v.into_iter().map(Value::Integer).collect())),
+        prop::collection::vec(-2i64..100, 0..4).prop_map(|v| Value::Array(v.into_iter().map(Value::Integer).collect())),
         Just(Value::Table(toml::Table::new())),
     ]
 }

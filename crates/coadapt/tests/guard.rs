@@ -3,7 +3,7 @@
 //! clear error; `guard.action` = "log" records a divergence and trains on, "stop" ends the run.
 
 use coadapt::guard::{self, GuardAction, GuardParams};
-use coadapt::{session, Config, EpisodeLosses, RunError};
+use coadapt::{Config, EpisodeLosses, RunError, session};
 use std::path::Path;
 
 /// `smoke` with a checkpoint after every episode, so that there is always one to go back to.
@@ -22,9 +22,7 @@ fn run(cfg: Config, out: &Path) -> Result<coadapt::RunState, RunError> {
 /// `guard/rollbacks` values logged in metrics.jsonl.
 fn rollbacks_logged(dir: &Path) -> Vec<f64> {
     let text = std::fs::read_to_string(dir.join("metrics.jsonl")).unwrap();
-    text.lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap().get("guard/rollbacks")?.as_f64())
-        .collect()
+    text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap().get("guard/rollbacks")?.as_f64()).collect()
 }
 
 /// Adam at lr 50 throws the critics' weights far off in one episode (losses ≫ 1e4); at
@@ -75,11 +73,11 @@ fn non_finite_and_exploding_values_are_divergences() {
         (|l| l.pop.q1 = f32::NAN, "losses/pop_q1"),
         (|l| l.ind.q2 = 2e4, "losses/q2"),
         (|l| l.ind.policy = f32::INFINITY, "losses/policy"),
-        (|l| l.critics.q_prime = Some(f32::NAN), "losses/q_prime"),
+        (|l| l.critics = coadapt::CriticLosses(vec![("losses/q_prime", f32::NAN)]), "losses/q_prime"),
         (|l| l.pop.q1_mean = -1e6, "charts/pop_q1_mean"),
     ];
     for (poison, what) in cases {
-        let mut l = healthy;
+        let mut l = healthy.clone();
         poison(&mut l);
         assert_eq!(guard::check(&params, &l).map(|d| d.what), Some(what));
     }

@@ -1,15 +1,14 @@
 //! Real learning, asserted: a short HalfCheetah run must beat random actions by a clear margin.
 
-use coadapt::{session, Config};
-use coadapt_env::{random_policy, rollout, EnvKind};
+use coadapt::{Config, session};
+use coadapt_env::{EnvKind, random_policy, rollout};
 
 /// Mean return of uniformly random actions on the default cheetah (the reward max(vx/10, 0)
 /// pays for jitter, so this is not zero: ~12 per 1000 steps).
 fn random_return(episodes: u64) -> f32 {
     let mut env = EnvKind::HalfCheetah.build();
-    let total: f32 = (0..episodes)
-        .map(|seed| rollout(env.as_mut(), seed, 1000, random_policy(seed)).expect("rollout").episode_return)
-        .sum();
+    let total: f32 =
+        (0..episodes).map(|seed| rollout(env.as_mut(), seed, 1000, random_policy(seed)).expect("rollout").episode_return).sum();
     total / episodes as f32
 }
 

@@ -1,9 +1,10 @@
 //! The co-adaptation loop end to end on the `smoke` budget: it completes, it is deterministic,
 //! and a resumed run continues exactly.
 
-use coadapt::session;
+mod common;
+
 use coadapt::Config;
-use std::path::Path;
+use coadapt::session;
 
 fn smoke(seed: u64) -> Config {
     let mut cfg = Config::load("smoke").unwrap();
@@ -17,45 +18,23 @@ fn smoke_at(seed: u64, precision: coadapt_nn::Precision) -> Config {
     cfg
 }
 
-fn run_to_end(cfg: Config, out: &Path) -> coadapt::RunState {
-    let s = session::start(cfg, out).unwrap();
-    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
-    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap()
-}
-
-fn read(dir: &Path, name: &str) -> Vec<u8> {
-    std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
-}
-
-/// metrics.jsonl without `charts/sps`, the one wall-clock figure.
-fn metrics_without_timing(dir: &Path) -> Vec<serde_json::Value> {
-    let text = String::from_utf8(read(dir, "metrics.jsonl")).unwrap();
-    text.lines()
-        .map(|line| {
-            let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
-            v.as_object_mut().unwrap().remove("charts/sps");
-            v
-        })
-        .collect()
-}
-
 #[test]
 fn a_smoke_run_writes_every_result_file() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = smoke(0);
     let total = cfg.designs.total;
-    let state = run_to_end(cfg, tmp.path());
+    let state = common::run_to_end(cfg, tmp.path());
     assert_eq!(state.history.len(), total);
     for name in ["config.toml", "designs.csv", "metrics.jsonl", "DONE", "best/design.json", "best/policy.safetensors"] {
         assert!(tmp.path().join(name).is_file(), "{name} missing");
     }
-    let csv = String::from_utf8(read(tmp.path(), "designs.csv")).unwrap();
+    let csv = String::from_utf8(common::read(tmp.path(), "designs.csv")).unwrap();
     assert_eq!(csv.lines().count(), total + 1, "{csv}");
     let kinds: Vec<&str> = csv.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
     assert_eq!(kinds, ["preset", "exploit", "explore"], "presets first, then exploit at even steps");
-    let resolved = Config::from_toml(&String::from_utf8(read(tmp.path(), "config.toml")).unwrap()).unwrap();
+    let resolved = Config::from_toml(&String::from_utf8(common::read(tmp.path(), "config.toml")).unwrap()).unwrap();
     assert_eq!(resolved, smoke(0), "the resolved config reads back as the config that ran");
-    let metrics = String::from_utf8(read(tmp.path(), "metrics.jsonl")).unwrap();
+    let metrics = String::from_utf8(common::read(tmp.path(), "metrics.jsonl")).unwrap();
     let episodes: usize = state.history.iter().map(|r| r.returns.len()).sum();
     assert_eq!(metrics.lines().filter(|l| l.contains("\"charts/eval_return\"")).count(), episodes);
     let decisions = state.history.iter().filter(|r| r.mu.is_some()).count();
@@ -66,12 +45,12 @@ fn a_smoke_run_writes_every_result_file() {
 #[test]
 fn one_seed_gives_an_identical_run() {
     let (a, b, c) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    run_to_end(smoke(3), a.path());
-    run_to_end(smoke(3), b.path());
-    run_to_end(smoke(4), c.path());
-    assert_eq!(read(a.path(), "designs.csv"), read(b.path(), "designs.csv"));
-    assert_eq!(read(a.path(), "best/policy.safetensors"), read(b.path(), "best/policy.safetensors"));
-    assert_ne!(read(a.path(), "designs.csv"), read(c.path(), "designs.csv"), "the seed must matter");
+    common::run_to_end(smoke(3), a.path());
+    common::run_to_end(smoke(3), b.path());
+    common::run_to_end(smoke(4), c.path());
+    assert_eq!(common::read(a.path(), "designs.csv"), common::read(b.path(), "designs.csv"));
+    assert_eq!(common::read(a.path(), "best/policy.safetensors"), common::read(b.path(), "best/policy.safetensors"));
+    assert_ne!(common::read(a.path(), "designs.csv"), common::read(c.path(), "designs.csv"), "the seed must matter");
 }
 
 /// Stopping after any design boundary and resuming gives the same results, bit for bit.
@@ -84,19 +63,19 @@ fn resume_from_a_design_boundary_is_exact() {
 #[test]
 fn resume_from_a_design_boundary_is_exact_in_bf16() {
     let dir = resume_from_a_design_boundary_is_exact_at(coadapt_nn::Precision::Bf16);
-    let config = String::from_utf8(read(dir.path(), "config.toml")).unwrap();
+    let config = String::from_utf8(common::read(dir.path(), "config.toml")).unwrap();
     assert!(config.contains("precision = \"bf16\""), "{config}");
 }
 
 /// Runs `smoke` whole and cut after design 2 then resumed, at `precision`; returns the latter.
 fn resume_from_a_design_boundary_is_exact_at(precision: coadapt_nn::Precision) -> tempfile::TempDir {
     let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    run_to_end(smoke_at(5, precision), full.path());
+    common::run_to_end(smoke_at(5, precision), full.path());
 
     let mut cfg = smoke_at(5, precision);
     let total = cfg.designs.total;
     cfg.designs.total = 2;
-    run_to_end(cfg, cut.path());
+    common::run_to_end(cfg, cut.path());
     // Pretend the run was cut off after design 2 of 3: drop DONE and restore the real budget.
     std::fs::remove_file(cut.path().join("DONE")).unwrap();
     let mut resumed_cfg = smoke_at(5, precision);
@@ -107,9 +86,9 @@ fn resume_from_a_design_boundary_is_exact_at(precision: coadapt_nn::Precision) -
     coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
 
     for name in ["designs.csv", "best/policy.safetensors", "best/design.json"] {
-        assert_eq!(read(full.path(), name), read(cut.path(), name), "{name} differs after resume");
+        assert_eq!(common::read(full.path(), name), common::read(cut.path(), name), "{name} differs after resume");
     }
-    assert_eq!(metrics_without_timing(full.path()), metrics_without_timing(cut.path()));
+    assert_eq!(common::metrics_without_timing(full.path()), common::metrics_without_timing(cut.path()));
     cut
 }
 
@@ -118,7 +97,7 @@ fn resuming_with_a_changed_config_is_refused_with_a_diff() {
     let tmp = tempfile::tempdir().unwrap();
     let mut cfg = smoke(0);
     cfg.designs.total = 1;
-    run_to_end(cfg, tmp.path());
+    common::run_to_end(cfg, tmp.path());
     std::fs::remove_file(tmp.path().join("DONE")).unwrap();
     let err = session::resume(tmp.path(), Some(smoke(9)), false).err().expect("must refuse");
     let text = err.to_string();
@@ -146,7 +125,7 @@ impl coadapt::Observer for StopAfter {
 #[test]
 fn a_stop_inside_a_design_resumes_exactly() {
     let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    run_to_end(smoke(6), full.path());
+    common::run_to_end(smoke(6), full.path());
 
     let s = session::start(smoke(6), cut.path()).unwrap();
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
@@ -159,7 +138,7 @@ fn a_stop_inside_a_design_resumes_exactly() {
     coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
 
     for name in ["designs.csv", "best/policy.safetensors", "best/design.json"] {
-        assert_eq!(read(full.path(), name), read(cut.path(), name), "{name} differs after resume");
+        assert_eq!(common::read(full.path(), name), common::read(cut.path(), name), "{name} differs after resume");
     }
-    assert_eq!(metrics_without_timing(full.path()), metrics_without_timing(cut.path()));
+    assert_eq!(common::metrics_without_timing(full.path()), common::metrics_without_timing(cut.path()));
 }

@@ -1,7 +1,9 @@
 //! Every shipped method config runs end to end under the `smoke` budget, and Q′ runs (fixed and
 //! learned dropout rates) resume exactly, their extra critic included.
 
-use coadapt::{session, Config, RunState};
+mod common;
+
+use coadapt::{Config, RunState, session};
 use std::path::Path;
 
 /// `configs/{name}.toml` with smoke's sizes (designs, buffers, networks, swarm, start states,
@@ -20,16 +22,6 @@ fn shipped_at_smoke_size(name: &str) -> Config {
     cfg
 }
 
-fn run_to_end(cfg: Config, out: &Path) -> RunState {
-    let s = session::start(cfg, out).unwrap();
-    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
-    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap()
-}
-
-fn read(dir: &Path, name: &str) -> Vec<u8> {
-    std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
-}
-
 /// σ at every design decision that had start states to estimate on.
 fn sigmas(state: &RunState) -> Vec<f32> {
     state.history.iter().filter_map(|r| r.sigma).collect()
@@ -37,16 +29,26 @@ fn sigmas(state: &RunState) -> Vec<f32> {
 
 #[test]
 fn every_shipped_method_config_runs_at_smoke_size() {
-    let shipped = ["baseline", "qprime-p0.2", "qprime-p0", "qprime-2to1", "ensemble-3", "explore-only", "probcritic", "start-state-variance", "concrete"];
+    let shipped = [
+        "baseline",
+        "qprime-p0.2",
+        "qprime-p0",
+        "qprime-2to1",
+        "ensemble-3",
+        "explore-only",
+        "probcritic",
+        "start-state-variance",
+        "concrete",
+    ];
     for name in shipped {
         let tmp = tempfile::tempdir().unwrap();
         let cfg = shipped_at_smoke_size(name);
         assert_eq!(cfg.name, name);
         let (total, has_q_prime, has_ensemble) = (cfg.designs.total, cfg.q_prime.is_some(), cfg.ensemble.is_some());
         let learns_rates = cfg.q_prime.as_ref().is_some_and(|q| q.concrete.is_some());
-        let state = run_to_end(cfg, tmp.path());
+        let state = common::run_to_end(cfg, tmp.path());
         assert_eq!(state.history.len(), total, "{name}");
-        let metrics = String::from_utf8(read(tmp.path(), "metrics.jsonl")).unwrap();
+        let metrics = String::from_utf8(common::read(tmp.path(), "metrics.jsonl")).unwrap();
         assert_eq!(metrics.contains("\"losses/q_prime\""), has_q_prime, "{name}");
         assert_eq!(metrics.contains("\"losses/ensemble\""), has_ensemble, "{name}");
         assert!(metrics.contains("\"design/mu\"") && metrics.contains("\"design/sigma\""), "{name}");
@@ -72,8 +74,8 @@ fn learned_rates(metrics: &str) -> Vec<[f64; 2]> {
 #[test]
 fn the_concrete_config_logs_its_learned_rates_per_design() {
     let tmp = tempfile::tempdir().unwrap();
-    run_to_end(shipped_at_smoke_size("concrete"), tmp.path());
-    let rates = learned_rates(&String::from_utf8(read(tmp.path(), "metrics.jsonl")).unwrap());
+    common::run_to_end(shipped_at_smoke_size("concrete"), tmp.path());
+    let rates = learned_rates(&String::from_utf8(common::read(tmp.path(), "metrics.jsonl")).unwrap());
     assert!(rates[0].iter().all(|p| (p - 0.2).abs() < 1e-6), "{rates:?}");
     assert!(rates.iter().flatten().all(|p| p.is_finite() && *p > 0.0 && *p < 1.0), "{rates:?}");
     assert_ne!(rates.first(), rates.last(), "the rates never moved");
@@ -114,23 +116,34 @@ fn source_without_its_critic_is_a_config_error() {
 /// from the checkpoint, so the results are bit-identical to the uninterrupted run.
 #[test]
 fn a_q_prime_run_resumes_exactly() {
-    resumes_exactly("qprime-p0.2", &["q_prime.fc0.weight", "q_prime_target.last_fc.bias", "adam.q_prime.exp_avg.fc0.weight", "adam.q_prime.step"]);
+    resumes_exactly(
+        "qprime-p0.2",
+        &["q_prime.fc0.weight", "q_prime_target.last_fc.bias", "adam.q_prime.exp_avg.fc0.weight", "adam.q_prime.step"],
+    );
 }
 
 /// The same with learned rates: the logits and their Adam come back too.
 #[test]
 fn a_concrete_q_prime_run_resumes_exactly() {
-    resumes_exactly("concrete", &["q_prime.fc0.dropout_logit", "q_prime.fc1.dropout_logit", "adam.q_prime.dropout_logit.exp_avg", "adam.q_prime.dropout_logit.step"]);
+    resumes_exactly(
+        "concrete",
+        &[
+            "q_prime.fc0.dropout_logit",
+            "q_prime.fc1.dropout_logit",
+            "adam.q_prime.dropout_logit.exp_avg",
+            "adam.q_prime.dropout_logit.step",
+        ],
+    );
 }
 
 fn resumes_exactly(name: &str, keys: &[&str]) {
     let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    run_to_end(shipped_at_smoke_size(name), full.path());
+    common::run_to_end(shipped_at_smoke_size(name), full.path());
 
     let mut cfg = shipped_at_smoke_size(name);
     let total = cfg.designs.total;
     cfg.designs.total = 2;
-    run_to_end(cfg, cut.path());
+    common::run_to_end(cfg, cut.path());
     std::fs::remove_file(cut.path().join("DONE")).unwrap();
     let mut resumed = shipped_at_smoke_size(name);
     resumed.designs.total = total;
@@ -138,13 +151,13 @@ fn resumes_exactly(name: &str, keys: &[&str]) {
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
     coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
     for name in ["designs.csv", "best/policy.safetensors"] {
-        assert_eq!(read(full.path(), name), read(cut.path(), name), "{name} differs after resume");
+        assert_eq!(common::read(full.path(), name), common::read(cut.path(), name), "{name} differs after resume");
     }
     let ckpt = |dir: &Path| {
         let root = dir.join("checkpoints");
         let mut names: Vec<_> = std::fs::read_dir(&root).unwrap().map(|e| e.unwrap().path()).collect();
         names.sort();
-        read(names.last().unwrap(), "pop.safetensors")
+        common::read(names.last().unwrap(), "pop.safetensors")
     };
     let final_pop = ckpt(full.path());
     assert_eq!(final_pop, ckpt(cut.path()), "final population nets (incl. Q′) differ");
@@ -167,9 +180,9 @@ fn extra_critics_leave_sac_training_untouched() {
         let mut cfg = cfg.unwrap_or_else(|| shipped_at_smoke_size(name));
         (cfg.designs.presets, cfg.designs.total) = (2, 2);
         let tmp = tempfile::tempdir().unwrap();
-        let state = run_to_end(cfg, tmp.path());
+        let state = common::run_to_end(cfg, tmp.path());
         let returns: Vec<Vec<f32>> = state.history.iter().map(|r| r.returns.clone()).collect();
-        (returns, read(tmp.path(), "best/policy.safetensors"))
+        (returns, common::read(tmp.path(), "best/policy.safetensors"))
     };
     let (baseline, baseline_policy) = presets_only("baseline", None);
     assert!(baseline.iter().flatten().all(|r| r.is_finite()), "{baseline:?}");

@@ -385,7 +385,8 @@ fn the_estimate_extrapolates_a_calibration_to_the_budget() {
     use coadapt::sweep::Calibration;
     let cal = Calibration { collect_episode_s: 1.0, train_episode_s: 10.0, checkpoint_s: 100.0, search_iteration_s: 1000.0 };
     let mut cfg = Config::load("smoke").unwrap();
-    (cfg.designs.total, cfg.designs.presets, cfg.designs.episodes_init, cfg.designs.episodes, cfg.designs.initial_episodes) = (3, 1, 4, 3, 1);
+    (cfg.designs.total, cfg.designs.presets, cfg.designs.episodes_init, cfg.designs.episodes, cfg.designs.initial_episodes) =
+        (3, 1, 4, 3, 1);
     cfg.checkpoint.every_episodes = 2;
     cfg.method.pso.iterations = 5;
     // Episodes: preset 1 + 3·10, chosen 2 × (1 + 2·10) = 31 + 42. Checkpoints: the preset's

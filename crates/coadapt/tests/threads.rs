@@ -34,10 +34,8 @@ fn run_with_threads(cfg: Config, out: &Path, threads: usize) {
 /// The files that hold what a run chose and learnt: its designs, its best policy and the
 /// networks, optimiser moments and buffers of its final checkpoint.
 fn results(run: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut checkpoints: Vec<String> = std::fs::read_dir(run.join("checkpoints"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().into_string().unwrap())
-        .collect();
+    let mut checkpoints: Vec<String> =
+        std::fs::read_dir(run.join("checkpoints")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     checkpoints.sort();
     let last = format!("checkpoints/{}", checkpoints.last().unwrap());
     ["designs.csv".to_string(), "best/policy.safetensors".into(), "best/design.json".into()]

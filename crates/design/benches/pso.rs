@@ -11,9 +11,7 @@
 //!   once, with what a smaller swarm or the early stop finds instead (μ ± σ). A full search is
 //!   too long for criterion's 10 samples.
 
-use coadapt_design::{
-    DeterministicQ, EarlyStop, Objective, PolicyQ, PsoParams, QPrime, Schedule, Selection, SelectionParams, Uncertainty,
-};
+use coadapt_design::{DeterministicQ, EarlyStop, Objective, PolicyQ, PsoParams, QPrime, Schedule, Selection, SelectionParams, Uncertainty};
 use coadapt_nn::{Adam, DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
@@ -119,9 +117,7 @@ fn estimate(c: &mut Criterion) {
     let designs = random_designs(&mut rng);
     let mut source = DeterministicQ::new(PolicyQ::new(&policy, &q, ACTION).expect("matching nets"));
     let (mut mu, mut sigma) = (Vec::new(), Vec::new());
-    c.bench_function("deterministic_q/estimate/700x32", |b| {
-        b.iter(|| source.estimate(&designs, &states, &mut rng, &mut mu, &mut sigma))
-    });
+    c.bench_function("deterministic_q/estimate/700x32", |b| b.iter(|| source.estimate(&designs, &states, &mut rng, &mut mu, &mut sigma)));
 }
 
 /// One exploitation search; returns (best μ, iterations, seconds).
@@ -200,7 +196,10 @@ fn report_q_prime_search(policy: &Mlp, q: &Mlp, pool: &Matrix) {
     ];
     for (label, pso) in budgets {
         let (mu, sigma, iterations, seconds) = q_prime_search_once(&swarm_selection(lcb, pso), policy, q, pool, 7);
-        eprintln!("q_prime search {label}: mu {mu:.5} +- sigma {sigma:.5} (mu - sigma {:.5}), {iterations} iterations, {seconds:.1} s", mu - sigma);
+        eprintln!(
+            "q_prime search {label}: mu {mu:.5} +- sigma {sigma:.5} (mu - sigma {:.5}), {iterations} iterations, {seconds:.1} s",
+            mu - sigma
+        );
     }
     let [policy, q] = [policy, q].map(|net| net.clone().with_precision(Precision::Bf16));
     let (mu, sigma, iterations, seconds) = q_prime_search_once(&swarm_selection(lcb, PsoParams::default()), &policy, &q, pool, 7);
@@ -225,9 +224,7 @@ fn q_prime(c: &mut Criterion) {
     });
     let [policy, q] = [&policy, &q].map(|net| net.clone().with_precision(Precision::Bf16));
     let mut source = QPrime::new(&policy, &q, ACTION, Q_PRIME_DROPOUT, 10).expect("matching nets");
-    group.bench_function("estimate/700x32xT10/bf16", |b| {
-        b.iter(|| source.estimate(&designs, &states, &mut rng, &mut mu, &mut sigma))
-    });
+    group.bench_function("estimate/700x32xT10/bf16", |b| b.iter(|| source.estimate(&designs, &states, &mut rng, &mut mu, &mut sigma)));
     group.finish();
 }
 

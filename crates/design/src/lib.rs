@@ -6,6 +6,7 @@
 //! one batched `estimate` per swarm iteration, and returns the chosen ξ with its μ, σ and phase.
 //! The baseline (Luck et al. 2019) is [`SelectionParams::default`]: [`DeterministicQ`], explore
 //! by a random design, exploit μ, alternate 1:1.
+#![warn(missing_docs)]
 
 pub mod objective;
 pub mod pso;
@@ -15,7 +16,8 @@ pub mod sources;
 pub use objective::{Objective, Phase, Schedule};
 pub use pso::{BoundsError, EarlyStop, Pso, PsoParams, PsoParamsError, PsoResult};
 pub use select::{
-    DesignChoice, Masks, SelectError, Selection, SelectionParams, SelectionParamsError, SourceKind, estimate_at,
-    random_design, sample_rows,
+    DesignChoice, Masks, SelectError, Selection, SelectionParams, SelectionParamsError, SourceKind, estimate_at, random_design, sample_rows,
 };
-pub use sources::{DeterministicQ, Ensemble, PolicyQ, QPrime, StartStateVariance, PolicyQError, QFunction, Uncertainty, substitute_designs};
+pub use sources::{
+    DeterministicQ, Ensemble, PolicyQ, PolicyQError, QFunction, QPrime, StartStateVariance, Uncertainty, substitute_designs,
+};

@@ -128,12 +128,7 @@ fn social_term_pulls_each_coordinate_toward_the_best() {
         scores.extend(x.data.chunks_exact(2).map(neg_sphere));
     };
     let r = pso.maximize(&[(-5.0, 5.0); 2], &mut objective, &mut ChaCha8Rng::seed_from_u64(5)).unwrap();
-    let best0 = seen[0]
-        .data
-        .chunks_exact(2)
-        .map(|p| p.to_vec())
-        .max_by(|a, b| neg_sphere(a).total_cmp(&neg_sphere(b)))
-        .unwrap();
+    let best0 = seen[0].data.chunks_exact(2).map(|p| p.to_vec()).max_by(|a, b| neg_sphere(a).total_cmp(&neg_sphere(b))).unwrap();
     for (x0, x1) in seen[0].data.chunks_exact(2).zip(seen[1].data.chunks_exact(2)) {
         for j in 0..2 {
             let (lo, hi) = (x0[j].min(best0[j]), x0[j].max(best0[j]));
@@ -167,8 +162,7 @@ fn early_stop_triggers_after_patience_and_returns_the_best_seen() {
         scores.extend(x.data.chunks_exact(6).map(|r| neg_sphere(r).min(cap)));
         best_seen = scores.iter().copied().fold(best_seen, f32::max);
     };
-    let r =
-        params.check().unwrap().maximize(&[(-5.0, 5.0); 6], &mut objective, &mut ChaCha8Rng::seed_from_u64(6)).unwrap();
+    let r = params.check().unwrap().maximize(&[(-5.0, 5.0); 6], &mut objective, &mut ChaCha8Rng::seed_from_u64(6)).unwrap();
     assert!(r.iterations < 250, "the plateau must stop the search early");
     assert_eq!(r.best_score, cap);
     assert_eq!(r.best_score, best_seen);
@@ -213,14 +207,10 @@ fn invalid_bounds_are_errors_not_panics() {
 
 #[test]
 fn settings_read_from_toml() {
-    let p: PsoParams = toml::from_str(
-        "particles = 700\niterations = 250\nc1 = 0.5\nc2 = 0.3\nw = 0.9\nearly_stop = { patience = 20, rel_tol = 1e-4 }",
-    )
-    .unwrap();
+    let p: PsoParams =
+        toml::from_str("particles = 700\niterations = 250\nc1 = 0.5\nc2 = 0.3\nw = 0.9\nearly_stop = { patience = 20, rel_tol = 1e-4 }")
+            .unwrap();
     assert_eq!(p, PsoParams { early_stop: Some(EarlyStop { patience: 20, rel_tol: 1e-4 }), ..PsoParams::default() });
-    assert_eq!(
-        toml::from_str::<PsoParams>(&toml::to_string(&PsoParams::default()).unwrap()).unwrap(),
-        PsoParams::default()
-    );
+    assert_eq!(toml::from_str::<PsoParams>(&toml::to_string(&PsoParams::default()).unwrap()).unwrap(), PsoParams::default());
     assert!(toml::from_str::<PsoParams>("particles = 7\nparticle = 3").is_err(), "unknown keys are rejected");
 }

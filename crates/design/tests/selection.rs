@@ -103,8 +103,7 @@ fn choose_with_masks(masks: Masks, seed: u64) -> (DesignChoice, Vec<f32>) {
     let pso = PsoParams { particles: 20, iterations: 15, ..PsoParams::default() };
     let s = SelectionParams { exploit: Objective::Mean, masks, pso, ..SelectionParams::default() }.check().unwrap();
     let mut source = OnePhasePerDraw::default();
-    let choice =
-        s.select_design(0, &mut source, &[(0.0, 1.0)], &pool(10, 3, 0), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    let choice = s.select_design(0, &mut source, &[(0.0, 1.0)], &pool(10, 3, 0), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
     (choice, source.phases)
 }
 
@@ -179,8 +178,7 @@ fn random_designs_are_uniform_within_bounds_and_deterministic() {
     let s = selection(Objective::Random, Objective::Mean, Schedule::ExploreOnly);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let states = pool(5, 4, 1);
-    let draws: Vec<DesignChoice> =
-        (0..4000).map(|i| s.select_design(i, &mut TwoBumps, &bounds, &states, &mut rng).unwrap()).collect();
+    let draws: Vec<DesignChoice> = (0..4000).map(|i| s.select_design(i, &mut TwoBumps, &bounds, &states, &mut rng).unwrap()).collect();
     for (j, &(lo, hi)) in bounds.iter().enumerate() {
         let mut bins = [0usize; 10];
         for d in &draws {
@@ -251,20 +249,17 @@ fn batched_deterministic_q_equals_per_sample_evaluation() {
     source.estimate(&designs, &states, &mut ChaCha8Rng::seed_from_u64(0), &mut mu, &mut sigma);
     assert_eq!(sigma, vec![0.0; 60], "the deterministic source has no spread");
     for (c, xi) in designs.data.chunks_exact(DESIGN).enumerate() {
-        let per_state: Vec<f32> =
-            states.data.chunks_exact(OBS).map(|s| q_one(&policy, &q, &[&s[..OBS - DESIGN], xi].concat())).collect();
+        let per_state: Vec<f32> = states.data.chunks_exact(OBS).map(|s| q_one(&policy, &q, &[&s[..OBS - DESIGN], xi].concat())).collect();
         let expected = per_state.iter().sum::<f32>() / 32.0;
         assert!((mu[c] - expected).abs() <= 1e-5 * (1.0 + expected.abs()), "candidate {c}: {} vs {expected}", mu[c]);
     }
-    let spread =
-        mu.iter().copied().fold(f32::NEG_INFINITY, f32::max) - mu.iter().copied().fold(f32::INFINITY, f32::min);
+    let spread = mu.iter().copied().fold(f32::NEG_INFINITY, f32::max) - mu.iter().copied().fold(f32::INFINITY, f32::min);
     assert!(spread > 1e-3, "Q must depend on the design for this test to test anything");
 }
 
 #[test]
 fn a_closure_is_a_q_function() {
-    let mut row_sums =
-        |obs: &Matrix, q: &mut Vec<f32>| q.extend(obs.data.chunks_exact(obs.cols).map(|r| r.iter().sum::<f32>()));
+    let mut row_sums = |obs: &Matrix, q: &mut Vec<f32>| q.extend(obs.data.chunks_exact(obs.cols).map(|r| r.iter().sum::<f32>()));
     let mut source = DeterministicQ::new(&mut row_sums);
     let states = Matrix::from_vec(2, 3, vec![1.0, 0.0, 0.0, 3.0, 0.0, 0.0]);
     let designs = Matrix::from_vec(2, 1, vec![10.0, 20.0]);
@@ -342,10 +337,7 @@ fn config_reads_from_toml_and_rejects_bad_fields() {
     let d = SelectionParams::default;
     let err = bad(SelectionParams { explore: Objective::Ucb { lambda: -1.0 }, ..d() });
     assert_eq!(err.to_string(), "explore.lambda = -1: must be finite and >= 0");
-    assert_eq!(
-        bad(SelectionParams { schedule: Schedule::Ratio { explore: 0 }, ..d() }),
-        SelectionParamsError::Ratio(0)
-    );
+    assert_eq!(bad(SelectionParams { schedule: Schedule::Ratio { explore: 0 }, ..d() }), SelectionParamsError::Ratio(0));
     assert_eq!(bad(SelectionParams { start_states: 0, ..d() }), SelectionParamsError::StartStates(0));
     let err = bad(SelectionParams { pso: PsoParams { particles: 0, ..PsoParams::default() }, ..d() });
     assert_eq!(err.to_string(), "pso.particles = 0: must be at least 1");

@@ -94,5 +94,10 @@ fn every_candidate_is_scored_on_the_same_action_draws() {
     // Equal up to the GEMM's rounding, which depends on the batch's row count; other draws
     // would move σ by ~1/√A of itself.
     let close = |a: f32, b: f32| (a - b).abs() <= 1e-5 * b.abs().max(1e-3);
-    assert!(close(mu[2], alone_mu[0]) && close(sigma[2], alone_sigma[0]), "third of three {:?} vs alone {:?}", (mu[2], sigma[2]), (alone_mu[0], alone_sigma[0]));
+    assert!(
+        close(mu[2], alone_mu[0]) && close(sigma[2], alone_sigma[0]),
+        "third of three {:?} vs alone {:?}",
+        (mu[2], sigma[2]),
+        (alone_mu[0], alone_sigma[0])
+    );
 }

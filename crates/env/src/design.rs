@@ -21,18 +21,9 @@ pub struct DesignSpace {
 
 impl DesignSpace {
     /// A space with per-limb bounds. Errors name the limb whose bounds or default are wrong.
-    pub fn new(
-        names: &[&str],
-        lower: &[f32],
-        upper: &[f32],
-        default: &[f32],
-    ) -> Result<Self, EnvError> {
+    pub fn new(names: &[&str], lower: &[f32], upper: &[f32], default: &[f32]) -> Result<Self, EnvError> {
         let n = names.len();
-        for (field, len) in [
-            ("lower", lower.len()),
-            ("upper", upper.len()),
-            ("default", default.len()),
-        ] {
+        for (field, len) in [("lower", lower.len()), ("upper", upper.len()), ("default", default.len())] {
             if len != n {
                 return Err(EnvError::InvalidSpace {
                     field: field.into(),
@@ -44,10 +35,7 @@ impl DesignSpace {
             if !(lower[i].is_finite() && upper[i].is_finite() && lower[i] < upper[i]) {
                 return Err(EnvError::InvalidSpace {
                     field: format!("bounds of `{}`", names[i]),
-                    reason: format!(
-                        "need finite lower < upper, got [{}, {}]",
-                        lower[i], upper[i]
-                    ),
+                    reason: format!("need finite lower < upper, got [{}, {}]", lower[i], upper[i]),
                 });
             }
         }
@@ -95,21 +83,12 @@ impl DesignSpace {
     /// Checks length and bounds (inclusive); NaN is out of bounds.
     pub fn check(&self, xi: &[f32]) -> Result<(), EnvError> {
         if xi.len() != self.dim() {
-            return Err(EnvError::DesignLength {
-                expected: self.dim(),
-                got: xi.len(),
-                names: self.names.join(","),
-            });
+            return Err(EnvError::DesignLength { expected: self.dim(), got: xi.len(), names: self.names.join(",") });
         }
         for (i, &value) in xi.iter().enumerate() {
             // Written so that NaN fails too.
             if !(value >= self.lower[i] && value <= self.upper[i]) {
-                return Err(EnvError::DesignOutOfBounds {
-                    limb: self.names[i].clone(),
-                    value,
-                    lower: self.lower[i],
-                    upper: self.upper[i],
-                });
+                return Err(EnvError::DesignOutOfBounds { limb: self.names[i].clone(), value, lower: self.lower[i], upper: self.upper[i] });
             }
         }
         Ok(())
@@ -121,17 +100,11 @@ impl DesignSpace {
             .split(',')
             .enumerate()
             .map(|(index, part)| {
-                part.trim()
-                    .parse::<f32>()
-                    .map_err(|_| EnvError::DesignParse {
-                        index,
-                        limb: self
-                            .names
-                            .get(index)
-                            .cloned()
-                            .unwrap_or_else(|| "(extra)".into()),
-                        text: part.to_string(),
-                    })
+                part.trim().parse::<f32>().map_err(|_| EnvError::DesignParse {
+                    index,
+                    limb: self.names.get(index).cloned().unwrap_or_else(|| "(extra)".into()),
+                    text: part.to_string(),
+                })
             })
             .collect::<Result<Vec<f32>, _>>()?;
         self.check(&xi)?;
@@ -147,27 +120,13 @@ impl DesignSpace {
 
     /// A design drawn uniformly in the bounds (the baseline's exploration).
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Vec<f32> {
-        self.lower
-            .iter()
-            .zip(&self.upper)
-            .map(|(&lo, &hi)| rng.random_range(lo..=hi))
-            .collect()
+        self.lower.iter().zip(&self.upper).map(|(&lo, &hi)| rng.random_range(lo..=hi)).collect()
     }
 
     /// The 2^dim corners of the box, lower bound first (bit i set = upper bound on limb i).
     pub fn corners(&self) -> Vec<Vec<f32>> {
         (0..1usize << self.dim())
-            .map(|mask| {
-                (0..self.dim())
-                    .map(|i| {
-                        if mask >> i & 1 == 1 {
-                            self.upper[i]
-                        } else {
-                            self.lower[i]
-                        }
-                    })
-                    .collect()
-            })
+            .map(|mask| (0..self.dim()).map(|i| if mask >> i & 1 == 1 { self.upper[i] } else { self.lower[i] }).collect())
             .collect()
     }
 }

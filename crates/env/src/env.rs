@@ -90,11 +90,6 @@ pub trait Env: Send {
     fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
         let mut obs = vec![0.0; self.obs_dim()];
         let t = self.step_into(action, &mut obs)?;
-        Ok(Step {
-            obs,
-            reward: t.reward,
-            terminated: t.terminated,
-            truncated: t.truncated,
-        })
+        Ok(Step { obs, reward: t.reward, terminated: t.terminated, truncated: t.truncated })
     }
 }

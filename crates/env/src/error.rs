@@ -57,9 +57,7 @@ pub enum EnvError {
         got: usize,
     },
     /// An action with a NaN or infinite entry.
-    #[error(
-        "action value {index} is {value}; actions must be finite (values outside [-1, 1] are clipped)"
-    )]
+    #[error("action value {index} is {value}; actions must be finite (values outside [-1, 1] are clipped)")]
     ActionNotFinite {
         /// Position of the bad value.
         index: usize,

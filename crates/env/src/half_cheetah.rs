@@ -31,12 +31,10 @@ pub type HalfCheetahGym = PlanarEnv<Cheetah<Gym>>;
 pub type JointRanges = [[f64; 2]; NJOINT];
 
 /// Luck et al.'s `half_cheetah.xml`, the body the seed trains.
-pub const REFERENCE_RANGES: JointRanges =
-    [[-0.52, 1.05], [-0.87, 0.87], [-0.87, 0.87], [-1.0, 0.007], [-1.22, 0.87], [-0.488, 0.488]];
+pub const REFERENCE_RANGES: JointRanges = [[-0.52, 1.05], [-0.87, 0.87], [-0.87, 0.87], [-1.0, 0.007], [-1.22, 0.87], [-0.488, 0.488]];
 
 /// Gymnasium's (and MuJoCo's) `half_cheetah.xml`.
-pub const GYM_RANGES: JointRanges =
-    [[-0.52, 1.05], [-0.785, 0.785], [-0.4, 0.785], [-1.0, 0.7], [-1.2, 0.87], [-0.5, 0.5]];
+pub const GYM_RANGES: JointRanges = [[-0.52, 1.05], [-0.785, 0.785], [-0.4, 0.785], [-1.0, 0.7], [-1.2, 0.87], [-0.5, 0.5]];
 
 /// A variant of the cheetah body: its env kind and joint ranges.
 pub trait CheetahVariant: Send + 'static {
@@ -67,14 +65,7 @@ pub const LIMBS: [&str; NJOINT] = ["bthigh", "bshin", "bfoot", "fthigh", "fshin"
 /// Capsule half-lengths (m) at ξ = 1.
 pub const HALF_LENGTHS: [f64; NJOINT] = [0.145, 0.15, 0.094, 0.133, 0.106, 0.07];
 /// Geom position (x, z) in its body at ξ = 1.
-pub const GEOM_POS: [[f64; 2]; NJOINT] = [
-    [0.1, -0.13],
-    [-0.14, -0.07],
-    [0.03, -0.097],
-    [-0.07, -0.12],
-    [0.065, -0.09],
-    [0.045, -0.07],
-];
+pub const GEOM_POS: [[f64; 2]; NJOINT] = [[0.1, -0.13], [-0.14, -0.07], [0.03, -0.097], [-0.07, -0.12], [0.065, -0.09], [0.045, -0.07]];
 /// Position (x, z) of the child body (next segment) at ξ = 1; feet have none.
 pub const CHILD_POS: [[f64; 2]; 4] = [[0.16, -0.25], [-0.28, -0.14], [-0.14, -0.24], [0.13, -0.18]];
 /// Joint torque (N·m) at |a| = 1: 0.9 × MuJoCo's gears, as in the reference.
@@ -115,11 +106,7 @@ impl<V: CheetahVariant> Body for Cheetah<V> {
 
 /// Reference start height of the torso: 2.01 × the longer leg's total half-length.
 pub fn start_height(xi: &[f32]) -> f64 {
-    let leg = |k: usize| {
-        (k..k + 3)
-            .map(|i| HALF_LENGTHS[i] * xi[i] as f64)
-            .sum::<f64>()
-    };
+    let leg = |k: usize| (k..k + 3).map(|i| HALF_LENGTHS[i] * xi[i] as f64).sum::<f64>();
     2.01 * leg(0).max(leg(3))
 }
 
@@ -137,8 +124,7 @@ fn mjcf(xi: &[f32], ranges: &JointRanges) -> String {
             h = s(HALF_LENGTHS[i], i),
         )
     };
-    let child =
-        |c: usize, i: usize| format!("{} 0 {}", s(CHILD_POS[c][0], i), s(CHILD_POS[c][1], i));
+    let child = |c: usize, i: usize| format!("{} 0 {}", s(CHILD_POS[c][0], i), s(CHILD_POS[c][1], i));
     let range = |i: usize| format!("{} {}", ranges[i][0], ranges[i][1]);
     let shin = r#"rgba="0.9 0.6 0.6 1""#;
     format!(

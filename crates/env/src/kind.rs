@@ -98,9 +98,6 @@ impl FromStr for EnvKind {
     type Err = EnvError;
 
     fn from_str(s: &str) -> Result<Self, EnvError> {
-        Self::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| EnvError::UnknownEnv(s.to_string()))
+        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| EnvError::UnknownEnv(s.to_string()))
     }
 }

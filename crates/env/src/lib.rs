@@ -19,6 +19,7 @@
 //! height or pitch leave Gymnasium's healthy range, the height range scaled by the standing
 //! height of the design ([`walker2d::healthy_z`]). A design change recompiles the model from
 //! its MJCF template (well under a millisecond) and requires a reset.
+#![warn(missing_docs)]
 
 mod design;
 mod env;

@@ -130,28 +130,18 @@ impl<B: Body> PlanarEnv<B> {
     /// state is not finite.
     fn unstable(&self) -> bool {
         let warnings = self.data.warning();
-        let flagged = [
-            MjtWarning::mjWARN_BADQPOS,
-            MjtWarning::mjWARN_BADQVEL,
-            MjtWarning::mjWARN_BADQACC,
-        ]
-        .iter()
-        .any(|&w| warnings[w as usize].number > 0);
+        let flagged = [MjtWarning::mjWARN_BADQPOS, MjtWarning::mjWARN_BADQVEL, MjtWarning::mjWARN_BADQACC]
+            .iter()
+            .any(|&w| warnings[w as usize].number > 0);
         flagged || !all_finite(self.data.qpos()) || !all_finite(self.data.qvel())
     }
 
     fn check_action(&self, action: &[f32]) -> Result<(), EnvError> {
         if action.len() != NJOINT {
-            return Err(EnvError::ActionLength {
-                expected: NJOINT,
-                got: action.len(),
-            });
+            return Err(EnvError::ActionLength { expected: NJOINT, got: action.len() });
         }
         match action.iter().position(|a| !a.is_finite()) {
-            Some(index) => Err(EnvError::ActionNotFinite {
-                index,
-                value: action[index],
-            }),
+            Some(index) => Err(EnvError::ActionNotFinite { index, value: action[index] }),
             None => Ok(()),
         }
     }
@@ -203,10 +193,7 @@ impl<B: Body> Env for PlanarEnv<B> {
         }
         self.check_action(action)?;
         if obs.len() != self.obs.len() {
-            return Err(EnvError::ObsLength {
-                expected: self.obs.len(),
-                got: obs.len(),
-            });
+            return Err(EnvError::ObsLength { expected: self.obs.len(), got: obs.len() });
         }
         for (c, &a) in self.data.ctrl_mut().iter_mut().zip(action) {
             *c = a.clamp(-1.0, 1.0) as f64;
@@ -226,25 +213,13 @@ impl<B: Body> Env for PlanarEnv<B> {
                 self.instabilities
             );
             obs.copy_from_slice(&self.obs);
-            return Ok(Transition {
-                reward: 0.0,
-                terminated: false,
-                truncated: true,
-            });
+            return Ok(Transition { reward: 0.0, terminated: false, truncated: true });
         }
         self.write_obs_state();
         obs.copy_from_slice(&self.obs);
         let healthy = B::healthy(&self.xi, self.data.qpos());
-        let reward = if healthy {
-            (self.data.qvel()[ROOTX] / 10.0).max(0.0) as f32
-        } else {
-            0.0
-        };
-        let transition = Transition {
-            reward,
-            terminated: !healthy,
-            truncated: healthy && self.steps >= EPISODE_STEPS,
-        };
+        let reward = if healthy { (self.data.qvel()[ROOTX] / 10.0).max(0.0) as f32 } else { 0.0 };
+        let transition = Transition { reward, terminated: !healthy, truncated: healthy && self.steps >= EPISODE_STEPS };
         self.needs_reset = transition.done();
         Ok(transition)
     }
@@ -253,11 +228,7 @@ impl<B: Body> Env for PlanarEnv<B> {
         // mj_step leaves the Cartesian poses one substep behind qpos: recompute them.
         self.data.kinematics();
         let model = self.data.model();
-        let (xpos, xmat, size) = (
-            self.data.geom_xpos(),
-            self.data.geom_xmat(),
-            model.geom_size(),
-        );
+        let (xpos, xmat, size) = (self.data.geom_xpos(), self.data.geom_xmat(), model.geom_size());
         let capsules = self
             .capsules
             .iter()
@@ -272,11 +243,7 @@ impl<B: Body> Env for PlanarEnv<B> {
                 }
             })
             .collect();
-        Frame {
-            capsules,
-            torso_x: self.data.qpos()[ROOTX] as f32,
-            time: self.data.time() as f32,
-        }
+        Frame { capsules, torso_x: self.data.qpos()[ROOTX] as f32, time: self.data.time() as f32 }
     }
 
     fn instabilities(&self) -> u64 {
@@ -298,12 +265,8 @@ fn all_finite(v: &[f64]) -> bool {
 
 /// Compiles the body's MJCF for `xi` and allocates its data.
 fn compile<B: Body>(xi: &[f32]) -> Result<MjData<Box<MjModel>>, EnvError> {
-    let model =
-        MjModel::from_xml_string(&B::mjcf(xi)).map_err(|e| EnvError::Compile(e.to_string()))?;
-    debug_assert_eq!(
-        (model.ffi().nq, model.ffi().nu),
-        ((JOINT0 + NJOINT) as _, NJOINT as _)
-    );
+    let model = MjModel::from_xml_string(&B::mjcf(xi)).map_err(|e| EnvError::Compile(e.to_string()))?;
+    debug_assert_eq!((model.ffi().nq, model.ffi().nu), ((JOINT0 + NJOINT) as _, NJOINT as _));
     Ok(MjData::new(Box::new(model)))
 }
 
@@ -312,9 +275,7 @@ fn joint_ranges(model: &MjModel) -> [[f64; 2]; NJOINT] {
 }
 
 fn capsule_geoms(model: &MjModel) -> Vec<usize> {
-    (0..model.ffi().ngeom as usize)
-        .filter(|&g| model.geom_type()[g] == MjtGeomBase::mjGEOM_CAPSULE)
-        .collect()
+    (0..model.ffi().ngeom as usize).filter(|&g| model.geom_type()[g] == MjtGeomBase::mjGEOM_CAPSULE).collect()
 }
 
 /// Sets the 6 joint angles to `angles` clipped to the joint limits, root at (0, `z`), pitch 0,
@@ -362,37 +323,21 @@ impl RigidShape {
         let ends = capsule_geoms(model)
             .into_iter()
             .flat_map(|g| {
-                let (p, m, size) = (
-                    data.geom_xpos()[g],
-                    data.geom_xmat()[g],
-                    model.geom_size()[g],
-                );
-                [-1.0, 1.0].map(|s| {
-                    [
-                        p[0] - root[0] + s * m[2] * size[1],
-                        p[2] - root[1] + s * m[8] * size[1],
-                        size[0],
-                    ]
-                })
+                let (p, m, size) = (data.geom_xpos()[g], data.geom_xmat()[g], model.geom_size()[g]);
+                [-1.0, 1.0].map(|s| [p[0] - root[0] + s * m[2] * size[1], p[2] - root[1] + s * m[8] * size[1], size[0]])
             })
             .collect();
         let (mass, xipos) = (model.body_mass(), data.xipos());
         let total: f64 = mass.iter().sum();
         let moment = |k: usize| (0..mass.len()).map(|b| mass[b] * xipos[b][k]).sum::<f64>() / total;
-        Self {
-            ends,
-            com: [moment(0) - root[0], moment(2) - root[1]],
-        }
+        Self { ends, com: [moment(0) - root[0], moment(2) - root[1]] }
     }
 
     /// Height of the lowest capsule point relative to the root at pitch `t` (MuJoCo's rotation about
     /// +y: z' = z cos t − x sin t).
     fn lowest(&self, t: f64) -> f64 {
         let (sin, cos) = t.sin_cos();
-        self.ends
-            .iter()
-            .map(|&[x, z, r]| z * cos - x * sin - r)
-            .fold(f64::INFINITY, f64::min)
+        self.ends.iter().map(|&[x, z, r]| z * cos - x * sin - r).fold(f64::INFINITY, f64::min)
     }
 
     /// Height of the centre of mass above the ground at pitch `t`, body lowered to touch.

@@ -40,12 +40,7 @@ impl Rollout {
 
 /// Resets `env` with `seed` and runs `policy(obs, action_out)` until the episode ends or
 /// `max_steps` steps were taken, recording a frame per step.
-pub fn rollout(
-    env: &mut dyn Env,
-    seed: u64,
-    max_steps: usize,
-    mut policy: impl FnMut(&[f32], &mut [f32]),
-) -> Result<Rollout, EnvError> {
+pub fn rollout(env: &mut dyn Env, seed: u64, max_steps: usize, mut policy: impl FnMut(&[f32], &mut [f32])) -> Result<Rollout, EnvError> {
     let mut obs = env.reset(seed);
     let mut action = vec![0.0; env.action_dim()];
     let mut out = Rollout {

@@ -8,10 +8,7 @@ use rayon::prelude::*;
 pub const MIN_ENVS_PER_TASK: usize = 8;
 
 /// One env's share of a vector step: (env, its transition), (its action, its observation).
-type Item<'a> = (
-    (&'a mut Box<dyn Env>, &'a mut Transition),
-    (&'a [f32], &'a mut [f32]),
-);
+type Item<'a> = ((&'a mut Box<dyn Env>, &'a mut Transition), (&'a [f32], &'a mut [f32]));
 
 /// A vector of envs (same or different designs) with flat observation/action buffers:
 /// env `i` owns `obs[i * obs_dim..(i + 1) * obs_dim]` and likewise for actions.
@@ -25,43 +22,21 @@ pub struct VecEnv {
 impl VecEnv {
     /// Wraps `envs`, which must be non-empty and share observation and action sizes.
     pub fn new(envs: Vec<Box<dyn Env>>) -> Result<Self, EnvError> {
-        let first = envs.first().ok_or(EnvError::VecEnvCount {
-            envs: 0,
-            got: 0,
-            what: "envs",
-        })?;
+        let first = envs.first().ok_or(EnvError::VecEnvCount { envs: 0, got: 0, what: "envs" })?;
         let expected = (first.obs_dim(), first.action_dim());
         for (index, env) in envs.iter().enumerate() {
             let got = (env.obs_dim(), env.action_dim());
             if got != expected {
-                return Err(EnvError::VecEnvMismatch {
-                    index,
-                    expected,
-                    got,
-                });
+                return Err(EnvError::VecEnvMismatch { index, expected, got });
             }
         }
-        let idle = Transition {
-            reward: 0.0,
-            terminated: false,
-            truncated: false,
-        };
-        Ok(Self {
-            transitions: vec![idle; envs.len()],
-            obs_dim: expected.0,
-            action_dim: expected.1,
-            envs,
-        })
+        let idle = Transition { reward: 0.0, terminated: false, truncated: false };
+        Ok(Self { transitions: vec![idle; envs.len()], obs_dim: expected.0, action_dim: expected.1, envs })
     }
 
     /// One env of `kind` per design.
     pub fn with_designs(kind: EnvKind, designs: &[Vec<f32>]) -> Result<Self, EnvError> {
-        Self::new(
-            designs
-                .iter()
-                .map(|xi| kind.build_with(xi))
-                .collect::<Result<_, _>>()?,
-        )
+        Self::new(designs.iter().map(|xi| kind.build_with(xi)).collect::<Result<_, _>>()?)
     }
 
     /// Number of envs.
@@ -108,10 +83,7 @@ impl VecEnv {
     /// Finished envs are not reset: reset them through [`VecEnv::envs_mut`].
     pub fn step(&mut self, actions: &[f32], obs: &mut [f32]) -> Result<&[Transition], EnvError> {
         if actions.len() != self.len() * self.action_dim {
-            return Err(EnvError::ActionLength {
-                expected: self.len() * self.action_dim,
-                got: actions.len(),
-            });
+            return Err(EnvError::ActionLength { expected: self.len() * self.action_dim, got: actions.len() });
         }
         self.check_obs(obs)?;
         let (od, ad) = (self.obs_dim, self.action_dim);
@@ -124,43 +96,20 @@ impl VecEnv {
         // task each, so a dispatch pays for many steps.
         if self.envs.len() < 2 * MIN_ENVS_PER_TASK {
             let items = self.envs.iter_mut().zip(self.transitions.iter_mut());
-            items
-                .zip(actions.chunks(ad).zip(obs.chunks_mut(od)))
-                .try_for_each(step)?;
+            items.zip(actions.chunks(ad).zip(obs.chunks_mut(od))).try_for_each(step)?;
         } else {
-            let items = self
-                .envs
-                .par_iter_mut()
-                .zip(self.transitions.par_iter_mut());
-            items
-                .zip(actions.par_chunks(ad).zip(obs.par_chunks_mut(od)))
-                .with_min_len(MIN_ENVS_PER_TASK)
-                .try_for_each(step)?;
+            let items = self.envs.par_iter_mut().zip(self.transitions.par_iter_mut());
+            items.zip(actions.par_chunks(ad).zip(obs.par_chunks_mut(od))).with_min_len(MIN_ENVS_PER_TASK).try_for_each(step)?;
         }
         Ok(&self.transitions)
     }
 
     fn check_len(&self, got: usize, what: &'static str) -> Result<(), EnvError> {
-        if got == self.len() {
-            Ok(())
-        } else {
-            Err(EnvError::VecEnvCount {
-                envs: self.len(),
-                got,
-                what,
-            })
-        }
+        if got == self.len() { Ok(()) } else { Err(EnvError::VecEnvCount { envs: self.len(), got, what }) }
     }
 
     fn check_obs(&self, obs: &[f32]) -> Result<(), EnvError> {
         let expected = self.len() * self.obs_dim;
-        if obs.len() == expected {
-            Ok(())
-        } else {
-            Err(EnvError::ObsLength {
-                expected,
-                got: obs.len(),
-            })
-        }
+        if obs.len() == expected { Ok(()) } else { Err(EnvError::ObsLength { expected, got: obs.len() }) }
     }
 }

@@ -10,14 +10,7 @@ use rand_chacha::ChaCha8Rng;
 pub type Walker2d = PlanarEnv<Walker>;
 
 /// Limb names (right thigh, leg, foot, then left), in the order of ξ.
-pub const LIMBS: [&str; NJOINT] = [
-    "thigh",
-    "leg",
-    "foot",
-    "thigh_left",
-    "leg_left",
-    "foot_left",
-];
+pub const LIMBS: [&str; NJOINT] = ["thigh", "leg", "foot", "thigh_left", "leg_left", "foot_left"];
 /// Capsule half-lengths (m) at ξ = 1 (thigh, leg, foot); both sides are equal.
 pub const HALF_LENGTHS: [f64; 3] = [0.225, 0.25, 0.1];
 /// Joint torque (N·m) at |a| = 1: 0.9 × (100, 50, 20) per side.
@@ -70,8 +63,7 @@ impl Body for Walker {
 
 /// Torso height when standing straight on the longer leg (1.25 m at ξ = 1).
 pub fn standing_height(xi: &[f32]) -> f64 {
-    let leg =
-        |k: usize| 2.0 * (HALF_LENGTHS[0] * xi[k] as f64 + HALF_LENGTHS[1] * xi[k + 1] as f64);
+    let leg = |k: usize| 2.0 * (HALF_LENGTHS[0] * xi[k] as f64 + HALF_LENGTHS[1] * xi[k + 1] as f64);
     TORSO_HALF + leg(0).max(leg(3)) + FOOT_HEIGHT
 }
 
@@ -87,8 +79,7 @@ pub fn healthy_z(xi: &[f32]) -> [f64; 2] {
 /// of 4 Euler substeps like the cheetah, instead of Gymnasium's 4 RK4 substeps of 0.002 s.
 fn mjcf(xi: &[f32]) -> String {
     let leg = |side: usize, suffix: &str, rgba: &str| {
-        let [thigh, shin, foot] =
-            std::array::from_fn(|i| HALF_LENGTHS[i] * xi[3 * side + i] as f64);
+        let [thigh, shin, foot] = std::array::from_fn(|i| HALF_LENGTHS[i] * xi[3 * side + i] as f64);
         format!(
             r#"<body name="thigh{suffix}" pos="0 0 -{TORSO_HALF}">
         <joint name="thigh{suffix}_joint" axis="0 -1 0" range="-150 0"/>
@@ -109,9 +100,7 @@ fn mjcf(xi: &[f32]) -> String {
     let motors: String = LIMBS
         .iter()
         .zip(TORQUES)
-        .map(|(name, gear)| {
-            format!(r#"<motor name="{name}" joint="{name}_joint" gear="{gear}" ctrllimited="true" ctrlrange="-1 1"/>"#)
-        })
+        .map(|(name, gear)| format!(r#"<motor name="{name}" joint="{name}_joint" gear="{gear}" ctrllimited="true" ctrlrange="-1 1"/>"#))
         .collect::<Vec<_>>()
         .join("\n    ");
     format!(

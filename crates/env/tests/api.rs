@@ -6,49 +6,20 @@ use coadapt_env::{DesignSpace, Env, EnvError, EnvKind, HalfCheetah, VecEnv};
 fn bad_designs_name_the_limb_and_the_bound() {
     let mut env = HalfCheetah::new(&[1.0; 6]).unwrap();
     let err = env.set_design(&[1.0, 1.0, 2.5, 1.0, 1.0, 1.0]).unwrap_err();
-    assert_eq!(
-        err,
-        EnvError::DesignOutOfBounds {
-            limb: "bfoot".into(),
-            value: 2.5,
-            lower: 0.8,
-            upper: 2.0
-        }
-    );
-    assert_eq!(
-        err.to_string(),
-        "design value `bfoot` = 2.5 is outside its bounds [0.8, 2]"
-    );
+    assert_eq!(err, EnvError::DesignOutOfBounds { limb: "bfoot".into(), value: 2.5, lower: 0.8, upper: 2.0 });
+    assert_eq!(err.to_string(), "design value `bfoot` = 2.5 is outside its bounds [0.8, 2]");
     let err = env.set_design(&[0.5, 1.0, 1.0, 1.0, 1.0, 1.0]).unwrap_err();
     assert!(err.to_string().contains("`bthigh` = 0.5") && err.to_string().contains("[0.8, 2]"));
     assert!(
         matches!(env.set_design(&[1.0, 1.0, 1.0, 1.0, 1.0, f32::NAN]), Err(EnvError::DesignOutOfBounds { limb, .. }) if limb == "ffoot")
     );
     let err = env.set_design(&[1.0; 5]).unwrap_err();
-    assert_eq!(
-        err.to_string(),
-        "design has 5 values, expected 6 (bthigh,bshin,bfoot,fthigh,fshin,ffoot)"
-    );
+    assert_eq!(err.to_string(), "design has 5 values, expected 6 (bthigh,bshin,bfoot,fthigh,fshin,ffoot)");
     assert!(HalfCheetah::new(&[2.1; 6]).is_err());
     let walker = EnvKind::Walker2d.design_space();
-    assert!(
-        walker
-            .parse("1,1,1,1,1,1.6")
-            .unwrap_err()
-            .to_string()
-            .contains("`foot_left` = 1.6")
-    );
-    assert!(
-        walker
-            .parse("1,1,x,1,1,1")
-            .unwrap_err()
-            .to_string()
-            .contains("(`foot`) is not a number")
-    );
-    assert_eq!(
-        walker.parse(" 1, 0.5,1.5,1,1,1").unwrap(),
-        [1.0, 0.5, 1.5, 1.0, 1.0, 1.0]
-    );
+    assert!(walker.parse("1,1,1,1,1,1.6").unwrap_err().to_string().contains("`foot_left` = 1.6"));
+    assert!(walker.parse("1,1,x,1,1,1").unwrap_err().to_string().contains("(`foot`) is not a number"));
+    assert_eq!(walker.parse(" 1, 0.5,1.5,1,1,1").unwrap(), [1.0, 0.5, 1.5, 1.0, 1.0, 1.0]);
 }
 
 #[test]
@@ -56,9 +27,7 @@ fn design_space_checks_its_own_definition() {
     assert!(
         matches!(DesignSpace::new(&["a", "b"], &[0.0, 1.0], &[1.0, 1.0], &[0.5, 1.0]), Err(EnvError::InvalidSpace { field, .. }) if field.contains("`b`"))
     );
-    assert!(
-        matches!(DesignSpace::new(&["a"], &[0.0, 1.0], &[1.0], &[0.5]), Err(EnvError::InvalidSpace { field, .. }) if field == "lower")
-    );
+    assert!(matches!(DesignSpace::new(&["a"], &[0.0, 1.0], &[1.0], &[0.5]), Err(EnvError::InvalidSpace { field, .. }) if field == "lower"));
     assert!(DesignSpace::uniform(&["a"], 0.0, 1.0, 2.0).is_err());
     let space = DesignSpace::uniform(&["a", "b", "c"], 0.8, 2.0, 1.0).unwrap();
     assert_eq!(space.corners().len(), 8);
@@ -72,73 +41,35 @@ fn bad_actions_are_errors_and_large_ones_are_clipped() {
     let mut env = HalfCheetah::new(&[1.0; 6]).unwrap();
     assert_eq!(env.step(&[0.0; 6]).unwrap_err(), EnvError::NeedsReset);
     env.reset(0);
-    assert_eq!(
-        env.step(&[0.0; 5]).unwrap_err(),
-        EnvError::ActionLength {
-            expected: 6,
-            got: 5
-        }
-    );
+    assert_eq!(env.step(&[0.0; 5]).unwrap_err(), EnvError::ActionLength { expected: 6, got: 5 });
     let err = env.step(&[0.0, 0.0, f32::NAN, 0.0, 0.0, 0.0]).unwrap_err();
-    assert_eq!(
-        err.to_string(),
-        "action value 2 is NaN; actions must be finite (values outside [-1, 1] are clipped)"
-    );
+    assert_eq!(err.to_string(), "action value 2 is NaN; actions must be finite (values outside [-1, 1] are clipped)");
     assert!(env.step(&[f32::INFINITY; 6]).is_err());
     let mut obs = vec![0.0; 22];
-    assert_eq!(
-        env.step_into(&[0.0; 6], &mut obs).unwrap_err(),
-        EnvError::ObsLength {
-            expected: 23,
-            got: 22
-        }
-    );
+    assert_eq!(env.step_into(&[0.0; 6], &mut obs).unwrap_err(), EnvError::ObsLength { expected: 23, got: 22 });
     // Errors leave the episode untouched: compare a clipped run with an in-range one.
     let run = |action: [f32; 6]| {
         let mut env = HalfCheetah::new(&[1.0; 6]).unwrap();
         env.reset(0);
-        (0..20)
-            .map(|_| env.step(&action).unwrap().obs)
-            .collect::<Vec<_>>()
+        (0..20).map(|_| env.step(&action).unwrap().obs).collect::<Vec<_>>()
     };
-    assert_eq!(
-        run([5.0, -3.0, 1.0, -1.0, 100.0, -7.0]),
-        run([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
-    );
+    assert_eq!(run([5.0, -3.0, 1.0, -1.0, 100.0, -7.0]), run([1.0, -1.0, 1.0, -1.0, 1.0, -1.0]));
     assert_ne!(run([0.5; 6]), run([1.0; 6]));
 }
 
 #[test]
 fn env_kinds_have_kebab_case_names_and_valid_presets() {
-    assert_eq!(
-        serde_json::to_string(&EnvKind::HalfCheetah).unwrap(),
-        "\"half-cheetah\""
-    );
-    assert_eq!(
-        serde_json::from_str::<EnvKind>("\"walker2d\"").unwrap(),
-        EnvKind::Walker2d
-    );
-    assert_eq!(
-        "half-cheetah".parse::<EnvKind>().unwrap(),
-        EnvKind::HalfCheetah
-    );
-    assert!(
-        "hopper"
-            .parse::<EnvKind>()
-            .unwrap_err()
-            .to_string()
-            .contains("half-cheetah, half-cheetah-gym, walker2d")
-    );
+    assert_eq!(serde_json::to_string(&EnvKind::HalfCheetah).unwrap(), "\"half-cheetah\"");
+    assert_eq!(serde_json::from_str::<EnvKind>("\"walker2d\"").unwrap(), EnvKind::Walker2d);
+    assert_eq!("half-cheetah".parse::<EnvKind>().unwrap(), EnvKind::HalfCheetah);
+    assert!("hopper".parse::<EnvKind>().unwrap_err().to_string().contains("half-cheetah, half-cheetah-gym, walker2d"));
     for kind in EnvKind::ALL {
         let presets = kind.presets();
         assert_eq!(presets.len(), 5);
         assert_eq!(presets[0], vec![1.0; 6]);
         let env = kind.build();
         assert_eq!(env.design(), kind.design_space().default_design());
-        assert_eq!(
-            (env.obs_dim(), env.action_dim(), env.max_episode_steps()),
-            (23, 6, 1000)
-        );
+        assert_eq!((env.obs_dim(), env.action_dim(), env.max_episode_steps()), (23, 6, 1000));
         for xi in &presets {
             env.design_space().check(xi).unwrap();
         }
@@ -151,22 +82,9 @@ fn env_kinds_have_kebab_case_names_and_valid_presets() {
 fn vec_env_rejects_mismatched_inputs() {
     let mut v = VecEnv::with_designs(EnvKind::HalfCheetah, &[vec![1.0; 6], vec![2.0; 6]]).unwrap();
     let mut obs = vec![0.0; 46];
-    assert!(matches!(
-        v.reset(&[1], &mut obs),
-        Err(EnvError::VecEnvCount {
-            envs: 2,
-            got: 1,
-            ..
-        })
-    ));
+    assert!(matches!(v.reset(&[1], &mut obs), Err(EnvError::VecEnvCount { envs: 2, got: 1, .. })));
     v.reset(&[1, 2], &mut obs).unwrap();
-    assert!(matches!(
-        v.step(&[0.0; 6], &mut obs),
-        Err(EnvError::ActionLength {
-            expected: 12,
-            got: 6
-        })
-    ));
+    assert!(matches!(v.step(&[0.0; 6], &mut obs), Err(EnvError::ActionLength { expected: 12, got: 6 })));
     assert!(VecEnv::new(vec![]).is_err());
     assert!(VecEnv::with_designs(EnvKind::Walker2d, &[vec![1.0; 6], vec![1.7; 6]]).is_err());
 }

@@ -6,9 +6,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 fn id(model: &MjModel, kind: MjtObjBase, name: &str) -> usize {
-    model
-        .name_to_id(kind, name)
-        .unwrap_or_else(|| panic!("{name} not in model"))
+    model.name_to_id(kind, name).unwrap_or_else(|| panic!("{name} not in model"))
 }
 
 /// Corners of the box, plus random interior designs.
@@ -28,44 +26,22 @@ fn close(a: f64, b: f64) -> bool {
 fn cheetah_limbs_are_base_times_xi() {
     // Base geometry of MuJoCo's half_cheetah.xml, as listed in the issue.
     let half = [0.145, 0.15, 0.094, 0.133, 0.106, 0.07];
-    let geom_pos = [
-        [0.1, -0.13],
-        [-0.14, -0.07],
-        [0.03, -0.097],
-        [-0.07, -0.12],
-        [0.065, -0.09],
-        [0.045, -0.07],
-    ];
-    let children = [
-        ("bshin", 0, [0.16, -0.25]),
-        ("bfoot", 1, [-0.28, -0.14]),
-        ("fshin", 3, [-0.14, -0.24]),
-        ("ffoot", 4, [0.13, -0.18]),
-    ];
+    let geom_pos = [[0.1, -0.13], [-0.14, -0.07], [0.03, -0.097], [-0.07, -0.12], [0.065, -0.09], [0.045, -0.07]];
+    let children = [("bshin", 0, [0.16, -0.25]), ("bfoot", 1, [-0.28, -0.14]), ("fshin", 3, [-0.14, -0.24]), ("ffoot", 4, [0.13, -0.18])];
     for xi in designs(0.8, 2.0) {
         let env = HalfCheetah::new(&xi).unwrap();
         let m = env.model();
         for (i, name) in half_cheetah::LIMBS.iter().enumerate() {
             let g = id(m, MjtObjBase::mjOBJ_GEOM, name);
             let s = xi[i] as f64;
-            assert!(
-                close(m.geom_size()[g][1], half[i] * s),
-                "{name} half-length at {xi:?}"
-            );
+            assert!(close(m.geom_size()[g][1], half[i] * s), "{name} half-length at {xi:?}");
             assert!(close(m.geom_size()[g][0], 0.046), "{name} radius");
-            assert!(
-                close(m.geom_pos()[g][0], geom_pos[i][0] * s)
-                    && close(m.geom_pos()[g][2], geom_pos[i][1] * s),
-                "{name} pos"
-            );
+            assert!(close(m.geom_pos()[g][0], geom_pos[i][0] * s) && close(m.geom_pos()[g][2], geom_pos[i][1] * s), "{name} pos");
         }
         for (name, parent, pos) in children {
             let b = id(m, MjtObjBase::mjOBJ_BODY, name);
             let s = xi[parent] as f64;
-            assert!(
-                close(m.body_pos()[b][0], pos[0] * s) && close(m.body_pos()[b][2], pos[1] * s),
-                "{name} body pos at {xi:?}"
-            );
+            assert!(close(m.body_pos()[b][0], pos[0] * s) && close(m.body_pos()[b][2], pos[1] * s), "{name} body pos at {xi:?}");
         }
         // Torso and head stay fixed.
         let torso = id(m, MjtObjBase::mjOBJ_GEOM, "torso");
@@ -84,16 +60,9 @@ fn walker_limbs_are_base_times_xi() {
             let s: [f64; 3] = std::array::from_fn(|k| xi[3 * side + k] as f64);
             for (k, limb) in ["thigh", "leg", "foot"].iter().enumerate() {
                 let g = id(m, MjtObjBase::mjOBJ_GEOM, &format!("{limb}{suffix}_geom"));
-                assert!(
-                    close(m.geom_size()[g][1], half[k] * s[k]),
-                    "{limb}{suffix} half-length at {xi:?}"
-                );
+                assert!(close(m.geom_size()[g][1], half[k] * s[k]), "{limb}{suffix} half-length at {xi:?}");
                 // Thigh and leg hang straight down from their joint, the foot points forward.
-                let along = if k == 2 {
-                    m.geom_pos()[g][0]
-                } else {
-                    -m.geom_pos()[g][2]
-                };
+                let along = if k == 2 { m.geom_pos()[g][0] } else { -m.geom_pos()[g][2] };
                 assert!(close(along, half[k] * s[k]), "{limb}{suffix} geom pos");
             }
             let leg = id(m, MjtObjBase::mjOBJ_BODY, &format!("leg{suffix}"));
@@ -135,24 +104,9 @@ fn torques_and_joint_limits_are_the_specified_ones() {
     let env = HalfCheetahGym::new(&[1.0; 6]).unwrap();
     let gear: Vec<f64> = env.model().actuator_gear().iter().map(|g| g[0]).collect();
     assert_eq!(gear, [108.0, 81.0, 54.0, 81.0, 54.0, 27.0]);
-    assert_eq!(
-        env.joint_ranges(),
-        [
-            [-0.52, 1.05],
-            [-0.785, 0.785],
-            [-0.4, 0.785],
-            [-1.0, 0.7],
-            [-1.2, 0.87],
-            [-0.5, 0.5]
-        ]
-    );
+    assert_eq!(env.joint_ranges(), [[-0.52, 1.05], [-0.785, 0.785], [-0.4, 0.785], [-1.0, 0.7], [-1.2, 0.87], [-0.5, 0.5]]);
     let walker = Walker2d::new(&[1.0; 6]).unwrap();
-    let gear: Vec<f64> = walker
-        .model()
-        .actuator_gear()
-        .iter()
-        .map(|g| g[0])
-        .collect();
+    let gear: Vec<f64> = walker.model().actuator_gear().iter().map(|g| g[0]).collect();
     assert_eq!(gear, [90.0, 45.0, 18.0, 90.0, 45.0, 18.0]);
     assert_eq!(walker2d::TORQUES.to_vec(), gear);
     assert!((walker.dt() - 0.0165).abs() < 1e-7 && (env.dt() - 0.0165).abs() < 1e-7);

@@ -1,10 +1,7 @@
 //! Real physics: limits, stability at the design bounds, determinism, reward and observation
 //! checked against MuJoCo's own quantities, resting pose, falling walker.
 
-use coadapt_env::{
-    Env, EnvKind, HalfCheetah, PlanarEnv, VecEnv, Walker2d, planar::Body, random_policy, rollout,
-    walker2d,
-};
+use coadapt_env::{Env, EnvKind, HalfCheetah, PlanarEnv, VecEnv, Walker2d, planar::Body, random_policy, rollout, walker2d};
 use mujoco_rs::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -31,10 +28,7 @@ fn torso_state<B: Body>(env: &PlanarEnv<B>) -> (f64, f64, f64, f64) {
     d.qpos_mut().copy_from_slice(env.data().qpos());
     d.qvel_mut().copy_from_slice(env.data().qvel());
     d.forward();
-    let torso = env
-        .model()
-        .name_to_id(MjtObjBase::mjOBJ_BODY, "torso")
-        .unwrap();
+    let torso = env.model().name_to_id(MjtObjBase::mjOBJ_BODY, "torso").unwrap();
     let v = d.object_velocity(MjtObjBase::mjOBJ_XBODY, torso, false);
     let r = d.xmat()[torso];
     // Rotation about y: xmat = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
@@ -60,10 +54,7 @@ fn joint_limits_hold_under_random_torques() {
         }
         // MuJoCo's limits are soft (solreflimit 0.02 s): full torque can press a few
         // hundredths of a radian past them, never more.
-        assert!(
-            worst < 0.08,
-            "ξ = {xi:?}: a joint went {worst:.3} rad past its limit"
-        );
+        assert!(worst < 0.08, "ξ = {xi:?}: a joint went {worst:.3} rad past its limit");
     }
 }
 
@@ -94,11 +85,7 @@ fn same_seed_and_actions_give_the_same_trajectory() {
             obs
         };
         assert_eq!(trajectory(5), trajectory(5), "{kind}");
-        assert_ne!(
-            trajectory(5)[0],
-            trajectory(6)[0],
-            "{kind}: the seed must change the start state"
-        );
+        assert_ne!(trajectory(5)[0], trajectory(6)[0], "{kind}: the seed must change the start state");
     }
 }
 
@@ -113,21 +100,10 @@ fn reward_is_forward_velocity_over_ten() {
         policy(&[], &mut action);
         let step = env.step(&action).unwrap();
         let (vx, ..) = torso_state(&env);
-        assert!(
-            (step.reward as f64 - (vx / 10.0).max(0.0)).abs() < 1e-6,
-            "reward {} vs vx {vx}",
-            step.reward
-        );
-        if vx > 0.0 {
-            forward += 1
-        } else {
-            backward += 1
-        }
+        assert!((step.reward as f64 - (vx / 10.0).max(0.0)).abs() < 1e-6, "reward {} vs vx {vx}", step.reward);
+        if vx > 0.0 { forward += 1 } else { backward += 1 }
     }
-    assert!(
-        forward > 10 && backward > 10,
-        "both signs of vx must be exercised"
-    );
+    assert!(forward > 10 && backward > 10, "both signs of vx must be exercised");
 }
 
 #[test]
@@ -143,20 +119,12 @@ fn observation_layout_is_as_specified() {
         let [lo, hi] = ranges[j];
         let scaled = 2.0 * (qpos[3 + j] - lo) / (hi - lo) - 1.0;
         assert!((obs[j] as f64 - scaled).abs() < 1e-6, "joint angle {j}");
-        assert!(
-            (obs[6 + j] as f64 - 0.1 * qvel[3 + j]).abs() < 1e-6,
-            "joint speed {j}"
-        );
+        assert!((obs[6 + j] as f64 - 0.1 * qvel[3 + j]).abs() < 1e-6, "joint speed {j}");
     }
     let (vx, vz, pitch, height) = torso_state(&env);
     let expected = [vx, qvel[2], vz, pitch, height];
     for (k, e) in expected.iter().enumerate() {
-        assert!(
-            (obs[12 + k] as f64 - e).abs() < 1e-5,
-            "obs[{}] = {} vs {e}",
-            12 + k,
-            obs[12 + k]
-        );
+        assert!((obs[12 + k] as f64 - e).abs() < 1e-5, "obs[{}] = {} vs {e}", 12 + k, obs[12 + k]);
     }
     assert_eq!(&obs[17..], &xi);
     // Angles at the joint limits map to ±1.
@@ -165,53 +133,27 @@ fn observation_layout_is_as_specified() {
 
 #[test]
 fn reset_rests_the_cheetah_on_the_ground() {
-    for (seed, xi) in [
-        (0, [1.0f32; 6]),
-        (1, [2.0; 6]),
-        (2, [0.8; 6]),
-        (3, [1.52, 1.07, 1.11, 1.97, 1.51, 0.99]),
-    ] {
+    for (seed, xi) in [(0, [1.0f32; 6]), (1, [2.0; 6]), (2, [0.8; 6]), (3, [1.52, 1.07, 1.11, 1.97, 1.51, 0.99])] {
         let mut env = HalfCheetah::new(&xi).unwrap();
         let obs = env.reset(seed);
-        assert!(
-            obs[6..15].iter().all(|&v| v == 0.0),
-            "velocities zero after reset"
-        );
+        assert!(obs[6..15].iter().all(|&v| v == 0.0), "velocities zero after reset");
         let frame = env.frame();
-        let points: Vec<(f32, f32)> = frame
-            .capsules
-            .iter()
-            .flat_map(|c| [(c.a[0], c.a[1] - c.radius), (c.b[0], c.b[1] - c.radius)])
-            .collect();
+        let points: Vec<(f32, f32)> =
+            frame.capsules.iter().flat_map(|c| [(c.a[0], c.a[1] - c.radius), (c.b[0], c.b[1] - c.radius)]).collect();
         let lowest = points.iter().map(|p| p.1).fold(f32::INFINITY, f32::min);
-        assert!(
-            lowest.abs() < 1e-5,
-            "lowest point {lowest} m must touch the ground"
-        );
+        assert!(lowest.abs() < 1e-5, "lowest point {lowest} m must touch the ground");
         // At rest, the centre of mass lies over the span of the points touching the ground.
         let contacts: Vec<f32> = points.iter().filter(|p| p.1 < 0.02).map(|p| p.0).collect();
-        let (lo, hi) = contacts
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| {
-                (a.min(x), b.max(x))
-            });
+        let (lo, hi) = contacts.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
         let mut d = env.model().make_data();
         d.qpos_mut().copy_from_slice(env.data().qpos());
         d.forward();
         let com_x = d.subtree_com()[0][0] as f32;
-        assert!(
-            lo - 0.01 <= com_x && com_x <= hi + 0.01,
-            "seed {seed}: CoM x {com_x} outside support [{lo}, {hi}]"
-        );
+        assert!(lo - 0.01 <= com_x && com_x <= hi + 0.01, "seed {seed}: CoM x {com_x} outside support [{lo}, {hi}]");
         // Joint angles are the sampled ones, in (−0.5, 0.5) and inside the limits.
         let angles = &env.data().qpos()[3..];
         assert!(angles.iter().all(|a| a.abs() <= 0.5));
-        assert!(
-            angles
-                .iter()
-                .zip(env.joint_ranges())
-                .all(|(a, [lo, hi])| lo <= *a && *a <= hi)
-        );
+        assert!(angles.iter().zip(env.joint_ranges()).all(|(a, [lo, hi])| lo <= *a && *a <= hi));
     }
 }
 
@@ -230,21 +172,12 @@ fn walker_terminates_when_it_falls() {
                 break step;
             }
         };
-        assert!(
-            last.terminated && !last.truncated,
-            "{xi:?}: fell, so terminated, not truncated"
-        );
+        assert!(last.terminated && !last.truncated, "{xi:?}: fell, so terminated, not truncated");
         assert!(steps < 300, "{xi:?}: took {steps} steps to fall");
         assert_eq!(last.reward, 0.0, "no reward once unhealthy");
         let (z, pitch) = (last.obs[16] as f64, last.obs[15] as f64);
-        assert!(
-            z <= zlo || pitch.abs() >= 1.0,
-            "{xi:?}: terminated at z {z}, pitch {pitch}"
-        );
-        assert!(matches!(
-            env.step(&[0.0; 6]),
-            Err(coadapt_env::EnvError::NeedsReset)
-        ));
+        assert!(z <= zlo || pitch.abs() >= 1.0, "{xi:?}: terminated at z {z}, pitch {pitch}");
+        assert!(matches!(env.step(&[0.0; 6]), Err(coadapt_env::EnvError::NeedsReset)));
     }
     // Standing still is healthy; the range scales with the standing height.
     assert_eq!(walker2d::healthy_z(&[1.0; 6]), [0.8, 2.0]);
@@ -279,10 +212,7 @@ fn design_change_leaves_no_trace() {
     trajectory(&mut env);
     env.set_design(&b).unwrap();
     assert_eq!(env.design(), &b);
-    assert!(matches!(
-        env.step(&[0.0; 6]),
-        Err(coadapt_env::EnvError::NeedsReset)
-    ));
+    assert!(matches!(env.step(&[0.0; 6]), Err(coadapt_env::EnvError::NeedsReset)));
     trajectory(&mut env);
     env.set_design(&a).unwrap();
     assert_eq!(trajectory(&mut env), expected);
@@ -299,10 +229,7 @@ fn vec_env_equals_independent_envs() {
         let designs = kind.presets();
         let seeds: Vec<u64> = (0..designs.len() as u64).collect();
         let mut vec_env = VecEnv::with_designs(kind, &designs).unwrap();
-        let mut singles: Vec<Box<dyn Env>> = designs
-            .iter()
-            .map(|xi| kind.build_with(xi).unwrap())
-            .collect();
+        let mut singles: Vec<Box<dyn Env>> = designs.iter().map(|xi| kind.build_with(xi).unwrap()).collect();
         let (od, ad, n) = (vec_env.obs_dim(), vec_env.action_dim(), vec_env.len());
         let mut obs = vec![0.0; n * od];
         vec_env.reset(&seeds, &mut obs).unwrap();
@@ -315,9 +242,7 @@ fn vec_env_equals_independent_envs() {
         for _ in 0..50 {
             policy(&[], &mut actions);
             // Finished envs get a neutral action; their transitions are not compared.
-            let steps: Vec<_> = (0..n)
-                .map(|i| alive[i].then(|| singles[i].step(&actions[i * ad..(i + 1) * ad]).unwrap()))
-                .collect();
+            let steps: Vec<_> = (0..n).map(|i| alive[i].then(|| singles[i].step(&actions[i * ad..(i + 1) * ad]).unwrap())).collect();
             if alive.iter().any(|a| !a) {
                 for (i, env) in vec_env.envs_mut().iter_mut().enumerate() {
                     if !alive[i] {
@@ -331,11 +256,7 @@ fn vec_env_equals_independent_envs() {
                     assert_eq!(step.obs, obs[i * od..(i + 1) * od], "{kind} env {i}");
                     assert_eq!(
                         (step.reward, step.terminated, step.truncated),
-                        (
-                            transitions[i].reward,
-                            transitions[i].terminated,
-                            transitions[i].truncated
-                        )
+                        (transitions[i].reward, transitions[i].terminated, transitions[i].truncated)
                     );
                     if step.terminated || step.truncated {
                         alive[i] = false;

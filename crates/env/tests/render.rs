@@ -26,20 +26,10 @@ fn frame_svg_draws_every_capsule_over_the_ground() {
 fn rollout_svg_animates_each_capsule_and_the_camera() {
     let run = cheetah_rollout(60);
     let svg = render::rollout_svg(&run).unwrap();
-    assert_eq!(
-        svg.matches("<animate ").count(),
-        8 * 4,
-        "torso, head and six limbs"
-    );
+    assert_eq!(svg.matches("<animate ").count(), 8 * 4, "torso, head and six limbs");
     assert_eq!(svg.matches("<animateTransform").count(), 1);
     // 61 frames at 60.6 fps shown at 30 fps: every 2nd frame, 31 values per attribute.
-    let values = svg
-        .split("values=\"")
-        .nth(2)
-        .unwrap()
-        .split('"')
-        .next()
-        .unwrap();
+    let values = svg.split("values=\"").nth(2).unwrap().split('"').next().unwrap();
     assert_eq!(values.split(';').count(), 31);
     assert!(svg.contains(&format!("distance {:.2} m", run.distance())));
 }
@@ -60,16 +50,11 @@ fn gif_has_one_frame_per_shown_step_and_shows_the_body() {
     }
     // 41 frames, every 3rd shown at 20 fps.
     assert_eq!(frames.len(), 14);
-    let body: Vec<u8> = (0..palette.len() / 3)
-        .filter(|&i| BODY.iter().any(|c| c[..] == palette[3 * i..3 * i + 3]))
-        .map(|i| i as u8)
-        .collect();
+    let body: Vec<u8> =
+        (0..palette.len() / 3).filter(|&i| BODY.iter().any(|c| c[..] == palette[3 * i..3 * i + 3])).map(|i| i as u8).collect();
     assert_eq!(body.len(), 3);
     for frame in &frames {
-        assert!(
-            body.iter().all(|c| frame.contains(c)),
-            "torso and both legs visible"
-        );
+        assert!(body.iter().all(|c| frame.contains(c)), "torso and both legs visible");
     }
     assert_ne!(frames[0], frames[13], "the body moves");
 }
@@ -84,11 +69,7 @@ fn png_frame_and_strobe_decode_and_show_the_body() {
         let pixmap = tiny_skia::Pixmap::decode_png(&bytes).unwrap();
         assert!(pixmap.width() >= 640 && pixmap.height() == 320);
         for color in BODY {
-            let count = pixmap
-                .pixels()
-                .iter()
-                .filter(|p| [p.red(), p.green(), p.blue()] == color)
-                .count();
+            let count = pixmap.pixels().iter().filter(|p| [p.red(), p.green(), p.blue()] == color).count();
             assert!(count > 200, "{color:?} covers {count} px");
         }
     }

@@ -8,13 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 
 fn random_matrix(rows: usize, cols: usize, rng: &mut impl Rng) -> Matrix {
-    Matrix::from_vec(
-        rows,
-        cols,
-        (0..rows * cols)
-            .map(|_| rng.random::<f32>() * 2.0 - 1.0)
-            .collect(),
-    )
+    Matrix::from_vec(rows, cols, (0..rows * cols).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect())
 }
 
 /// (name, input, output): the critic Q(s, a, ξ) and the policy π(s, ξ) of the cheetah.
@@ -30,33 +24,22 @@ fn training(c: &mut Criterion) {
         let mut tape = Tape::new();
         let mut grads = Grads::zeros_like(&net);
         let mut grad_x = Matrix::default();
-        group.bench_function(format!("{name}/forward"), |b| {
-            b.iter(|| black_box(net.forward(&x, None, &mut tape).data[0]))
-        });
+        group.bench_function(format!("{name}/forward"), |b| b.iter(|| black_box(net.forward(&x, None, &mut tape).data[0])));
         net.forward(&x, None, &mut tape);
-        group.bench_function(format!("{name}/backward"), |b| {
-            b.iter(|| net.backward(&tape, &g, &mut grads, None))
-        });
+        group.bench_function(format!("{name}/backward"), |b| b.iter(|| net.backward(&tape, &g, &mut grads, None)));
         group.bench_function(format!("{name}/backward_with_input_grad"), |b| {
             b.iter(|| net.backward(&tape, &g, &mut grads, Some(&mut grad_x)))
         });
-        group.bench_function(format!("{name}/backward_input_only"), |b| {
-            b.iter(|| net.backward_input(&mut tape, &g, &mut grad_x))
-        });
+        group.bench_function(format!("{name}/backward_input_only"), |b| b.iter(|| net.backward_input(&mut tape, &g, &mut grad_x)));
         group.bench_function(format!("{name}/forward_backward"), |b| {
             b.iter(|| {
                 net.forward(&x, None, &mut tape);
                 net.backward(&tape, &g, &mut grads, Some(&mut grad_x));
             })
         });
-        let spec = DropoutSpec {
-            p: 0.1,
-            last_hidden: true,
-        };
+        let spec = DropoutSpec { p: 0.1, last_hidden: true };
         let mut masks = DropoutMasks::sample(&spec, &net, 256, &mut rng);
-        group.bench_function(format!("{name}/dropout_sample_per_row"), |b| {
-            b.iter(|| masks.resample(&spec, &net, 256, &mut rng))
-        });
+        group.bench_function(format!("{name}/dropout_sample_per_row"), |b| b.iter(|| masks.resample(&spec, &net, 256, &mut rng)));
         group.bench_function(format!("{name}/forward_backward_dropout"), |b| {
             b.iter(|| {
                 net.forward(&x, Some(&masks), &mut tape);
@@ -73,15 +56,7 @@ fn split_batch(c: &mut Criterion) {
     let net = Mlp::new(&MlpSpec::rlkit(29, vec![200; 3], 1), &mut rng);
     let mut tape = Tape::new();
     let mut grads = Grads::zeros_like(&net);
-    let parts: Vec<(Matrix, Matrix)> = [230, 26]
-        .iter()
-        .map(|&n| {
-            (
-                random_matrix(n, 29, &mut rng),
-                random_matrix(n, 1, &mut rng),
-            )
-        })
-        .collect();
+    let parts: Vec<(Matrix, Matrix)> = [230, 26].iter().map(|&n| (random_matrix(n, 29, &mut rng), random_matrix(n, 1, &mut rng))).collect();
     c.bench_function("train_b230+26/q_29x200x3x1/forward_backward", |b| {
         b.iter(|| {
             for (x, g) in &parts {
@@ -103,17 +78,10 @@ fn inference(c: &mut Criterion) {
         // PSO: 700 particles × 32 start states; ×10 dropout passes for Q′.
         for rows in [22_400, 224_000] {
             let x = random_matrix(rows, input, &mut rng);
-            group.bench_function(format!("{name}/{rows}"), |b| {
-                b.iter(|| net.predict(&x, None, &mut out, &mut scratch))
-            });
-            group.bench_function(format!("{name}/{rows}_par"), |b| {
-                b.iter(|| net.predict_par(&x, None, &mut out, &mut scratch))
-            });
+            group.bench_function(format!("{name}/{rows}"), |b| b.iter(|| net.predict(&x, None, &mut out, &mut scratch)));
+            group.bench_function(format!("{name}/{rows}_par"), |b| b.iter(|| net.predict_par(&x, None, &mut out, &mut scratch)));
             if rows == 224_000 {
-                let spec = DropoutSpec {
-                    p: 0.1,
-                    last_hidden: true,
-                };
+                let spec = DropoutSpec { p: 0.1, last_hidden: true };
                 let masks = DropoutMasks::sample(&spec, &net, 10, &mut rng);
                 group.bench_function(format!("{name}/{rows}_dropout10"), |b| {
                     b.iter(|| net.predict(&x, Some(&masks), &mut out, &mut scratch))
@@ -131,16 +99,12 @@ fn precision(c: &mut Criterion) {
     let mut group = c.benchmark_group("precision");
     group.sample_size(20);
     let q = Mlp::new(&MlpSpec::rlkit(29, vec![200; 3], 1), &mut rng);
-    let (x, g) = (
-        random_matrix(256, 29, &mut rng),
-        random_matrix(256, 1, &mut rng),
-    );
+    let (x, g) = (random_matrix(256, 29, &mut rng), random_matrix(256, 1, &mut rng));
     let search = random_matrix(22_400, 29, &mut rng);
     for precision in [Precision::F32, Precision::Bf16] {
         let net = q.clone().with_precision(precision);
         let name = format!("{precision:?}").to_lowercase();
-        let (mut tape, mut grads, mut grad_x) =
-            (Tape::new(), Grads::zeros_like(&net), Matrix::default());
+        let (mut tape, mut grads, mut grad_x) = (Tape::new(), Grads::zeros_like(&net), Matrix::default());
         group.bench_function(format!("q_forward_backward_b256/{name}"), |b| {
             b.iter(|| {
                 net.forward(&x, None, &mut tape);
@@ -148,12 +112,8 @@ fn precision(c: &mut Criterion) {
             })
         });
         let mut out = Matrix::default();
-        group.bench_function(format!("q_predict_22400/{name}"), |b| {
-            b.iter(|| net.predict(&search, None, &mut out, &mut tape))
-        });
-        group.bench_function(format!("q_predict_22400_par/{name}"), |b| {
-            b.iter(|| net.predict_par(&search, None, &mut out, &mut tape))
-        });
+        group.bench_function(format!("q_predict_22400/{name}"), |b| b.iter(|| net.predict(&search, None, &mut out, &mut tape)));
+        group.bench_function(format!("q_predict_22400_par/{name}"), |b| b.iter(|| net.predict_par(&search, None, &mut out, &mut tape)));
     }
     group.finish();
 }

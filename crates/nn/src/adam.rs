@@ -3,8 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::NnError;
-use crate::io::{NamedTensor, TensorMap};
-use crate::mlp::{Grads, Linear, Mlp, join_key, linear_tensors, load_linears, lookup};
+use crate::io::{NamedTensor, TensorMap, join_key, lookup};
+use crate::mlp::{Grads, Linear, Mlp, linear_tensors, load_linears};
 
 /// Step counts are stored as two exact f32 words: `hi * 2^24 + lo`.
 const STEP_WORD: u64 = 1 << 24;
@@ -32,20 +32,8 @@ pub struct Adam {
 impl Adam {
     /// Adam for `net` with torch's defaults and learning rate `lr`.
     pub fn new(net: &Mlp, lr: f32) -> Self {
-        let zeros: Vec<Linear> = net
-            .layers
-            .iter()
-            .map(|l| Linear::zeros(l.input_dim(), l.output_dim()))
-            .collect();
-        Self {
-            lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            exp_avg: zeros.clone(),
-            exp_avg_sq: zeros,
-            step: [0.0; 2],
-        }
+        let zeros: Vec<Linear> = net.layers.iter().map(|l| Linear::zeros(l.input_dim(), l.output_dim())).collect();
+        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, exp_avg: zeros.clone(), exp_avg_sq: zeros, step: [0.0; 2] }
     }
 
     /// Steps taken since creation or the last [`Adam::reset`].
@@ -60,11 +48,7 @@ impl Adam {
     /// # Panics
     /// When `net` or `grads` are shaped unlike the net this optimiser was made for.
     pub fn step(&mut self, net: &mut Mlp, grads: &Grads) {
-        assert_eq!(
-            net.layers.len(),
-            self.exp_avg.len(),
-            "Adam: net differs from the optimiser's"
-        );
+        assert_eq!(net.layers.len(), self.exp_avg.len(), "Adam: net differs from the optimiser's");
         let t = self.step_count() + 1;
         self.step = step_words(t);
         let rule = StepRule::new(self.lr, self.beta1, self.beta2, self.eps, t);
@@ -82,9 +66,7 @@ impl Adam {
     pub fn reset(&mut self) {
         self.step = [0.0; 2];
         let moments = self.exp_avg.iter_mut().chain(self.exp_avg_sq.iter_mut());
-        moments
-            .flat_map(Linear::params_mut)
-            .for_each(|v| v.fill(0.0));
+        moments.flat_map(Linear::params_mut).for_each(|v| v.fill(0.0));
     }
 
     /// The moments and step count for checkpoints: `"{prefix}.exp_avg.fc0.weight"`, ...,
@@ -93,15 +75,8 @@ impl Adam {
     /// The hyper-parameters are not included: they come from the config.
     pub fn named_tensors(&self, prefix: &str) -> Vec<NamedTensor<'_>> {
         let mut tensors = linear_tensors(&self.exp_avg, &join_key(prefix, "exp_avg"));
-        tensors.extend(linear_tensors(
-            &self.exp_avg_sq,
-            &join_key(prefix, "exp_avg_sq"),
-        ));
-        tensors.push(NamedTensor {
-            name: join_key(prefix, "step"),
-            shape: vec![2],
-            data: &self.step,
-        });
+        tensors.extend(linear_tensors(&self.exp_avg_sq, &join_key(prefix, "exp_avg_sq")));
+        tensors.push(NamedTensor { name: join_key(prefix, "step"), shape: vec![2], data: &self.step });
         tensors
     }
 
@@ -138,15 +113,7 @@ pub struct FlatAdam {
 impl FlatAdam {
     /// Adam for `len` parameters with torch's defaults and learning rate `lr`.
     pub fn new(len: usize, lr: f32) -> Self {
-        Self {
-            lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            exp_avg: vec![0.0; len],
-            exp_avg_sq: vec![0.0; len],
-            step: [0.0; 2],
-        }
+        Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, exp_avg: vec![0.0; len], exp_avg_sq: vec![0.0; len], step: [0.0; 2] }
     }
 
     /// Steps taken since creation.
@@ -159,42 +126,18 @@ impl FlatAdam {
     /// # Panics
     /// When `params` or `grads` have another length than this optimiser's.
     pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
-        assert_eq!(
-            params.len(),
-            self.exp_avg.len(),
-            "FlatAdam: params differ from the optimiser's"
-        );
-        assert_eq!(
-            grads.len(),
-            params.len(),
-            "FlatAdam: one gradient per parameter"
-        );
+        assert_eq!(params.len(), self.exp_avg.len(), "FlatAdam: params differ from the optimiser's");
+        assert_eq!(grads.len(), params.len(), "FlatAdam: one gradient per parameter");
         let t = self.step_count() + 1;
         self.step = step_words(t);
-        StepRule::new(self.lr, self.beta1, self.beta2, self.eps, t).apply(
-            params,
-            grads,
-            &mut self.exp_avg,
-            &mut self.exp_avg_sq,
-        );
+        StepRule::new(self.lr, self.beta1, self.beta2, self.eps, t).apply(params, grads, &mut self.exp_avg, &mut self.exp_avg_sq);
     }
 
     /// The moments and step count for checkpoints: `"{prefix}.exp_avg"`, `"{prefix}.exp_avg_sq"`
     /// (shape `[len]`) and `"{prefix}.step"` (as [`Adam::named_tensors`]).
     pub fn named_tensors(&self, prefix: &str) -> Vec<NamedTensor<'_>> {
-        let named = [
-            ("exp_avg", &self.exp_avg[..]),
-            ("exp_avg_sq", &self.exp_avg_sq),
-            ("step", &self.step),
-        ];
-        named
-            .into_iter()
-            .map(|(name, data)| NamedTensor {
-                name: join_key(prefix, name),
-                shape: vec![data.len()],
-                data,
-            })
-            .collect()
+        let named = [("exp_avg", &self.exp_avg[..]), ("exp_avg_sq", &self.exp_avg_sq), ("step", &self.step)];
+        named.into_iter().map(|(name, data)| NamedTensor { name: join_key(prefix, name), shape: vec![data.len()], data }).collect()
     }
 
     /// Loads what [`FlatAdam::named_tensors`] wrote; on error the optimiser is unchanged.
@@ -240,14 +183,7 @@ impl StepRule {
     /// `m = lerp(m, g, 1-b1)`, `v = b2 v + (1-b2) g²`, `p -= step_size · m / (sqrt(v)/bias2_sqrt + eps)`.
     #[inline]
     fn apply(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
-        let Self {
-            step_size,
-            bias2_sqrt,
-            w1,
-            b2,
-            w2,
-            eps,
-        } = *self;
+        let Self { step_size, bias2_sqrt, w1, b2, w2, eps } = *self;
         for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
             *m += w1 * (g - *m);
             *v = *v * b2 + w2 * g * g;

@@ -35,16 +35,7 @@ impl PackedB {
         // SAFETY: `b` lies inside its slice (View::new checked it); `lines` holds the
         // `kp/2 × np` words written; only called once `enable` succeeded.
         unsafe {
-            ffi::coadapt_amx_pack_b(
-                b.data.as_ptr(),
-                b.rs as isize,
-                b.cs as isize,
-                b.rows,
-                b.cols,
-                self.lines.as_mut_ptr().cast(),
-                kp,
-                np,
-            );
+            ffi::coadapt_amx_pack_b(b.data.as_ptr(), b.rs as isize, b.cs as isize, b.rows, b.cols, self.lines.as_mut_ptr().cast(), kp, np);
         }
     }
 }
@@ -78,37 +69,14 @@ pub(crate) fn matmul_packed(a: View<'_>, b: &PackedB, beta: f32, c: &mut [f32]) 
 fn multiply(a_lines: &mut Vec<Line>, a: View<'_>, b: &PackedB, beta: f32, c: &mut [f32]) {
     assert_eq!(a.cols, b.k, "gemm: inner dimensions differ");
     assert_eq!(c.len(), a.rows * b.n, "gemm: output has the wrong size");
-    let (mp, kp, np) = (
-        a.rows.next_multiple_of(TILE_COLS),
-        padded_k(a.cols),
-        b.n.next_multiple_of(TILE_COLS),
-    );
+    let (mp, kp, np) = (a.rows.next_multiple_of(TILE_COLS), padded_k(a.cols), b.n.next_multiple_of(TILE_COLS));
     resize_lines(a_lines, mp * kp * 2);
     // SAFETY: `a` lies inside its slice; `a_lines` holds `mp × kp` bf16 and `b` its packed
     // `kp/2 × np` words (same `kp`: the inner widths agree); `c` holds `a.rows × b.n` values,
     // written with row stride `b.n`; `enable` succeeded before any `Bf16` product got here.
     unsafe {
-        ffi::coadapt_amx_pack_a(
-            a.data.as_ptr(),
-            a.rs as isize,
-            a.cs as isize,
-            a.rows,
-            a.cols,
-            a_lines.as_mut_ptr().cast(),
-            mp,
-            kp,
-        );
-        ffi::coadapt_amx_matmul(
-            a_lines.as_ptr().cast(),
-            b.lines.as_ptr().cast(),
-            a.rows,
-            b.n,
-            kp,
-            np,
-            c.as_mut_ptr(),
-            b.n,
-            beta,
-        );
+        ffi::coadapt_amx_pack_a(a.data.as_ptr(), a.rs as isize, a.cs as isize, a.rows, a.cols, a_lines.as_mut_ptr().cast(), mp, kp);
+        ffi::coadapt_amx_matmul(a_lines.as_ptr().cast(), b.lines.as_ptr().cast(), a.rows, b.n, kp, np, c.as_mut_ptr(), b.n, beta);
     }
 }
 
@@ -156,41 +124,13 @@ mod ffi {
     pub unsafe fn coadapt_amx_enable() -> i32 {
         -1
     }
-    pub unsafe fn coadapt_amx_pack_a(
-        _: *const f32,
-        _: isize,
-        _: isize,
-        _: usize,
-        _: usize,
-        _: *mut u16,
-        _: usize,
-        _: usize,
-    ) {
+    pub unsafe fn coadapt_amx_pack_a(_: *const f32, _: isize, _: isize, _: usize, _: usize, _: *mut u16, _: usize, _: usize) {
         unreachable!("{ABSENT}")
     }
-    pub unsafe fn coadapt_amx_pack_b(
-        _: *const f32,
-        _: isize,
-        _: isize,
-        _: usize,
-        _: usize,
-        _: *mut u32,
-        _: usize,
-        _: usize,
-    ) {
+    pub unsafe fn coadapt_amx_pack_b(_: *const f32, _: isize, _: isize, _: usize, _: usize, _: *mut u32, _: usize, _: usize) {
         unreachable!("{ABSENT}")
     }
-    pub unsafe fn coadapt_amx_matmul(
-        _: *const u16,
-        _: *const u32,
-        _: usize,
-        _: usize,
-        _: usize,
-        _: usize,
-        _: *mut f32,
-        _: usize,
-        _: f32,
-    ) {
+    pub unsafe fn coadapt_amx_matmul(_: *const u16, _: *const u32, _: usize, _: usize, _: usize, _: usize, _: *mut f32, _: usize, _: f32) {
         unreachable!("{ABSENT}")
     }
 }
@@ -199,26 +139,8 @@ mod ffi {
 mod ffi {
     unsafe extern "C" {
         pub fn coadapt_amx_enable() -> i32;
-        pub fn coadapt_amx_pack_a(
-            src: *const f32,
-            rs: isize,
-            cs: isize,
-            m: usize,
-            k: usize,
-            dst: *mut u16,
-            mp: usize,
-            kp: usize,
-        );
-        pub fn coadapt_amx_pack_b(
-            src: *const f32,
-            rs: isize,
-            cs: isize,
-            k: usize,
-            n: usize,
-            dst: *mut u32,
-            kp: usize,
-            np: usize,
-        );
+        pub fn coadapt_amx_pack_a(src: *const f32, rs: isize, cs: isize, m: usize, k: usize, dst: *mut u16, mp: usize, kp: usize);
+        pub fn coadapt_amx_pack_b(src: *const f32, rs: isize, cs: isize, k: usize, n: usize, dst: *mut u32, kp: usize, np: usize);
         pub fn coadapt_amx_matmul(
             a: *const u16,
             b: *const u32,

@@ -28,9 +28,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::dropout::{DropoutMasks, DropoutRates, WyRand};
 use crate::error::NnError;
-use crate::io::{NamedTensor, TensorMap};
+use crate::io::{NamedTensor, TensorMap, join_key, lookup};
 use crate::matrix::Matrix;
-use crate::mlp::{Grads, Mlp, RelaxedPass, Tape, join_key, lookup};
+use crate::mlp::{Grads, Mlp, RelaxedPass, Tape};
 
 /// Settings of concrete dropout.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,40 +50,22 @@ pub struct ConcreteSpec {
 impl Default for ConcreteSpec {
     /// The defaults of the reference implementation's `ConcreteDropout` layer.
     fn default() -> Self {
-        Self {
-            temperature: 0.1,
-            weight_regularizer: 1e-6,
-            dropout_regularizer: 1e-5,
-        }
+        Self { temperature: 0.1, weight_regularizer: 1e-6, dropout_regularizer: 1e-5 }
     }
 }
 
 impl ConcreteSpec {
     /// Checks `temperature > 0` and both regularisers `>= 0`, all finite.
     pub fn check(&self) -> Result<(), NnError> {
-        let invalid = |field, value: f32, allowed| {
-            Err(NnError::Invalid {
-                field,
-                value: value.to_string(),
-                allowed,
-            })
-        };
+        let invalid = |field, value: f32, allowed| Err(NnError::Invalid { field, value: value.to_string(), allowed });
         if !(self.temperature.is_finite() && self.temperature > 0.0) {
             return invalid("concrete.temperature", self.temperature, "finite and > 0");
         }
         if !(self.weight_regularizer.is_finite() && self.weight_regularizer >= 0.0) {
-            return invalid(
-                "concrete.weight_regularizer",
-                self.weight_regularizer,
-                "finite and >= 0",
-            );
+            return invalid("concrete.weight_regularizer", self.weight_regularizer, "finite and >= 0");
         }
         if !(self.dropout_regularizer.is_finite() && self.dropout_regularizer >= 0.0) {
-            return invalid(
-                "concrete.dropout_regularizer",
-                self.dropout_regularizer,
-                "finite and >= 0",
-            );
+            return invalid("concrete.dropout_regularizer", self.dropout_regularizer, "finite and >= 0");
         }
         Ok(())
     }
@@ -133,32 +115,16 @@ impl RelaxedMasks {
 impl ConcreteDropout {
     /// Concrete dropout on the hidden layers of `net` (all of them, or all but the last without
     /// `last_hidden`), every rate starting at `init_p`.
-    pub fn new(
-        spec: ConcreteSpec,
-        net: &Mlp,
-        init_p: f32,
-        last_hidden: bool,
-    ) -> Result<Self, NnError> {
+    pub fn new(spec: ConcreteSpec, net: &Mlp, init_p: f32, last_hidden: bool) -> Result<Self, NnError> {
         spec.check()?;
         if !(init_p > 0.0 && init_p < 1.0) {
-            return Err(NnError::Invalid {
-                field: "concrete.init_p",
-                value: init_p.to_string(),
-                allowed: "(0, 1)",
-            });
+            return Err(NnError::Invalid { field: "concrete.init_p", value: init_p.to_string(), allowed: "(0, 1)" });
         }
         let n_hidden = net.layers.len() - 1;
-        let layers: Vec<usize> = (0..n_hidden)
-            .filter(|&l| l + 1 < n_hidden || last_hidden)
-            .collect();
+        let layers: Vec<usize> = (0..n_hidden).filter(|&l| l + 1 < n_hidden || last_hidden).collect();
         let p = f64::from(init_p);
         let logit = (p.ln() - (1.0 - p).ln()) as f32;
-        Ok(Self {
-            spec,
-            logits: vec![logit; layers.len()],
-            layers,
-            n_hidden,
-        })
+        Ok(Self { spec, logits: vec![logit; layers.len()], layers, n_hidden })
     }
 
     /// The settings.
@@ -193,9 +159,7 @@ impl ConcreteDropout {
         if !matches!(out, DropoutRates::PerLayer(_)) {
             *out = DropoutRates::PerLayer(Vec::new());
         }
-        let DropoutRates::PerLayer(rates) = out else {
-            unreachable!("just set")
-        };
+        let DropoutRates::PerLayer(rates) = out else { unreachable!("just set") };
         rates.clear();
         rates.resize(self.n_hidden, None);
         for (&l, &t) in self.layers.iter().zip(&self.logits) {
@@ -211,11 +175,7 @@ impl ConcreteDropout {
     /// for.
     pub fn sample(&self, net: &Mlp, rows: usize, rng: &mut impl Rng, out: &mut RelaxedMasks) {
         assert!(rows > 0, "ConcreteDropout: masks for at least one row");
-        assert_eq!(
-            net.layers.len(),
-            self.n_hidden + 1,
-            "ConcreteDropout: net differs from the one it was made for"
-        );
+        assert_eq!(net.layers.len(), self.n_hidden + 1, "ConcreteDropout: net differs from the one it was made for");
         let masks = &mut out.masks;
         masks.groups = rows;
         masks.relaxed = true;
@@ -232,16 +192,9 @@ impl ConcreteDropout {
                 continue;
             };
             let units = net.layers[l].output_dim();
-            let [mask, dlog, noise] =
-                slots.map(|s| resized(s.get_or_insert_with(Matrix::default), rows, units));
+            let [mask, dlog, noise] = slots.map(|s| resized(s.get_or_insert_with(Matrix::default), rows, units));
             fill_logistic(&mut noise.data, rng);
-            relax(
-                theta,
-                self.spec.temperature,
-                &noise.data,
-                &mut mask.data,
-                &mut dlog.data,
-            );
+            relax(theta, self.spec.temperature, &noise.data, &mut mask.data, &mut dlog.data);
         }
     }
 
@@ -250,17 +203,8 @@ impl ConcreteDropout {
     ///
     /// # Panics
     /// As [`Mlp::forward`], or when the masks were drawn for another number of rows.
-    pub fn forward<'t>(
-        &self,
-        net: &Mlp,
-        x: &Matrix,
-        masks: &RelaxedMasks,
-        tape: &'t mut Tape,
-    ) -> &'t Matrix {
-        assert_eq!(
-            masks.masks.groups, x.rows,
-            "ConcreteDropout: masks were drawn for another batch size"
-        );
+    pub fn forward<'t>(&self, net: &Mlp, x: &Matrix, masks: &RelaxedMasks, tape: &'t mut Tape) -> &'t Matrix {
+        assert_eq!(masks.masks.groups, x.rows, "ConcreteDropout: masks were drawn for another batch size");
         net.forward(x, Some(&masks.masks), tape)
     }
 
@@ -270,32 +214,14 @@ impl ConcreteDropout {
     ///
     /// # Panics
     /// As [`Mlp::backward`], or when `grad_logits` has another length than the logits.
-    pub fn backward(
-        &self,
-        net: &Mlp,
-        tape: &Tape,
-        masks: &RelaxedMasks,
-        grad_out: &Matrix,
-        grads: &mut Grads,
-        grad_logits: &mut [f32],
-    ) {
-        assert_eq!(
-            grad_logits.len(),
-            self.logits.len(),
-            "ConcreteDropout: one gradient per logit"
-        );
+    pub fn backward(&self, net: &Mlp, tape: &Tape, masks: &RelaxedMasks, grad_out: &Matrix, grads: &mut Grads, grad_logits: &mut [f32]) {
+        assert_eq!(grad_logits.len(), self.logits.len(), "ConcreteDropout: one gradient per logit");
         let layers = &self.layers;
         let mut add = |l: usize, g: f64| {
-            let i = layers
-                .binary_search(&l)
-                .expect("relaxed masks only on layers with dropout");
+            let i = layers.binary_search(&l).expect("relaxed masks only on layers with dropout");
             grad_logits[i] += g as f32;
         };
-        let relaxed = RelaxedPass {
-            masks: &masks.masks,
-            dlogs: &masks.dlogs,
-            grad_logit: &mut add,
-        };
+        let relaxed = RelaxedPass { masks: &masks.masks, dlogs: &masks.dlogs, grad_logit: &mut add };
         net.backward_relaxed(tape, grad_out, grads, relaxed);
     }
 
@@ -305,11 +231,7 @@ impl ConcreteDropout {
     /// # Panics
     /// When `net`, `grads` or `grad_logits` are shaped for another net.
     pub fn regularizer(&self, net: &Mlp, grads: &mut Grads, grad_logits: &mut [f32]) -> f32 {
-        assert_eq!(
-            grad_logits.len(),
-            self.logits.len(),
-            "ConcreteDropout: one gradient per logit"
-        );
+        assert_eq!(grad_logits.len(), self.logits.len(), "ConcreteDropout: one gradient per logit");
         let wr = f64::from(self.spec.weight_regularizer);
         let dr = f64::from(self.spec.dropout_regularizer);
         let mut total = 0.0;
@@ -317,11 +239,7 @@ impl ConcreteDropout {
             // The dropped units of hidden layer l are the input of layer l + 1.
             let w = &net.layers[l + 1].weight;
             let grad_w = &mut grads.layers[l + 1].weight;
-            assert_eq!(
-                grad_w.shape(),
-                w.shape(),
-                "regularizer: grads belong to another net"
-            );
+            assert_eq!(grad_w.shape(), w.shape(), "regularizer: grads belong to another net");
             let theta = f64::from(theta);
             let (p, keep) = (sigmoid(theta), sigmoid(-theta));
             let k = w.cols as f64;
@@ -329,11 +247,7 @@ impl ConcreteDropout {
             let (ln_p, ln_keep) = (-softplus(-theta), -softplus(theta));
             total += wr * sq / keep + dr * k * (p * ln_p + keep * ln_keep);
             let c = (2.0 * wr / keep) as f32;
-            grad_w
-                .data
-                .iter_mut()
-                .zip(&w.data)
-                .for_each(|(g, &v)| *g += c * v);
+            grad_w.data.iter_mut().zip(&w.data).for_each(|(g, &v)| *g += c * v);
             *grad_logit += (wr * sq * theta.exp() + dr * k * theta * p * keep) as f32;
         }
         total as f32
@@ -345,21 +259,14 @@ impl ConcreteDropout {
         self.layers
             .iter()
             .zip(self.logits.chunks_exact(1))
-            .map(|(l, data)| NamedTensor {
-                name: logit_name(prefix, *l),
-                shape: vec![1],
-                data,
-            })
+            .map(|(l, data)| NamedTensor { name: logit_name(prefix, *l), shape: vec![1], data })
             .collect()
     }
 
     /// Loads what [`ConcreteDropout::named_tensors`] wrote; on error nothing changes.
     pub fn load_named(&mut self, prefix: &str, tensors: &TensorMap) -> Result<(), NnError> {
-        let found: Vec<f32> = self
-            .layers
-            .iter()
-            .map(|&l| lookup(tensors, &logit_name(prefix, l), &[1]).map(|v| v[0]))
-            .collect::<Result<_, _>>()?;
+        let found: Vec<f32> =
+            self.layers.iter().map(|&l| lookup(tensors, &logit_name(prefix, l), &[1]).map(|v| v[0])).collect::<Result<_, _>>()?;
         self.logits = found;
         Ok(())
     }

@@ -22,11 +22,7 @@ impl DropoutSpec {
         if (0.0..1.0).contains(&self.p) {
             Ok(())
         } else {
-            Err(NnError::Invalid {
-                field: "dropout.p",
-                value: self.p.to_string(),
-                allowed: "[0, 1)",
-            })
+            Err(NnError::Invalid { field: "dropout.p", value: self.p.to_string(), allowed: "[0, 1)" })
         }
     }
 }
@@ -110,12 +106,7 @@ impl DropoutMasks {
     ///
     /// # Panics
     /// If a rate is outside `[0, 1)`, the rates are for another net, or `groups == 0`.
-    pub fn sample_rates(
-        rates: &DropoutRates,
-        net: &Mlp,
-        groups: usize,
-        rng: &mut impl Rng,
-    ) -> Self {
+    pub fn sample_rates(rates: &DropoutRates, net: &Mlp, groups: usize, rng: &mut impl Rng) -> Self {
         let mut masks = Self::default();
         masks.resample_rates(rates, net, groups, rng);
         masks
@@ -134,13 +125,7 @@ impl DropoutMasks {
     ///
     /// # Panics
     /// As [`DropoutMasks::sample_rates`].
-    pub fn resample_rates(
-        &mut self,
-        rates: &DropoutRates,
-        net: &Mlp,
-        groups: usize,
-        rng: &mut impl Rng,
-    ) {
+    pub fn resample_rates(&mut self, rates: &DropoutRates, net: &Mlp, groups: usize, rng: &mut impl Rng) {
         if let Some(p) = rates.invalid() {
             panic!("DropoutMasks: dropout p = {p} outside [0, 1)");
         }
@@ -198,11 +183,7 @@ fn fill_mask(mask: &mut [f32], p: f32, scale: f32, rng: &mut impl Rng) {
     let threshold = (f64::from(p) * 65536.0).round() as u64;
     let mut bits = WyRand(rng.next_u64());
     let unit = |word: u64, i: usize| {
-        if (word >> (16 * i)) & 0xffff >= threshold {
-            scale
-        } else {
-            0.0
-        }
+        if (word >> (16 * i)) & 0xffff >= threshold { scale } else { 0.0 }
     };
     let (quads, rest) = mask.as_chunks_mut::<4>();
     for quad in quads {
@@ -210,9 +191,7 @@ fn fill_mask(mask: &mut [f32], p: f32, scale: f32, rng: &mut impl Rng) {
         *quad = [unit(word, 0), unit(word, 1), unit(word, 2), unit(word, 3)];
     }
     let word = bits.next_u64();
-    rest.iter_mut()
-        .enumerate()
-        .for_each(|(i, v)| *v = unit(word, i));
+    rest.iter_mut().enumerate().for_each(|(i, v)| *v = unit(word, i));
 }
 
 /// wyrand (Wang Yi's 64-bit generator): passes BigCrush and PractRand, one multiply per word.

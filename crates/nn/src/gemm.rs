@@ -28,13 +28,7 @@ impl<'a> View<'a> {
     /// Row-major view of a contiguous `rows × cols` slice.
     pub(crate) fn new(data: &'a [f32], rows: usize, cols: usize) -> Self {
         assert!(data.len() >= rows * cols, "gemm view: slice too short");
-        Self {
-            data,
-            rows,
-            cols,
-            rs: cols,
-            cs: 1,
-        }
+        Self { data, rows, cols, rs: cols, cs: 1 }
     }
 
     /// Row-major view of a whole matrix.
@@ -44,13 +38,7 @@ impl<'a> View<'a> {
 
     /// The transpose, by swapping strides.
     pub(crate) fn t(self) -> Self {
-        Self {
-            data: self.data,
-            rows: self.cols,
-            cols: self.rows,
-            rs: self.cs,
-            cs: self.rs,
-        }
+        Self { data: self.data, rows: self.cols, cols: self.rows, rs: self.cs, cs: self.rs }
     }
 }
 
@@ -151,15 +139,11 @@ mod tests {
     /// Round to nearest even at bf16 (the kernel's rounding; no denormals or NaN here).
     fn bf16(v: f32) -> f64 {
         let bits = v.to_bits();
-        f64::from(f32::from_bits(
-            (bits + 0x7fff + ((bits >> 16) & 1)) & 0xffff_0000,
-        ))
+        f64::from(f32::from_bits((bits + 0x7fff + ((bits >> 16) & 1)) & 0xffff_0000))
     }
 
     fn values(n: usize, seed: u32) -> Vec<f32> {
-        (0..n as u32)
-            .map(|i| ((i.wrapping_mul(2_654_435_761) ^ seed) % 2001) as f32 / 1000.0 - 1.0)
-            .collect()
+        (0..n as u32).map(|i| ((i.wrapping_mul(2_654_435_761) ^ seed) % 2001) as f32 / 1000.0 - 1.0).collect()
     }
 
     /// Every packing path (plain and transposed operands, widths that are no multiple of a
@@ -176,18 +160,11 @@ mod tests {
             // a as itself and as the transpose of a k × m matrix; b likewise.
             let a_t: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
             let b_t: Vec<f32> = (0..n * k).map(|i| b[(i % k) * n + i / k]).collect();
-            let views = [
-                (View::new(&a, m, k), View::new(&b, k, n)),
-                (View::new(&a_t, k, m).t(), View::new(&b_t, n, k).t()),
-            ];
+            let views = [(View::new(&a, m, k), View::new(&b, k, n)), (View::new(&a_t, k, m).t(), View::new(&b_t, n, k).t())];
             for (va, vb) in views {
                 for beta in [0.0, 1.0] {
                     let old = values(m * n, 3);
-                    let mut c = if beta == 0.0 {
-                        vec![f32::NAN; m * n]
-                    } else {
-                        old.clone()
-                    };
+                    let mut c = if beta == 0.0 { vec![f32::NAN; m * n] } else { old.clone() };
                     matmul_at(Precision::Bf16, va, vb, beta, &mut c);
                     for i in 0..m {
                         for j in 0..n {
@@ -199,10 +176,7 @@ mod tests {
                             }
                             exact += f64::from(beta * old[i * n + j]);
                             let got = f64::from(c[i * n + j]);
-                            assert!(
-                                (got - exact).abs() <= 1e-6 * (size + 1.0),
-                                "{m}x{k}x{n} beta {beta} ({i}, {j}): {got} vs {exact}"
-                            );
+                            assert!((got - exact).abs() <= 1e-6 * (size + 1.0), "{m}x{k}x{n} beta {beta} ({i}, {j}): {got} vs {exact}");
                         }
                     }
                 }
@@ -216,13 +190,7 @@ mod tests {
         for (m, k, n) in [(64, 200, 1), (64, 12, 200), (64, 200, 15)] {
             let (a, b) = (values(m * k, 4), values(k * n, 5));
             let (mut c16, mut c32) = (vec![0.0; m * n], vec![0.0; m * n]);
-            matmul_at(
-                Precision::Bf16,
-                View::new(&a, m, k),
-                View::new(&b, k, n),
-                0.0,
-                &mut c16,
-            );
+            matmul_at(Precision::Bf16, View::new(&a, m, k), View::new(&b, k, n), 0.0, &mut c16);
             matmul(View::new(&a, m, k), View::new(&b, k, n), 0.0, &mut c32);
             assert_eq!(c16, c32, "{m}x{k}x{n}");
         }

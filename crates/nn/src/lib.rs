@@ -51,10 +51,7 @@ pub use adam::{Adam, FlatAdam};
 pub use concrete::{ConcreteDropout, ConcreteSpec, RelaxedMasks};
 pub use dropout::{DropoutMasks, DropoutRates, DropoutSpec};
 pub use error::NnError;
-pub use io::{
-    NamedTensor, TensorMap, from_safetensors_bytes, load_safetensors, save_safetensors,
-    to_safetensors_bytes,
-};
+pub use io::{NamedTensor, TensorMap, from_safetensors_bytes, load_safetensors, save_safetensors, to_safetensors_bytes};
 pub use matrix::Matrix;
 pub use mlp::{Grads, Linear, Mlp, MlpSpec, PAR_MIN_ROWS, Tape};
 pub use precision::{NO_AMX_ENV, Precision, amx_available};

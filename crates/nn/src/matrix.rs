@@ -16,11 +16,7 @@ pub struct Matrix {
 impl Matrix {
     /// A `rows × cols` matrix of zeros.
     pub fn zeros(rows: usize, cols: usize) -> Self {
-        Self {
-            rows,
-            cols,
-            data: vec![0.0; rows * cols],
-        }
+        Self { rows, cols, data: vec![0.0; rows * cols] }
     }
 
     /// Wraps `data` as a `rows × cols` matrix.
@@ -28,12 +24,7 @@ impl Matrix {
     /// # Panics
     /// If `data.len() != rows * cols` (a programmer error, not an input error).
     pub fn from_vec(rows: usize, cols: usize, data: Vec<f32>) -> Self {
-        assert_eq!(
-            data.len(),
-            rows * cols,
-            "Matrix::from_vec: {rows}x{cols} needs {} values",
-            rows * cols
-        );
+        assert_eq!(data.len(), rows * cols, "Matrix::from_vec: {rows}x{cols} needs {} values", rows * cols);
         Self { rows, cols, data }
     }
 

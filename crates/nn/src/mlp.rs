@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::dropout::DropoutMasks;
 use crate::error::NnError;
 use crate::gemm::{Prepared, View, matmul_at};
-use crate::io::{NamedTensor, TensorMap};
+use crate::io::{NamedTensor, TensorMap, join_key, layer_name, lookup};
 use crate::matrix::Matrix;
 use crate::precision::Precision;
 
@@ -47,24 +47,12 @@ pub struct MlpSpec {
 impl MlpSpec {
     /// rlkit's defaults for a net of the given shape (hidden bias 0.1, `last_init` 3e-3).
     pub fn rlkit(input: usize, hidden: Vec<usize>, output: usize) -> Self {
-        Self {
-            input,
-            hidden,
-            output,
-            hidden_bias: 0.1,
-            last_init: 3e-3,
-        }
+        Self { input, hidden, output, hidden_bias: 0.1, last_init: 3e-3 }
     }
 
     /// Checks that every width is positive and the init values are finite, `last_init >= 0`.
     pub fn check(&self) -> Result<(), NnError> {
-        let invalid = |field, value: String, allowed| {
-            Err(NnError::Invalid {
-                field,
-                value,
-                allowed,
-            })
-        };
+        let invalid = |field, value: String, allowed| Err(NnError::Invalid { field, value, allowed });
         if self.input == 0 {
             return invalid("mlp.input", self.input.to_string(), ">= 1");
         }
@@ -75,11 +63,7 @@ impl MlpSpec {
             return invalid("mlp.hidden", format!("{:?}", self.hidden), "widths >= 1");
         }
         if !self.hidden_bias.is_finite() {
-            return invalid(
-                "mlp.hidden_bias",
-                self.hidden_bias.to_string(),
-                "finite values",
-            );
+            return invalid("mlp.hidden_bias", self.hidden_bias.to_string(), "finite values");
         }
         if !(self.last_init.is_finite() && self.last_init >= 0.0) {
             return invalid("mlp.last_init", self.last_init.to_string(), "[0, inf)");
@@ -101,10 +85,7 @@ pub struct Linear {
 impl Linear {
     /// A layer of zeros mapping `input` to `output` features.
     pub fn zeros(input: usize, output: usize) -> Self {
-        Self {
-            weight: Matrix::zeros(output, input),
-            bias: vec![0.0; output],
-        }
+        Self { weight: Matrix::zeros(output, input), bias: vec![0.0; output] }
     }
 
     /// Input width.
@@ -174,18 +155,11 @@ fn epilogue(out: &mut [f32], bias: &[f32], act: Act<'_>) {
     let rows = out.chunks_exact_mut(bias.len());
     match act {
         Act::Linear => rows.for_each(|row| row.iter_mut().zip(bias).for_each(|(v, b)| *v += b)),
-        Act::Relu(None) => rows.for_each(|row| {
-            row.iter_mut()
-                .zip(bias)
-                .for_each(|(v, b)| *v = relu(*v + b))
-        }),
+        Act::Relu(None) => rows.for_each(|row| row.iter_mut().zip(bias).for_each(|(v, b)| *v = relu(*v + b))),
         Act::Relu(Some(g)) => {
             for (i, row) in rows.enumerate() {
                 let m = g.mask.row((g.first_row + i) / g.group_rows);
-                row.iter_mut()
-                    .zip(bias)
-                    .zip(m)
-                    .for_each(|((v, b), m)| *v = relu(*v + b) * m);
+                row.iter_mut().zip(bias).zip(m).for_each(|((v, b), m)| *v = relu(*v + b) * m);
             }
         }
     }
@@ -204,24 +178,12 @@ pub(crate) struct RelaxedPass<'a> {
 /// Backprop through a ReLU and a relaxed mask `m` in place: `dz = dh · m` where `h > 0`
 /// (`h = relu(z) · m`, so `h > 0` iff `z > 0` for `m > 0`; where `m` is 0 both sides are 0).
 /// Returns d loss / d logit `= Σ dh ⊙ relu(z) ⊙ d m / d logit = Σ dh ⊙ h ⊙ dlog`, summed in f64.
-fn relu_backward_relaxed(
-    dh: &mut Matrix,
-    h: &Matrix,
-    mask: &Matrix,
-    dlog: &Matrix,
-    mut bias_grad: Option<&mut [f32]>,
-) -> f64 {
-    assert_eq!(
-        mask.shape(),
-        h.shape(),
-        "backward: relaxed masks must be per row"
-    );
+fn relu_backward_relaxed(dh: &mut Matrix, h: &Matrix, mask: &Matrix, dlog: &Matrix, mut bias_grad: Option<&mut [f32]>) -> f64 {
+    assert_eq!(mask.shape(), h.shape(), "backward: relaxed masks must be per row");
     let n = dh.cols;
     let mut grad_logit = 0.0;
     let rows = dh.data.chunks_exact_mut(n).zip(h.data.chunks_exact(n));
-    for ((d_row, h_row), (m_row, f_row)) in
-        rows.zip(mask.data.chunks_exact(n).zip(dlog.data.chunks_exact(n)))
-    {
+    for ((d_row, h_row), (m_row, f_row)) in rows.zip(mask.data.chunks_exact(n).zip(dlog.data.chunks_exact(n))) {
         let mut row_sum = 0.0f32;
         for (j, d) in d_row.iter_mut().enumerate() {
             row_sum += *d * h_row[j] * f_row[j];
@@ -250,12 +212,7 @@ fn relu_backward_scaled(dh: &mut Matrix, h: &Matrix, scale: f32, bias_grad: Opti
                 }
             }
         }
-        None => rows.for_each(|(d_row, h_row)| {
-            d_row
-                .iter_mut()
-                .zip(h_row)
-                .for_each(|(d, &h)| through(d, h))
-        }),
+        None => rows.for_each(|(d_row, h_row)| d_row.iter_mut().zip(h_row).for_each(|(d, &h)| through(d, h))),
     }
 }
 
@@ -325,15 +282,8 @@ pub struct Grads {
 impl Grads {
     /// Zero gradients shaped like `net`.
     pub fn zeros_like(net: &Mlp) -> Self {
-        let layers = net
-            .layers
-            .iter()
-            .map(|l| Linear::zeros(l.input_dim(), l.output_dim()))
-            .collect();
-        Self {
-            layers,
-            scratch: Default::default(),
-        }
+        let layers = net.layers.iter().map(|l| Linear::zeros(l.input_dim(), l.output_dim())).collect();
+        Self { layers, scratch: Default::default() }
     }
 
     /// Sets every gradient to zero (before accumulating a new batch).
@@ -343,14 +293,12 @@ impl Grads {
 
     /// Clamps every gradient elementwise to `[-limit, limit]` (rlkit's gradient clipping).
     pub fn clamp(&mut self, limit: f32) {
-        self.values_mut()
-            .for_each(|v| v.iter_mut().for_each(|g| *g = g.clamp(-limit, limit)));
+        self.values_mut().for_each(|v| v.iter_mut().for_each(|g| *g = g.clamp(-limit, limit)));
     }
 
     /// Multiplies every gradient by `s` (e.g. `1/U` after summing U stochastic passes).
     pub fn scale(&mut self, s: f32) {
-        self.values_mut()
-            .for_each(|v| v.iter_mut().for_each(|g| *g *= s));
+        self.values_mut().for_each(|v| v.iter_mut().for_each(|g| *g *= s));
     }
 
     /// Every gradient slice, in checkpoint order.
@@ -383,30 +331,16 @@ impl Mlp {
     /// output weights and biases are uniform in `±spec.last_init`. Values are drawn layer by
     /// layer, weights (row-major) before biases.
     pub fn new(spec: &MlpSpec, rng: &mut impl Rng) -> Self {
-        let widths: Vec<usize> = std::iter::once(spec.input)
-            .chain(spec.hidden.iter().copied())
-            .chain([spec.output])
-            .collect();
+        let widths: Vec<usize> = std::iter::once(spec.input).chain(spec.hidden.iter().copied()).chain([spec.output]).collect();
         let last = widths.len() - 2;
         let layers = widths
             .windows(2)
             .enumerate()
             .map(|(l, w)| {
                 let mut layer = Linear::zeros(w[0], w[1]);
-                let (bound, bias) = if l == last {
-                    (spec.last_init, None)
-                } else {
-                    (1.0 / (w[1] as f32).sqrt(), Some(spec.hidden_bias))
-                };
-                layer
-                    .weight
-                    .data
-                    .iter_mut()
-                    .for_each(|v| *v = uniform(rng, bound));
-                layer
-                    .bias
-                    .iter_mut()
-                    .for_each(|v| *v = bias.unwrap_or_else(|| uniform(rng, bound)));
+                let (bound, bias) = if l == last { (spec.last_init, None) } else { (1.0 / (w[1] as f32).sqrt(), Some(spec.hidden_bias)) };
+                layer.weight.data.iter_mut().for_each(|v| *v = uniform(rng, bound));
+                layer.bias.iter_mut().for_each(|v| *v = bias.unwrap_or_else(|| uniform(rng, bound)));
                 layer
             })
             .collect();
@@ -415,10 +349,7 @@ impl Mlp {
 
     /// A net of the given layers (hidden ones, then the output layer), at fp32.
     pub fn from_layers(layers: Vec<Linear>) -> Self {
-        Self {
-            layers,
-            precision: Precision::F32,
-        }
+        Self { layers, precision: Precision::F32 }
     }
 
     /// The same net with its products at `precision` ([`Mlp::set_precision`]).
@@ -458,18 +389,12 @@ impl Mlp {
 
     /// Widths of the hidden layers, first to last.
     pub fn hidden_dims(&self) -> Vec<usize> {
-        self.layers[..self.layers.len() - 1]
-            .iter()
-            .map(Linear::output_dim)
-            .collect()
+        self.layers[..self.layers.len() - 1].iter().map(Linear::output_dim).collect()
     }
 
     /// Number of parameters (weights and biases).
     pub fn param_count(&self) -> usize {
-        self.layers
-            .iter()
-            .map(|l| l.weight.len() + l.bias.len())
-            .sum()
+        self.layers.iter().map(|l| l.weight.len() + l.bias.len()).sum()
     }
 
     /// Forward pass that records activations in `tape`; returns `tape.output()`.
@@ -480,19 +405,10 @@ impl Mlp {
     /// # Panics
     /// On shape mismatches (programmer errors): `x.cols != input_dim()`, masks for another net,
     /// or a batch not divisible into the masks' groups.
-    pub fn forward<'t>(
-        &self,
-        x: &Matrix,
-        dropout: Option<&DropoutMasks>,
-        tape: &'t mut Tape,
-    ) -> &'t Matrix {
+    pub fn forward<'t>(&self, x: &Matrix, dropout: Option<&DropoutMasks>, tape: &'t mut Tape) -> &'t Matrix {
         self.check_input(x, dropout);
         let n_hidden = self.layers.len() - 1;
-        let Tape {
-            record: tape,
-            prepared,
-            ..
-        } = tape;
+        let Tape { record: tape, prepared, .. } = tape;
         self.prepare(prepared);
         tape.input.resize(x.rows, x.cols);
         tape.input.data.copy_from_slice(&x.data);
@@ -505,22 +421,12 @@ impl Mlp {
             out.resize(x.rows, self.layers[l].output_dim());
             let mask = group_mask(dropout, l, x.rows, 0);
             self.layers[l].apply(View::of(input), &prepared[l], &mut out.data, Act::Relu(mask));
-            tape.scales
-                .push(dropout.map_or(1.0, |d| d.layer_scale(l)));
+            tape.scales.push(dropout.map_or(1.0, |d| d.layer_scale(l)));
         }
         tape.relaxed = dropout.is_some_and(|d| d.relaxed);
-        let input = if n_hidden == 0 {
-            &tape.input
-        } else {
-            &tape.hidden[n_hidden - 1]
-        };
+        let input = if n_hidden == 0 { &tape.input } else { &tape.hidden[n_hidden - 1] };
         tape.output.resize(x.rows, self.output_dim());
-        self.layers[n_hidden].apply(
-            View::of(input),
-            &prepared[n_hidden],
-            &mut tape.output.data,
-            Act::Linear,
-        );
+        self.layers[n_hidden].apply(View::of(input), &prepared[n_hidden], &mut tape.output.data, Act::Linear);
         &tape.output
     }
 
@@ -532,33 +438,15 @@ impl Mlp {
     ///
     /// # Panics
     /// When `tape` was not recorded by this net or `grad_out`/`grads` have other shapes.
-    pub fn backward(
-        &self,
-        tape: &Tape,
-        grad_out: &Matrix,
-        grads: &mut Grads,
-        grad_input: Option<&mut Matrix>,
-    ) {
-        assert!(
-            !tape.record.relaxed,
-            "backward: a pass with relaxed masks needs ConcreteDropout::backward"
-        );
+    pub fn backward(&self, tape: &Tape, grad_out: &Matrix, grads: &mut Grads, grad_input: Option<&mut Matrix>) {
+        assert!(!tape.record.relaxed, "backward: a pass with relaxed masks needs ConcreteDropout::backward");
         self.backward_params(tape, grad_out, grads, grad_input, None);
     }
 
     /// [`Mlp::backward`] for a pass with relaxed masks: each ReLU backward multiplies by the
     /// mask's values, and every relaxed layer's logit gradient goes to `relaxed.grad_logit`.
-    pub(crate) fn backward_relaxed(
-        &self,
-        tape: &Tape,
-        grad_out: &Matrix,
-        grads: &mut Grads,
-        relaxed: RelaxedPass<'_>,
-    ) {
-        assert!(
-            tape.record.relaxed,
-            "backward_relaxed: the pass had no relaxed masks"
-        );
+    pub(crate) fn backward_relaxed(&self, tape: &Tape, grad_out: &Matrix, grads: &mut Grads, relaxed: RelaxedPass<'_>) {
+        assert!(tape.record.relaxed, "backward_relaxed: the pass had no relaxed masks");
         self.backward_params(tape, grad_out, grads, None, Some(relaxed));
     }
 
@@ -571,11 +459,7 @@ impl Mlp {
         grad_input: Option<&mut Matrix>,
         relaxed: Option<RelaxedPass<'_>>,
     ) {
-        assert_eq!(
-            grads.layers.len(),
-            self.layers.len(),
-            "backward: grads belong to another net"
-        );
+        assert_eq!(grads.layers.len(), self.layers.len(), "backward: grads belong to another net");
         let Grads { layers, scratch } = grads;
         self.backprop(&tape.record, grad_out, Some(layers), grad_input, scratch, relaxed);
     }
@@ -587,10 +471,7 @@ impl Mlp {
     /// # Panics
     /// As [`Mlp::backward`].
     pub fn backward_input(&self, tape: &mut Tape, grad_out: &Matrix, grad_input: &mut Matrix) {
-        assert!(
-            !tape.record.relaxed,
-            "backward_input: a pass with relaxed masks has no input-only backward"
-        );
+        assert!(!tape.record.relaxed, "backward_input: a pass with relaxed masks has no input-only backward");
         let Tape { record, blocks, .. } = tape;
         self.backprop(record, grad_out, None, Some(grad_input), blocks, None);
     }
@@ -608,43 +489,19 @@ impl Mlp {
     ) {
         let n_layers = self.layers.len();
         let rows = tape.input.rows;
-        assert_eq!(
-            tape.hidden.len() + 1,
-            n_layers,
-            "backward: tape was recorded by another net"
-        );
-        assert_eq!(
-            tape.input.cols,
-            self.input_dim(),
-            "backward: tape was recorded by another net"
-        );
-        assert_eq!(
-            grad_out.shape(),
-            tape.output.shape(),
-            "backward: grad_out must match the output's shape"
-        );
+        assert_eq!(tape.hidden.len() + 1, n_layers, "backward: tape was recorded by another net");
+        assert_eq!(tape.input.cols, self.input_dim(), "backward: tape was recorded by another net");
+        assert_eq!(grad_out.shape(), tape.output.shape(), "backward: grad_out must match the output's shape");
         let [dz, dh] = scratch;
         if let Some(p) = params.as_deref_mut() {
             add_col_sums(grad_out, &mut p[n_layers - 1].bias);
         }
         for l in (0..n_layers).rev() {
-            let dz_view = if l == n_layers - 1 {
-                View::of(grad_out)
-            } else {
-                View::of(dz)
-            };
-            let a_prev = if l == 0 {
-                &tape.input
-            } else {
-                &tape.hidden[l - 1]
-            };
+            let dz_view = if l == n_layers - 1 { View::of(grad_out) } else { View::of(dz) };
+            let a_prev = if l == 0 { &tape.input } else { &tape.hidden[l - 1] };
             let weight = &self.layers[l].weight;
             if let Some(p) = params.as_deref_mut() {
-                assert_eq!(
-                    p[l].weight.shape(),
-                    weight.shape(),
-                    "backward: grads belong to another net"
-                );
+                assert_eq!(p[l].weight.shape(), weight.shape(), "backward: grads belong to another net");
                 let dw = &mut p[l].weight.data;
                 matmul_at(self.precision, dz_view.t(), View::of(a_prev), 1.0, dw);
             }
@@ -679,19 +536,11 @@ impl Mlp {
     ///
     /// # Panics
     /// As [`Mlp::forward`].
-    pub fn predict(
-        &self,
-        x: &Matrix,
-        dropout: Option<&DropoutMasks>,
-        out: &mut Matrix,
-        scratch: &mut Tape,
-    ) {
+    pub fn predict(&self, x: &Matrix, dropout: Option<&DropoutMasks>, out: &mut Matrix, scratch: &mut Tape) {
         self.check_input(x, dropout);
         out.resize(x.rows, self.output_dim());
         self.prepare(&mut scratch.prepared);
-        let Tape {
-            blocks, prepared, ..
-        } = scratch;
+        let Tape { blocks, prepared, .. } = scratch;
         self.predict_rows(x, 0..x.rows, dropout, prepared, &mut out.data, blocks);
     }
 
@@ -701,25 +550,12 @@ impl Mlp {
     ///
     /// # Panics
     /// As [`Mlp::forward`].
-    pub fn predict_par(
-        &self,
-        x: &Matrix,
-        dropout: Option<&DropoutMasks>,
-        out: &mut Matrix,
-        scratch: &mut Tape,
-    ) {
+    pub fn predict_par(&self, x: &Matrix, dropout: Option<&DropoutMasks>, out: &mut Matrix, scratch: &mut Tape) {
         self.check_input(x, dropout);
         out.resize(x.rows, self.output_dim());
-        let parts = rayon::current_num_threads()
-            .min(x.rows / PAR_MIN_ROWS)
-            .max(1);
+        let parts = rayon::current_num_threads().min(x.rows / PAR_MIN_ROWS).max(1);
         self.prepare(&mut scratch.prepared);
-        let Tape {
-            blocks,
-            workers,
-            prepared,
-            ..
-        } = scratch;
+        let Tape { blocks, workers, prepared, .. } = scratch;
         if parts == 1 {
             return self.predict_rows(x, 0..x.rows, dropout, prepared, &mut out.data, blocks);
         }
@@ -728,14 +564,12 @@ impl Mlp {
         let part_rows = x.rows.div_ceil(parts).next_multiple_of(PREDICT_CHUNK);
         workers.resize_with(parts, Default::default);
         let prepared = &*prepared;
-        out.data
-            .par_chunks_mut(part_rows * self.output_dim())
-            .zip(workers.par_iter_mut())
-            .enumerate()
-            .for_each(|(i, (out_part, blocks))| {
+        out.data.par_chunks_mut(part_rows * self.output_dim()).zip(workers.par_iter_mut()).enumerate().for_each(
+            |(i, (out_part, blocks))| {
                 let rows = i * part_rows..((i + 1) * part_rows).min(x.rows);
                 self.predict_rows(x, rows, dropout, prepared, out_part, blocks);
-            });
+            },
+        );
     }
 
     /// [`Mlp::predict`] for `rows` of `x` only, into `out` (those rows' outputs), with the
@@ -783,15 +617,9 @@ impl Mlp {
     pub fn soft_update_from(&mut self, src: &Mlp, tau: f32) {
         let keep = (1.0 - f64::from(tau)) as f32;
         for (dst, src) in self.layers.iter_mut().zip(&src.layers) {
-            assert_eq!(
-                dst.weight.shape(),
-                src.weight.shape(),
-                "soft_update_from: nets differ in shape"
-            );
+            assert_eq!(dst.weight.shape(), src.weight.shape(), "soft_update_from: nets differ in shape");
             for (d, s) in dst.params_mut().into_iter().zip(src.params()) {
-                d.iter_mut()
-                    .zip(s)
-                    .for_each(|(d, s)| *d = *d * keep + s * tau);
+                d.iter_mut().zip(s).for_each(|(d, s)| *d = *d * keep + s * tau);
             }
         }
     }
@@ -809,32 +637,13 @@ impl Mlp {
     }
 
     fn check_input(&self, x: &Matrix, dropout: Option<&DropoutMasks>) {
-        assert_eq!(
-            x.cols,
-            self.input_dim(),
-            "Mlp: input has {} columns, net takes {}",
-            x.cols,
-            self.input_dim()
-        );
+        assert_eq!(x.cols, self.input_dim(), "Mlp: input has {} columns, net takes {}", x.cols, self.input_dim());
         if let Some(d) = dropout {
-            assert_eq!(
-                d.layer_count(),
-                self.layers.len() - 1,
-                "Mlp: dropout masks were sampled for another net"
-            );
-            assert!(
-                x.rows.is_multiple_of(d.groups()),
-                "Mlp: {} rows do not split into {} mask groups",
-                x.rows,
-                d.groups()
-            );
+            assert_eq!(d.layer_count(), self.layers.len() - 1, "Mlp: dropout masks were sampled for another net");
+            assert!(x.rows.is_multiple_of(d.groups()), "Mlp: {} rows do not split into {} mask groups", x.rows, d.groups());
             for (l, layer) in self.layers.iter().take(self.layers.len() - 1).enumerate() {
                 if let Some(m) = d.layer(l) {
-                    assert_eq!(
-                        m.cols,
-                        layer.output_dim(),
-                        "Mlp: dropout masks were sampled for another net"
-                    );
+                    assert_eq!(m.cols, layer.output_dim(), "Mlp: dropout masks were sampled for another net");
                 }
             }
         }
@@ -842,37 +651,10 @@ impl Mlp {
 }
 
 /// The mask of hidden layer `l` for a block starting at batch row `first_row`.
-fn group_mask(
-    dropout: Option<&DropoutMasks>,
-    l: usize,
-    batch_rows: usize,
-    first_row: usize,
-) -> Option<GroupMask<'_>> {
+fn group_mask(dropout: Option<&DropoutMasks>, l: usize, batch_rows: usize, first_row: usize) -> Option<GroupMask<'_>> {
     let d = dropout?;
     let mask = d.layer(l)?;
-    Some(GroupMask {
-        mask,
-        group_rows: (batch_rows / d.groups()).max(1),
-        first_row,
-    })
-}
-
-/// Checkpoint name of layer `l` of `n`: rlkit's `fc{l}` for hidden layers, `last_fc` at the end.
-fn layer_name(l: usize, n: usize) -> String {
-    if l + 1 == n {
-        "last_fc".to_owned()
-    } else {
-        format!("fc{l}")
-    }
-}
-
-/// `prefix.name`, or `name` alone for an empty prefix.
-pub(crate) fn join_key(prefix: &str, name: &str) -> String {
-    if prefix.is_empty() {
-        name.to_owned()
-    } else {
-        format!("{prefix}.{name}")
-    }
+    Some(GroupMask { mask, group_rows: (batch_rows / d.groups()).max(1), first_row })
 }
 
 /// Named weight/bias tensors of a layer stack (shared by [`Mlp`] and Adam's moments).
@@ -884,51 +666,17 @@ pub(crate) fn linear_tensors<'a>(layers: &'a [Linear], prefix: &str) -> Vec<Name
         .flat_map(|(l, layer)| {
             let base = join_key(prefix, &layer_name(l, n));
             [
-                NamedTensor {
-                    name: format!("{base}.weight"),
-                    shape: layer.weight.shape().to_vec(),
-                    data: &layer.weight.data,
-                },
-                NamedTensor {
-                    name: format!("{base}.bias"),
-                    shape: vec![layer.bias.len()],
-                    data: &layer.bias,
-                },
+                NamedTensor { name: format!("{base}.weight"), shape: layer.weight.shape().to_vec(), data: &layer.weight.data },
+                NamedTensor { name: format!("{base}.bias"), shape: vec![layer.bias.len()], data: &layer.bias },
             ]
         })
         .collect()
 }
 
 /// Loads a layer stack named as by [`linear_tensors`], checking all shapes first.
-pub(crate) fn load_linears(
-    layers: &mut [Linear],
-    prefix: &str,
-    tensors: &TensorMap,
-) -> Result<(), NnError> {
-    let found: Vec<&[f32]> = linear_tensors(layers, prefix)
-        .iter()
-        .map(|t| lookup(tensors, &t.name, &t.shape))
-        .collect::<Result<_, _>>()?;
+pub(crate) fn load_linears(layers: &mut [Linear], prefix: &str, tensors: &TensorMap) -> Result<(), NnError> {
+    let found: Vec<&[f32]> = linear_tensors(layers, prefix).iter().map(|t| lookup(tensors, &t.name, &t.shape)).collect::<Result<_, _>>()?;
     let dst = layers.iter_mut().flat_map(Linear::params_mut);
     dst.zip(found).for_each(|(d, s)| d.copy_from_slice(s));
     Ok(())
-}
-
-/// The values of tensor `name`, which must have `shape`.
-pub(crate) fn lookup<'m>(
-    tensors: &'m TensorMap,
-    name: &str,
-    shape: &[usize],
-) -> Result<&'m [f32], NnError> {
-    let (found, data) = tensors.get(name).ok_or_else(|| NnError::Missing {
-        name: name.to_owned(),
-    })?;
-    if found != shape || data.len() != shape.iter().product::<usize>() {
-        return Err(NnError::Shape {
-            name: name.to_owned(),
-            expected: shape.to_vec(),
-            found: found.clone(),
-        });
-    }
-    Ok(data)
 }

@@ -2,9 +2,7 @@
 
 mod common;
 
-use coadapt_nn::{
-    Adam, FlatAdam, Grads, Mlp, NnError, from_safetensors_bytes, to_safetensors_bytes,
-};
+use coadapt_nn::{Adam, FlatAdam, Grads, Mlp, NnError, from_safetensors_bytes, to_safetensors_bytes};
 use common::*;
 
 /// Two steps of torch's Adam, written out in f64 for one parameter.
@@ -28,18 +26,13 @@ fn set_grads(grads: &mut Grads, step: usize) {
     for layer in &mut grads.layers {
         for v in layer.weight.data.iter_mut().chain(layer.bias.iter_mut()) {
             k += 1;
-            *v = ((k * 7 + step * 3) % 11) as f32
-                * 10f32.powi((k % 5) as i32 - 3)
-                * if k % 2 == 0 { 1.0 } else { -1.0 };
+            *v = ((k * 7 + step * 3) % 11) as f32 * 10f32.powi((k % 5) as i32 - 3) * if k % 2 == 0 { 1.0 } else { -1.0 };
         }
     }
 }
 
 fn values(net: &Mlp) -> Vec<f32> {
-    net.layers
-        .iter()
-        .flat_map(|l| l.weight.data.iter().chain(&l.bias).copied())
-        .collect()
+    net.layers.iter().flat_map(|l| l.weight.data.iter().chain(&l.bias).copied()).collect()
 }
 
 #[test]
@@ -57,26 +50,16 @@ fn two_adam_steps_match_hand_computed_formulas() {
     let g1v: Vec<f32> = values_of(&g1);
     let g2v: Vec<f32> = values_of(&g2);
     for (i, got) in values(&net).iter().enumerate() {
-        let want = adam_by_hand(
-            f64::from(start[i]),
-            [f64::from(g1v[i]), f64::from(g2v[i])],
-            3e-4,
-        );
+        let want = adam_by_hand(f64::from(start[i]), [f64::from(g1v[i]), f64::from(g2v[i])], 3e-4);
         // f32 parameters: one rounding of p (~6e-8 relative) plus the step's own error.
         let tol = 1e-7 * want.abs() + 1e-9;
-        assert!(
-            (f64::from(*got) - want).abs() <= tol,
-            "param {i}: {got} vs hand {want}"
-        );
+        assert!((f64::from(*got) - want).abs() <= tol, "param {i}: {got} vs hand {want}");
         assert_ne!(*got, start[i], "param {i} did not move");
     }
 }
 
 fn values_of(g: &Grads) -> Vec<f32> {
-    g.layers
-        .iter()
-        .flat_map(|l| l.weight.data.iter().chain(&l.bias).copied())
-        .collect()
+    g.layers.iter().flat_map(|l| l.weight.data.iter().chain(&l.bias).copied()).collect()
 }
 
 #[test]
@@ -126,8 +109,7 @@ fn adam_state_round_trips_through_safetensors_exactly() {
 fn adam_step_count_beyond_f32_precision_is_stored_exactly() {
     let net = small_net(2, &[], 1, 4);
     let adam = Adam::new(&net, 1e-3);
-    let mut map =
-        from_safetensors_bytes(&to_safetensors_bytes(&adam.named_tensors("opt")).unwrap()).unwrap();
+    let mut map = from_safetensors_bytes(&to_safetensors_bytes(&adam.named_tensors("opt")).unwrap()).unwrap();
     // 2^24 + 1 = 16 777 217 is not representable in one f32; as [hi, lo] words it is.
     map.insert("opt.step".into(), (vec![2], vec![1.0, 1.0]));
     let mut loaded = Adam::new(&net, 1e-3);
@@ -139,34 +121,18 @@ fn adam_step_count_beyond_f32_precision_is_stored_exactly() {
 fn adam_load_rejects_bad_step_words_and_wrong_shapes_without_changing_state() {
     let net = small_net(2, &[3], 1, 5);
     let adam = Adam::new(&net, 1e-3);
-    let good =
-        from_safetensors_bytes(&to_safetensors_bytes(&adam.named_tensors("opt")).unwrap()).unwrap();
+    let good = from_safetensors_bytes(&to_safetensors_bytes(&adam.named_tensors("opt")).unwrap()).unwrap();
 
     let mut bad_step = good.clone();
     bad_step.insert("opt.step".into(), (vec![2], vec![0.0, -3.5]));
     let mut target = Adam::new(&net, 1e-3);
-    assert!(matches!(
-        target.load_named("opt", &bad_step),
-        Err(NnError::Invalid {
-            field: "adam.step",
-            ..
-        })
-    ));
+    assert!(matches!(target.load_named("opt", &bad_step), Err(NnError::Invalid { field: "adam.step", .. })));
 
     let mut bad_shape = good.clone();
-    bad_shape.insert(
-        "opt.exp_avg_sq.fc0.weight".into(),
-        (vec![2, 3], vec![0.5; 6]),
-    );
+    bad_shape.insert("opt.exp_avg_sq.fc0.weight".into(), (vec![2, 3], vec![0.5; 6]));
     bad_shape.insert("opt.exp_avg.fc0.weight".into(), (vec![3, 2], vec![0.5; 6]));
-    assert!(matches!(
-        target.load_named("opt", &bad_shape),
-        Err(NnError::Shape { .. })
-    ));
-    assert_eq!(
-        target, adam,
-        "a failed load must leave the optimiser unchanged"
-    );
+    assert!(matches!(target.load_named("opt", &bad_shape), Err(NnError::Shape { .. })));
+    assert_eq!(target, adam, "a failed load must leave the optimiser unchanged");
 }
 
 /// `FlatAdam` (concrete dropout's logits) is Adam's update on a flat vector, bit for bit.

@@ -16,9 +16,7 @@
 
 mod common;
 
-use coadapt_nn::{
-    DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape, amx_available,
-};
+use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape, amx_available};
 use common::*;
 
 /// Error bounds of a bf16 result, relative to the fp32 result's rms.
@@ -30,31 +28,16 @@ struct Tolerance {
 }
 
 /// The forward output (see the top of the file).
-const OUTPUT: Tolerance = Tolerance {
-    rms: 5e-3,
-    max: 2e-2,
-};
+const OUTPUT: Tolerance = Tolerance { rms: 5e-3, max: 2e-2 };
 /// Every gradient: ReLU flips make them uneven (see the top of the file).
-const GRADIENT: Tolerance = Tolerance {
-    rms: 1e-1,
-    max: 1.0,
-};
+const GRADIENT: Tolerance = Tolerance { rms: 1e-1, max: 1.0 };
 
 /// Output, every parameter gradient and the input gradient of one forward and backward.
-fn pass(
-    net: &Mlp,
-    x: &Matrix,
-    g: &Matrix,
-    masks: Option<&DropoutMasks>,
-) -> Vec<(String, Vec<f32>)> {
-    let (mut tape, mut grads, mut grad_x) =
-        (Tape::new(), Grads::zeros_like(net), Matrix::default());
+fn pass(net: &Mlp, x: &Matrix, g: &Matrix, masks: Option<&DropoutMasks>) -> Vec<(String, Vec<f32>)> {
+    let (mut tape, mut grads, mut grad_x) = (Tape::new(), Grads::zeros_like(net), Matrix::default());
     let out = net.forward(x, masks, &mut tape).data.clone();
     net.backward(&tape, g, &mut grads, Some(&mut grad_x));
-    let mut all = vec![
-        ("output".to_owned(), out),
-        ("input grad".to_owned(), grad_x.data),
-    ];
+    let mut all = vec![("output".to_owned(), out), ("input grad".to_owned(), grad_x.data)];
     for (l, layer) in grads.layers.iter().enumerate() {
         all.push((format!("layer {l} weight grad"), layer.weight.data.clone()));
         all.push((format!("layer {l} bias grad"), layer.bias.clone()));
@@ -67,21 +50,11 @@ fn assert_bf16_close(what: &str, got: &[f32], want: &[f32], tol: &Tolerance) -> 
     let n = want.len() as f64;
     let ms = |v: &mut dyn Iterator<Item = f64>| v.map(|e| e * e).sum::<f64>() / n;
     let scale = ms(&mut want.iter().map(|&v| f64::from(v))).sqrt();
-    assert!(
-        scale > 0.0,
-        "{what}: the reference is all zeros; the check would be vacuous"
-    );
-    let errs: Vec<f64> = got
-        .iter()
-        .zip(want)
-        .map(|(a, b)| f64::from(a - b).abs() / scale)
-        .collect();
+    assert!(scale > 0.0, "{what}: the reference is all zeros; the check would be vacuous");
+    let errs: Vec<f64> = got.iter().zip(want).map(|(a, b)| f64::from(a - b).abs() / scale).collect();
     let rms = ms(&mut errs.iter().copied()).sqrt();
     let max = errs.iter().fold(0.0f64, |m, &e| m.max(e));
-    assert!(
-        rms <= tol.rms && max <= tol.max,
-        "{what}: rms error {rms:e}, max {max:e} of rms"
-    );
+    assert!(rms <= tol.rms && max <= tol.max, "{what}: rms error {rms:e}, max {max:e} of rms");
     rms
 }
 
@@ -96,34 +69,21 @@ fn check_against_fp32(net: &Mlp, masks: Option<&DropoutMasks>, seed: u64) {
         total += assert_bf16_close(what, got, want, if i == 0 { &OUTPUT } else { &GRADIENT });
     }
     if amx_available() {
-        assert!(
-            total > 0.0,
-            "bf16 gave the fp32 results exactly: it did not run"
-        );
+        assert!(total > 0.0, "bf16 gave the fp32 results exactly: it did not run");
     } else {
-        assert_eq!(
-            bf16, reference,
-            "without AMX, Bf16 must be the fp32 path exactly"
-        );
+        assert_eq!(bf16, reference, "without AMX, Bf16 must be the fp32 path exactly");
     }
 }
 
 #[test]
 fn q_net_forward_and_backward_stay_within_bf16_tolerance_of_fp32() {
-    check_against_fp32(
-        &Mlp::new(&MlpSpec::rlkit(29, vec![200; 3], 1), &mut rng(1)),
-        None,
-        2,
-    );
+    check_against_fp32(&Mlp::new(&MlpSpec::rlkit(29, vec![200; 3], 1), &mut rng(1)), None, 2);
 }
 
 #[test]
 fn policy_with_per_sample_dropout_stays_within_bf16_tolerance_of_fp32() {
     let net = small_net(23, &[200, 200, 200], 12, 3);
-    let spec = DropoutSpec {
-        p: 0.1,
-        last_hidden: true,
-    };
+    let spec = DropoutSpec { p: 0.1, last_hidden: true };
     let masks = DropoutMasks::sample(&spec, &net, 256, &mut rng(4));
     check_against_fp32(&net, Some(&masks), 5);
 }
@@ -134,15 +94,8 @@ fn precision_is_an_engine_setting_kept_by_copies_and_out_of_the_parameters() {
     let bf16 = net.clone().with_precision(Precision::Bf16);
     assert_eq!(bf16.layers, net.layers);
     assert_eq!(net.precision(), Precision::F32);
-    let expected = if amx_available() {
-        Precision::Bf16
-    } else {
-        Precision::F32
-    };
-    assert_eq!(
-        net.clone().with_precision(Precision::Auto).precision(),
-        expected
-    );
+    let expected = if amx_available() { Precision::Bf16 } else { Precision::F32 };
+    assert_eq!(net.clone().with_precision(Precision::Auto).precision(), expected);
     // copy_from takes the parameters only: the destination keeps its own precision.
     let mut dst = small_net(29, &[64, 64], 1, 7).with_precision(Precision::Bf16);
     dst.copy_from(&net);
@@ -152,10 +105,7 @@ fn precision_is_an_engine_setting_kept_by_copies_and_out_of_the_parameters() {
 #[test]
 fn bf16_inference_matches_forward_and_is_bit_identical_on_any_thread_count() {
     let net = small_net(29, &[200, 200, 200], 3, 8).with_precision(Precision::Bf16);
-    let spec = DropoutSpec {
-        p: 0.2,
-        last_hidden: false,
-    };
+    let spec = DropoutSpec { p: 0.2, last_hidden: false };
     for rows in [1, 7, 1300, 2 * coadapt_nn::PAR_MIN_ROWS + 3] {
         let x = random_matrix(rows, 29, 1.0, &mut rng(rows as u64));
         let masks = DropoutMasks::sample(&spec, &net, 1, &mut rng(9));
@@ -166,16 +116,10 @@ fn bf16_inference_matches_forward_and_is_bit_identical_on_any_thread_count() {
         // The bf16 layers give the same bits in blocks; the fp32 output layer (3 wide) may
         // round differently for another row count, as at fp32 (tests/predict.rs).
         for (a, b) in out.data.iter().zip(&forward.data) {
-            assert!(
-                (a - b).abs() <= 1e-6 * (1.0 + b.abs()),
-                "predict, {rows} rows: {a} vs {b}"
-            );
+            assert!((a - b).abs() <= 1e-6 * (1.0 + b.abs()), "predict, {rows} rows: {a} vs {b}");
         }
         for threads in [1, 2, 3] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             let mut par = Matrix::default();
             pool.install(|| net.predict_par(&x, Some(&masks), &mut par, &mut Tape::new()));
             assert!(par == out, "predict_par, {rows} rows, {threads} threads");

@@ -15,16 +15,11 @@ fn without_amx_bf16_is_the_fp32_path_exactly() {
     assert_eq!(Precision::Auto.resolve(), Precision::F32);
     let net = small_net(29, &[200, 200, 200], 1, 1);
     let bf16 = net.clone().with_precision(Precision::Bf16);
-    assert_eq!(
-        bf16.precision(),
-        Precision::Bf16,
-        "the setting stays; the kernel falls back"
-    );
+    assert_eq!(bf16.precision(), Precision::Bf16, "the setting stays; the kernel falls back");
     let x = random_matrix(256, 29, 1.0, &mut rng(2));
     let g = random_matrix(256, 1, 1.0, &mut rng(3));
     let run = |net: &coadapt_nn::Mlp| {
-        let (mut tape, mut grads, mut gx) =
-            (Tape::new(), Grads::zeros_like(net), Matrix::default());
+        let (mut tape, mut grads, mut gx) = (Tape::new(), Grads::zeros_like(net), Matrix::default());
         let out = net.forward(&x, None, &mut tape).clone();
         net.backward(&tape, &g, &mut grads, Some(&mut gx));
         let mut pred = Matrix::default();

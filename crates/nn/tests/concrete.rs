@@ -9,11 +9,10 @@
 mod common;
 
 use coadapt_nn::{
-    Adam, ConcreteDropout, ConcreteSpec, DropoutMasks, DropoutRates, FlatAdam, Grads, Matrix, Mlp,
-    MlpSpec, RelaxedMasks, Tape, from_safetensors_bytes, to_safetensors_bytes,
+    Adam, ConcreteDropout, ConcreteSpec, DropoutMasks, DropoutRates, FlatAdam, Grads, Matrix, Mlp, MlpSpec, RelaxedMasks, Tape,
+    from_safetensors_bytes, to_safetensors_bytes,
 };
 use common::*;
-
 
 fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
@@ -21,15 +20,7 @@ fn sigmoid(x: f64) -> f64 {
 
 /// The loss `data · sum(out ⊙ G) + Σ_l R_l` in f64, at parameters `p` and logits `theta`
 /// (one per layer of `c.layers()`), with the noise of `masks`.
-fn loss64(
-    p: &Params64,
-    theta: &[f64],
-    x: &[Vec<f64>],
-    c: &ConcreteDropout,
-    masks: &RelaxedMasks,
-    g: &Matrix,
-    data: f64,
-) -> f64 {
+fn loss64(p: &Params64, theta: &[f64], x: &[Vec<f64>], c: &ConcreteDropout, masks: &RelaxedMasks, g: &Matrix, data: f64) -> f64 {
     let t = f64::from(c.spec().temperature);
     let theta_of = |l: usize| c.layers().iter().position(|&d| d == l).map(|i| theta[i]);
     let out = forward64_with(p, x, |l, r, j| {
@@ -37,10 +28,7 @@ fn loss64(
         let noise = f64::from(masks.noise(l)?.row(r)[j]);
         Some((1.0 - sigmoid((th + noise) / t)) / (1.0 - sigmoid(th)))
     });
-    let (wr, dr) = (
-        f64::from(c.spec().weight_regularizer),
-        f64::from(c.spec().dropout_regularizer),
-    );
+    let (wr, dr) = (f64::from(c.spec().weight_regularizer), f64::from(c.spec().dropout_regularizer));
     let reg: f64 = c
         .layers()
         .iter()
@@ -71,16 +59,8 @@ impl Errors {
     }
 
     fn assert_close(&self, what: &str) {
-        assert!(
-            self.scale > 1e-4,
-            "{what}: gradients vanished; the check would be vacuous"
-        );
-        assert!(
-            self.err < 2e-4 * self.scale,
-            "{what}: max |analytic - numeric| = {:e}, gradient scale {:e}",
-            self.err,
-            self.scale
-        );
+        assert!(self.scale > 1e-4, "{what}: gradients vanished; the check would be vacuous");
+        assert!(self.err < 2e-4 * self.scale, "{what}: max |analytic - numeric| = {:e}, gradient scale {:e}", self.err, self.scale);
     }
 }
 
@@ -106,35 +86,27 @@ fn check_gradients(net: &Mlp, c: &ConcreteDropout, rows: usize, data: f32, seed:
 
     // The reference must agree with the engine before its differences mean anything.
     let reg64 = loss64(&p, &theta, &x64, c, &masks, &g, 0.0);
-    assert!(
-        (f64::from(reg) - reg64).abs() < 1e-5 * (1.0 + reg64.abs()),
-        "regulariser {reg} vs {reg64}"
-    );
+    assert!((f64::from(reg) - reg64).abs() < 1e-5 * (1.0 + reg64.abs()), "regulariser {reg} vs {reg64}");
     let t = f64::from(c.spec().temperature);
     for (i, &l) in c.layers().iter().enumerate() {
-        let m = masks
-            .masks()
-            .layer(l)
-            .expect("a layer with dropout has a mask");
+        let m = masks.masks().layer(l).expect("a layer with dropout has a mask");
         for (&v, &noise) in m.data.iter().zip(&masks.noise(l).unwrap().data) {
-            let m64 =
-                (1.0 - sigmoid((theta[i] + f64::from(noise)) / t)) / (1.0 - sigmoid(theta[i]));
-            assert!(
-                (f64::from(v) - m64).abs() < 1e-5 * (1.0 + m64),
-                "mask {v} vs {m64}"
-            );
+            let m64 = (1.0 - sigmoid((theta[i] + f64::from(noise)) / t)) / (1.0 - sigmoid(theta[i]));
+            assert!((f64::from(v) - m64).abs() < 1e-5 * (1.0 + m64), "mask {v} vs {m64}");
         }
     }
-    let out64 = forward64_with(&p, &x64, |l, r, j| {
-        masks.masks().layer(l).map(|m| f64::from(m.row(r)[j]))
-    });
+    let out64 = forward64_with(&p, &x64, |l, r, j| masks.masks().layer(l).map(|m| f64::from(m.row(r)[j])));
     assert_matches_reference(tape.output(), &out64);
 
-    let (mut weights, mut biases, mut logits) =
-        (Errors::default(), Errors::default(), Errors::default());
-    param_differences(&grads, &p, |q| loss(q, &theta), |is_bias, analytic, numeric| {
-        if is_bias { biases.add(analytic, numeric) } else { weights.add(analytic, numeric) }
-    });
+    let (mut weights, mut biases, mut logits) = (Errors::default(), Errors::default(), Errors::default());
+    param_differences(
+        &grads,
+        &p,
+        |q| loss(q, &theta),
+        |is_bias, analytic, numeric| {
+            if is_bias { biases.add(analytic, numeric) } else { weights.add(analytic, numeric) }
+        },
+    );
     for (i, &analytic) in grad_logits.iter().enumerate() {
         let numeric = central_difference(|h| {
             let mut th = theta.clone();
@@ -160,11 +132,7 @@ fn concrete(net: &Mlp, spec: ConcreteSpec, logits: &[f32], last_hidden: bool) ->
 
 /// Regularisers large enough that their gradients are of the data term's order.
 fn strong(temperature: f32) -> ConcreteSpec {
-    ConcreteSpec {
-        temperature,
-        weight_regularizer: 0.05,
-        dropout_regularizer: 0.02,
-    }
+    ConcreteSpec { temperature, weight_regularizer: 0.05, dropout_regularizer: 0.02 }
 }
 
 #[test]
@@ -199,25 +167,13 @@ fn relaxed_masks_drop_a_fraction_p_and_are_nearly_binary() {
     let mut masks = RelaxedMasks::new();
     c.sample(&net, 400, &mut rng(5), &mut masks);
     let kept = 1.0 / (1.0 - 0.3f32);
-    let values: Vec<f32> = (0..2)
-        .flat_map(|l| masks.masks().layer(l).unwrap().data.clone())
-        .collect();
+    let values: Vec<f32> = (0..2).flat_map(|l| masks.masks().layer(l).unwrap().data.clone()).collect();
     let n = values.len() as f64;
     let dropped = values.iter().filter(|&&m| m < 0.5 * kept).count() as f64 / n;
     let sd = (0.3 * 0.7 / n).sqrt();
-    assert!(
-        (dropped - 0.3).abs() < 4.0 * sd,
-        "dropped fraction {dropped}"
-    );
-    let binary = values
-        .iter()
-        .filter(|&&m| m < 0.05 * kept || m > 0.95 * kept)
-        .count() as f64
-        / n;
-    assert!(
-        binary > 0.8,
-        "only {binary} of the masks are near 0 or 1/(1-p)"
-    );
+    assert!((dropped - 0.3).abs() < 4.0 * sd, "dropped fraction {dropped}");
+    let binary = values.iter().filter(|&&m| m < 0.05 * kept || m > 0.95 * kept).count() as f64 / n;
+    assert!(binary > 0.8, "only {binary} of the masks are near 0 or 1/(1-p)");
     assert!(values.iter().all(|&m| (0.0..=kept).contains(&m)));
 }
 
@@ -226,22 +182,12 @@ fn relaxed_masks_drop_a_fraction_p_and_are_nearly_binary() {
 /// seen along the way.
 fn fit_toy(dropout_regularizer: f32, steps: usize) -> (Vec<f32>, f32, f32, Vec<f32>) {
     let mut r = rng(6);
-    let mut net = Mlp::new(
-        &MlpSpec {
-            last_init: 0.1,
-            ..MlpSpec::rlkit(1, vec![32, 32], 1)
-        },
-        &mut r,
-    );
-    let spec = ConcreteSpec {
-        dropout_regularizer,
-        ..ConcreteSpec::default()
-    };
+    let mut net = Mlp::new(&MlpSpec { last_init: 0.1, ..MlpSpec::rlkit(1, vec![32, 32], 1) }, &mut r);
+    let spec = ConcreteSpec { dropout_regularizer, ..ConcreteSpec::default() };
     let mut c = ConcreteDropout::new(spec, &net, 0.2, true).unwrap();
     let mut adam = Adam::new(&net, 3e-3);
     let mut logit_adam = FlatAdam::new(c.logits().len(), 3e-3);
-    let (mut tape, mut grads, mut masks) =
-        (Tape::new(), Grads::zeros_like(&net), RelaxedMasks::new());
+    let (mut tape, mut grads, mut masks) = (Tape::new(), Grads::zeros_like(&net), RelaxedMasks::new());
     let mut grad_logits = vec![0.0; c.logits().len()];
     let (mut losses, mut seen) = (Vec::new(), Vec::new());
     let rows = 64;
@@ -268,12 +214,7 @@ fn fit_toy(dropout_regularizer: f32, steps: usize) -> (Vec<f32>, f32, f32, Vec<f
     }
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
     let rates = c.rates().iter().map(|r| r.1).collect();
-    (
-        rates,
-        mean(&losses[..50]),
-        mean(&losses[steps - 50..]),
-        seen,
-    )
+    (rates, mean(&losses[..50]), mean(&losses[steps - 50..]), seen)
 }
 
 /// The test: concrete dropout moves p inside (0, 1) on a toy and stays finite, while
@@ -281,18 +222,9 @@ fn fit_toy(dropout_regularizer: f32, steps: usize) -> (Vec<f32>, f32, f32, Vec<f
 #[test]
 fn concrete_dropout_moves_p_inside_the_unit_interval_on_a_toy_and_stays_finite() {
     let (rates, first, last, seen) = fit_toy(1e-5, 1500);
-    assert!(
-        seen.iter().all(|p| p.is_finite() && *p > 0.0 && *p < 1.0),
-        "a rate left (0, 1)"
-    );
-    assert!(
-        rates.iter().all(|p| (p - 0.2).abs() > 0.02),
-        "rates did not move from 0.2: {rates:?}"
-    );
-    assert!(
-        last.is_finite() && last < 0.5 * first,
-        "loss {first} -> {last}"
-    );
+    assert!(seen.iter().all(|p| p.is_finite() && *p > 0.0 && *p < 1.0), "a rate left (0, 1)");
+    assert!(rates.iter().all(|p| (p - 0.2).abs() > 0.02), "rates did not move from 0.2: {rates:?}");
+    assert!(last.is_finite() && last < 0.5 * first, "loss {first} -> {last}");
 }
 
 /// The entropy term pulls the rates toward 0.5: a strong dropout regulariser ends with higher
@@ -304,10 +236,7 @@ fn a_stronger_dropout_regulariser_gives_higher_rates() {
     for (w, s) in weak.iter().zip(&strong) {
         assert!(s > w, "weak {weak:?}, strong {strong:?}");
     }
-    assert!(
-        strong.iter().all(|&p| p > 0.2 && p < 0.5 + 1e-3),
-        "strong {strong:?}"
-    );
+    assert!(strong.iter().all(|&p| p > 0.2 && p < 0.5 + 1e-3), "strong {strong:?}");
 }
 
 /// For MC inference the learned rates give ordinary Bernoulli masks, layer by layer.
@@ -318,10 +247,7 @@ fn learned_rates_drive_bernoulli_masks_per_layer() {
     let mut rates = DropoutRates::PerLayer(Vec::new());
     c.write_rates(&mut rates);
     let p0 = sigmoid(-2.0) as f32;
-    assert_eq!(
-        rates,
-        DropoutRates::PerLayer(vec![Some(p0), Some(0.5), None])
-    );
+    assert_eq!(rates, DropoutRates::PerLayer(vec![Some(p0), Some(0.5), None]));
     let masks = DropoutMasks::sample_rates(&rates, &net, 300, &mut rng(8));
     assert!(masks.layer(2).is_none());
     for (l, p) in [(0, p0), (1, 0.5)] {
@@ -331,10 +257,7 @@ fn learned_rates_drive_bernoulli_masks_per_layer() {
         assert!(m.data.iter().all(|&v| v == 0.0 || v == scale));
         let dropped = m.data.iter().filter(|&&v| v == 0.0).count() as f64 / m.data.len() as f64;
         let sd = (f64::from(p) * (1.0 - f64::from(p)) / m.data.len() as f64).sqrt();
-        assert!(
-            (dropped - f64::from(p)).abs() < 4.0 * sd,
-            "layer {l}: dropped {dropped}, p {p}"
-        );
+        assert!((dropped - f64::from(p)).abs() < 4.0 * sd, "layer {l}: dropped {dropped}, p {p}");
     }
 }
 
@@ -379,36 +302,9 @@ fn invalid_settings_name_the_field() {
         other => panic!("expected an error, got {other:?}"),
     };
     let d = ConcreteSpec::default();
-    assert_eq!(
-        field(
-            ConcreteSpec {
-                temperature: 0.0,
-                ..d
-            },
-            0.2
-        ),
-        "concrete.temperature"
-    );
-    assert_eq!(
-        field(
-            ConcreteSpec {
-                weight_regularizer: -1.0,
-                ..d
-            },
-            0.2
-        ),
-        "concrete.weight_regularizer"
-    );
-    assert_eq!(
-        field(
-            ConcreteSpec {
-                dropout_regularizer: f32::NAN,
-                ..d
-            },
-            0.2
-        ),
-        "concrete.dropout_regularizer"
-    );
+    assert_eq!(field(ConcreteSpec { temperature: 0.0, ..d }, 0.2), "concrete.temperature");
+    assert_eq!(field(ConcreteSpec { weight_regularizer: -1.0, ..d }, 0.2), "concrete.weight_regularizer");
+    assert_eq!(field(ConcreteSpec { dropout_regularizer: f32::NAN, ..d }, 0.2), "concrete.dropout_regularizer");
     assert_eq!(field(d, 0.0), "concrete.init_p");
     assert_eq!(field(d, 1.0), "concrete.init_p");
 }
@@ -423,10 +319,5 @@ fn plain_backward_refuses_a_pass_with_relaxed_masks() {
     c.sample(&net, 4, &mut rng(12), &mut masks);
     let mut tape = Tape::new();
     c.forward(&net, &Matrix::zeros(4, 3), &masks, &mut tape);
-    net.backward(
-        &tape,
-        &Matrix::zeros(4, 1),
-        &mut Grads::zeros_like(&net),
-        None,
-    );
+    net.backward(&tape, &Matrix::zeros(4, 1), &mut Grads::zeros_like(&net), None);
 }

@@ -46,14 +46,8 @@ fn check_gradients(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u
             compare(grad_x.row(rr)[c], numeric);
         }
     }
-    assert!(
-        max_grad > 1e-3,
-        "gradients vanished; the check would be vacuous"
-    );
-    assert!(
-        max_err < 1e-4 * max_grad,
-        "max |analytic - numeric| = {max_err:e}, gradient scale {max_grad:e}"
-    );
+    assert!(max_grad > 1e-3, "gradients vanished; the check would be vacuous");
+    assert!(max_err < 1e-4 * max_grad, "max |analytic - numeric| = {max_err:e}, gradient scale {max_grad:e}");
 }
 
 /// `backward_input` must give the same input gradient as `backward`, and no parameter gradient.
@@ -92,10 +86,7 @@ fn backward_matches_finite_differences_linear_net() {
 #[test]
 fn backward_matches_finite_differences_with_per_sample_masks() {
     let net = small_net(5, &[8, 8, 6], 2, 4);
-    let spec = DropoutSpec {
-        p: 0.3,
-        last_hidden: true,
-    };
+    let spec = DropoutSpec { p: 0.3, last_hidden: true };
     let masks = DropoutMasks::sample(&spec, &net, 6, &mut rng(40));
     check_gradients(&net, 6, Some(&masks), 13);
 }
@@ -103,10 +94,7 @@ fn backward_matches_finite_differences_with_per_sample_masks() {
 #[test]
 fn backward_matches_finite_differences_with_grouped_masks_and_plain_last_layer() {
     let net = small_net(4, &[8, 7, 6], 3, 5);
-    let spec = DropoutSpec {
-        p: 0.5,
-        last_hidden: false,
-    };
+    let spec = DropoutSpec { p: 0.5, last_hidden: false };
     let masks = DropoutMasks::sample(&spec, &net, 3, &mut rng(50));
     check_gradients(&net, 9, Some(&masks), 14);
 }
@@ -114,10 +102,7 @@ fn backward_matches_finite_differences_with_grouped_masks_and_plain_last_layer()
 #[test]
 fn backward_matches_finite_differences_with_one_shared_mask() {
     let net = small_net(4, &[10, 10], 2, 6);
-    let spec = DropoutSpec {
-        p: 0.2,
-        last_hidden: true,
-    };
+    let spec = DropoutSpec { p: 0.2, last_hidden: true };
     let masks = DropoutMasks::sample(&spec, &net, 1, &mut rng(60));
     check_gradients(&net, 7, Some(&masks), 15);
 }
@@ -126,15 +111,7 @@ fn backward_matches_finite_differences_with_one_shared_mask() {
 fn backward_input_equals_the_input_gradient_of_backward() {
     let net = small_net(6, &[9, 8, 7], 2, 7);
     check_input_only(&net, 5, None, 16);
-    let masks = DropoutMasks::sample(
-        &DropoutSpec {
-            p: 0.4,
-            last_hidden: true,
-        },
-        &net,
-        5,
-        &mut rng(70),
-    );
+    let masks = DropoutMasks::sample(&DropoutSpec { p: 0.4, last_hidden: true }, &net, 5, &mut rng(70));
     check_input_only(&net, 5, Some(&masks), 17);
 }
 
@@ -153,26 +130,12 @@ fn backward_accumulates_over_calls() {
     twice.scale(0.5);
     // Equal up to f32 rounding: biases are summed row by row into what is already there.
     for (a, b) in once.layers.iter().zip(&twice.layers) {
-        for (x, y) in a
-            .weight
-            .data
-            .iter()
-            .chain(&a.bias)
-            .zip(b.weight.data.iter().chain(&b.bias))
-        {
-            assert!(
-                (x - y).abs() <= 1e-6 * x.abs().max(1e-3),
-                "two accumulated passes, halved: {y} vs one pass {x}"
-            );
+        for (x, y) in a.weight.data.iter().chain(&a.bias).zip(b.weight.data.iter().chain(&b.bias)) {
+            assert!((x - y).abs() <= 1e-6 * x.abs().max(1e-3), "two accumulated passes, halved: {y} vs one pass {x}");
         }
     }
     twice.zero();
-    assert!(
-        twice
-            .layers
-            .iter()
-            .all(|l| l.weight.data.iter().chain(&l.bias).all(|&v| v == 0.0))
-    );
+    assert!(twice.layers.iter().all(|l| l.weight.data.iter().chain(&l.bias).all(|&v| v == 0.0)));
 }
 
 #[test]

@@ -21,9 +21,7 @@ fn flat(t: &Tensor) -> Vec<f32> {
 fn expanded_mask(masks: &DropoutMasks, l: usize, rows: usize) -> Option<Tensor> {
     let m = masks.layer(l)?;
     let group_rows = rows / masks.groups();
-    let data: Vec<f32> = (0..rows)
-        .flat_map(|r| m.row(r / group_rows).to_vec())
-        .collect();
+    let data: Vec<f32> = (0..rows).flat_map(|r| m.row(r / group_rows).to_vec()).collect();
     Some(Tensor::from_vec(data, (rows, m.cols), &Device::Cpu).unwrap())
 }
 
@@ -31,18 +29,9 @@ fn expanded_mask(masks: &DropoutMasks, l: usize, rows: usize) -> Option<Tensor> 
 fn assert_close(what: &str, a: &[f32], b: &[f32], tol: f32) {
     assert_eq!(a.len(), b.len(), "{what}: lengths differ");
     let scale = b.iter().fold(0.0f32, |s, v| s.max(v.abs()));
-    let err = a
-        .iter()
-        .zip(b)
-        .fold(0.0f32, |e, (x, y)| e.max((x - y).abs()));
-    assert!(
-        scale > 0.0,
-        "{what}: oracle is all zeros; the comparison would be vacuous"
-    );
-    assert!(
-        err <= tol * scale,
-        "{what}: max error {err:e} vs scale {scale:e}"
-    );
+    let err = a.iter().zip(b).fold(0.0f32, |e, (x, y)| e.max((x - y).abs()));
+    assert!(scale > 0.0, "{what}: oracle is all zeros; the comparison would be vacuous");
+    assert!(err <= tol * scale, "{what}: max error {err:e} vs scale {scale:e}");
 }
 
 /// Largest error allowed at bf16, relative to the largest value of each result. tests/bf16.rs
@@ -67,18 +56,13 @@ fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, se
         .iter()
         .map(|l| {
             let w = Var::from_tensor(&tensor(&l.weight)).unwrap();
-            let b =
-                Var::from_tensor(&Tensor::new(l.bias.as_slice(), &Device::Cpu).unwrap()).unwrap();
+            let b = Var::from_tensor(&Tensor::new(l.bias.as_slice(), &Device::Cpu).unwrap()).unwrap();
             (w, b)
         })
         .collect();
     let mut h = xv.as_tensor().clone();
     for (l, (w, b)) in params.iter().enumerate() {
-        h = h
-            .matmul(&w.as_tensor().t().unwrap())
-            .unwrap()
-            .broadcast_add(b.as_tensor())
-            .unwrap();
+        h = h.matmul(&w.as_tensor().t().unwrap()).unwrap().broadcast_add(b.as_tensor()).unwrap();
         if l + 1 < params.len() {
             h = h.relu().unwrap();
             if let Some(m) = masks.and_then(|m| expanded_mask(m, l, rows)) {
@@ -91,25 +75,10 @@ fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, se
 
     assert_close("output", &tape.output().data, &flat(&h), tol);
     for (l, (w, b)) in params.iter().enumerate() {
-        assert_close(
-            &format!("layer {l} weight grad"),
-            &grads.layers[l].weight.data,
-            &flat(store.get(w).unwrap()),
-            tol,
-        );
-        assert_close(
-            &format!("layer {l} bias grad"),
-            &grads.layers[l].bias,
-            &flat(store.get(b).unwrap()),
-            tol,
-        );
+        assert_close(&format!("layer {l} weight grad"), &grads.layers[l].weight.data, &flat(store.get(w).unwrap()), tol);
+        assert_close(&format!("layer {l} bias grad"), &grads.layers[l].bias, &flat(store.get(b).unwrap()), tol);
     }
-    assert_close(
-        "input grad",
-        &grad_x.data,
-        &flat(store.get(&xv).unwrap()),
-        tol,
-    );
+    assert_close("input grad", &grad_x.data, &flat(store.get(&xv).unwrap()), tol);
 }
 
 fn q_net(seed: u64) -> Mlp {
@@ -129,36 +98,14 @@ fn bf16_forward_and_backward_agree_with_candle_within_bf16_tolerance() {
 
 #[test]
 fn mlp_with_per_sample_dropout_agrees_with_candle() {
-    let net = Mlp::new(
-        &MlpSpec {
-            last_init: 1e-3,
-            ..MlpSpec::rlkit(23, vec![200; 3], 12)
-        },
-        &mut rng(3),
-    );
-    let masks = DropoutMasks::sample(
-        &DropoutSpec {
-            p: 0.1,
-            last_hidden: true,
-        },
-        &net,
-        256,
-        &mut rng(4),
-    );
+    let net = Mlp::new(&MlpSpec { last_init: 1e-3, ..MlpSpec::rlkit(23, vec![200; 3], 12) }, &mut rng(3));
+    let masks = DropoutMasks::sample(&DropoutSpec { p: 0.1, last_hidden: true }, &net, 256, &mut rng(4));
     check_against_candle(&net, 256, Some(&masks), 5, 1e-5);
 }
 
 #[test]
 fn mlp_with_grouped_dropout_agrees_with_candle() {
     let net = q_net(6);
-    let masks = DropoutMasks::sample(
-        &DropoutSpec {
-            p: 0.3,
-            last_hidden: false,
-        },
-        &net,
-        8,
-        &mut rng(7),
-    );
+    let masks = DropoutMasks::sample(&DropoutSpec { p: 0.3, last_hidden: false }, &net, 8, &mut rng(7));
     check_against_candle(&net, 256, Some(&masks), 8, 1e-5);
 }

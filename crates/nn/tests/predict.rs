@@ -7,13 +7,7 @@ use coadapt_nn::{DropoutMasks, DropoutSpec, Matrix, Mlp, MlpSpec, PAR_MIN_ROWS, 
 use common::*;
 
 fn q_net() -> Mlp {
-    Mlp::new(
-        &MlpSpec {
-            last_init: 0.3,
-            ..MlpSpec::rlkit(29, vec![200; 3], 3)
-        },
-        &mut rng(1),
-    )
+    Mlp::new(&MlpSpec { last_init: 0.3, ..MlpSpec::rlkit(29, vec![200; 3], 3) }, &mut rng(1))
 }
 
 fn predict(net: &Mlp, x: &Matrix, masks: Option<&DropoutMasks>) -> Matrix {
@@ -25,10 +19,7 @@ fn predict(net: &Mlp, x: &Matrix, masks: Option<&DropoutMasks>) -> Matrix {
 fn assert_same(a: &Matrix, b: &Matrix) {
     assert_eq!(a.shape(), b.shape());
     for (i, (x, y)) in a.data.iter().zip(&b.data).enumerate() {
-        assert!(
-            (x - y).abs() <= 1e-6 * (1.0 + y.abs()),
-            "value {i}: {x} vs {y}"
-        );
+        assert!((x - y).abs() <= 1e-6 * (1.0 + y.abs()), "value {i}: {x} vs {y}");
     }
 }
 
@@ -45,10 +36,7 @@ fn predict_equals_forward_small_and_large_batches() {
 #[test]
 fn predict_equals_forward_with_groups_that_straddle_blocks() {
     let net = q_net();
-    let spec = DropoutSpec {
-        p: 0.3,
-        last_hidden: true,
-    };
+    let spec = DropoutSpec { p: 0.3, last_hidden: true };
     // 10 groups of 130 rows: group borders fall inside predict's row blocks.
     let masks = DropoutMasks::sample(&spec, &net, 10, &mut rng(2));
     let x = random_matrix(1300, 29, 1.0, &mut rng(3));
@@ -57,10 +45,7 @@ fn predict_equals_forward_with_groups_that_straddle_blocks() {
     let out = predict(&net, &x, Some(&masks));
     assert_same(&out, net.forward(&x, Some(&masks), &mut tape));
     for (a, b) in out.data.iter().zip(reference.iter().flatten()) {
-        assert!(
-            (f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()),
-            "{a} vs f64 reference {b}"
-        );
+        assert!((f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()), "{a} vs f64 reference {b}");
     }
 }
 
@@ -72,12 +57,7 @@ fn batch_evaluation_equals_row_by_row_evaluation() {
     let mut scratch = Tape::new();
     let mut one = Matrix::default();
     for r in 0..x.rows {
-        net.predict(
-            &Matrix::from_vec(1, 29, x.row(r).to_vec()),
-            None,
-            &mut one,
-            &mut scratch,
-        );
+        net.predict(&Matrix::from_vec(1, 29, x.row(r).to_vec()), None, &mut one, &mut scratch);
         assert_same(&one, &Matrix::from_vec(1, 3, batch.row(r).to_vec()));
     }
 }
@@ -85,10 +65,7 @@ fn batch_evaluation_equals_row_by_row_evaluation() {
 #[test]
 fn reused_buffers_give_the_same_result() {
     let net = q_net();
-    let (big, small) = (
-        random_matrix(900, 29, 1.0, &mut rng(5)),
-        random_matrix(5, 29, 1.0, &mut rng(6)),
-    );
+    let (big, small) = (random_matrix(900, 29, 1.0, &mut rng(5)), random_matrix(5, 29, 1.0, &mut rng(6)));
     let mut scratch = Tape::new();
     let mut out = Matrix::default();
     net.predict(&big, None, &mut out, &mut scratch);
@@ -96,19 +73,13 @@ fn reused_buffers_give_the_same_result() {
     assert_eq!(out, predict(&net, &small, None));
     let mut tape = Tape::new();
     net.forward(&big, None, &mut tape);
-    assert_eq!(
-        net.forward(&small, None, &mut tape),
-        &predict(&net, &small, None)
-    );
+    assert_eq!(net.forward(&small, None, &mut tape), &predict(&net, &small, None));
 }
 
 #[test]
 fn predict_par_equals_predict() {
     let net = q_net();
-    let spec = DropoutSpec {
-        p: 0.2,
-        last_hidden: false,
-    };
+    let spec = DropoutSpec { p: 0.2, last_hidden: false };
     // Uneven parts, group borders off the part borders, and a batch too small to split.
     const { assert!(7 * 600 >= 2 * PAR_MIN_ROWS, "the second case must split") };
     for (rows, groups) in [(2 * PAR_MIN_ROWS + 3, 1), (7 * 600, 7), (100, 4)] {
@@ -116,10 +87,7 @@ fn predict_par_equals_predict() {
         let x = random_matrix(rows, 29, 1.0, &mut rng(8));
         let mut out = Matrix::default();
         let mut scratch = Tape::new();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(3)
-            .build()
-            .unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
         pool.install(|| net.predict_par(&x, Some(&masks), &mut out, &mut scratch));
         assert_eq!(out, predict(&net, &x, Some(&masks)), "rows {rows}");
     }

@@ -4,10 +4,7 @@
 use crate::env::{env_kind, lock};
 use crate::errors::{env_error, not_contiguous};
 use coadapt_env::{Env, EnvError, EnvKind, Transition, VecEnv};
-use numpy::{
-    PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2,
-    PyUntypedArrayMethods,
-};
+use numpy::{PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -26,23 +23,10 @@ struct Slot {
 }
 
 impl Slot {
-    const FRESH: Slot = Slot {
-        ended: false,
-        last: Transition {
-            reward: 0.0,
-            terminated: false,
-            truncated: false,
-        },
-    };
+    const FRESH: Slot = Slot { ended: false, last: Transition { reward: 0.0, terminated: false, truncated: false } };
 
     /// Steps `env` with `action`, or resets it with `seed` when its episode ended last step.
-    fn advance(
-        &mut self,
-        env: &mut dyn Env,
-        action: &[f32],
-        obs: &mut [f32],
-        seed: u64,
-    ) -> Result<(), EnvError> {
+    fn advance(&mut self, env: &mut dyn Env, action: &[f32], obs: &mut [f32], seed: u64) -> Result<(), EnvError> {
         self.last = if self.ended {
             obs.copy_from_slice(&env.reset(seed));
             Slot::FRESH.last
@@ -72,9 +56,7 @@ impl Batch {
             .zip(self.slots.par_iter_mut())
             .zip(actions.par_chunks(ad).zip(obs.par_chunks_mut(od)))
             .zip(seeds.par_iter())
-            .try_for_each(|(((env, slot), (a, o)), &seed)| {
-                slot.advance(env.as_mut(), a, o, seed)
-            })?;
+            .try_for_each(|(((env, slot), (a, o)), &seed)| slot.advance(env.as_mut(), a, o, seed))?;
         Ok(self.slots.iter().filter(|s| s.ended).count())
     }
 }
@@ -96,14 +78,7 @@ impl BatchEnv {
         let kind = env_kind(env).map_err(env_error)?;
         let envs = VecEnv::with_designs(kind, &rows(&designs)?).map_err(env_error)?;
         let slots = vec![Slot::FRESH; envs.len()];
-        Ok(Self {
-            kind,
-            batch: Mutex::new(Batch {
-                envs,
-                slots,
-                needs_reset: true,
-            }),
-        })
+        Ok(Self { kind, batch: Mutex::new(Batch { envs, slots, needs_reset: true }) })
     }
 
     /// The env's serialised name.
@@ -139,12 +114,7 @@ impl BatchEnv {
     /// The designs, one row per body.
     fn designs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let mut batch = lock(&self.batch);
-        let designs: Vec<Vec<f32>> = batch
-            .envs
-            .envs_mut()
-            .iter()
-            .map(|e| e.design().to_vec())
-            .collect();
+        let designs: Vec<Vec<f32>> = batch.envs.envs_mut().iter().map(|e| e.design().to_vec()).collect();
         Ok(PyArray2::from_vec2(py, &designs)?)
     }
 
@@ -166,12 +136,7 @@ impl BatchEnv {
     }
 
     /// Resets body i with `seeds[i]`, writing the observations into `obs` (`(N, obs_dim)`).
-    fn reset(
-        &self,
-        py: Python<'_>,
-        seeds: Vec<u64>,
-        mut obs: PyReadwriteArray2<'_, f32>,
-    ) -> PyResult<()> {
+    fn reset(&self, py: Python<'_>, seeds: Vec<u64>, mut obs: PyReadwriteArray2<'_, f32>) -> PyResult<()> {
         let obs = obs.as_slice_mut().map_err(|_| not_contiguous("obs"))?;
         py.detach(|| {
             let mut batch = lock(&self.batch);
@@ -199,24 +164,12 @@ impl BatchEnv {
         mut truncated: PyReadwriteArray1<'_, bool>,
     ) -> PyResult<usize> {
         // Copied: Python code may write to the arrays while the GIL is released.
-        let actions = actions
-            .as_slice()
-            .map_err(|_| not_contiguous("actions"))?
-            .to_vec();
-        let seeds = seeds
-            .as_slice()
-            .map_err(|_| not_contiguous("seeds"))?
-            .to_vec();
+        let actions = actions.as_slice().map_err(|_| not_contiguous("actions"))?.to_vec();
+        let seeds = seeds.as_slice().map_err(|_| not_contiguous("seeds"))?.to_vec();
         let obs = obs.as_slice_mut().map_err(|_| not_contiguous("obs"))?;
-        let rewards = rewards
-            .as_slice_mut()
-            .map_err(|_| not_contiguous("rewards"))?;
-        let terminated = terminated
-            .as_slice_mut()
-            .map_err(|_| not_contiguous("terminated"))?;
-        let truncated = truncated
-            .as_slice_mut()
-            .map_err(|_| not_contiguous("truncated"))?;
+        let rewards = rewards.as_slice_mut().map_err(|_| not_contiguous("rewards"))?;
+        let terminated = terminated.as_slice_mut().map_err(|_| not_contiguous("terminated"))?;
+        let truncated = truncated.as_slice_mut().map_err(|_| not_contiguous("truncated"))?;
         py.detach(|| {
             let mut batch = lock(&self.batch);
             if batch.needs_reset {
@@ -257,9 +210,7 @@ impl BatchEnv {
             let (mut actions, mut obs) = (vec![0.0; n * ad], vec![0.0; n * batch.envs.obs_dim()]);
             let seeds: Vec<u64> = (0..n as u64).collect();
             for _ in 0..steps {
-                actions
-                    .iter_mut()
-                    .for_each(|a| *a = rng.random_range(-1.0..=1.0));
+                actions.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0));
                 batch.step(&actions, &seeds, &mut obs)?;
             }
             Ok(())
@@ -273,36 +224,20 @@ fn rows(array: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<Vec<f32>>> {
     let cols = array.shape()[1];
     let data = array.as_slice().map_err(|_| not_contiguous("designs"))?;
     if data.is_empty() {
-        return Err(env_error(EnvError::VecEnvCount {
-            envs: 0,
-            got: 0,
-            what: "designs",
-        }));
+        return Err(env_error(EnvError::VecEnvCount { envs: 0, got: 0, what: "designs" }));
     }
     Ok(data.chunks(cols.max(1)).map(<[f32]>::to_vec).collect())
 }
 
 fn check_count(expected: usize, got: usize, what: &'static str) -> PyResult<()> {
-    if expected == got {
-        Ok(())
-    } else {
-        Err(PyValueError::new_err(format!(
-            "expected {expected} {what}, got {got}"
-        )))
-    }
+    if expected == got { Ok(()) } else { Err(PyValueError::new_err(format!("expected {expected} {what}, got {got}"))) }
 }
 
 /// Every action value finite, checked before any body moves (a bad row must not leave the
 /// batch half-stepped); the error names the env and carries the single env's message.
 fn check_finite(actions: &[f32], action_dim: usize) -> PyResult<()> {
     match actions.iter().position(|a| !a.is_finite()) {
-        Some(k) => Err(in_env(
-            k / action_dim,
-            EnvError::ActionNotFinite {
-                index: k % action_dim,
-                value: actions[k],
-            },
-        )),
+        Some(k) => Err(in_env(k / action_dim, EnvError::ActionNotFinite { index: k % action_dim, value: actions[k] })),
         None => Ok(()),
     }
 }

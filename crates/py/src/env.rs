@@ -9,8 +9,7 @@ use std::sync::{Mutex, MutexGuard};
 
 /// The env kind whose serialised name (as in a config's `env = "…"`) is `name`.
 pub fn env_kind(name: &str) -> Result<EnvKind, EnvError> {
-    serde_json::from_value(serde_json::Value::String(name.to_string()))
-        .map_err(|_| EnvError::UnknownEnv(name.to_string()))
+    serde_json::from_value(serde_json::Value::String(name.to_string())).map_err(|_| EnvError::UnknownEnv(name.to_string()))
 }
 
 /// Locks `env`; a panic in an earlier call (raised in Python as `PanicException`) leaves the
@@ -38,10 +37,7 @@ impl PyEnv {
             Some(xi) => kind.build_with(&xi).map_err(env_error)?,
             None => kind.build(),
         };
-        Ok(Self {
-            kind,
-            env: Mutex::new(env),
-        })
+        Ok(Self { kind, env: Mutex::new(env) })
     }
 
     /// The env's serialised name.
@@ -98,16 +94,9 @@ impl PyEnv {
     }
 
     /// One step: `(obs, reward, terminated, truncated)`, with a fresh observation array.
-    fn step<'py>(
-        &self,
-        py: Python<'py>,
-        action: PyReadonlyArray1<'py, f32>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f32, bool, bool)> {
+    fn step<'py>(&self, py: Python<'py>, action: PyReadonlyArray1<'py, f32>) -> PyResult<(Bound<'py, PyArray1<f32>>, f32, bool, bool)> {
         // Copied: Python code may write to the array while the GIL is released.
-        let action = action
-            .as_slice()
-            .map_err(|_| not_contiguous("action"))?
-            .to_vec();
+        let action = action.as_slice().map_err(|_| not_contiguous("action"))?.to_vec();
         let (obs, t) = py
             .detach(|| {
                 let mut env = lock(&self.env);
@@ -115,12 +104,7 @@ impl PyEnv {
                 env.step_into(&action, &mut obs).map(|t| (obs, t))
             })
             .map_err(env_error)?;
-        Ok((
-            PyArray1::from_vec(py, obs),
-            t.reward,
-            t.terminated,
-            t.truncated,
-        ))
+        Ok((PyArray1::from_vec(py, obs), t.reward, t.terminated, t.truncated))
     }
 
     /// The body drawn by the env's rasteriser (camera on the torso), as a `(height, width, 3)`
@@ -131,11 +115,7 @@ impl PyEnv {
         let png = render::frame_png(&frame).map_err(|e| failed(e.to_string()))?;
         let pixmap = tiny_skia::Pixmap::decode_png(&png).map_err(|e| failed(e.to_string()))?;
         // The picture is opaque, so premultiplied RGBA is plain RGBA: drop the alpha.
-        let rgb: Vec<u8> = pixmap
-            .data()
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect();
+        let rgb: Vec<u8> = pixmap.data().chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
         let shape = [pixmap.height() as usize, pixmap.width() as usize, 3];
         PyArray1::from_vec(py, rgb).reshape(shape)
     }
@@ -145,22 +125,13 @@ impl PyEnv {
 type SpaceParts = (Vec<String>, Vec<f32>, Vec<f32>, Vec<f32>);
 
 /// A rollout as Python gets it: observations, actions, rewards.
-type Trajectory<'py> = (
-    Bound<'py, PyArray2<f32>>,
-    Bound<'py, PyArray2<f32>>,
-    Bound<'py, PyArray1<f32>>,
-);
+type Trajectory<'py> = (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>);
 
 /// The names, lower bounds, upper bounds and default of env `env`'s design space.
 #[pyfunction]
 pub fn design_space(env: &str) -> PyResult<SpaceParts> {
     let space = env_kind(env).map_err(env_error)?.design_space();
-    Ok((
-        space.names().to_vec(),
-        space.lower().to_vec(),
-        space.upper().to_vec(),
-        space.default_design().to_vec(),
-    ))
+    Ok((space.names().to_vec(), space.lower().to_vec(), space.upper().to_vec(), space.default_design().to_vec()))
 }
 
 /// `coadapt_env::rollout` of the uniform random policy of `policy_seed` (what
@@ -177,9 +148,7 @@ pub fn random_rollout<'py>(
     steps: usize,
     policy_seed: u64,
 ) -> PyResult<Trajectory<'py>> {
-    let mut body = env_kind(env)
-        .and_then(|k| k.build_with(&design))
-        .map_err(env_error)?;
+    let mut body = env_kind(env).and_then(|k| k.build_with(&design)).map_err(env_error)?;
     let (od, ad) = (body.obs_dim(), body.action_dim());
     let (mut seen, mut actions) = (Vec::new(), Vec::new());
     let mut policy = random_policy(policy_seed);

@@ -3,6 +3,7 @@
 //! ([`batch::BatchEnv`]), trained policies ([`policy::PyPolicy`]) and the run API
 //! ([`run::run`], [`run::resume`], [`run::load_config`]). `python/coadapt/` wraps them in
 //! Gymnasium's classes; every long call releases the GIL.
+#![warn(missing_docs)]
 
 mod batch;
 mod env;

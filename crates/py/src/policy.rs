@@ -25,13 +25,8 @@ impl PyPolicy {
     /// Loads a policy file written by a run (`best/policy.safetensors`).
     #[new]
     fn new(path: PathBuf) -> PyResult<Self> {
-        let (policy, design) = Policy::load(&path)
-            .map_err(|e| PyRuntimeError::new_err(format!("{}: {e}", path.display())))?;
-        Ok(Self {
-            policy,
-            design,
-            scratch: Mutex::new((Matrix::zeros(0, 0), PolicySample::default())),
-        })
+        let (policy, design) = Policy::load(&path).map_err(|e| PyRuntimeError::new_err(format!("{}: {e}", path.display())))?;
+        Ok(Self { policy, design, scratch: Mutex::new((Matrix::zeros(0, 0), PolicySample::default())) })
     }
 
     /// The design the policy was trained on.
@@ -60,10 +55,7 @@ impl PyPolicy {
         obs: PyReadonlyArray2<'py, f32>,
         design: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        let ([rows, od], [design_rows, dd]) = (
-            [obs.shape()[0], obs.shape()[1]],
-            [design.shape()[0], design.shape()[1]],
-        );
+        let ([rows, od], [design_rows, dd]) = ([obs.shape()[0], obs.shape()[1]], [design.shape()[0], design.shape()[1]]);
         if od + dd != self.policy.obs_dim() || design_rows != rows {
             return Err(PyValueError::new_err(format!(
                 "the policy takes rows of {} values (robot observation, then design) and one design per observation row; got obs {:?} and design {:?}",

@@ -74,8 +74,7 @@ impl ColorScale {
 
 /// Viridis through five of its stops, linearly between them.
 fn viridis(t: f64) -> String {
-    const STOPS: [[f64; 3]; 5] =
-        [[68.0, 1.0, 84.0], [59.0, 82.0, 139.0], [33.0, 145.0, 140.0], [94.0, 201.0, 98.0], [253.0, 231.0, 37.0]];
+    const STOPS: [[f64; 3]; 5] = [[68.0, 1.0, 84.0], [59.0, 82.0, 139.0], [33.0, 145.0, 140.0], [94.0, 201.0, 98.0], [253.0, 231.0, 37.0]];
     let pos = t * 4.0;
     let i = (pos.floor() as usize).min(3);
     let f = pos - i as f64;
@@ -112,13 +111,9 @@ impl Mark {
     fn extent(&self) -> Vec<[f64; 2]> {
         match self {
             Mark::Line { pts, .. } | Mark::Points { pts, .. } => pts.clone(),
-            Mark::Band { pts, .. } | Mark::ErrorBars { pts, .. } => {
-                pts.iter().flat_map(|p| [[p[0], p[1]], [p[0], p[2]]]).collect()
-            }
+            Mark::Band { pts, .. } | Mark::ErrorBars { pts, .. } => pts.iter().flat_map(|p| [[p[0], p[1]], [p[0], p[2]]]).collect(),
             Mark::Bars { bins, .. } => bins.iter().flat_map(|b| [[b[0], 0.0], [b[1], b[2]]]).collect(),
-            Mark::Cells { cells, .. } => {
-                cells.iter().flat_map(|c| [[c.rect[0], c.rect[2]], [c.rect[1], c.rect[3]]]).collect()
-            }
+            Mark::Cells { cells, .. } => cells.iter().flat_map(|c| [[c.rect[0], c.rect[2]], [c.rect[1], c.rect[3]]]).collect(),
             Mark::Segments { segs, .. } => segs.iter().flat_map(|s| [s[0], s[1]]).collect(),
             Mark::Arrow { from, to, .. } => vec![*from, *to],
             Mark::VLine { x, .. } => vec![[*x, f64::NAN]],
@@ -319,11 +314,7 @@ impl Chart {
     /// unique when several charts share a document.
     fn render(&self, out: &mut String, dx: f64, dy: f64, id: &str) {
         let frame = self.frame(dx, dy);
-        let _ = writeln!(
-            out,
-            r##"<rect x="{dx}" y="{dy}" width="{}" height="{}" fill="#ffffff"/>"##,
-            self.width, self.height
-        );
+        let _ = writeln!(out, r##"<rect x="{dx}" y="{dy}" width="{}" height="{}" fill="#ffffff"/>"##, self.width, self.height);
         let _ = writeln!(
             out,
             r#"<clipPath id="clip-{id}"><rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}"/></clipPath>"#,
@@ -357,9 +348,8 @@ impl Chart {
     }
 
     fn frame(&self, dx: f64, dy: f64) -> Frame {
-        let right = RIGHT
-            + if self.legend.is_empty() { 0.0 } else { LEGEND_WIDTH }
-            + if self.colorbar.is_some() { COLORBAR_WIDTH } else { 0.0 };
+        let right =
+            RIGHT + if self.legend.is_empty() { 0.0 } else { LEGEND_WIDTH } + if self.colorbar.is_some() { COLORBAR_WIDTH } else { 0.0 };
         let points: Vec<[f64; 2]> = self.marks.iter().flat_map(Mark::extent).collect();
         let x = self.x_range.unwrap_or_else(|| padded(points.iter().map(|p| p[0]), false));
         let y = match self.y_range {
@@ -368,15 +358,7 @@ impl Chart {
             None if self.y_log => padded(points.iter().map(|p| p[1]).filter(|v| *v > 0.0).map(f64::log10), false),
             None => padded(points.iter().map(|p| p[1]), true),
         };
-        Frame {
-            x0: dx + LEFT,
-            y0: dy + TOP,
-            w: self.width - LEFT - right,
-            h: self.height - TOP - BOTTOM,
-            x,
-            y,
-            log: self.y_log,
-        }
+        Frame { x0: dx + LEFT, y0: dy + TOP, w: self.width - LEFT - right, h: self.height - TOP - BOTTOM, x, y, log: self.y_log }
     }
 
     fn axes(&self, out: &mut String, f: &Frame) {
@@ -437,18 +419,9 @@ impl Chart {
         for i in 0..steps {
             let t = (i as f64 + 0.5) / steps as f64;
             let y = f.y0 + f.h - (i + 1) as f64 * h;
-            let _ = writeln!(
-                out,
-                r#"<rect x="{x:.1}" y="{y:.2}" width="14" height="{:.2}" fill="{}"/>"#,
-                h + 0.3,
-                viridis(t)
-            );
+            let _ = writeln!(out, r#"<rect x="{x:.1}" y="{y:.2}" width="14" height="{:.2}" fill="{}"/>"#, h + 0.3, viridis(t));
         }
-        let _ = writeln!(
-            out,
-            r##"<rect x="{x:.1}" y="{:.1}" width="14" height="{:.1}" fill="none" stroke="#444"/>"##,
-            f.y0, f.h
-        );
+        let _ = writeln!(out, r##"<rect x="{x:.1}" y="{:.1}" width="14" height="{:.1}" fill="none" stroke="#444"/>"##, f.y0, f.h);
         for (t, value) in [(0.0, scale.lo), (0.5, (scale.lo + scale.hi) / 2.0), (1.0, scale.hi)] {
             text(out, [x + 18.0, f.y0 + f.h * (1.0 - t) + 4.0], &tick_label(value), 10.5, "start", "#333", "normal");
         }
@@ -495,11 +468,7 @@ fn draw(out: &mut String, f: &Frame, mark: &Mark) {
             let hi: Vec<[f64; 2]> = pts.iter().map(|p| [p[0], p[2]]).collect();
             for (a, b) in finite_runs(f, &lo).into_iter().zip(finite_runs(f, &hi)) {
                 let ring: Vec<[f64; 2]> = a.iter().copied().chain(b.iter().rev().copied()).collect();
-                let _ = writeln!(
-                    out,
-                    r#"<polygon points="{}" fill="{color}" fill-opacity="0.18" stroke="none"/>"#,
-                    coords(&ring)
-                );
+                let _ = writeln!(out, r#"<polygon points="{}" fill="{color}" fill-opacity="0.18" stroke="none"/>"#, coords(&ring));
             }
         }
         Mark::ErrorBars { pts, color } => {
@@ -562,10 +531,7 @@ fn draw(out: &mut String, f: &Frame, mark: &Mark) {
                 }
             }
             if !d.is_empty() {
-                let _ = writeln!(
-                    out,
-                    r#"<path d="{d}" stroke="{color}" stroke-width="{width}" fill="none" stroke-opacity="0.8"/>"#
-                );
+                let _ = writeln!(out, r#"<path d="{d}" stroke="{color}" stroke-width="{width}" fill="none" stroke-opacity="0.8"/>"#);
             }
         }
         Mark::Arrow { from, to, color } => {
@@ -668,10 +634,7 @@ fn arrow(out: &mut String, a: [f64; 2], b: [f64; 2], color: &str) {
     let head = 8.0f64.min(0.5 * len);
     let tip = [b[0] - 3.0 * ux, b[1] - 3.0 * uy];
     let base = [tip[0] - head * ux, tip[1] - head * uy];
-    let (l, r) = (
-        [base[0] - 0.45 * head * uy, base[1] + 0.45 * head * ux],
-        [base[0] + 0.45 * head * uy, base[1] - 0.45 * head * ux],
-    );
+    let (l, r) = ([base[0] - 0.45 * head * uy, base[1] + 0.45 * head * ux], [base[0] + 0.45 * head * uy, base[1] - 0.45 * head * ux]);
     let _ = writeln!(
         out,
         r#"<path d="M{:.1},{:.1}L{:.1},{:.1}" stroke="{color}" stroke-width="1.6"/><path d="M{:.1},{:.1}L{:.1},{:.1}L{:.1},{:.1}Z" fill="{color}"/>"#,
@@ -813,8 +776,7 @@ mod tests {
     #[test]
     fn contour_of_a_cone_is_a_circle() {
         let xs: Vec<f64> = (0..41).map(|i| -2.0 + 0.1 * i as f64).collect();
-        let values: Vec<Vec<Option<f64>>> =
-            xs.iter().map(|&y| xs.iter().map(|&x| Some((x * x + y * y).sqrt())).collect()).collect();
+        let values: Vec<Vec<Option<f64>>> = xs.iter().map(|&y| xs.iter().map(|&x| Some((x * x + y * y).sqrt())).collect()).collect();
         let segs = contour(&xs, &xs, &values, 1.0);
         assert!(segs.len() > 20);
         for p in segs.iter().flatten() {

@@ -37,12 +37,8 @@ impl Method<'_> {
         let len = self.runs.iter().map(|r| r.designs.len()).max().unwrap_or(0);
         (0..len)
             .map(|i| {
-                let count =
-                    |k: DesignKind| self.runs.iter().filter(|r| r.designs.get(i).is_some_and(|d| d.kind == k)).count();
-                [DesignKind::Preset, DesignKind::Exploit, DesignKind::Explore]
-                    .into_iter()
-                    .max_by_key(|&k| count(k))
-                    .expect("three kinds")
+                let count = |k: DesignKind| self.runs.iter().filter(|r| r.designs.get(i).is_some_and(|d| d.kind == k)).count();
+                [DesignKind::Preset, DesignKind::Exploit, DesignKind::Explore].into_iter().max_by_key(|&k| count(k)).expect("three kinds")
             })
             .collect()
     }

@@ -80,11 +80,7 @@ fn table_html(t: &Table) -> String {
 }
 
 fn gallery_html(g: &Gallery) -> String {
-    let mut out = format!(
-        "<h3>{}</h3>\n<p><small>{}</small></p>\n<div class=\"gallery\">\n",
-        escape(&g.title),
-        escape(&g.caption)
-    );
+    let mut out = format!("<h3>{}</h3>\n<p><small>{}</small></p>\n<div class=\"gallery\">\n", escape(&g.title), escape(&g.caption));
     for (file, caption) in &g.pictures {
         out.push_str(&format!(
             "<figure><img src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>\n",
@@ -117,12 +113,9 @@ pub fn markdown(title: &str, intro: &str, sections: &[Section], link_prefix: &st
                         f.caption
                     ));
                 }
-                Item::Gallery(g) => out.push_str(&format!(
-                    "### {}\n\n{} ({} pictures, see index.html)\n\n",
-                    g.title,
-                    g.caption,
-                    g.pictures.len()
-                )),
+                Item::Gallery(g) => {
+                    out.push_str(&format!("### {}\n\n{} ({} pictures, see index.html)\n\n", g.title, g.caption, g.pictures.len()))
+                }
                 Item::NotAvailable(why) => out.push_str(&format!("*Not available: {why}*\n\n")),
             }
         }

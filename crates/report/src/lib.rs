@@ -17,6 +17,7 @@
 //!
 //! Every figure reads only the run directories (the μ/σ maps and the animation load the
 //! networks the runs saved).
+#![warn(missing_docs)]
 
 pub mod chart;
 pub mod figures;
@@ -156,8 +157,7 @@ fn sections(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Result<Vec<Section>, Re
         Section::new("1. Reward per design evaluation", figures::rewards::figures(ctx)?, no_runs),
         Section::new("2. Summary per method", figures::rewards::summary_tables(ctx), no_runs),
         Section::new("3a. Dropout-rate sweep on the presets (Fig. 4.5)", dropout, || {
-            "no dropout-rate sweep: no runs that differ only in a dropout rate (a config field `…p` or `…dropout…`)"
-                .into()
+            "no dropout-rate sweep: no runs that differ only in a dropout rate (a config field `…p` or `…dropout…`)".into()
         }),
         Section::new("3b. Sweeps against the baseline: passes U, target updates, … (Fig. 4.7)", other_sweeps, || {
             "no sweep: no runs whose configs differ in exactly one field (seed, name and checkpointing aside)".into()
@@ -165,16 +165,10 @@ fn sections(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Result<Vec<Section>, Re
         Section::new("4. Q and policy losses per design (Fig. 4.6)", figures::losses::figures(ctx)?, no_runs),
         Section::new("5. μ(ξ) and σ(ξ) maps (Fig. 4.11/4.12)", figures::landscape::figures(ctx)?, no_runs),
         Section::new("6. Change of σ after training (Fig. 4.13)", figures::sigma::figures(ctx)?, no_runs),
-        Section::new(
-            "7. Visited designs and the best design in motion (Fig. 4.14)",
-            figures::gallery::items(ctx)?,
-            no_runs,
-        ),
-        Section::new(
-            "8. Start-state variance, seen vs unseen designs (Fig. 4.3, 4.4, 6.1)",
-            figures::ssv::figures(ctx)?,
-            || "no run has ssv_seen.csv / ssv_unseen.csv (written by the start-state-variance analysis)".into(),
-        ),
+        Section::new("7. Visited designs and the best design in motion (Fig. 4.14)", figures::gallery::items(ctx)?, no_runs),
+        Section::new("8. Start-state variance, seen vs unseen designs (Fig. 4.3, 4.4, 6.1)", figures::ssv::figures(ctx)?, || {
+            "no run has ssv_seen.csv / ssv_unseen.csv (written by the start-state-variance analysis)".into()
+        }),
     ])
 }
 

@@ -158,10 +158,9 @@ pub fn load(inputs: &[PathBuf]) -> Loaded {
         let before = loaded.runs.len();
         discover(input, input, 0, &mut loaded);
         if loaded.runs.len() == before && !loaded.missing.iter().any(|m| m.dir.starts_with(input)) {
-            loaded.missing.push(Missing {
-                dir: input.clone(),
-                reason: format!("no run directory (config.toml) up to {MAX_DEPTH} levels down"),
-            });
+            loaded
+                .missing
+                .push(Missing { dir: input.clone(), reason: format!("no run directory (config.toml) up to {MAX_DEPTH} levels down") });
         }
     }
     loaded
@@ -206,21 +205,15 @@ fn looks_like_lost_run(dir: &Path) -> bool {
 fn label(root: &Path, dir: &Path) -> String {
     let rel = dir.strip_prefix(root).unwrap_or(dir);
     let text = rel.to_string_lossy().to_string();
-    if text.is_empty() {
-        dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().to_string())
-    } else {
-        text
-    }
+    if text.is_empty() { dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().to_string()) } else { text }
 }
 
 /// Reads one run directory.
 pub fn read_run(dir: &Path, label: &str) -> RunData {
     let mut problems = Vec::new();
     let config = read_config(dir, &mut problems);
-    let designs =
-        read_text(dir, "designs.csv", &mut problems).map_or_else(Vec::new, |t| parse_designs(&t, &mut problems));
-    let metrics =
-        read_text(dir, "metrics.jsonl", &mut problems).map_or_else(Vec::new, |t| parse_metrics(&t, &mut problems));
+    let designs = read_text(dir, "designs.csv", &mut problems).map_or_else(Vec::new, |t| parse_designs(&t, &mut problems));
+    let metrics = read_text(dir, "metrics.jsonl", &mut problems).map_or_else(Vec::new, |t| parse_metrics(&t, &mut problems));
     let best = read_text(dir, "best/design.json", &mut problems).and_then(|t| match serde_json::from_str(&t) {
         Ok(b) => Some(b),
         Err(e) => {
@@ -239,17 +232,7 @@ pub fn read_run(dir: &Path, label: &str) -> RunData {
         check_budget(cfg, &designs, done, &mut problems);
     }
     let ssv = read_ssv_analyses(dir, &mut problems);
-    RunData {
-        dir: dir.to_path_buf(),
-        label: label.to_string(),
-        config,
-        designs,
-        metrics,
-        best,
-        done,
-        problems,
-        ssv,
-    }
+    RunData { dir: dir.to_path_buf(), label: label.to_string(), config, designs, metrics, best, done, problems, ssv }
 }
 
 fn read_config(dir: &Path, problems: &mut Vec<String>) -> Option<Config> {
@@ -330,18 +313,8 @@ struct CsvLayout {
     number: (usize, usize),
 }
 
-const DESIGN_COLUMNS: [&str; 10] = [
-    "kind",
-    "objective",
-    "mu",
-    "sigma",
-    "mu_after",
-    "sigma_after",
-    "episodes",
-    "best_return",
-    "final_return",
-    "returns",
-];
+const DESIGN_COLUMNS: [&str; 10] =
+    ["kind", "objective", "mu", "sigma", "mu_after", "sigma_after", "episodes", "best_return", "final_return", "returns"];
 
 impl CsvLayout {
     fn new(columns: &[&str]) -> Option<Self> {
@@ -446,9 +419,8 @@ fn parse_metric_line(line: &str) -> Option<MetricRow> {
 /// Every start-state-variance analysis in the run directory: one per `ssv_seen*.csv` or
 /// `ssv_unseen*.csv` name, in order of design count, the newest checkpoint's (no count) last.
 fn read_ssv_analyses(dir: &Path, problems: &mut Vec<String>) -> Vec<SsvAnalysis> {
-    let names: Vec<String> = std::fs::read_dir(dir)
-        .map(|d| d.filter_map(|e| e.ok()?.file_name().into_string().ok()).collect())
-        .unwrap_or_default();
+    let names: Vec<String> =
+        std::fs::read_dir(dir).map(|d| d.filter_map(|e| e.ok()?.file_name().into_string().ok()).collect()).unwrap_or_default();
     let mut counts: Vec<Option<usize>> = names.iter().filter_map(|n| ssv_design_count(n)).collect();
     counts.sort_by_key(|k| k.unwrap_or(usize::MAX));
     counts.dedup();
@@ -581,10 +553,7 @@ mod tests {
             let mut problems = Vec::new();
             let rows = parse_designs(&CSV[..cut], &mut problems);
             assert_eq!(rows.len(), 1, "cut at {cut}: {rows:?}");
-            assert!(
-                problems.iter().any(|p| p.contains("line 3") && p.contains("truncated")),
-                "cut at {cut}: {problems:?}"
-            );
+            assert!(problems.iter().any(|p| p.contains("line 3") && p.contains("truncated")), "cut at {cut}: {problems:?}");
         }
     }
 

@@ -102,13 +102,7 @@ impl Writer {
     }
 
     /// Writes a chart as `stem.svg` and `stem.png`; returns a figure showing the SVG.
-    pub fn chart(
-        &self,
-        stem: &str,
-        svg: &str,
-        title: impl Into<String>,
-        caption: impl Into<String>,
-    ) -> Result<Figure, ReportError> {
+    pub fn chart(&self, stem: &str, svg: &str, title: impl Into<String>, caption: impl Into<String>) -> Result<Figure, ReportError> {
         let png = svg_to_png(svg).map_err(|e| ReportError::Png { figure: stem.to_string(), source: e })?;
         let files = vec![self.file(&format!("{stem}.svg"), svg.as_bytes())?, self.file(&format!("{stem}.png"), &png)?];
         Ok(Figure { title: title.into(), caption: caption.into(), files })
@@ -117,8 +111,7 @@ impl Writer {
 
 /// A file-name-safe form of a run label or method name.
 pub fn slug(text: &str) -> String {
-    let s: String =
-        text.chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' || c == '-' { c } else { '_' }).collect();
+    let s: String = text.chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' || c == '-' { c } else { '_' }).collect();
     s.trim_matches('_').to_string()
 }
 

@@ -42,12 +42,7 @@ impl Plane {
             let big = v.iter().copied().fold(0.0f64, |m, x| if x.abs() > m.abs() { x } else { m });
             v.into_iter().map(|x| if big < 0.0 { -x } else { x }).collect()
         };
-        Some(Self {
-            axes: [axis(0), axis(1)],
-            variance: [values[order[0]].max(0.0), values[order[1]].max(0.0)],
-            total_variance,
-            mean,
-        })
+        Some(Self { axes: [axis(0), axis(1)], variance: [values[order[0]].max(0.0), values[order[1]].max(0.0)], total_variance, mean })
     }
 
     /// Coordinates of `point` on the plane.
@@ -83,10 +78,7 @@ fn symmetric_eigen(mut a: Vec<Vec<f64>>) -> (Vec<f64>, Vec<Vec<f64>>) {
     let n = a.len();
     let mut v: Vec<Vec<f64>> = (0..n).map(|i| (0..n).map(|j| f64::from(u8::from(i == j))).collect()).collect();
     for _sweep in 0..100 {
-        let off: f64 = (0..n)
-            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| a[i][j].powi(2))
-            .sum();
+        let off: f64 = (0..n).flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i][j].powi(2)).sum();
         let scale: f64 = (0..n).map(|i| a[i][i].powi(2)).sum::<f64>().max(f64::MIN_POSITIVE);
         if off <= 1e-30 * scale {
             break;

@@ -3,8 +3,8 @@
 //! figure must be written and readable, the damaged runs must be listed as such, and the page
 //! must load every image in headless Chromium.
 
-use coadapt::{Config, session};
 use coadapt::analysis::{SsvParams, start_state_variance};
+use coadapt::{Config, session};
 use coadapt_report::page::num;
 use coadapt_report::{ReportOptions, generate};
 use std::path::{Path, PathBuf};
@@ -102,8 +102,7 @@ fn every_figure_is_written_and_readable() {
         let bytes = std::fs::read(f.out.join(src)).unwrap_or_else(|e| panic!("{src}: {e}"));
         if src.ends_with(".svg") {
             // resvg parses and draws every SVG the page shows.
-            coadapt_report::png::svg_to_png(&String::from_utf8(bytes).unwrap())
-                .unwrap_or_else(|e| panic!("{src}: {e}"));
+            coadapt_report::png::svg_to_png(&String::from_utf8(bytes).unwrap()).unwrap_or_else(|e| panic!("{src}: {e}"));
         } else {
             assert!(bytes.starts_with(b"GIF89a"), "{src} is not a GIF");
         }
@@ -212,7 +211,12 @@ fn the_start_state_figures_hold_the_analysis_numbers() {
         .collect();
     assert_eq!(q.len(), 40);
     let fig43 = caption(&html, &format!("Q over start states — {label}"));
-    let expected = format!("seen design {} (median std of its set): mean {}, std {} over 40 start states", median + 1, num(mean_of(&q)), num(stds[median]));
+    let expected = format!(
+        "seen design {} (median std of its set): mean {}, std {} over 40 start states",
+        median + 1,
+        num(mean_of(&q)),
+        num(stds[median])
+    );
     assert!(fig43.contains(&expected), "{expected}\nnot in: {fig43}");
     assert!(fig43.contains("unseen design "), "{fig43}");
 
@@ -286,13 +290,7 @@ window.addEventListener('load', () => {
     // Output to files and a deadline: a hung browser fails the test instead of stalling it.
     let (dom_path, err_path) = (profile.path().join("dom.html"), profile.path().join("stderr.txt"));
     let mut child = Command::new(chromium)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-background-networking",
-            "--disable-component-update",
-        ])
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update"])
         .args(["--disable-sync", "--no-first-run", "--virtual-time-budget=10000", "--dump-dom"])
         .arg(format!("--user-data-dir={}", profile.path().join("profile").display()))
         .arg(format!("file://{}", page.display()))
@@ -310,8 +308,7 @@ window.addEventListener('load', () => {
     }
     let dom = read(&dom_path);
     let marker = "<pre id=\"check\">CHECK images=";
-    let at =
-        dom.find(marker).unwrap_or_else(|| panic!("no check result from {chromium}; stderr:\n{}", read(&err_path)));
+    let at = dom.find(marker).unwrap_or_else(|| panic!("no check result from {chromium}; stderr:\n{}", read(&err_path)));
     let result = &dom[at + marker.len()..][..dom[at + marker.len()..].find("</pre>").unwrap()];
     let images: usize = result.split(' ').next().unwrap().parse().unwrap();
     assert_eq!(images, image_sources(&html).len(), "{result}");

@@ -12,52 +12,24 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-const DIMS: Dims = Dims {
-    robot_obs: 17,
-    design: 6,
-    action: 6,
-};
+const DIMS: Dims = Dims { robot_obs: 17, design: 6, action: 6 };
 
 fn random_batch(rng: &mut ChaCha8Rng) -> Batch {
-    let mut m = |cols: usize| {
-        Matrix::from_vec(
-            256,
-            cols,
-            (0..256 * cols)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect(),
-        )
-    };
+    let mut m = |cols: usize| Matrix::from_vec(256, cols, (0..256 * cols).map(|_| rng.random_range(-1.0..1.0)).collect());
     let (obs, actions, next_obs) = (m(DIMS.obs()), m(DIMS.action), m(DIMS.obs()));
-    Batch {
-        obs,
-        actions,
-        rewards: vec![0.5; 256],
-        next_obs,
-        terminals: vec![0.0; 256],
-    }
+    Batch { obs, actions, rewards: vec![0.5; 256], next_obs, terminals: vec![0.0; 256] }
 }
 
 fn updates(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut sac = Sac::new(
-        &SacParams::default().check().unwrap(),
-        DIMS.obs(),
-        DIMS.action,
-        &mut rng,
-    );
+    let mut sac = Sac::new(&SacParams::default().check().unwrap(), DIMS.obs(), DIMS.action, &mut rng);
     let batch = random_batch(&mut rng);
     let mut group = c.benchmark_group("update");
     group.throughput(Throughput::Elements(1));
     group.bench_function("main-thread", |b| b.iter(|| sac.update(&batch, &mut rng)));
     for (name, threads) in [("in-pool", 2), ("one-thread", 1)] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        group.bench_function(name, |b| {
-            pool.install(|| b.iter(|| sac.update(&batch, &mut rng)))
-        });
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        group.bench_function(name, |b| pool.install(|| b.iter(|| sac.update(&batch, &mut rng))));
     }
     group.finish();
 }
@@ -66,22 +38,14 @@ fn updates(c: &mut Criterion) {
 fn precision(c: &mut Criterion) {
     let mut group = c.benchmark_group("update-precision");
     group.throughput(Throughput::Elements(1));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     for precision in [Precision::F32, Precision::Bf16] {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let params = SacParams {
-            precision,
-            ..SacParams::default()
-        };
+        let params = SacParams { precision, ..SacParams::default() };
         let mut sac = Sac::new(&params.check().unwrap(), DIMS.obs(), DIMS.action, &mut rng);
         let batch = random_batch(&mut rng);
         let name = format!("{precision:?}").to_lowercase();
-        group.bench_function(name, |b| {
-            pool.install(|| b.iter(|| sac.update(&batch, &mut rng)))
-        });
+        group.bench_function(name, |b| pool.install(|| b.iter(|| sac.update(&batch, &mut rng))));
     }
     group.finish();
 }
@@ -99,25 +63,15 @@ fn sampling(c: &mut Criterion) {
         obs[17..].copy_from_slice(&xi);
         for _ in 0..10_000 {
             obs[..17].iter_mut().for_each(|v| *v = rng.random());
-            let t = Transition {
-                obs: &obs,
-                action: &[0.1; 6],
-                reward: 1.0,
-                next_obs: &obs,
-                terminal: false,
-            };
+            let t = Transition { obs: &obs, action: &[0.1; 6], reward: 1.0, next_obs: &obs, terminal: false };
             buffers.push(&t).unwrap();
         }
     }
     let mut batch = Batch::default();
     let mut group = c.benchmark_group("sample");
     group.throughput(Throughput::Elements(256));
-    group.bench_function("population-batch-256-of-1e6", |b| {
-        b.iter(|| buffers.population_batch(&mut rng, &mut batch).unwrap())
-    });
-    group.bench_function("individual-batch-256", |b| {
-        b.iter(|| buffers.individual_batch(&mut rng, &mut batch).unwrap())
-    });
+    group.bench_function("population-batch-256-of-1e6", |b| b.iter(|| buffers.population_batch(&mut rng, &mut batch).unwrap()));
+    group.bench_function("individual-batch-256", |b| b.iter(|| buffers.individual_batch(&mut rng, &mut batch).unwrap()));
     group.finish();
 }
 

@@ -28,12 +28,7 @@ struct Checksum {
 
 impl Checksum {
     fn new() -> Self {
-        Self {
-            state: 0xcbf2_9ce4_8422_2325,
-            pending: [0; 8],
-            n_pending: 0,
-            total: 0,
-        }
+        Self { state: 0xcbf2_9ce4_8422_2325, pending: [0; 8], n_pending: 0, total: 0 }
     }
 
     fn mix(&mut self, word: u64) {
@@ -64,10 +59,7 @@ impl Checksum {
     fn finish(&self) -> u64 {
         let mut last = [0u8; 8];
         last[..self.n_pending].copy_from_slice(&self.pending[..self.n_pending]);
-        let mut tail = Self {
-            state: self.state,
-            ..Self::new()
-        };
+        let mut tail = Self { state: self.state, ..Self::new() };
         tail.mix(u64::from_le_bytes(last));
         tail.mix(self.total);
         tail.state
@@ -109,17 +101,8 @@ pub(crate) struct Encoder<'w, W: Write> {
 
 impl<'w, W: Write> Encoder<'w, W> {
     /// Starts an encoding of kind `magic` with the current [`VERSION`].
-    pub(crate) fn new(
-        out: &'w mut W,
-        magic: &[u8; 8],
-        what: &'static str,
-    ) -> Result<Self, SacError> {
-        let mut enc = Self {
-            out,
-            sum: Checksum::new(),
-            what,
-            scratch: Vec::new(),
-        };
+    pub(crate) fn new(out: &'w mut W, magic: &[u8; 8], what: &'static str) -> Result<Self, SacError> {
+        let mut enc = Self { out, sum: Checksum::new(), what, scratch: Vec::new() };
         enc.bytes(magic)?;
         enc.scalar(VERSION)?;
         Ok(enc)
@@ -127,11 +110,7 @@ impl<'w, W: Write> Encoder<'w, W> {
 
     fn bytes(&mut self, bytes: &[u8]) -> Result<(), SacError> {
         self.sum.update(bytes);
-        self.out.write_all(bytes).map_err(|source| SacError::Io {
-            op: "write",
-            what: self.what,
-            source,
-        })
+        self.out.write_all(bytes).map_err(|source| SacError::Io { op: "write", what: self.what, source })
     }
 
     /// One scalar field.
@@ -165,13 +144,7 @@ impl<'w, W: Write> Encoder<'w, W> {
     /// Writes the checksum; the encoding is complete.
     pub(crate) fn finish(self) -> Result<(), SacError> {
         let sum = self.sum.finish();
-        self.out
-            .write_all(&sum.to_le_bytes())
-            .map_err(|source| SacError::Io {
-                op: "write",
-                what: self.what,
-                source,
-            })
+        self.out.write_all(&sum.to_le_bytes()).map_err(|source| SacError::Io { op: "write", what: self.what, source })
     }
 }
 
@@ -185,17 +158,8 @@ pub(crate) struct Decoder<'r, R: Read> {
 
 impl<'r, R: Read> Decoder<'r, R> {
     /// Reads and checks the magic and version.
-    pub(crate) fn new(
-        input: &'r mut R,
-        magic: &[u8; 8],
-        what: &'static str,
-    ) -> Result<Self, SacError> {
-        let mut dec = Self {
-            input,
-            sum: Checksum::new(),
-            what,
-            scratch: Vec::new(),
-        };
+    pub(crate) fn new(input: &'r mut R, magic: &[u8; 8], what: &'static str) -> Result<Self, SacError> {
+        let mut dec = Self { input, sum: Checksum::new(), what, scratch: Vec::new() };
         let mut found = [0u8; 8];
         dec.bytes(&mut found)?;
         if &found != magic {
@@ -203,32 +167,21 @@ impl<'r, R: Read> Decoder<'r, R> {
         }
         let version: u32 = dec.scalar()?;
         if version != VERSION {
-            return Err(dec.corrupt(format!(
-                "format version {version}, this build reads {VERSION}"
-            )));
+            return Err(dec.corrupt(format!("format version {version}, this build reads {VERSION}")));
         }
         Ok(dec)
     }
 
     /// A `Corrupt` error about this encoding.
     pub(crate) fn corrupt(&self, reason: String) -> SacError {
-        SacError::Corrupt {
-            what: self.what,
-            reason,
-        }
+        SacError::Corrupt { what: self.what, reason }
     }
 
     fn bytes(&mut self, buf: &mut [u8]) -> Result<(), SacError> {
-        self.input
-            .read_exact(buf)
-            .map_err(|source| match source.kind() {
-                std::io::ErrorKind::UnexpectedEof => self.corrupt("truncated".into()),
-                _ => SacError::Io {
-                    op: "read",
-                    what: self.what,
-                    source,
-                },
-            })?;
+        self.input.read_exact(buf).map_err(|source| match source.kind() {
+            std::io::ErrorKind::UnexpectedEof => self.corrupt("truncated".into()),
+            _ => SacError::Io { op: "read", what: self.what, source },
+        })?;
         self.sum.update(buf);
         Ok(())
     }
@@ -250,11 +203,7 @@ impl<'r, R: Read> Decoder<'r, R> {
     }
 
     /// A block of exactly `expected` values (the length written must match).
-    pub(crate) fn block<T: Scalar>(
-        &mut self,
-        field: &str,
-        expected: usize,
-    ) -> Result<Vec<T>, SacError> {
+    pub(crate) fn block<T: Scalar>(&mut self, field: &str, expected: usize) -> Result<Vec<T>, SacError> {
         let n = self.len(field, expected)?;
         if n != expected {
             return Err(self.corrupt(format!("{field} holds {n} values, expected {expected}")));
@@ -276,37 +225,20 @@ impl<'r, R: Read> Decoder<'r, R> {
     pub(crate) fn finish(self) -> Result<(), SacError> {
         let computed = self.sum.finish();
         let mut b = [0u8; 8];
-        self.input
-            .read_exact(&mut b)
-            .map_err(|source| match source.kind() {
-                std::io::ErrorKind::UnexpectedEof => SacError::Corrupt {
-                    what: self.what,
-                    reason: "truncated".into(),
-                },
-                _ => SacError::Io {
-                    op: "read",
-                    what: self.what,
-                    source,
-                },
-            })?;
+        self.input.read_exact(&mut b).map_err(|source| match source.kind() {
+            std::io::ErrorKind::UnexpectedEof => SacError::Corrupt { what: self.what, reason: "truncated".into() },
+            _ => SacError::Io { op: "read", what: self.what, source },
+        })?;
         if u64::from_le_bytes(b) != computed {
-            return Err(SacError::Corrupt {
-                what: self.what,
-                reason: "checksum mismatch".into(),
-            });
+            return Err(SacError::Corrupt { what: self.what, reason: "checksum mismatch".into() });
         }
         Ok(())
     }
 }
 
 /// `a * b`, or a `Corrupt` error when a decoded size overflows.
-pub(crate) fn checked_size<R: Read>(
-    dec: &Decoder<'_, R>,
-    a: usize,
-    b: usize,
-) -> Result<usize, SacError> {
-    a.checked_mul(b)
-        .ok_or_else(|| dec.corrupt(format!("size {a} x {b} overflows")))
+pub(crate) fn checked_size<R: Read>(dec: &Decoder<'_, R>, a: usize, b: usize) -> Result<usize, SacError> {
+    a.checked_mul(b).ok_or_else(|| dec.corrupt(format!("size {a} x {b} overflows")))
 }
 
 #[cfg(test)]

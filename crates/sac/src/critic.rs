@@ -1,10 +1,48 @@
-//! One extra critic with its target net and Adam: the building block of Q′ and the ensemble.
-//! These critics only learn from the population batches; nothing in [`crate::Sac`] reads them.
+//! A critic with its target net and Adam, and how a target follows its critic: the building
+//! blocks of SAC's twin Q, Q′ and the ensemble.
 
 use coadapt_nn::{Adam, Grads, Mlp, MlpSpec, NamedTensor, Precision, TensorMap};
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
+use crate::params::require;
 use crate::{SacError, SacParams};
+
+/// How a target net follows its critic.
+///
+/// In TOML: `target_update = { soft = { tau = 0.005 } }` or `{ hard = { every = 400 } }`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum TargetUpdate {
+    /// Polyak averaging after every update: `θ̄ ← τ θ + (1 − τ) θ̄`.
+    Soft {
+        /// τ, in (0, 1].
+        tau: f32,
+    },
+    /// An exact copy every `every` updates.
+    Hard {
+        /// Updates between copies, at least 1.
+        every: u64,
+    },
+}
+
+impl TargetUpdate {
+    pub(crate) fn check(&self) -> Result<(), SacError> {
+        match *self {
+            Self::Soft { tau } => require(tau > 0.0 && tau <= 1.0, "target_update.soft.tau", tau, "in (0, 1]"),
+            Self::Hard { every } => require(every >= 1, "target_update.hard.every", every, "at least 1"),
+        }
+    }
+
+    /// Moves `target` toward `net` after update number `step` (1-based).
+    pub(crate) fn apply(&self, net: &Mlp, target: &mut Mlp, step: u64) {
+        match *self {
+            Self::Soft { tau } => target.soft_update_from(net, tau),
+            Self::Hard { every } if step.is_multiple_of(every) => target.copy_from(net),
+            Self::Hard { .. } => {}
+        }
+    }
+}
 
 /// The shape and init of SAC's Q nets (`obs ++ action → 1`), which the extra critics share.
 pub(crate) fn q_spec(sac: &SacParams, obs_dim: usize, act_dim: usize) -> MlpSpec {
@@ -29,11 +67,7 @@ impl Critic {
     pub fn new(spec: &MlpSpec, lr: f32, precision: Precision, rng: &mut impl Rng) -> Self {
         let net = Mlp::new(spec, rng).with_precision(precision);
         let adam = Adam::new(&net, lr);
-        Self {
-            target: net.clone(),
-            net,
-            adam,
-        }
+        Self { target: net.clone(), net, adam }
     }
 
     /// Clamps `grads` elementwise to `±clamp` and takes one Adam step.
@@ -54,9 +88,7 @@ impl Critic {
     pub fn load_named(&mut self, name: &str, tensors: &TensorMap) -> Result<(), SacError> {
         let mut loaded = self.clone();
         loaded.net.load_named(name, tensors)?;
-        loaded
-            .target
-            .load_named(&format!("{name}_target"), tensors)?;
+        loaded.target.load_named(&format!("{name}_target"), tensors)?;
         loaded.adam.load_named(&format!("adam.{name}"), tensors)?;
         *self = loaded;
         Ok(())

@@ -111,22 +111,14 @@ impl CriticDropout {
     /// Checks every field; the error names the field (`dropout.p`, …).
     pub fn check(&self) -> Result<(), SacError> {
         require((0.0..1.0).contains(&self.p), "dropout.p", self.p, "in [0, 1)")?;
-        require(
-            self.loss_passes >= 1,
-            "dropout.loss_passes",
-            self.loss_passes,
-            "at least 1",
-        )?;
+        require(self.loss_passes >= 1, "dropout.loss_passes", self.loss_passes, "at least 1")?;
         self.targets.check("dropout.targets.mc.passes")?;
         self.policy.check("dropout.policy.mc.passes")
     }
 
     /// The dropout of every stochastic pass through Q1 and Q2.
     pub fn spec(&self) -> DropoutSpec {
-        DropoutSpec {
-            p: self.p,
-            last_hidden: self.last_hidden_dropout,
-        }
+        DropoutSpec { p: self.p, last_hidden: self.last_hidden_dropout }
     }
 }
 
@@ -148,11 +140,9 @@ impl CriticMasks {
     /// policy passes.
     pub fn draw(&mut self, cfg: &CriticDropout, net: &Mlp, rows: usize, rng: &mut impl Rng) {
         let spec = cfg.spec();
-        for (masks, n) in [
-            (&mut self.loss, cfg.loss_passes),
-            (&mut self.target, cfg.targets.masked()),
-            (&mut self.policy, cfg.policy.masked()),
-        ] {
+        for (masks, n) in
+            [(&mut self.loss, cfg.loss_passes), (&mut self.target, cfg.targets.masked()), (&mut self.policy, cfg.policy.masked())]
+        {
             masks.truncate(n);
             for m in masks.iter_mut() {
                 m.resample(&spec, net, rows, rng);

@@ -115,24 +115,10 @@ impl EnsembleCritics {
     }
 
     /// N fresh critics shaped as SAC's Q nets, drawn from `rng` one after another.
-    pub fn new(
-        params: &Valid<EnsembleParams>,
-        sac: &Valid<SacParams>,
-        obs_dim: usize,
-        act_dim: usize,
-        rng: &mut impl Rng,
-    ) -> Self {
+    pub fn new(params: &Valid<EnsembleParams>, sac: &Valid<SacParams>, obs_dim: usize, act_dim: usize, rng: &mut impl Rng) -> Self {
         let spec = q_spec(sac, obs_dim, act_dim);
-        let members = (0..params.members)
-            .map(|_| Critic::new(&spec, sac.q_lr, sac.precision, rng))
-            .collect();
-        Self {
-            sac: (**sac).clone(),
-            members,
-            role: params.role,
-            policy_critic: params.policy_critic,
-            ws: Workspace::default(),
-        }
+        let members = (0..params.members).map(|_| Critic::new(&spec, sac.q_lr, sac.precision, rng)).collect();
+        Self { sac: (**sac).clone(), members, role: params.role, policy_critic: params.policy_critic, ws: Workspace::default() }
     }
 
     /// The member π_pop bootstraps from (`None`: SAC's twin Q).
@@ -170,11 +156,7 @@ impl EnsembleCritics {
         let follow = sac.target_update();
         let n = self.members.len();
         let share = batch.len() / n;
-        assert!(
-            share >= 1,
-            "EnsembleCritics::update: {} rows for {n} members",
-            batch.len()
-        );
+        assert!(share >= 1, "EnsembleCritics::update: {} rows for {n} members", batch.len());
         fill_normal(&mut ws.noise, batch.len(), policy.act_dim(), rng);
         policy.sample_no_grad(&batch.next_obs, &ws.noise, &mut ws.pi_next);
         q_input(&batch.next_obs, &ws.pi_next.actions, &mut ws.q_in_next);
@@ -184,9 +166,7 @@ impl EnsembleCritics {
             let rows = k * share..(k + 1) * share;
             copy_rows(&ws.q_in, rows.clone(), &mut ws.share_in);
             copy_rows(&ws.q_in_next, rows.clone(), &mut ws.share_next);
-            member
-                .target
-                .predict(&ws.share_next, None, &mut ws.target_out, &mut ws.tape);
+            member.target.predict(&ws.share_next, None, &mut ws.target_out, &mut ws.tape);
             soft_targets(
                 &batch.rewards[rows.clone()],
                 &batch.terminals[rows.clone()],
@@ -199,9 +179,7 @@ impl EnsembleCritics {
             );
             let q = member.net.forward(&ws.share_in, None, &mut ws.tape);
             loss += critic_loss(q, &ws.targets, &mut ws.grad_q);
-            let grads = ws
-                .grads
-                .get_or_insert_with(|| Grads::zeros_like(&member.net));
+            let grads = ws.grads.get_or_insert_with(|| Grads::zeros_like(&member.net));
             grads.zero();
             member.net.backward(&ws.tape, &ws.grad_q, grads, None);
             member.step(grads, sac.grad_clamp);
@@ -212,11 +190,7 @@ impl EnsembleCritics {
 
     /// Every network and optimiser tensor, for checkpoints.
     pub fn named_tensors(&self) -> Vec<NamedTensor<'_>> {
-        self.members
-            .iter()
-            .enumerate()
-            .flat_map(|(k, c)| c.named_tensors(&format!("ensemble.{k}")))
-            .collect()
+        self.members.iter().enumerate().flat_map(|(k, c)| c.named_tensors(&format!("ensemble.{k}"))).collect()
     }
 
     /// Loads what [`EnsembleCritics::named_tensors`] wrote, all or nothing.
@@ -233,6 +207,5 @@ impl EnsembleCritics {
 /// Rows `rows` of `src` into `dst`.
 fn copy_rows(src: &Matrix, rows: std::ops::Range<usize>, dst: &mut Matrix) {
     dst.resize(rows.len(), src.cols);
-    dst.data
-        .copy_from_slice(&src.data[rows.start * src.cols..rows.end * src.cols]);
+    dst.data.copy_from_slice(&src.data[rows.start * src.cols..rows.end * src.cols]);
 }

@@ -8,6 +8,7 @@
 //! - [`sac`]: twin-Q SAC with target nets, its settings ([`SacParams`]) and checkpoints.
 //! - [`qprime`] and [`ensemble`]: the extra population critics of the uncertainty methods (Q′
 //!   with MC dropout, a Q-ensemble), trained on SAC's population batches, read by nothing in SAC.
+#![warn(missing_docs)]
 
 pub mod buffer;
 mod codec;
@@ -21,14 +22,12 @@ pub mod policy;
 pub mod qprime;
 pub mod sac;
 
-pub use buffer::{
-    Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams,
-    StartStates, Transition,
-};
-pub use ensemble::{EnsembleCritics, EnsembleParams, EnsembleRole, PolicyCritic};
+pub use buffer::{Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams, StartStates, Transition};
+pub use critic::TargetUpdate;
 pub use dropout::{CriticDropout, CriticMasks, Passes, PolicyReduce, UMode};
+pub use ensemble::{EnsembleCritics, EnsembleParams, EnsembleRole, PolicyCritic};
 pub use error::SacError;
 pub use params::Valid;
 pub use policy::{Policy, PolicySample};
-pub use qprime::{QPrimeCritic, QPrimeParams, TargetUpdate};
+pub use qprime::{QPrimeCritic, QPrimeParams};
 pub use sac::{Losses, Noise, Sac, SacParams};

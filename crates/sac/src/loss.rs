@@ -22,16 +22,8 @@ pub fn soft_targets(
     out: &mut Vec<f32>,
 ) {
     out.clear();
-    let rows = rewards
-        .iter()
-        .zip(terminals)
-        .zip(next_value)
-        .zip(next_log_prob);
-    out.extend(
-        rows.map(|(((&r, &t), &v), &lp)| {
-            reward_scale * r + (1.0 - t) * discount * (v - alpha * lp)
-        }),
-    );
+    let rows = rewards.iter().zip(terminals).zip(next_value).zip(next_log_prob);
+    out.extend(rows.map(|(((&r, &t), &v), &lp)| reward_scale * r + (1.0 - t) * discount * (v - alpha * lp)));
 }
 
 /// Elementwise minimum of two critics' values (column vectors) into `out`.
@@ -43,11 +35,7 @@ pub fn min_value(a: &Matrix, b: &Matrix, out: &mut Vec<f32>) {
 /// Critic loss `mean((q − y)²)` (torch's `MSELoss`) for predictions `q` and targets `y`, with
 /// its gradient `2 (q − y) / n` written into `grad` (shaped like `q`).
 pub fn critic_loss(q: &Matrix, targets: &[f32], grad: &mut Matrix) -> f32 {
-    assert_eq!(
-        q.len(),
-        targets.len(),
-        "critic_loss: one target per prediction"
-    );
+    assert_eq!(q.len(), targets.len(), "critic_loss: one target per prediction");
     grad.resize(q.rows, q.cols);
     let n = targets.len() as f32;
     let mut sum = 0.0;
@@ -72,21 +60,14 @@ pub fn policy_loss(
     grad_log_prob: &mut Vec<f32>,
 ) -> f32 {
     let n = log_prob.len();
-    assert!(
-        q1.len() == n && q2.len() == n,
-        "policy_loss: one value per row"
-    );
+    assert!(q1.len() == n && q2.len() == n, "policy_loss: one value per row");
     grad_q1.resize(q1.rows, q1.cols);
     grad_q2.resize(q2.rows, q2.cols);
     grad_log_prob.clear();
     grad_log_prob.resize(n, alpha / n as f32);
     let g = -1.0 / n as f32;
     let mut sum = 0.0;
-    let rows = log_prob
-        .iter()
-        .zip(&q1.data)
-        .zip(&q2.data)
-        .zip(grad_q1.data.iter_mut().zip(grad_q2.data.iter_mut()));
+    let rows = log_prob.iter().zip(&q1.data).zip(&q2.data).zip(grad_q1.data.iter_mut().zip(grad_q2.data.iter_mut()));
     for (((&lp, &a), &b), (ga, gb)) in rows {
         sum += alpha * lp - a.min(b);
         (*ga, *gb) = match a.partial_cmp(&b) {
@@ -100,16 +81,10 @@ pub fn policy_loss(
 
 /// Rows `obs ++ actions`: the input of a Q network.
 pub fn q_input(obs: &Matrix, actions: &Matrix, out: &mut Matrix) {
-    assert_eq!(
-        obs.rows, actions.rows,
-        "q_input: one action per observation"
-    );
+    assert_eq!(obs.rows, actions.rows, "q_input: one action per observation");
     out.resize(obs.rows, obs.cols + actions.cols);
-    for ((dst, o), a) in out
-        .data
-        .chunks_exact_mut(out.cols)
-        .zip(obs.data.chunks_exact(obs.cols))
-        .zip(actions.data.chunks_exact(actions.cols))
+    for ((dst, o), a) in
+        out.data.chunks_exact_mut(out.cols).zip(obs.data.chunks_exact(obs.cols)).zip(actions.data.chunks_exact(actions.cols))
     {
         dst[..o.len()].copy_from_slice(o);
         dst[o.len()..].copy_from_slice(a);
@@ -122,15 +97,7 @@ pub fn action_grads(grad_inputs: [&Matrix; 2], obs_dim: usize, out: &mut Matrix)
     let [a, b] = grad_inputs;
     let act = a.cols - obs_dim;
     out.resize(a.rows, act);
-    for ((dst, ga), gb) in out
-        .data
-        .chunks_exact_mut(act)
-        .zip(a.data.chunks_exact(a.cols))
-        .zip(b.data.chunks_exact(b.cols))
-    {
-        dst.iter_mut()
-            .zip(&ga[obs_dim..])
-            .zip(&gb[obs_dim..])
-            .for_each(|((d, x), y)| *d = x + y);
+    for ((dst, ga), gb) in out.data.chunks_exact_mut(act).zip(a.data.chunks_exact(a.cols)).zip(b.data.chunks_exact(b.cols)) {
+        dst.iter_mut().zip(&ga[obs_dim..]).zip(&gb[obs_dim..]).for_each(|((d, x), y)| *d = x + y);
     }
 }

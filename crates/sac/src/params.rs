@@ -30,19 +30,6 @@ impl<P> Deref for Valid<P> {
 }
 
 /// An [`SacError::Invalid`] unless `ok`.
-pub(crate) fn require(
-    ok: bool,
-    field: &'static str,
-    value: impl ToString,
-    allowed: &'static str,
-) -> Result<(), SacError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(SacError::Invalid {
-            field,
-            value: value.to_string(),
-            allowed,
-        })
-    }
+pub(crate) fn require(ok: bool, field: &'static str, value: impl ToString, allowed: &'static str) -> Result<(), SacError> {
+    if ok { Ok(()) } else { Err(SacError::Invalid { field, value: value.to_string(), allowed }) }
 }

@@ -13,62 +13,19 @@
 //! and the design search) draws Bernoulli masks with the learned rates ([`QPrimeCritic::dropout`]).
 
 use coadapt_nn::{
-    ConcreteDropout, ConcreteSpec, DropoutMasks, DropoutRates, DropoutSpec, FlatAdam, Grads,
-    Matrix, Mlp, NamedTensor, NnError, RelaxedMasks, Tape, TensorMap,
+    ConcreteDropout, ConcreteSpec, DropoutMasks, DropoutRates, DropoutSpec, FlatAdam, Grads, Matrix, Mlp, NamedTensor, NnError,
+    RelaxedMasks, Tape, TensorMap,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::buffer::Batch;
-use crate::critic::{Critic, q_spec};
+use crate::critic::{Critic, TargetUpdate, q_spec};
 use crate::loss::{critic_loss, q_input, soft_targets};
 use crate::params::{Valid, require};
 use crate::policy::{Policy, PolicySample, fill_normal};
 use crate::{SacError, SacParams};
-
-/// How a target net follows its critic.
-///
-/// In TOML: `target_update = { soft = { tau = 0.005 } }` or `{ hard = { every = 400 } }`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub enum TargetUpdate {
-    /// Polyak averaging after every update: `θ̄ ← τ θ + (1 − τ) θ̄`.
-    Soft {
-        /// τ, in (0, 1].
-        tau: f32,
-    },
-    /// An exact copy every `every` updates.
-    Hard {
-        /// Updates between copies, at least 1.
-        every: u64,
-    },
-}
-
-impl TargetUpdate {
-    fn check(&self) -> Result<(), SacError> {
-        match *self {
-            Self::Soft { tau } => require(
-                tau > 0.0 && tau <= 1.0,
-                "target_update.soft.tau",
-                tau,
-                "in (0, 1]",
-            ),
-            Self::Hard { every } => {
-                require(every >= 1, "target_update.hard.every", every, "at least 1")
-            }
-        }
-    }
-
-    /// Moves `target` toward `net` after update number `step` (1-based).
-    pub(crate) fn apply(&self, net: &Mlp, target: &mut Mlp, step: u64) {
-        match *self {
-            Self::Soft { tau } => target.soft_update_from(net, tau),
-            Self::Hard { every } if step.is_multiple_of(every) => target.copy_from(net),
-            Self::Hard { .. } => {}
-        }
-    }
-}
 
 /// Q′ settings. Its widths, init, learning rate, gradient clamp, discount, reward scale and α
 /// are SAC's ([`SacParams`]), so Q′ regresses to the same soft Bellman target as Q_pop.
@@ -113,26 +70,11 @@ impl QPrimeParams {
     /// Checks every field; the error names the first field out of range.
     pub fn check(self) -> Result<Valid<Self>, SacError> {
         require((0.0..1.0).contains(&self.p), "p", self.p, "in [0, 1)")?;
-        require(
-            self.loss_passes >= 1,
-            "loss_passes",
-            self.loss_passes,
-            "at least 1",
-        )?;
-        require(
-            self.target_passes >= 1,
-            "target_passes",
-            self.target_passes,
-            "at least 1",
-        )?;
+        require(self.loss_passes >= 1, "loss_passes", self.loss_passes, "at least 1")?;
+        require(self.target_passes >= 1, "target_passes", self.target_passes, "at least 1")?;
         self.target_update.check()?;
         if let Some(spec) = &self.concrete {
-            require(
-                self.p > 0.0,
-                "p",
-                self.p,
-                "in (0, 1) with concrete dropout (the initial rate)",
-            )?;
+            require(self.p > 0.0, "p", self.p, "in (0, 1) with concrete dropout (the initial rate)")?;
             spec.check().map_err(nn_invalid)?;
         }
         Ok(Valid::checked(self))
@@ -140,25 +82,14 @@ impl QPrimeParams {
 
     /// The dropout of every Q′ pass.
     pub fn dropout(&self) -> DropoutSpec {
-        DropoutSpec {
-            p: self.p,
-            last_hidden: self.last_hidden_dropout,
-        }
+        DropoutSpec { p: self.p, last_hidden: self.last_hidden_dropout }
     }
 }
 
 /// An nn setting error as the crate's, keeping the field name.
 fn nn_invalid(e: NnError) -> SacError {
     match e {
-        NnError::Invalid {
-            field,
-            value,
-            allowed,
-        } => SacError::Invalid {
-            field,
-            value,
-            allowed,
-        },
+        NnError::Invalid { field, value, allowed } => SacError::Invalid { field, value, allowed },
         other => SacError::Nn(other),
     }
 }
@@ -219,19 +150,12 @@ pub struct QPrimeCritic {
 impl QPrimeCritic {
     /// A fresh Q′ for `obs_dim` observations and `act_dim` actions, shaped as SAC's Q nets; its
     /// target starts as an exact copy.
-    pub fn new(
-        params: &Valid<QPrimeParams>,
-        sac: &Valid<SacParams>,
-        obs_dim: usize,
-        act_dim: usize,
-        rng: &mut impl Rng,
-    ) -> Self {
+    pub fn new(params: &Valid<QPrimeParams>, sac: &Valid<SacParams>, obs_dim: usize, act_dim: usize, rng: &mut impl Rng) -> Self {
         let critic = Critic::new(&q_spec(sac, obs_dim, act_dim), sac.q_lr, sac.precision, rng);
         let mut rates = DropoutRates::Uniform(params.dropout());
         let concrete = params.concrete.map(|spec| {
             let dropout =
-                ConcreteDropout::new(spec, &critic.net, params.p, params.last_hidden_dropout)
-                    .expect("checked by QPrimeParams::check");
+                ConcreteDropout::new(spec, &critic.net, params.p, params.last_hidden_dropout).expect("checked by QPrimeParams::check");
             dropout.write_rates(&mut rates);
             Concrete {
                 adam: FlatAdam::new(dropout.logits().len(), sac.q_lr),
@@ -240,14 +164,7 @@ impl QPrimeCritic {
                 dropout,
             }
         });
-        Self {
-            params: (**params).clone(),
-            sac: (**sac).clone(),
-            critic,
-            concrete,
-            rates,
-            ws: Workspace::default(),
-        }
+        Self { params: (**params).clone(), sac: (**sac).clone(), critic, concrete, rates, ws: Workspace::default() }
     }
 
     /// The Q′ network.
@@ -309,23 +226,13 @@ impl QPrimeCritic {
 
         // Allocated from a fixed stream, so that `rng` sees the same draws on the first update
         // of a fresh or a just-loaded Q′ (exact resume); every pass redraws the masks from `rng`.
-        let masks = ws.masks.get_or_insert_with(|| {
-            DropoutMasks::sample_rates(rates, net, rows, &mut ChaCha8Rng::seed_from_u64(0))
-        });
+        let masks = ws.masks.get_or_insert_with(|| DropoutMasks::sample_rates(rates, net, rows, &mut ChaCha8Rng::seed_from_u64(0)));
         ws.next_value.clear();
         ws.next_value.resize(rows, 0.0);
         for _ in 0..p.target_passes {
             masks.resample_rates(rates, target, rows, rng);
-            target.predict(
-                &ws.q_in_next,
-                Some(&*masks),
-                &mut ws.target_out,
-                &mut ws.target_scratch,
-            );
-            ws.next_value
-                .iter_mut()
-                .zip(&ws.target_out.data)
-                .for_each(|(v, q)| *v += q);
+            target.predict(&ws.q_in_next, Some(&*masks), &mut ws.target_out, &mut ws.target_scratch);
+            ws.next_value.iter_mut().zip(&ws.target_out.data).for_each(|(v, q)| *v += q);
         }
         let t = p.target_passes as f32;
         ws.next_value.iter_mut().for_each(|v| *v /= t);
@@ -362,12 +269,7 @@ impl QPrimeCritic {
             ws.grad_q.data.iter_mut().for_each(|g| *g /= u);
             match concrete.as_deref_mut() {
                 Some(c) => {
-                    let Concrete {
-                        dropout,
-                        masks,
-                        grad_logits,
-                        ..
-                    } = c;
+                    let Concrete { dropout, masks, grad_logits, .. } = c;
                     dropout.backward(net, &ws.tape, masks, &ws.grad_q, grads, grad_logits);
                 }
                 None => net.backward(&ws.tape, &ws.grad_q, grads, None),
@@ -380,8 +282,7 @@ impl QPrimeCritic {
         }
         self.critic.step(grads, sac.grad_clamp);
         let step = self.critic.adam.step_count();
-        p.target_update
-            .apply(&self.critic.net, &mut self.critic.target, step);
+        p.target_update.apply(&self.critic.net, &mut self.critic.target, step);
         loss / u
     }
 

@@ -1,18 +1,11 @@
 //! Replay buffers: observation rebuild, memory per transition, sampling, serialisation.
 
-use coadapt_sac::{
-    Batch, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams, SacError,
-    StartStates, Transition,
-};
+use coadapt_sac::{Batch, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams, SacError, StartStates, Transition};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// The bodies of the project: 17 robot values, 6 design values, 6 actions.
-const DIMS: Dims = Dims {
-    robot_obs: 17,
-    design: 6,
-    action: 6,
-};
+const DIMS: Dims = Dims { robot_obs: 17, design: 6, action: 6 };
 
 /// Owned transition whose values encode (design, step), so a sampled row can be traced back.
 struct Step {
@@ -26,11 +19,7 @@ struct Step {
 impl Step {
     fn new(dims: &Dims, xi: &[f32], design: usize, k: usize) -> Self {
         let tag = (design * 100_000 + k) as f32;
-        let robot = |off: f32| {
-            (0..dims.robot_obs)
-                .map(|j| tag + off + j as f32 * 0.25)
-                .collect::<Vec<_>>()
-        };
+        let robot = |off: f32| (0..dims.robot_obs).map(|j| tag + off + j as f32 * 0.25).collect::<Vec<_>>();
         let with_xi = |mut r: Vec<f32>| {
             r.extend_from_slice(xi);
             r
@@ -45,20 +34,12 @@ impl Step {
     }
 
     fn as_transition(&self) -> Transition<'_> {
-        Transition {
-            obs: &self.obs,
-            action: &self.action,
-            reward: self.reward,
-            next_obs: &self.next_obs,
-            terminal: self.terminal,
-        }
+        Transition { obs: &self.obs, action: &self.action, reward: self.reward, next_obs: &self.next_obs, terminal: self.terminal }
     }
 }
 
 fn xi(design: usize) -> Vec<f32> {
-    (0..DIMS.design)
-        .map(|j| 0.8 + 0.1 * design as f32 + 0.01 * j as f32)
-        .collect()
+    (0..DIMS.design).map(|j| 0.8 + 0.1 * design as f32 + 0.01 * j as f32).collect()
 }
 
 /// Row `row` of `batch` must be exactly the transition `Step::new(.., design, k)` that its reward tags.
@@ -67,16 +48,8 @@ fn assert_row_is_pushed_step(batch: &Batch, row: usize) -> usize {
     let (design, k) = (tag / 100_000, tag % 100_000);
     let step = Step::new(&DIMS, &xi(design), design, k);
     assert_eq!(batch.obs.row(row), &step.obs[..], "obs of row {row}");
-    assert_eq!(
-        batch.next_obs.row(row),
-        &step.next_obs[..],
-        "next_obs of row {row}"
-    );
-    assert_eq!(
-        batch.actions.row(row),
-        &step.action[..],
-        "action of row {row}"
-    );
+    assert_eq!(batch.next_obs.row(row), &step.next_obs[..], "next_obs of row {row}");
+    assert_eq!(batch.actions.row(row), &step.action[..], "action of row {row}");
     assert_eq!(batch.terminals[row], f32::from(u8::from(step.terminal)));
     design
 }
@@ -88,8 +61,7 @@ fn population(n_designs: usize, per_design: usize) -> PopulationBuffer {
         let id = pop.add_design(&xi(d)).unwrap();
         assert_eq!(id as usize, d);
         for k in 0..per_design {
-            pop.push(id, &Step::new(&DIMS, &xi(d), d, k).as_transition())
-                .unwrap();
+            pop.push(id, &Step::new(&DIMS, &xi(d), d, k).as_transition()).unwrap();
         }
     }
     pop
@@ -98,8 +70,7 @@ fn population(n_designs: usize, per_design: usize) -> PopulationBuffer {
 fn sample_pop(pop: &PopulationBuffer, n: usize, seed: u64) -> Batch {
     let mut batch = Batch::default();
     batch.resize(n, &DIMS);
-    pop.sample_into(&mut ChaCha8Rng::seed_from_u64(seed), &mut batch, 0..n)
-        .unwrap();
+    pop.sample_into(&mut ChaCha8Rng::seed_from_u64(seed), &mut batch, 0..n).unwrap();
     batch
 }
 
@@ -111,10 +82,7 @@ fn population_rebuilds_each_observation_with_its_own_design() {
     for row in 0..batch.len() {
         seen[assert_row_is_pushed_step(&batch, row)] += 1;
     }
-    assert!(
-        seen.iter().all(|&n| n > 500),
-        "every design is drawn: {seen:?}"
-    );
+    assert!(seen.iter().all(|&n| n > 500), "every design is drawn: {seen:?}");
 }
 
 #[test]
@@ -137,10 +105,7 @@ fn sampling_is_deterministic_and_uniform() {
     let mut counts = [0usize; 10];
     batch.rewards.iter().for_each(|&r| counts[r as usize] += 1);
     // Binomial(1e5, 0.1): sd ≈ 95, so ±500 is over 5 sd.
-    assert!(
-        counts.iter().all(|&c| c.abs_diff(10_000) < 500),
-        "not uniform: {counts:?}"
-    );
+    assert!(counts.iter().all(|&c| c.abs_diff(10_000) < 500), "not uniform: {counts:?}");
 }
 
 #[test]
@@ -148,51 +113,27 @@ fn push_rejects_a_wrong_design_tail_and_wrong_lengths() {
     let mut pop = PopulationBuffer::new(DIMS);
     let a = pop.add_design(&xi(0)).unwrap();
     let step_of_b = Step::new(&DIMS, &xi(1), 1, 0);
-    assert!(matches!(
-        pop.push(a, &step_of_b.as_transition()),
-        Err(SacError::DesignMismatch { what: "obs", .. })
-    ));
+    assert!(matches!(pop.push(a, &step_of_b.as_transition()), Err(SacError::DesignMismatch { what: "obs", .. })));
     let good = Step::new(&DIMS, &xi(0), 0, 0);
-    let short = Transition {
-        action: &good.action[..5],
-        ..good.as_transition()
-    };
-    assert!(matches!(
-        pop.push(a, &short),
-        Err(SacError::Length {
-            what: "action",
-            expected: 6,
-            found: 5
-        })
-    ));
-    assert!(matches!(
-        pop.push(9, &good.as_transition()),
-        Err(SacError::UnknownDesign { id: 9, known: 1 })
-    ));
-    assert!(matches!(
-        pop.add_design(&[1.0; 5]),
-        Err(SacError::Length { what: "xi", .. })
-    ));
+    let short = Transition { action: &good.action[..5], ..good.as_transition() };
+    assert!(matches!(pop.push(a, &short), Err(SacError::Length { what: "action", expected: 6, found: 5 })));
+    assert!(matches!(pop.push(9, &good.as_transition()), Err(SacError::UnknownDesign { id: 9, known: 1 })));
+    assert!(matches!(pop.add_design(&[1.0; 5]), Err(SacError::Length { what: "xi", .. })));
     assert!(pop.is_empty());
 }
 
 #[test]
 fn individual_buffer_is_a_ring_emptied_per_design() {
     let mut ind = IndividualBuffer::new(DIMS, 5).unwrap();
-    assert!(matches!(
-        ind.push(&Step::new(&DIMS, &xi(0), 0, 0).as_transition()),
-        Err(SacError::NoDesign)
-    ));
+    assert!(matches!(ind.push(&Step::new(&DIMS, &xi(0), 0, 0).as_transition()), Err(SacError::NoDesign)));
     ind.start_design(&xi(0)).unwrap();
     for k in 0..8 {
-        ind.push(&Step::new(&DIMS, &xi(0), 0, k).as_transition())
-            .unwrap();
+        ind.push(&Step::new(&DIMS, &xi(0), 0, k).as_transition()).unwrap();
     }
     assert_eq!(ind.len(), 5);
     let mut batch = Batch::default();
     batch.resize(500, &DIMS);
-    ind.sample_into(&mut ChaCha8Rng::seed_from_u64(0), &mut batch, 0..500)
-        .unwrap();
+    ind.sample_into(&mut ChaCha8Rng::seed_from_u64(0), &mut batch, 0..500).unwrap();
     let mut ks: Vec<usize> = batch.rewards.iter().map(|&r| r as usize).collect();
     ks.sort();
     ks.dedup();
@@ -200,10 +141,7 @@ fn individual_buffer_is_a_ring_emptied_per_design() {
     (0..500).for_each(|row| assert_eq!(assert_row_is_pushed_step(&batch, row), 0));
     ind.start_design(&xi(1)).unwrap();
     assert!(ind.is_empty());
-    assert!(matches!(
-        ind.sample_into(&mut ChaCha8Rng::seed_from_u64(0), &mut batch, 0..1),
-        Err(SacError::Empty { .. })
-    ));
+    assert!(matches!(ind.sample_into(&mut ChaCha8Rng::seed_from_u64(0), &mut batch, 0..1), Err(SacError::Empty { .. })));
 }
 
 fn filled_replay(params: &ReplayParams) -> ReplayBuffers {
@@ -214,9 +152,7 @@ fn filled_replay(params: &ReplayParams) -> ReplayBuffers {
             let first = Step::new(&DIMS, &xi(d), d, episode * 40);
             buffers.push_start_state(&first.obs).unwrap();
             for k in episode * 40..(episode + 1) * 40 {
-                buffers
-                    .push(&Step::new(&DIMS, &xi(d), d, k).as_transition())
-                    .unwrap();
+                buffers.push(&Step::new(&DIMS, &xi(d), d, k).as_transition()).unwrap();
             }
         }
         assert_eq!(buffers.current_design(), Some(id));
@@ -230,33 +166,18 @@ fn individual_batch_is_26_population_then_230_individual_rows() {
     assert_eq!(buffers.population().len(), 240);
     assert_eq!(buffers.individual().len(), 80);
     let mut batch = Batch::default();
-    buffers
-        .individual_batch(&mut ChaCha8Rng::seed_from_u64(5), &mut batch)
-        .unwrap();
+    buffers.individual_batch(&mut ChaCha8Rng::seed_from_u64(5), &mut batch).unwrap();
     assert_eq!(batch.len(), 256);
-    let designs: Vec<usize> = (0..256)
-        .map(|row| assert_row_is_pushed_step(&batch, row))
-        .collect();
-    assert!(
-        designs[26..].iter().all(|&d| d == 2),
-        "individual rows are all of the current design"
-    );
-    assert!(
-        designs[..26].iter().any(|&d| d != 2),
-        "population rows come from every design"
-    );
-    buffers
-        .population_batch(&mut ChaCha8Rng::seed_from_u64(5), &mut batch)
-        .unwrap();
+    let designs: Vec<usize> = (0..256).map(|row| assert_row_is_pushed_step(&batch, row)).collect();
+    assert!(designs[26..].iter().all(|&d| d == 2), "individual rows are all of the current design");
+    assert!(designs[..26].iter().any(|&d| d != 2), "population rows come from every design");
+    buffers.population_batch(&mut ChaCha8Rng::seed_from_u64(5), &mut batch).unwrap();
     assert_eq!(batch.len(), 256);
 }
 
 #[test]
 fn replay_params_errors_name_the_field() {
-    let bad = ReplayParams {
-        pop_batch: 0,
-        ..Default::default()
-    };
+    let bad = ReplayParams { pop_batch: 0, ..Default::default() };
     match bad.check() {
         Err(SacError::Invalid { field, allowed, .. }) => {
             assert_eq!((field, allowed), ("pop_batch", ">= 1"))
@@ -264,17 +185,8 @@ fn replay_params_errors_name_the_field() {
         other => panic!("expected an Invalid error, got {other:?}"),
     }
     let parsed: ReplayParams = serde_json::from_str(r#"{"pop_batch": 128}"#).unwrap();
-    assert_eq!(
-        parsed,
-        ReplayParams {
-            pop_batch: 128,
-            ..Default::default()
-        }
-    );
-    assert!(
-        serde_json::from_str::<ReplayParams>(r#"{"pop_bach": 128}"#).is_err(),
-        "unknown keys are rejected"
-    );
+    assert_eq!(parsed, ReplayParams { pop_batch: 128, ..Default::default() });
+    assert!(serde_json::from_str::<ReplayParams>(r#"{"pop_bach": 128}"#).is_err(), "unknown keys are rejected");
 }
 
 #[test]
@@ -287,18 +199,11 @@ fn start_states_keep_design_ids_and_sample_deterministically() {
     assert_eq!(obs, &Step::new(&DIMS, &xi(1), 1, 40).obs[..]);
     let mut a = coadapt_nn::Matrix::default();
     let mut b = coadapt_nn::Matrix::default();
-    starts
-        .sample_into(32, &mut ChaCha8Rng::seed_from_u64(2), &mut a)
-        .unwrap();
-    starts
-        .sample_into(32, &mut ChaCha8Rng::seed_from_u64(2), &mut b)
-        .unwrap();
+    starts.sample_into(32, &mut ChaCha8Rng::seed_from_u64(2), &mut a).unwrap();
+    starts.sample_into(32, &mut ChaCha8Rng::seed_from_u64(2), &mut b).unwrap();
     assert_eq!((a.rows, a.cols), (32, 23));
     assert_eq!(a, b);
-    assert!(matches!(
-        StartStates::new(23).push(0, &[0.0; 22]),
-        Err(SacError::Length { .. })
-    ));
+    assert!(matches!(StartStates::new(23).push(0, &[0.0; 22]), Err(SacError::Length { .. })));
 }
 
 fn bytes_of(buffers: &ReplayBuffers) -> Vec<u8> {
@@ -309,65 +214,38 @@ fn bytes_of(buffers: &ReplayBuffers) -> Vec<u8> {
 
 #[test]
 fn serialisation_round_trips_exactly() {
-    let params = ReplayParams {
-        individual_capacity: 50,
-        ..Default::default()
-    };
+    let params = ReplayParams { individual_capacity: 50, ..Default::default() };
     let buffers = filled_replay(&params);
     let bytes = bytes_of(&buffers);
     let valid = params.check().unwrap();
     let restored = ReplayBuffers::read_from(&mut bytes.as_slice(), &valid).unwrap();
     assert_eq!(restored, buffers);
     let (mut x, mut y) = (Batch::default(), Batch::default());
-    buffers
-        .individual_batch(&mut ChaCha8Rng::seed_from_u64(9), &mut x)
-        .unwrap();
-    restored
-        .individual_batch(&mut ChaCha8Rng::seed_from_u64(9), &mut y)
-        .unwrap();
+    buffers.individual_batch(&mut ChaCha8Rng::seed_from_u64(9), &mut x).unwrap();
+    restored.individual_batch(&mut ChaCha8Rng::seed_from_u64(9), &mut y).unwrap();
     assert_eq!(x, y, "a restored ring samples the same transitions");
     // Each buffer alone, too.
     let mut pop_bytes = Vec::new();
     buffers.population().write_to(&mut pop_bytes).unwrap();
-    assert_eq!(
-        &PopulationBuffer::read_from(&mut pop_bytes.as_slice()).unwrap(),
-        buffers.population()
-    );
+    assert_eq!(&PopulationBuffer::read_from(&mut pop_bytes.as_slice()).unwrap(), buffers.population());
 }
 
 #[test]
 fn truncated_or_corrupt_input_is_an_error_not_a_panic() {
-    let params = ReplayParams {
-        individual_capacity: 50,
-        ..Default::default()
-    };
+    let params = ReplayParams { individual_capacity: 50, ..Default::default() };
     let bytes = bytes_of(&filled_replay(&params));
     let valid = params.check().unwrap();
     for cut in (0..bytes.len()).step_by(97).chain([bytes.len() - 1]) {
         let err = ReplayBuffers::read_from(&mut &bytes[..cut], &valid).unwrap_err();
-        assert!(
-            matches!(err, SacError::Corrupt { .. }),
-            "cut at {cut}: {err}"
-        );
+        assert!(matches!(err, SacError::Corrupt { .. }), "cut at {cut}: {err}");
     }
     for pos in (0..bytes.len()).step_by(31) {
         let mut flipped = bytes.clone();
         flipped[pos] ^= 0x10;
-        assert!(
-            ReplayBuffers::read_from(&mut flipped.as_slice(), &valid).is_err(),
-            "flip at byte {pos} went unnoticed"
-        );
+        assert!(ReplayBuffers::read_from(&mut flipped.as_slice(), &valid).is_err(), "flip at byte {pos} went unnoticed");
     }
-    let other = ReplayParams {
-        individual_capacity: 60,
-        ..Default::default()
-    }
-    .check()
-    .unwrap();
-    assert!(matches!(
-        ReplayBuffers::read_from(&mut bytes.as_slice(), &other),
-        Err(SacError::Corrupt { .. })
-    ));
+    let other = ReplayParams { individual_capacity: 60, ..Default::default() }.check().unwrap();
+    assert!(matches!(ReplayBuffers::read_from(&mut bytes.as_slice(), &other), Err(SacError::Corrupt { .. })));
 }
 
 /// A corrupt length field must not make the reader allocate what it claims before data arrives.
@@ -380,8 +258,5 @@ fn huge_claimed_lengths_fail_without_allocating() {
     let mut forged = pop_bytes.clone();
     forged[44..52].copy_from_slice(&(1u64 << 40).to_le_bytes());
     forged[52..60].copy_from_slice(&(1u64 << 40).to_le_bytes());
-    assert!(matches!(
-        PopulationBuffer::read_from(&mut forged.as_slice()),
-        Err(SacError::Corrupt { .. })
-    ));
+    assert!(matches!(PopulationBuffer::read_from(&mut forged.as_slice()), Err(SacError::Corrupt { .. })));
 }

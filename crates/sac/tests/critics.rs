@@ -1,27 +1,18 @@
 //! Q′ and the Q-ensemble as critics: they learn, their settings are validated, their target
 //! updates do what the config says, and their checkpoints round-trip.
 
-use coadapt_nn::{
-    ConcreteSpec, DropoutRates, Matrix, from_safetensors_bytes, to_safetensors_bytes,
-};
-use coadapt_sac::{
-    Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacError,
-    SacParams, TargetUpdate,
-};
-use rand::{Rng, SeedableRng};
+mod common;
+
+use coadapt_nn::{ConcreteSpec, DropoutRates, from_safetensors_bytes, to_safetensors_bytes};
+use coadapt_sac::{Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacError, SacParams, TargetUpdate};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 const OBS: usize = 7;
 const ACT: usize = 2;
 
 fn sac() -> coadapt_sac::Valid<SacParams> {
-    SacParams {
-        q_hidden: vec![32, 32],
-        q_lr: 1e-3,
-        ..SacParams::default()
-    }
-    .check()
-    .unwrap()
+    SacParams { q_hidden: vec![32, 32], q_lr: 1e-3, ..SacParams::default() }.check().unwrap()
 }
 
 /// [`sac`] with γ = 0: the target is the reward, fixed, so the loss on a fixed batch must fall
@@ -34,25 +25,10 @@ fn myopic() -> coadapt_sac::Valid<SacParams> {
 /// terminal, so the target mixes reward and bootstrapped value.
 fn fixed_batch(rng: &mut ChaCha8Rng) -> Batch {
     let n = 128;
-    let mut m = |cols: usize| {
-        Matrix::from_vec(
-            n,
-            cols,
-            (0..n * cols).map(|_| rng.random_range(-1.0..1.0)).collect(),
-        )
-    };
-    let (obs, actions, next_obs) = (m(OBS), m(ACT), m(OBS));
-    let rewards = (0..n)
-        .map(|i| obs.row(i)[0] + 0.5 * actions.row(i)[1])
-        .collect();
-    let terminals = (0..n).map(|i| f32::from(u8::from(i % 4 == 0))).collect();
-    Batch {
-        obs,
-        actions,
-        rewards,
-        next_obs,
-        terminals,
-    }
+    common::uniform_batch(rng, n, (OBS, ACT), |obs, actions, _| {
+        let rewards = (0..n).map(|i| obs.row(i)[0] + 0.5 * actions.row(i)[1]).collect();
+        (rewards, (0..n).map(|i| f32::from(u8::from(i % 4 == 0))).collect())
+    })
 }
 
 fn policy(rng: &mut ChaCha8Rng) -> Policy {
@@ -67,13 +43,7 @@ fn mean(v: &[f32]) -> f32 {
 fn q_prime_training_reduces_its_loss_on_a_fixed_batch() {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
-    let params = QPrimeParams {
-        loss_passes: 3,
-        target_passes: 4,
-        ..QPrimeParams::default()
-    }
-    .check()
-    .unwrap();
+    let params = QPrimeParams { loss_passes: 3, target_passes: 4, ..QPrimeParams::default() }.check().unwrap();
     let mut q = QPrimeCritic::new(&params, &myopic(), OBS, ACT, &mut rng);
     let losses: Vec<f32> = (0..1000).map(|_| q.update(&batch, &pi, &mut rng)).collect();
     assert!(losses.iter().all(|l| l.is_finite()));
@@ -85,15 +55,9 @@ fn q_prime_training_reduces_its_loss_on_a_fixed_batch() {
 
 /// Q′ with concrete dropout from p = 0.2 on both hidden layers of [`sac`]'s Q nets.
 fn concrete_params() -> coadapt_sac::Valid<QPrimeParams> {
-    QPrimeParams {
-        p: 0.2,
-        loss_passes: 2,
-        target_passes: 2,
-        concrete: Some(ConcreteSpec::default()),
-        ..QPrimeParams::default()
-    }
-    .check()
-    .unwrap()
+    QPrimeParams { p: 0.2, loss_passes: 2, target_passes: 2, concrete: Some(ConcreteSpec::default()), ..QPrimeParams::default() }
+        .check()
+        .unwrap()
 }
 
 /// The test at the critic: on a small regression (γ = 0, fixed batch) the learned rates
@@ -111,23 +75,12 @@ fn concrete_q_prime_learns_its_rates_inside_the_unit_interval() {
     for _ in 0..1000 {
         losses.push(q.update(&batch, &pi, &mut rng));
         let rates = q.rates().unwrap();
-        assert!(
-            rates
-                .iter()
-                .all(|r| r.1.is_finite() && r.1 > 0.0 && r.1 < 1.0),
-            "a rate left (0, 1): {rates:?}"
-        );
+        assert!(rates.iter().all(|r| r.1.is_finite() && r.1 > 0.0 && r.1 < 1.0), "a rate left (0, 1): {rates:?}");
     }
     let rates = q.rates().unwrap();
-    assert!(
-        rates.iter().all(|r| (r.1 - 0.2).abs() > 0.02),
-        "rates did not move: {rates:?}"
-    );
+    assert!(rates.iter().all(|r| (r.1 - 0.2).abs() > 0.02), "rates did not move: {rates:?}");
     let (first, last) = (mean(&losses[..10]), mean(&losses[990..]));
-    assert!(
-        losses.iter().all(|l| l.is_finite()) && last < 0.5 * first,
-        "loss {first} -> {last}"
-    );
+    assert!(losses.iter().all(|l| l.is_finite()) && last < 0.5 * first, "loss {first} -> {last}");
     let per_layer = rates.iter().map(|r| Some(r.1)).collect();
     assert_eq!(q.dropout(), DropoutRates::PerLayer(per_layer));
 }
@@ -136,13 +89,7 @@ fn concrete_q_prime_learns_its_rates_inside_the_unit_interval() {
 fn ensemble_training_reduces_its_loss_on_a_fixed_batch() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
-    let mut e = EnsembleCritics::new(
-        &EnsembleParams::default().check().unwrap(),
-        &myopic(),
-        OBS,
-        ACT,
-        &mut rng,
-    );
+    let mut e = EnsembleCritics::new(&EnsembleParams::default().check().unwrap(), &myopic(), OBS, ACT, &mut rng);
     let losses: Vec<f32> = (0..400).map(|_| e.update(&batch, &pi, &mut rng)).collect();
     let (first, last) = (mean(&losses[..10]), mean(&losses[390..]));
     assert!(last < 0.2 * first, "loss {first} -> {last}");
@@ -153,21 +100,13 @@ fn ensemble_training_reduces_its_loss_on_a_fixed_batch() {
 fn a_hard_target_update_copies_every_n_steps() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
-    let params = QPrimeParams {
-        target_update: TargetUpdate::Hard { every: 3 },
-        ..QPrimeParams::default()
-    }
-    .check()
-    .unwrap();
+    let params = QPrimeParams { target_update: TargetUpdate::Hard { every: 3 }, ..QPrimeParams::default() }.check().unwrap();
     let mut q = QPrimeCritic::new(&params, &sac(), OBS, ACT, &mut rng);
     let target_of = |q: &QPrimeCritic| {
         let t = q.named_tensors();
         let bytes = to_safetensors_bytes(&t).unwrap();
         let map = from_safetensors_bytes(&bytes).unwrap();
-        (
-            map["q_prime.fc0.weight"].1.clone(),
-            map["q_prime_target.fc0.weight"].1.clone(),
-        )
+        (map["q_prime.fc0.weight"].1.clone(), map["q_prime_target.fc0.weight"].1.clone())
     };
     for step in 1..=6 {
         q.update(&batch, &pi, &mut rng);
@@ -194,22 +133,13 @@ fn checkpoints_round_trip_exactly() {
     tensors.extend(e.named_tensors());
     let map = from_safetensors_bytes(&to_safetensors_bytes(&tensors).unwrap()).unwrap();
     let mut fresh = ChaCha8Rng::seed_from_u64(99);
-    let (mut q2, mut e2) = (
-        QPrimeCritic::new(&qp, &sac(), OBS, ACT, &mut fresh),
-        EnsembleCritics::new(&ep, &sac(), OBS, ACT, &mut fresh),
-    );
+    let (mut q2, mut e2) = (QPrimeCritic::new(&qp, &sac(), OBS, ACT, &mut fresh), EnsembleCritics::new(&ep, &sac(), OBS, ACT, &mut fresh));
     q2.load_named(&map).unwrap();
     e2.load_named(&map).unwrap();
     assert_eq!(q2.updates(), 5);
     let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(4), ChaCha8Rng::seed_from_u64(4));
-    assert_eq!(
-        q.update(&batch, &pi, &mut r1).to_bits(),
-        q2.update(&batch, &pi, &mut r2).to_bits()
-    );
-    assert_eq!(
-        e.update(&batch, &pi, &mut r1).to_bits(),
-        e2.update(&batch, &pi, &mut r2).to_bits()
-    );
+    assert_eq!(q.update(&batch, &pi, &mut r1).to_bits(), q2.update(&batch, &pi, &mut r2).to_bits());
+    assert_eq!(e.update(&batch, &pi, &mut r1).to_bits(), e2.update(&batch, &pi, &mut r2).to_bits());
 }
 
 /// A concrete Q′ checkpoint holds the logits and their Adam, and continues exactly.
@@ -232,35 +162,19 @@ fn concrete_checkpoints_round_trip_exactly() {
     ] {
         assert!(map.contains_key(key), "{key} missing");
     }
-    let mut q2 = QPrimeCritic::new(
-        &params,
-        &sac(),
-        OBS,
-        ACT,
-        &mut ChaCha8Rng::seed_from_u64(98),
-    );
+    let mut q2 = QPrimeCritic::new(&params, &sac(), OBS, ACT, &mut ChaCha8Rng::seed_from_u64(98));
     assert_ne!(q2.rates(), q.rates());
     q2.load_named(&map).unwrap();
     assert_eq!(q2.rates(), q.rates());
     assert_eq!(q2.dropout(), q.dropout());
     let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(7), ChaCha8Rng::seed_from_u64(7));
     for _ in 0..3 {
-        assert_eq!(
-            q.update(&batch, &pi, &mut r1).to_bits(),
-            q2.update(&batch, &pi, &mut r2).to_bits()
-        );
+        assert_eq!(q.update(&batch, &pi, &mut r1).to_bits(), q2.update(&batch, &pi, &mut r2).to_bits());
     }
     assert_eq!(q2.rates(), q.rates());
     // A fixed-p checkpoint lacks the logits: loading it into a concrete Q′ fails, unchanged.
-    let plain = QPrimeCritic::new(
-        &QPrimeParams::default().check().unwrap(),
-        &sac(),
-        OBS,
-        ACT,
-        &mut rng,
-    );
-    let plain_map =
-        from_safetensors_bytes(&to_safetensors_bytes(&plain.named_tensors()).unwrap()).unwrap();
+    let plain = QPrimeCritic::new(&QPrimeParams::default().check().unwrap(), &sac(), OBS, ACT, &mut rng);
+    let plain_map = from_safetensors_bytes(&to_safetensors_bytes(&plain.named_tensors()).unwrap()).unwrap();
     let before = q2.rates();
     assert!(q2.load_named(&plain_map).is_err());
     assert_eq!(q2.rates(), before);
@@ -272,86 +186,20 @@ fn invalid_settings_name_the_field() {
         Err(SacError::Invalid { field, .. }) => field,
         other => panic!("expected an error, got {other:?}"),
     };
-    assert_eq!(
-        err(QPrimeParams {
-            p: 1.0,
-            ..QPrimeParams::default()
-        }),
-        "p"
-    );
-    assert_eq!(
-        err(QPrimeParams {
-            p: -0.1,
-            ..QPrimeParams::default()
-        }),
-        "p"
-    );
-    assert_eq!(
-        err(QPrimeParams {
-            loss_passes: 0,
-            ..QPrimeParams::default()
-        }),
-        "loss_passes"
-    );
-    assert_eq!(
-        err(QPrimeParams {
-            target_passes: 0,
-            ..QPrimeParams::default()
-        }),
-        "target_passes"
-    );
-    assert_eq!(
-        err(QPrimeParams {
-            target_update: TargetUpdate::Soft { tau: 0.0 },
-            ..QPrimeParams::default()
-        }),
-        "target_update.soft.tau"
-    );
-    assert_eq!(
-        err(QPrimeParams {
-            target_update: TargetUpdate::Hard { every: 0 },
-            ..QPrimeParams::default()
-        }),
-        "target_update.hard.every"
-    );
-    let concrete = |spec: ConcreteSpec| QPrimeParams {
-        concrete: Some(spec),
-        ..QPrimeParams::default()
-    };
-    assert_eq!(
-        err(QPrimeParams {
-            p: 0.0,
-            ..concrete(ConcreteSpec::default())
-        }),
-        "p"
-    );
-    assert_eq!(
-        err(concrete(ConcreteSpec {
-            temperature: -0.1,
-            ..ConcreteSpec::default()
-        })),
-        "concrete.temperature"
-    );
-    assert_eq!(
-        err(concrete(ConcreteSpec {
-            dropout_regularizer: -1.0,
-            ..ConcreteSpec::default()
-        })),
-        "concrete.dropout_regularizer"
-    );
-    assert!(matches!(
-        EnsembleParams { members: 0, ..EnsembleParams::default() }.check(),
-        Err(SacError::Invalid {
-            field: "members",
-            ..
-        })
-    ));
+    assert_eq!(err(QPrimeParams { p: 1.0, ..QPrimeParams::default() }), "p");
+    assert_eq!(err(QPrimeParams { p: -0.1, ..QPrimeParams::default() }), "p");
+    assert_eq!(err(QPrimeParams { loss_passes: 0, ..QPrimeParams::default() }), "loss_passes");
+    assert_eq!(err(QPrimeParams { target_passes: 0, ..QPrimeParams::default() }), "target_passes");
+    assert_eq!(err(QPrimeParams { target_update: TargetUpdate::Soft { tau: 0.0 }, ..QPrimeParams::default() }), "target_update.soft.tau");
+    assert_eq!(err(QPrimeParams { target_update: TargetUpdate::Hard { every: 0 }, ..QPrimeParams::default() }), "target_update.hard.every");
+    let concrete = |spec: ConcreteSpec| QPrimeParams { concrete: Some(spec), ..QPrimeParams::default() };
+    assert_eq!(err(QPrimeParams { p: 0.0, ..concrete(ConcreteSpec::default()) }), "p");
+    assert_eq!(err(concrete(ConcreteSpec { temperature: -0.1, ..ConcreteSpec::default() })), "concrete.temperature");
+    assert_eq!(err(concrete(ConcreteSpec { dropout_regularizer: -1.0, ..ConcreteSpec::default() })), "concrete.dropout_regularizer");
+    assert!(matches!(EnsembleParams { members: 0, ..EnsembleParams::default() }.check(), Err(SacError::Invalid { field: "members", .. })));
     assert!(matches!(
         EnsembleParams { members: 3, policy_critic: coadapt_sac::PolicyCritic::Member(3), ..EnsembleParams::default() }.check(),
-        Err(SacError::Invalid {
-            field: "policy_critic.member",
-            ..
-        })
+        Err(SacError::Invalid { field: "policy_critic.member", .. })
     ));
 }
 
@@ -391,7 +239,8 @@ fn the_ensembles_role_says_who_reads_it() {
     assert_eq!(net, replace.nets().nth(2).unwrap(), "from the member π_pop reads");
     assert_eq!(replace.policy_critic(), Some(net));
     assert_eq!(tensor(replace.named_tensors(), "ensemble.2_target.fc0.weight"), target.layers[0].weight.data);
-    let beside = build(EnsembleParams { role: EnsembleRole::Beside, policy_critic: PolicyCritic::TwinQ, ..EnsembleParams::default() }, &mut rng);
+    let beside =
+        build(EnsembleParams { role: EnsembleRole::Beside, policy_critic: PolicyCritic::TwinQ, ..EnsembleParams::default() }, &mut rng);
     assert!(beside.individual_critic().is_none() && beside.policy_critic().is_none(), "nothing reads it but σ");
     let err = EnsembleParams { policy_critic: PolicyCritic::TwinQ, ..EnsembleParams::default() }.check().unwrap_err();
     assert!(matches!(err, SacError::Invalid { field: "policy_critic", .. }), "{err}");

@@ -47,19 +47,12 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn updates_and_sampling_do_not_allocate_in_steady_state() {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
-        .build()
-        .unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     pool.install(train_and_count);
 }
 
 fn train_and_count() {
-    let dims = Dims {
-        robot_obs: 17,
-        design: 6,
-        action: 6,
-    };
+    let dims = Dims { robot_obs: 17, design: 6, action: 6 };
     let mut buffers = ReplayBuffers::new(dims, &ReplayParams::default().check().unwrap());
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     buffers.start_design(&[1.0; 6]).unwrap();
@@ -67,21 +60,9 @@ fn train_and_count() {
         let mut obs = [1.0f32; 23];
         obs[..17].iter_mut().for_each(|v| *v = rng.random());
         let action: [f32; 6] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
-        buffers
-            .push(&Transition {
-                obs: &obs,
-                action: &action,
-                reward: 1.0,
-                next_obs: &obs,
-                terminal: false,
-            })
-            .unwrap();
+        buffers.push(&Transition { obs: &obs, action: &action, reward: 1.0, next_obs: &obs, terminal: false }).unwrap();
     }
-    let params = SacParams {
-        q_hidden: vec![64; 3],
-        policy_hidden: vec![64; 3],
-        ..Default::default()
-    };
+    let params = SacParams { q_hidden: vec![64; 3], policy_hidden: vec![64; 3], ..Default::default() };
     let mut sac = Sac::new(&params.check().unwrap(), 23, 6, &mut rng);
     let mut batch = Batch::default();
     let mut step = |rng: &mut ChaCha8Rng| {
@@ -93,9 +74,5 @@ fn train_and_count() {
     (0..3).for_each(|_| step(&mut rng));
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     (0..20).for_each(|_| step(&mut rng));
-    assert_eq!(
-        ALLOCATIONS.load(Ordering::Relaxed) - before,
-        0,
-        "allocations during 40 steady-state updates"
-    );
+    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed) - before, 0, "allocations during 40 steady-state updates");
 }

@@ -53,24 +53,18 @@ impl Net {
             .iter()
             .map(|l| {
                 let w = tensor(&l.weight.data, (l.weight.rows, l.weight.cols))?;
-                let b = Tensor::from_slice(&l.bias, l.bias.len(), &Device::Cpu)?
-                    .to_dtype(DType::F64)?;
+                let b = Tensor::from_slice(&l.bias, l.bias.len(), &Device::Cpu)?.to_dtype(DType::F64)?;
                 Ok((Var::from_tensor(&w)?, Var::from_tensor(&b)?))
             })
             .collect::<Res<_>>()?;
-        Ok(Self {
-            prefix: prefix.into(),
-            layers,
-        })
+        Ok(Self { prefix: prefix.into(), layers })
     }
 
     /// rlkit's `Mlp.forward`: ReLU hidden layers, linear output.
     fn forward(&self, x: &Tensor) -> Res<Tensor> {
         let mut h = x.clone();
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            h = h
-                .matmul(&w.as_tensor().t()?)?
-                .broadcast_add(b.as_tensor())?;
+            h = h.matmul(&w.as_tensor().t()?)?.broadcast_add(b.as_tensor())?;
             if i + 1 < self.layers.len() {
                 h = h.relu()?;
             }
@@ -83,11 +77,7 @@ impl Net {
         let n = self.layers.len();
         let mut out = Vec::new();
         for (i, (w, b)) in self.layers.iter().enumerate() {
-            let layer = if i + 1 == n {
-                "last_fc".to_string()
-            } else {
-                format!("fc{i}")
-            };
+            let layer = if i + 1 == n { "last_fc".to_string() } else { format!("fc{i}") };
             out.push((format!("{}.{layer}.weight", self.prefix), w));
             out.push((format!("{}.{layer}.bias", self.prefix), b));
         }
@@ -106,8 +96,7 @@ fn policy_sample(policy: &Net, obs: &Tensor, eps: &Tensor) -> Res<(Tensor, Tenso
     let action = pre_tanh.tanh()?;
     // TanhNormal.log_prob: Normal(mean, std).log_prob(pre_tanh) − log(1 − tanh² + 1e-6).
     let z = ((&pre_tanh - &mean)? / &std)?;
-    let normal =
-        ((z.sqr()? * -0.5)? - &log_std)?.affine(1.0, -0.5 * (2.0 * std::f64::consts::PI).ln())?;
+    let normal = ((z.sqr()? * -0.5)? - &log_std)?.affine(1.0, -0.5 * (2.0 * std::f64::consts::PI).ln())?;
     let correction = (action.sqr()?.affine(-1.0, 1.0)? + 1e-6)?.log()?;
     let log_prob = (normal - correction)?.sum_keepdim(1)?;
     Ok((action, log_prob))
@@ -152,37 +141,20 @@ impl Oracle {
     /// One `train_from_torch` step; returns (q1 loss, q2 loss, policy loss).
     fn update(&mut self, batch: &Batch, noise: &Noise) -> Res<[f64; 3]> {
         let p = self.params.clone();
-        let (alpha, discount, reward_scale) = (
-            f64::from(p.alpha),
-            f64::from(p.discount),
-            f64::from(p.reward_scale),
-        );
-        let (obs, actions, next_obs) = (
-            matrix(&batch.obs)?,
-            matrix(&batch.actions)?,
-            matrix(&batch.next_obs)?,
-        );
+        let (alpha, discount, reward_scale) = (f64::from(p.alpha), f64::from(p.discount), f64::from(p.reward_scale));
+        let (obs, actions, next_obs) = (matrix(&batch.obs)?, matrix(&batch.actions)?, matrix(&batch.next_obs)?);
         let (rewards, terminals) = (column(&batch.rewards)?, column(&batch.terminals)?);
 
         // Policy loss.
         let (new_actions, log_pi) = policy_sample(&self.policy, &obs, &matrix(&noise.obs)?)?;
-        let q_new = q_value(&self.q1, &obs, &new_actions)?.minimum(&q_value(
-            &self.q2,
-            &obs,
-            &new_actions,
-        )?)?;
+        let q_new = q_value(&self.q1, &obs, &new_actions)?.minimum(&q_value(&self.q2, &obs, &new_actions)?)?;
         let policy_loss = ((log_pi * alpha)? - q_new)?.mean_all()?;
 
         // Q losses against a detached target.
         let q1_pred = q_value(&self.q1, &obs, &actions)?;
         let q2_pred = q_value(&self.q2, &obs, &actions)?;
-        let (next_actions, next_log_pi) =
-            policy_sample(&self.policy, &next_obs, &matrix(&noise.next_obs)?)?;
-        let target_q = q_value(&self.q1_target, &next_obs, &next_actions)?.minimum(&q_value(
-            &self.q2_target,
-            &next_obs,
-            &next_actions,
-        )?)?;
+        let (next_actions, next_log_pi) = policy_sample(&self.policy, &next_obs, &matrix(&noise.next_obs)?)?;
+        let target_q = q_value(&self.q1_target, &next_obs, &next_actions)?.minimum(&q_value(&self.q2_target, &next_obs, &next_actions)?)?;
         let target_q = (target_q - (next_log_pi * alpha)?)?;
         let not_done = terminals.affine(-1.0, 1.0)?;
         let q_target = ((rewards * reward_scale)? + ((not_done * discount)? * target_q)?)?.detach();
@@ -194,22 +166,10 @@ impl Oracle {
         let g_q1 = q1_loss.backward()?;
         let g_q2 = q2_loss.backward()?;
         self.t += 1;
-        for (net, grads) in [
-            (&self.policy, &g_policy),
-            (&self.q1, &g_q1),
-            (&self.q2, &g_q2),
-        ] {
-            let lr = f64::from(if net.prefix == "policy" {
-                p.policy_lr
-            } else {
-                p.q_lr
-            });
+        for (net, grads) in [(&self.policy, &g_policy), (&self.q1, &g_q1), (&self.q2, &g_q2)] {
+            let lr = f64::from(if net.prefix == "policy" { p.policy_lr } else { p.q_lr });
             for (name, var) in net.params() {
-                let g = values(
-                    grads
-                        .get(var.as_tensor())
-                        .expect("every parameter has a gradient"),
-                )?;
+                let g = values(grads.get(var.as_tensor()).expect("every parameter has a gradient"))?;
                 let limit = f64::from(p.grad_clamp);
                 let g: Vec<f64> = g.iter().map(|g| g.clamp(-limit, limit)).collect();
                 adam_step(&mut self.adam, &name, var, &g, lr, self.t)?;
@@ -222,45 +182,24 @@ impl Oracle {
                 tv.set(&((tv.as_tensor() * (1.0 - tau))? + (v.as_tensor() * tau)?)?)?;
             }
         }
-        Ok([
-            q1_loss.to_scalar()?,
-            q2_loss.to_scalar()?,
-            policy_loss.to_scalar()?,
-        ])
+        Ok([q1_loss.to_scalar()?, q2_loss.to_scalar()?, policy_loss.to_scalar()?])
     }
 
     /// Restarts from `sac`'s state (parameters, moments, step count), so that one update is
     /// compared from identical inputs: the policy gradient is ill-conditioned at rlkit's init,
     /// and the float32 rounding of the state would otherwise be amplified in later steps.
     fn sync_from(&mut self, sac: &Sac) -> Res<()> {
-        let ours: BTreeMap<String, Vec<f64>> = sac
-            .named_tensors()
-            .into_iter()
-            .map(|t| (t.name, t.data.iter().map(|&v| f64::from(v)).collect()))
-            .collect();
-        for net in [
-            &self.q1,
-            &self.q2,
-            &self.q1_target,
-            &self.q2_target,
-            &self.policy,
-        ] {
+        let ours: BTreeMap<String, Vec<f64>> =
+            sac.named_tensors().into_iter().map(|t| (t.name, t.data.iter().map(|&v| f64::from(v)).collect())).collect();
+        for net in [&self.q1, &self.q2, &self.q1_target, &self.q2_target, &self.policy] {
             for (name, var) in net.params() {
-                var.set(&Tensor::from_vec(
-                    ours[&name].clone(),
-                    var.as_tensor().shape(),
-                    &Device::Cpu,
-                )?)?;
+                var.set(&Tensor::from_vec(ours[&name].clone(), var.as_tensor().shape(), &Device::Cpu)?)?;
             }
         }
         for (name, moments) in self.adam.iter_mut() {
             let (net, rest) = name.split_once('.').unwrap();
-            moments
-                .m
-                .clone_from(&ours[&format!("adam.{net}.exp_avg.{rest}")]);
-            moments
-                .v
-                .clone_from(&ours[&format!("adam.{net}.exp_avg_sq.{rest}")]);
+            moments.m.clone_from(&ours[&format!("adam.{net}.exp_avg.{rest}")]);
+            moments.v.clone_from(&ours[&format!("adam.{net}.exp_avg_sq.{rest}")]);
         }
         self.t = i32::try_from(sac.updates()).unwrap();
         Ok(())
@@ -269,13 +208,7 @@ impl Oracle {
     /// Every parameter and Adam moment, under the checkpoint keys of `Sac::named_tensors`.
     fn tensors(&self) -> Res<BTreeMap<String, Vec<f64>>> {
         let mut out = BTreeMap::new();
-        for net in [
-            &self.q1,
-            &self.q2,
-            &self.q1_target,
-            &self.q2_target,
-            &self.policy,
-        ] {
+        for net in [&self.q1, &self.q2, &self.q1_target, &self.q2_target, &self.policy] {
             for (name, var) in net.params() {
                 out.insert(name, values(var.as_tensor())?);
             }
@@ -291,19 +224,9 @@ impl Oracle {
 
 /// Adam as torch documents it: m ← β1 m + (1−β1) g, v ← β2 v + (1−β2) g²,
 /// p ← p − lr · (m / (1−β1^t)) / (sqrt(v / (1−β2^t)) + ε).
-fn adam_step(
-    all: &mut BTreeMap<String, Moments>,
-    name: &str,
-    var: &Var,
-    g: &[f64],
-    lr: f64,
-    t: i32,
-) -> Res<()> {
+fn adam_step(all: &mut BTreeMap<String, Moments>, name: &str, var: &Var, g: &[f64], lr: f64, t: i32) -> Res<()> {
     let (b1, b2, eps) = (0.9f64, 0.999f64, 1e-8f64);
-    let s = all.entry(name.into()).or_insert_with(|| Moments {
-        m: vec![0.0; g.len()],
-        v: vec![0.0; g.len()],
-    });
+    let s = all.entry(name.into()).or_insert_with(|| Moments { m: vec![0.0; g.len()], v: vec![0.0; g.len()] });
     let mut p = values(var.as_tensor())?;
     for i in 0..g.len() {
         s.m[i] = b1 * s.m[i] + (1.0 - b1) * g[i];
@@ -318,9 +241,7 @@ fn adam_step(
 /// clamped, and a third of the transitions terminal.
 fn random_batch(rng: &mut ChaCha8Rng) -> Batch {
     let mut normal = |rows: usize, cols: usize, scale: f32| {
-        let data = (0..rows * cols)
-            .map(|_| scale * rng.sample::<f32, _>(StandardNormal))
-            .collect();
+        let data = (0..rows * cols).map(|_| scale * rng.sample::<f32, _>(StandardNormal)).collect();
         Matrix::from_vec(rows, cols, data)
     };
     let obs = normal(ROWS, OBS, 1.0);
@@ -328,66 +249,32 @@ fn random_batch(rng: &mut ChaCha8Rng) -> Batch {
     let actions = normal(ROWS, ACT, 0.5);
     let rewards = normal(ROWS, 1, 3.0).data.iter().map(|r| r + 5.0).collect();
     let terminals = (0..ROWS).map(|i| f32::from(i % 3 == 0)).collect();
-    Batch {
-        obs,
-        actions,
-        rewards,
-        next_obs,
-        terminals,
-    }
+    Batch { obs, actions, rewards, next_obs, terminals }
 }
 
 /// rlkit's nets and init, with non-default α, reward scale and discount, so that each appears.
 fn sac_under_test() -> Sac {
-    let params = SacParams {
-        alpha: 0.2,
-        reward_scale: 1.5,
-        discount: 0.95,
-        ..SacParams::default()
-    };
-    Sac::new(
-        &params.check().unwrap(),
-        OBS,
-        ACT,
-        &mut ChaCha8Rng::seed_from_u64(11),
-    )
+    let params = SacParams { alpha: 0.2, reward_scale: 1.5, discount: 0.95, ..SacParams::default() };
+    Sac::new(&params.check().unwrap(), OBS, ACT, &mut ChaCha8Rng::seed_from_u64(11))
 }
 
 /// Largest |ours − theirs| over a tensor, relative to the tensor's largest |theirs|.
 fn rel_err(ours: &[f32], theirs: &[f64]) -> f64 {
     assert_eq!(ours.len(), theirs.len());
     let scale = theirs.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-30);
-    ours.iter()
-        .zip(theirs)
-        .map(|(&a, b)| (f64::from(a) - b).abs())
-        .fold(0f64, f64::max)
-        / scale
+    ours.iter().zip(theirs).map(|(&a, b)| (f64::from(a) - b).abs()).fold(0f64, f64::max) / scale
 }
 
 /// Every parameter of `sac` within 1e-5 of the oracle's; with `moments`, every Adam moment too.
 fn compare_state(sac: &Sac, oracle: &Oracle, step: usize, moments: bool) -> Res<()> {
     let theirs = oracle.tensors()?;
-    let ours: BTreeMap<String, Vec<f32>> = sac
-        .named_tensors()
-        .into_iter()
-        .filter(|t| !t.name.ends_with(".step"))
-        .map(|t| (t.name, t.data.to_vec()))
-        .collect();
-    assert_eq!(
-        ours.keys().collect::<Vec<_>>(),
-        theirs.keys().collect::<Vec<_>>(),
-        "same tensors, same names"
-    );
+    let ours: BTreeMap<String, Vec<f32>> =
+        sac.named_tensors().into_iter().filter(|t| !t.name.ends_with(".step")).map(|t| (t.name, t.data.to_vec())).collect();
+    assert_eq!(ours.keys().collect::<Vec<_>>(), theirs.keys().collect::<Vec<_>>(), "same tensors, same names");
     for (name, theirs) in &theirs {
         let ours = &ours[name];
         let (err, tol) = if !name.starts_with("adam.") {
-            (
-                ours.iter()
-                    .zip(theirs)
-                    .map(|(&a, b)| (f64::from(a) - b).abs())
-                    .fold(0f64, f64::max),
-                1e-5,
-            )
+            (ours.iter().zip(theirs).map(|(&a, b)| (f64::from(a) - b).abs()).fold(0f64, f64::max), 1e-5)
         } else if !moments {
             continue;
         } else if name.contains(".exp_avg_sq.") {
@@ -404,15 +291,8 @@ fn compare_state(sac: &Sac, oracle: &Oracle, step: usize, moments: bool) -> Res<
 }
 
 fn assert_losses(ours: &coadapt_sac::Losses, theirs: [f64; 3], step: usize) {
-    for (what, a, b) in [
-        ("q1", ours.q1, theirs[0]),
-        ("q2", ours.q2, theirs[1]),
-        ("policy", ours.policy, theirs[2]),
-    ] {
-        assert!(
-            (f64::from(a) - b).abs() <= 1e-5 * b.abs().max(1.0),
-            "update {step}: {what} loss {a} vs {b}"
-        );
+    for (what, a, b) in [("q1", ours.q1, theirs[0]), ("q2", ours.q2, theirs[1]), ("policy", ours.policy, theirs[2])] {
+        assert!((f64::from(a) - b).abs() <= 1e-5 * b.abs().max(1.0), "update {step}: {what} loss {a} vs {b}");
     }
 }
 
@@ -438,15 +318,8 @@ fn three_updates_match_candle_autograd() -> Res<()> {
         if step == 1 {
             // exp_avg after the first step is 0.1 · clamped gradient: the clamp must have acted.
             let t = stepwise.tensors()?;
-            let clamped = t
-                .iter()
-                .filter(|(k, _)| k.contains(".exp_avg."))
-                .flat_map(|(_, v)| v)
-                .filter(|m| m.abs() > 0.1 - 1e-9);
-            assert!(
-                clamped.count() > 0,
-                "the batch should push some gradients beyond the clamp"
-            );
+            let clamped = t.iter().filter(|(k, _)| k.contains(".exp_avg.")).flat_map(|(_, v)| v).filter(|m| m.abs() > 0.1 - 1e-9);
+            assert!(clamped.count() > 0, "the batch should push some gradients beyond the clamp");
         }
     }
     Ok(())
@@ -475,21 +348,12 @@ fn policy_sample_and_backward_match_candle() -> Res<()> {
     let mut sample = PolicySample::default();
     sac.policy.sample(&batch.obs, &noise.obs, &mut sample);
     let mut grads = Grads::zeros_like(&sac.policy.net);
-    sac.policy
-        .backward(&mut sample, &grad_actions, &grad_log_prob, &mut grads);
+    sac.policy.backward(&mut sample, &grad_actions, &grad_log_prob, &mut grads);
 
-    let (actions, log_prob) =
-        policy_sample(&oracle.policy, &matrix(&batch.obs)?, &matrix(&noise.obs)?)?;
-    assert!(
-        rel_err(&sample.actions.data, &values(&actions)?) < 1e-6,
-        "actions"
-    );
-    assert!(
-        rel_err(&sample.log_prob, &values(&log_prob)?) < 1e-6,
-        "log-probs"
-    );
-    let objective = ((actions * matrix(&grad_actions)?)?.sum_all()?
-        + (log_prob * column(&grad_log_prob)?)?.sum_all()?)?;
+    let (actions, log_prob) = policy_sample(&oracle.policy, &matrix(&batch.obs)?, &matrix(&noise.obs)?)?;
+    assert!(rel_err(&sample.actions.data, &values(&actions)?) < 1e-6, "actions");
+    assert!(rel_err(&sample.log_prob, &values(&log_prob)?) < 1e-6, "log-probs");
+    let objective = ((actions * matrix(&grad_actions)?)?.sum_all()? + (log_prob * column(&grad_log_prob)?)?.sum_all()?)?;
     let g = objective.backward()?;
     let ours = grads.layers.iter().flat_map(|l| [&l.weight.data, &l.bias]);
     for ((name, var), ours) in oracle.policy.params().into_iter().zip(ours) {
@@ -497,10 +361,6 @@ fn policy_sample_and_backward_match_candle() -> Res<()> {
         assert!(err < 1e-5, "{name}: gradient differs by {err:e}");
     }
     let log_std_bias = &grads.layers.last().unwrap().bias[ACT..ACT + 2];
-    assert_eq!(
-        log_std_bias,
-        [0.0, 0.0],
-        "no gradient through a clamped log-std"
-    );
+    assert_eq!(log_std_bias, [0.0, 0.0], "no gradient through a clamped log-std");
     Ok(())
 }

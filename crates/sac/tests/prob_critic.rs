@@ -1,6 +1,7 @@
 //! The probabilistic SAC critic (MC dropout inside Q1/Q2): its passes, targets and learning.
 
-use coadapt_nn::Matrix;
+mod common;
+
 use coadapt_sac::{Batch, CriticDropout, CriticMasks, Noise, Passes, PolicyReduce, Sac, SacParams, UMode};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -10,12 +11,7 @@ const ACT: usize = 2;
 const ROWS: usize = 32;
 
 fn params(dropout: Option<CriticDropout>) -> SacParams {
-    SacParams {
-        q_hidden: vec![24, 24],
-        policy_hidden: vec![24, 24],
-        dropout,
-        ..SacParams::default()
-    }
+    SacParams { q_hidden: vec![24, 24], policy_hidden: vec![24, 24], dropout, ..SacParams::default() }
 }
 
 fn new_sac(params: &SacParams) -> Sac {
@@ -23,10 +19,7 @@ fn new_sac(params: &SacParams) -> Sac {
 }
 
 fn random_batch(rng: &mut ChaCha8Rng) -> Batch {
-    let mut m = |cols: usize| Matrix::from_vec(ROWS, cols, (0..ROWS * cols).map(|_| rng.random_range(-1.0..1.0)).collect());
-    let (obs, actions, next_obs) = (m(OBS), m(ACT), m(OBS));
-    let rewards = (0..ROWS).map(|_| rng.random_range(-1.0..1.0)).collect();
-    Batch { obs, actions, rewards, next_obs, terminals: vec![0.0; ROWS] }
+    common::uniform_batch(rng, ROWS, (OBS, ACT), |_, _, rng| ((0..ROWS).map(|_| rng.random_range(-1.0..1.0)).collect(), vec![0.0; ROWS]))
 }
 
 fn bits(sac: &Sac) -> Vec<(String, Vec<u32>)> {

@@ -1,10 +1,9 @@
 //! SAC behaviour: pop → ind copy, determinism, checkpoint round trip, settings, and learning.
 
+mod common;
+
 use coadapt_nn::{Matrix, Precision, amx_available, from_safetensors_bytes, to_safetensors_bytes};
-use coadapt_sac::{
-    Batch, Dims, Policy, PolicySample, ReplayBuffers, ReplayParams, Sac, SacError, SacParams,
-    Transition,
-};
+use coadapt_sac::{Batch, Dims, Policy, PolicySample, ReplayBuffers, ReplayParams, Sac, SacError, SacParams, Transition};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -12,11 +11,7 @@ const OBS: usize = 8;
 const ACT: usize = 3;
 
 fn small_params() -> SacParams {
-    SacParams {
-        q_hidden: vec![32, 32],
-        policy_hidden: vec![32, 32],
-        ..SacParams::default()
-    }
+    SacParams { q_hidden: vec![32, 32], policy_hidden: vec![32, 32], ..SacParams::default() }
 }
 
 fn new_sac(seed: u64) -> Sac {
@@ -24,39 +19,14 @@ fn new_sac(seed: u64) -> Sac {
 }
 
 fn new_sac_at(seed: u64, precision: Precision) -> Sac {
-    Sac::new(
-        &SacParams {
-            precision,
-            ..small_params()
-        }
-        .check()
-        .unwrap(),
-        OBS,
-        ACT,
-        &mut ChaCha8Rng::seed_from_u64(seed),
-    )
+    Sac::new(&SacParams { precision, ..small_params() }.check().unwrap(), OBS, ACT, &mut ChaCha8Rng::seed_from_u64(seed))
 }
 
 fn random_batch(rng: &mut ChaCha8Rng, rows: usize) -> Batch {
-    let mut m = |cols: usize| {
-        Matrix::from_vec(
-            rows,
-            cols,
-            (0..rows * cols)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect(),
-        )
-    };
-    let (obs, actions, next_obs) = (m(OBS), m(ACT), m(OBS));
-    let rewards = (0..rows).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let terminals = (0..rows).map(|_| f32::from(rng.random_bool(0.2))).collect();
-    Batch {
-        obs,
-        actions,
-        rewards,
-        next_obs,
-        terminals,
-    }
+    common::uniform_batch(rng, rows, (OBS, ACT), |_, _, rng| {
+        let rewards = (0..rows).map(|_| rng.random_range(-1.0..1.0)).collect();
+        (rewards, (0..rows).map(|_| f32::from(rng.random_bool(0.2))).collect())
+    })
 }
 
 /// `n` updates on batches and noise drawn from `rng`.
@@ -69,10 +39,7 @@ fn train(sac: &mut Sac, rng: &mut ChaCha8Rng, n: usize) {
 
 /// All tensors (nets and optimisers) by name, as owned values.
 fn state(sac: &Sac) -> Vec<(String, Vec<f32>)> {
-    sac.named_tensors()
-        .into_iter()
-        .map(|t| (t.name, t.data.to_vec()))
-        .collect()
+    sac.named_tensors().into_iter().map(|t| (t.name, t.data.to_vec())).collect()
 }
 
 fn bits(values: &[f32]) -> Vec<u32> {
@@ -100,11 +67,7 @@ fn copy_from_population_is_exact_and_resets_the_optimisers() {
         if p.name.starts_with("adam.") {
             assert!(i.data.iter().all(|&v| v == 0.0), "{} is not reset", i.name);
         } else {
-            assert!(
-                bits(p.data) == bits(i.data),
-                "{} is not an exact copy",
-                p.name
-            );
+            assert!(bits(p.data) == bits(i.data), "{} is not an exact copy", p.name);
         }
     }
     assert_eq!((ind.updates(), pop.updates()), (0, 5));
@@ -140,10 +103,7 @@ fn same_seed_same_weights_whatever_the_thread_count_in_bf16() {
 /// returns the state after training.
 fn same_weights_whatever_the_thread_count(precision: Precision) -> Vec<(String, Vec<f32>)> {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let mut sac = new_sac_at(7, precision);
             train(&mut sac, &mut ChaCha8Rng::seed_from_u64(7), 20);
@@ -184,9 +144,7 @@ fn round_trip_continues_exactly(precision: Precision) {
     train(&mut sac, &mut rng, 10);
     let bytes = to_safetensors_bytes(&sac.named_tensors()).unwrap();
     let mut restored = new_sac_at(99, precision);
-    restored
-        .load_named(&from_safetensors_bytes(&bytes).unwrap())
-        .unwrap();
+    restored.load_named(&from_safetensors_bytes(&bytes).unwrap()).unwrap();
     assert_eq!(restored.updates(), 10);
     let mut rng2 = rng.clone();
     train(&mut sac, &mut rng, 3);
@@ -197,26 +155,15 @@ fn round_trip_continues_exactly(precision: Precision) {
 #[test]
 fn loading_a_wrong_checkpoint_is_an_error_and_changes_nothing() {
     let sac = new_sac(5);
-    let mut tensors =
-        from_safetensors_bytes(&to_safetensors_bytes(&sac.named_tensors()).unwrap()).unwrap();
+    let mut tensors = from_safetensors_bytes(&to_safetensors_bytes(&sac.named_tensors()).unwrap()).unwrap();
     tensors.remove("adam.policy.exp_avg_sq.last_fc.bias");
     let mut other = new_sac(6);
     let before = state(&other);
     assert!(matches!(other.load_named(&tensors), Err(SacError::Nn(_))));
     assert_bitwise_equal(&state(&other), &before);
-    let wider = Sac::new(
-        &SacParams {
-            q_hidden: vec![33, 32],
-            ..small_params()
-        }
-        .check()
-        .unwrap(),
-        OBS,
-        ACT,
-        &mut ChaCha8Rng::seed_from_u64(0),
-    );
-    let tensors =
-        from_safetensors_bytes(&to_safetensors_bytes(&wider.named_tensors()).unwrap()).unwrap();
+    let wider =
+        Sac::new(&SacParams { q_hidden: vec![33, 32], ..small_params() }.check().unwrap(), OBS, ACT, &mut ChaCha8Rng::seed_from_u64(0));
+    let tensors = from_safetensors_bytes(&to_safetensors_bytes(&wider.named_tensors()).unwrap()).unwrap();
     assert!(other.load_named(&tensors).is_err(), "shapes are checked");
 }
 
@@ -224,69 +171,29 @@ fn loading_a_wrong_checkpoint_is_an_error_and_changes_nothing() {
 fn saved_policy_and_design_load_back() {
     let sac = new_sac(9);
     let xi = [1.41, 0.96, 1.97];
-    let path = std::env::temp_dir().join(format!(
-        "coadapt-sac-policy-{}.safetensors",
-        std::process::id()
-    ));
+    let path = std::env::temp_dir().join(format!("coadapt-sac-policy-{}.safetensors", std::process::id()));
     sac.save_policy(&path, &xi).unwrap();
     let (policy, loaded_xi) = Policy::load(&path).unwrap();
     std::fs::remove_file(&path).unwrap();
     assert_eq!(loaded_xi, xi);
     assert_eq!(policy, sac.policy);
     let obs = random_batch(&mut ChaCha8Rng::seed_from_u64(0), 5).obs;
-    let (mut a, mut b, mut scratch) = (
-        Matrix::default(),
-        Matrix::default(),
-        PolicySample::default(),
-    );
+    let (mut a, mut b, mut scratch) = (Matrix::default(), Matrix::default(), PolicySample::default());
     policy.deterministic(&obs, &mut a, &mut scratch);
     sac.policy.deterministic(&obs, &mut b, &mut scratch);
     assert_eq!(a, b);
-    assert!(
-        matches!(Policy::load(&path), Err(SacError::Nn(_))),
-        "a missing file is an error"
-    );
+    assert!(matches!(Policy::load(&path), Err(SacError::Nn(_))), "a missing file is an error");
 }
 
 #[test]
 fn settings_are_checked_field_by_field() {
     assert!(SacParams::default().check().is_ok());
     let cases: [(SacParams, &str); 5] = [
-        (
-            SacParams {
-                tau: 0.0,
-                ..Default::default()
-            },
-            "tau",
-        ),
-        (
-            SacParams {
-                discount: 1.5,
-                ..Default::default()
-            },
-            "discount",
-        ),
-        (
-            SacParams {
-                alpha: -0.1,
-                ..Default::default()
-            },
-            "alpha",
-        ),
-        (
-            SacParams {
-                q_lr: f32::NAN,
-                ..Default::default()
-            },
-            "q_lr",
-        ),
-        (
-            SacParams {
-                policy_hidden: vec![200, 0],
-                ..Default::default()
-            },
-            "policy_hidden",
-        ),
+        (SacParams { tau: 0.0, ..Default::default() }, "tau"),
+        (SacParams { discount: 1.5, ..Default::default() }, "discount"),
+        (SacParams { alpha: -0.1, ..Default::default() }, "alpha"),
+        (SacParams { q_lr: f32::NAN, ..Default::default() }, "q_lr"),
+        (SacParams { policy_hidden: vec![200, 0], ..Default::default() }, "policy_hidden"),
     ];
     for (params, expected) in cases {
         match params.check() {
@@ -295,17 +202,8 @@ fn settings_are_checked_field_by_field() {
         }
     }
     let parsed: SacParams = serde_json::from_str(r#"{"alpha": 0.2}"#).unwrap();
-    assert_eq!(
-        parsed,
-        SacParams {
-            alpha: 0.2,
-            ..Default::default()
-        }
-    );
-    assert!(
-        serde_json::from_str::<SacParams>(r#"{"alfa": 0.2}"#).is_err(),
-        "unknown keys are rejected"
-    );
+    assert_eq!(parsed, SacParams { alpha: 0.2, ..Default::default() });
+    assert!(serde_json::from_str::<SacParams>(r#"{"alfa": 0.2}"#).is_err(), "unknown keys are rejected");
 }
 
 /// A one-step, design-conditioned bandit: observation (s, ξ) with ξ ∈ {−0.5, 0.5}, reward
@@ -313,17 +211,8 @@ fn settings_are_checked_field_by_field() {
 /// is tanh(mean) = ξ. Data: uniform random actions, filed per design in the replay buffers.
 #[test]
 fn learns_a_design_conditioned_bandit() {
-    let dims = Dims {
-        robot_obs: 1,
-        design: 1,
-        action: 1,
-    };
-    let replay = ReplayParams {
-        pop_batch: 128,
-        ..Default::default()
-    }
-    .check()
-    .unwrap();
+    let dims = Dims { robot_obs: 1, design: 1, action: 1 };
+    let replay = ReplayParams { pop_batch: 128, ..Default::default() }.check().unwrap();
     let mut buffers = ReplayBuffers::new(dims, &replay);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     for xi in [-0.5f32, 0.5] {
@@ -331,23 +220,11 @@ fn learns_a_design_conditioned_bandit() {
         for _ in 0..1000 {
             let obs = [rng.random_range(-1.0..1.0), xi];
             let action = [rng.random_range(-1.0f32..1.0)];
-            let t = Transition {
-                obs: &obs,
-                action: &action,
-                reward: -(action[0] - xi).powi(2),
-                next_obs: &obs,
-                terminal: true,
-            };
+            let t = Transition { obs: &obs, action: &action, reward: -(action[0] - xi).powi(2), next_obs: &obs, terminal: true };
             buffers.push(&t).unwrap();
         }
     }
-    let params = SacParams {
-        q_hidden: vec![64, 64],
-        policy_hidden: vec![64, 64],
-        q_lr: 1e-3,
-        policy_lr: 1e-3,
-        ..Default::default()
-    };
+    let params = SacParams { q_hidden: vec![64, 64], policy_hidden: vec![64, 64], q_lr: 1e-3, policy_lr: 1e-3, ..Default::default() };
     let mut sac = Sac::new(&params.check().unwrap(), 2, 1, &mut rng);
     let mut batch = Batch::default();
     for _ in 0..3000 {
@@ -369,9 +246,6 @@ fn learns_a_design_conditioned_bandit() {
     sac.q1.predict(&q_in, None, &mut q, &mut tape);
     for (row, &value) in q.data.iter().enumerate() {
         let truth = -(probe.data[row] - obs.row(row)[1]).powi(2);
-        assert!(
-            (value - truth).abs() < 0.01,
-            "row {row}: Q {value}, true {truth}"
-        );
+        assert!((value - truth).abs() < 0.01, "row {row}: Q {value}, true {truth}");
     }
 }

@@ -65,8 +65,7 @@ fn damage() -> impl Strategy<Value = Damage> {
     prop_oneof![
         any::<usize>().prop_map(Damage::Truncate),
         prop::collection::vec(any::<usize>(), 1..16).prop_map(Damage::FlipBits),
-        (any::<usize>(), prop::collection::vec(any::<u8>(), 1..64))
-            .prop_map(|(at, b)| Damage::Overwrite(at, b)),
+        (any::<usize>(), prop::collection::vec(any::<u8>(), 1..64)).prop_map(|(at, b)| Damage::Overwrite(at, b)),
         prop::collection::vec(any::<u8>(), 0..512).prop_map(Damage::Replace),
     ]
 }
@@ -82,11 +81,7 @@ fn write_folder(files: &[Vec<u8>], manifest: &[u8]) -> tempfile::TempDir {
 }
 
 fn manifest_of(files: &[Vec<u8>]) -> Vec<u8> {
-    let manifest: Manifest = FILES
-        .iter()
-        .zip(files)
-        .map(|(n, b)| (n.to_string(), (b.len() as u64, crc32c(b))))
-        .collect();
+    let manifest: Manifest = FILES.iter().zip(files).map(|(n, b)| (n.to_string(), (b.len() as u64, crc32c(b)))).collect();
     serde_json::to_vec_pretty(&manifest).unwrap()
 }
 
@@ -128,9 +123,7 @@ fn replace_leaf(value: &mut serde_json::Value, pick: &mut usize, with: &serde_js
             return false;
         }
     };
-    children
-        .into_iter()
-        .any(|child| replace_leaf(child, pick, with))
+    children.into_iter().any(|child| replace_leaf(child, pick, with))
 }
 
 #[test]

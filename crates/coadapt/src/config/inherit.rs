@@ -14,7 +14,7 @@
 //! - A bad field is reported as that file reports it on its own: the file, the field's dotted
 //!   path and its line.
 
-use super::{did_you_mean, line_of, one_line, Config, ConfigError, PRESETS};
+use super::{Config, ConfigError, PRESETS, did_you_mean, line_of, one_line};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -89,7 +89,11 @@ fn chain(text: &str, origin: Origin) -> Result<Vec<Layer>, ConfigError> {
         let Some(base) = base else { return Ok(layers) };
         (origin, text) = locate(&base, &origin)?;
         if layers.iter().any(|l| l.origin.is(&origin)) {
-            let names: Vec<String> = layers.iter().chain([&Layer { origin, own: String::new() }]).map(|l| l.origin.label().unwrap_or_else(|| "the config".into())).collect();
+            let names: Vec<String> = layers
+                .iter()
+                .chain([&Layer { origin, own: String::new() }])
+                .map(|l| l.origin.label().unwrap_or_else(|| "the config".into()))
+                .collect();
             return Err(ConfigError::Parse(format!("config inheritance cycle (base): {}", names.join(" -> "))));
         }
         check_not_empty(&text).map_err(|e| origin.error(e))?;
@@ -119,9 +123,14 @@ fn split_base(text: &str, origin: &Origin) -> Result<(Option<String>, String), C
 fn locate(base: &str, from: &Origin) -> Result<(Origin, String), ConfigError> {
     if !base.ends_with(".toml") {
         let names: Vec<&str> = PRESETS.iter().map(|p| p.0).collect();
-        return PRESETS.iter().find(|(name, _)| *name == base).map(|(name, text)| (Origin::Preset(name), text.to_string())).ok_or_else(|| {
-            from.error(format!("base = \"{base}\": no preset of that name (presets: {}); a file is named with its .toml ending", names.join(", ")))
-        });
+        return PRESETS.iter().find(|(name, _)| *name == base).map(|(name, text)| (Origin::Preset(name), text.to_string())).ok_or_else(
+            || {
+                from.error(format!(
+                    "base = \"{base}\": no preset of that name (presets: {}); a file is named with its .toml ending",
+                    names.join(", ")
+                ))
+            },
+        );
     }
     let path = match from {
         Origin::Text => PathBuf::from(base),
@@ -181,7 +190,12 @@ fn attribute(layers: &[Layer], e: serde_path_to_error::Error<toml::de::Error>) -
     }
     let inner = e.into_inner();
     let names: Vec<String> = layers.iter().map(|l| l.origin.label().unwrap_or_else(|| "the config".into())).collect();
-    layers[0].origin.error(format!("{path}: {}{} (merged over its bases: {})", inner.message(), did_you_mean(inner.message()), names.join(" <- ")))
+    layers[0].origin.error(format!(
+        "{path}: {}{} (merged over its bases: {})",
+        inner.message(),
+        did_you_mean(inner.message()),
+        names.join(" <- ")
+    ))
 }
 
 /// Overrides `base` with `over`, table by table: a table merges key by key, any other value

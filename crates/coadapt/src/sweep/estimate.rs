@@ -102,7 +102,8 @@ fn calibration_config(cfg: &Config) -> Config {
 fn time_pieces(cal: Config, scratch: &Path) -> Result<Calibration, RunError> {
     let s = session::start(cal, scratch)?;
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
-    let mut clock = Clock { last: Instant::now(), episodes: Vec::new(), boundaries: Vec::new(), last_design: cfg.designs.total - 1, stop: false };
+    let mut clock =
+        Clock { last: Instant::now(), episodes: Vec::new(), boundaries: Vec::new(), last_design: cfg.designs.total - 1, stop: false };
     match crate::run(&cfg, &mut dir, state, &mut clock) {
         Ok(_) | Err(RunError::Interrupted { .. }) => {}
         Err(e) => return Err(e),

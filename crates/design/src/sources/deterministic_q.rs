@@ -41,14 +41,7 @@ impl<Q: QFunction> Uncertainty for DeterministicQ<Q> {
         "deterministic-q"
     }
 
-    fn estimate(
-        &mut self,
-        designs: &Matrix,
-        states: &Matrix,
-        _rng: &mut ChaCha8Rng,
-        mu: &mut Vec<f32>,
-        sigma: &mut Vec<f32>,
-    ) {
+    fn estimate(&mut self, designs: &Matrix, states: &Matrix, _rng: &mut ChaCha8Rng, mu: &mut Vec<f32>, sigma: &mut Vec<f32>) {
         substitute_designs(designs, states, &mut self.rows);
         self.values.clear();
         self.q.q_of_mean_action(&self.rows, &mut self.values);
@@ -167,15 +160,7 @@ impl QFunction for PolicyQ<'_> {
 
 impl Worker {
     /// Q of the mean action for `rows` of `observations`, into `out`.
-    fn run(
-        &mut self,
-        policy: &Mlp,
-        q: &Mlp,
-        action_dim: usize,
-        observations: &Matrix,
-        rows: std::ops::Range<usize>,
-        out: &mut [f32],
-    ) {
+    fn run(&mut self, policy: &Mlp, q: &Mlp, action_dim: usize, observations: &Matrix, rows: std::ops::Range<usize>, out: &mut [f32]) {
         let cols = observations.cols;
         let n = rows.len();
         self.observations.resize(n, cols);

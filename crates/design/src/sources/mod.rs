@@ -11,8 +11,8 @@ mod start_state_variance;
 
 pub use deterministic_q::{DeterministicQ, PolicyQ, PolicyQError, QFunction};
 pub use ensemble::Ensemble;
-pub use q_prime::QPrime;
 pub use passes::mean_and_std;
+pub use q_prime::QPrime;
 pub use start_state_variance::StartStateVariance;
 
 use coadapt_nn::Matrix;
@@ -30,14 +30,7 @@ pub trait Uncertainty {
     /// - `states`: n ≥ 1 start states, full observations whose last design_dim columns are ξ;
     ///   the source replaces that part by each candidate (see [`substitute_designs`]).
     /// - `rng`: whatever the source samples (dropout masks, policy actions).
-    fn estimate(
-        &mut self,
-        designs: &Matrix,
-        states: &Matrix,
-        rng: &mut ChaCha8Rng,
-        mu: &mut Vec<f32>,
-        sigma: &mut Vec<f32>,
-    );
+    fn estimate(&mut self, designs: &Matrix, states: &Matrix, rng: &mut ChaCha8Rng, mu: &mut Vec<f32>, sigma: &mut Vec<f32>);
 }
 
 /// Fills `rows` with every (candidate, state) pair: row `c · n + s` is state `s` with its last
@@ -47,12 +40,7 @@ pub trait Uncertainty {
 /// # Panics
 /// If the states are narrower than the designs (a programmer error; selection checks shapes).
 pub fn substitute_designs(designs: &Matrix, states: &Matrix, rows: &mut Matrix) {
-    assert!(
-        designs.cols <= states.cols,
-        "states ({} cols) must end with the design ({} cols)",
-        states.cols,
-        designs.cols
-    );
+    assert!(designs.cols <= states.cols, "states ({} cols) must end with the design ({} cols)", states.cols, designs.cols);
     let xi_at = states.cols - designs.cols;
     rows.resize(designs.rows * states.rows, states.cols);
     let mut out = rows.data.chunks_exact_mut(states.cols);

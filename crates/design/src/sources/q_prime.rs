@@ -31,7 +31,13 @@ impl<'a> QPrime<'a> {
     /// `policy` (π_pop: mean ++ log-std outputs), `q` (Q′ over observation ++ action), the
     /// dropout Q′ was trained with (a [`coadapt_nn::DropoutSpec`] or per-layer rates), and
     /// T = `passes` (at least 1).
-    pub fn new(policy: &'a Mlp, q: &'a Mlp, action_dim: usize, dropout: impl Into<DropoutRates>, passes: usize) -> Result<Self, PolicyQError> {
+    pub fn new(
+        policy: &'a Mlp,
+        q: &'a Mlp,
+        action_dim: usize,
+        dropout: impl Into<DropoutRates>,
+        passes: usize,
+    ) -> Result<Self, PolicyQError> {
         check_nets(policy, q, action_dim)?;
         let dropout = dropout.into();
         if let Some(p) = dropout.invalid() {
@@ -70,7 +76,8 @@ impl Uncertainty for QPrime<'_> {
         self.pass_values.clear();
         for _ in 0..self.passes {
             // Allocated from a fixed stream (the caller's `rng` sees only the per-pass draws).
-            let masks = self.masks.get_or_insert_with(|| DropoutMasks::sample_rates(&self.dropout, self.q, 1, &mut ChaCha8Rng::seed_from_u64(0)));
+            let masks =
+                self.masks.get_or_insert_with(|| DropoutMasks::sample_rates(&self.dropout, self.q, 1, &mut ChaCha8Rng::seed_from_u64(0)));
             masks.resample_rates(&self.dropout, self.q, 1, rng);
             self.q.predict_par(&self.rows.q_in, Some(&*masks), &mut self.q_out, &mut self.tape);
             extend_state_means(&self.q_out.data, states.rows, &mut self.pass_values);

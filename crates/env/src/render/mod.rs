@@ -81,22 +81,13 @@ impl View {
             }
         }
         let margin = 1.15;
-        let scale = ((height as f32 - ground) / (top * margin))
-            .min(width as f32 / (2.0 * half_width * margin));
-        View {
-            width,
-            height,
-            scale,
-            ground,
-        }
+        let scale = ((height as f32 - ground) / (top * margin)).min(width as f32 / (2.0 * half_width * margin));
+        View { width, height, scale, ground }
     }
 
     /// World (x, z) → pixel (x, y) for a camera centred at `cam_x`.
     fn px(&self, cam_x: f32, p: [f32; 2]) -> [f32; 2] {
-        [
-            (p[0] - cam_x) * self.scale + self.width as f32 / 2.0,
-            self.height as f32 - self.ground - p[1] * self.scale,
-        ]
+        [(p[0] - cam_x) * self.scale + self.width as f32 / 2.0, self.height as f32 - self.ground - p[1] * self.scale]
     }
 
     /// World x range visible with the camera at `cam_x`.
@@ -109,60 +100,24 @@ impl View {
 /// One drawing primitive, in pixels.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Shape {
-    Rect {
-        x: f32,
-        y: f32,
-        w: f32,
-        h: f32,
-        color: Rgb,
-    },
-    Line {
-        a: [f32; 2],
-        b: [f32; 2],
-        width: f32,
-        color: Rgb,
-        round: bool,
-    },
-    Text {
-        at: [f32; 2],
-        size: f32,
-        text: String,
-        color: Rgb,
-    },
+    Rect { x: f32, y: f32, w: f32, h: f32, color: Rgb },
+    Line { a: [f32; 2], b: [f32; 2], width: f32, color: Rgb, round: bool },
+    Text { at: [f32; 2], size: f32, text: String, color: Rgb },
 }
 
 /// Colour of capsule `i` of `n`: limbs by side, the rest torso.
 fn capsule_color(i: usize, n: usize) -> Rgb {
     let limbs_from = n.saturating_sub(6);
-    if i < limbs_from {
-        TORSO
-    } else {
-        LIMBS[(i - limbs_from) / 3 % 2]
-    }
+    if i < limbs_from { TORSO } else { LIMBS[(i - limbs_from) / 3 % 2] }
 }
 
 /// Ground over world x in `range`, metre ticks and labels, and the start marker, for a camera
 /// at `cam_x`.
 fn ground_shapes(view: &View, cam_x: f32, range: (f32, f32), start_x: f32) -> Vec<Shape> {
-    let ([x_lo, y0], [x_hi, _]) = (
-        view.px(cam_x, [range.0, 0.0]),
-        view.px(cam_x, [range.1, 0.0]),
-    );
+    let ([x_lo, y0], [x_hi, _]) = (view.px(cam_x, [range.0, 0.0]), view.px(cam_x, [range.1, 0.0]));
     let mut shapes = vec![
-        Shape::Rect {
-            x: x_lo,
-            y: y0,
-            w: x_hi - x_lo,
-            h: view.height as f32 - y0,
-            color: GROUND,
-        },
-        Shape::Line {
-            a: [x_lo, y0],
-            b: [x_hi, y0],
-            width: 2.0,
-            color: GROUND_LINE,
-            round: false,
-        },
+        Shape::Rect { x: x_lo, y: y0, w: x_hi - x_lo, h: view.height as f32 - y0, color: GROUND },
+        Shape::Line { a: [x_lo, y0], b: [x_hi, y0], width: 2.0, color: GROUND_LINE, round: false },
     ];
     // Label every metre, or every 5 m when metres are too close to read.
     let every = if view.scale < 40.0 { 5 } else { 1 };
@@ -170,30 +125,13 @@ fn ground_shapes(view: &View, cam_x: f32, range: (f32, f32), start_x: f32) -> Ve
         let x = view.px(cam_x, [m as f32, 0.0])[0];
         let long = m % every == 0;
         let depth = if long { 10.0 } else { 5.0 };
-        shapes.push(Shape::Line {
-            a: [x, y0],
-            b: [x, y0 + depth],
-            width: 1.5,
-            color: GROUND_LINE,
-            round: false,
-        });
+        shapes.push(Shape::Line { a: [x, y0], b: [x, y0 + depth], width: 1.5, color: GROUND_LINE, round: false });
         if long {
-            shapes.push(Shape::Text {
-                at: [x - 6.0, y0 + 24.0],
-                size: 12.0,
-                text: format!("{m} m"),
-                color: INK,
-            });
+            shapes.push(Shape::Text { at: [x - 6.0, y0 + 24.0], size: 12.0, text: format!("{m} m"), color: INK });
         }
     }
     let sx = view.px(cam_x, [start_x, 0.0])[0];
-    shapes.push(Shape::Line {
-        a: [sx, y0],
-        b: [sx, 0.25 * y0],
-        width: 1.5,
-        color: START,
-        round: false,
-    });
+    shapes.push(Shape::Line { a: [sx, y0], b: [sx, 0.25 * y0], width: 1.5, color: START, round: false });
     shapes
 }
 
@@ -201,11 +139,7 @@ fn ground_shapes(view: &View, cam_x: f32, range: (f32, f32), start_x: f32) -> Ve
 fn frame_shapes(view: &View, frame: &Frame, start_x: f32) -> Vec<Shape> {
     let cam_x = frame.torso_x;
     let mut shapes = ground_shapes(view, cam_x, view.visible(cam_x), start_x);
-    shapes.extend(
-        body_segments(view, cam_x, frame)
-            .into_iter()
-            .map(Shape::from),
-    );
+    shapes.extend(body_segments(view, cam_x, frame).into_iter().map(Shape::from));
     shapes
 }
 
@@ -220,13 +154,7 @@ pub(crate) struct Segment {
 
 impl From<Segment> for Shape {
     fn from(s: Segment) -> Shape {
-        Shape::Line {
-            a: s.a,
-            b: s.b,
-            width: s.width,
-            color: s.color,
-            round: true,
-        }
+        Shape::Line { a: s.a, b: s.b, width: s.width, color: s.color, round: true }
     }
 }
 
@@ -248,12 +176,7 @@ fn body_segments(view: &View, cam_x: f32, frame: &Frame) -> Vec<Segment> {
 
 /// A caption line at the top left.
 fn caption(text: String) -> Shape {
-    Shape::Text {
-        at: [10.0, 20.0],
-        size: 14.0,
-        text,
-        color: INK,
-    }
+    Shape::Text { at: [10.0, 20.0], size: 14.0, text, color: INK }
 }
 
 fn rollout_caption(r: &Rollout) -> String {
@@ -267,10 +190,7 @@ fn rollout_caption(r: &Rollout) -> String {
 }
 
 fn join(xi: &[f32]) -> String {
-    xi.iter()
-        .map(|x| format!("{x:.2}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+    xi.iter().map(|x| format!("{x:.2}")).collect::<Vec<_>>().join(", ")
 }
 
 /// Frames to show for a playback at about `fps`, and the resulting seconds per shown frame.
@@ -280,17 +200,11 @@ fn playback(frames: &[Frame], dt: f32, fps: f32) -> (Vec<&Frame>, f32) {
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), RenderError> {
-    std::fs::write(path, bytes).map_err(|source| RenderError::Io {
-        path: path.display().to_string(),
-        source,
-    })
+    std::fs::write(path, bytes).map_err(|source| RenderError::Io { path: path.display().to_string(), source })
 }
 
 fn extension(path: &Path) -> String {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase()
+    path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
 }
 
 /// Writes one frame as `.svg` (with `title` as caption) or `.png`, chosen by the extension of
@@ -299,10 +213,7 @@ pub fn save_frame(path: &Path, frame: &Frame, title: &str) -> Result<(), RenderE
     match extension(path).as_str() {
         "svg" => write(path, frame_svg(frame, title).as_bytes()),
         "png" => write(path, &frame_png(frame)?),
-        _ => Err(RenderError::UnknownFormat {
-            path: path.display().to_string(),
-            expected: ".svg or .png",
-        }),
+        _ => Err(RenderError::UnknownFormat { path: path.display().to_string(), expected: ".svg or .png" }),
     }
 }
 
@@ -312,9 +223,6 @@ pub fn save_rollout(path: &Path, rollout: &Rollout) -> Result<(), RenderError> {
         "svg" => write(path, rollout_svg(rollout)?.as_bytes()),
         "gif" => write(path, &rollout_gif(rollout)?),
         "png" => write(path, &rollout_png(rollout)?),
-        _ => Err(RenderError::UnknownFormat {
-            path: path.display().to_string(),
-            expected: ".svg, .gif or .png",
-        }),
+        _ => Err(RenderError::UnknownFormat { path: path.display().to_string(), expected: ".svg, .gif or .png" }),
     }
 }

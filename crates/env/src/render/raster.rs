@@ -1,8 +1,6 @@
 //! Raster output with tiny-skia: PNG of a frame, a strobe PNG of a rollout, an animated GIF.
 
-use super::{
-    BACKGROUND, GROUND, GROUND_LINE, INK, LIMBS, RenderError, Rgb, START, Shape, TORSO, View,
-};
+use super::{BACKGROUND, GROUND, GROUND_LINE, INK, LIMBS, RenderError, Rgb, START, Shape, TORSO, View};
 use super::{body_segments, frame_shapes, ground_shapes, playback};
 use crate::{Frame, Rollout};
 use tiny_skia::{Color, LineCap, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
@@ -17,25 +15,14 @@ const STROBE_MAX_WIDTH: f32 = 2400.0;
 /// Bodies drawn in a strobe picture.
 const STROBE_GHOSTS: usize = 12;
 /// Every colour a GIF frame can hold (drawn without anti-aliasing, so nothing else appears).
-const PALETTE: [Rgb; 8] = [
-    BACKGROUND,
-    GROUND,
-    GROUND_LINE,
-    INK,
-    START,
-    TORSO,
-    LIMBS[0],
-    LIMBS[1],
-];
+const PALETTE: [Rgb; 8] = [BACKGROUND, GROUND, GROUND_LINE, INK, START, TORSO, LIMBS[0], LIMBS[1]];
 
 /// One frame as PNG bytes, the camera on the torso (no caption: raster output has no font).
 pub fn frame_png(frame: &Frame) -> Result<Vec<u8>, RenderError> {
     let view = View::fit(std::slice::from_ref(frame), PNG_SIZE.0, PNG_SIZE.1);
     let mut pixmap = canvas(&view)?;
     draw(&mut pixmap, &frame_shapes(&view, frame, 0.0), true);
-    pixmap
-        .encode_png()
-        .map_err(|e| RenderError::Encode(e.to_string()))
+    pixmap.encode_png().map_err(|e| RenderError::Encode(e.to_string()))
 }
 
 /// A rollout as one PNG: the whole path with the body drawn every few frames, older bodies
@@ -46,12 +33,7 @@ pub fn rollout_png(rollout: &Rollout) -> Result<Vec<u8>, RenderError> {
         _ => return Err(RenderError::NoFrames),
     };
     let mut view = View::fit(&rollout.frames, PNG_SIZE.0, PNG_SIZE.1);
-    let (lo, hi) = rollout
-        .frames
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), f| {
-            (lo.min(f.torso_x), hi.max(f.torso_x))
-        });
+    let (lo, hi) = rollout.frames.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), f| (lo.min(f.torso_x), hi.max(f.torso_x)));
     let body = PNG_SIZE.0 as f32 / view.scale;
     let needed = (hi - lo + body) * view.scale;
     if needed > STROBE_MAX_WIDTH {
@@ -61,12 +43,7 @@ pub fn rollout_png(rollout: &Rollout) -> Result<Vec<u8>, RenderError> {
     let cam_x = (lo + hi) / 2.0;
     let mut shapes = ground_shapes(&view, cam_x, view.visible(cam_x), first.torso_x);
     let stride = (rollout.frames.len() / STROBE_GHOSTS).max(1);
-    let ghosts: Vec<&Frame> = rollout
-        .frames
-        .iter()
-        .step_by(stride)
-        .chain([last])
-        .collect();
+    let ghosts: Vec<&Frame> = rollout.frames.iter().step_by(stride).chain([last]).collect();
     for (k, frame) in ghosts.iter().enumerate() {
         let fade = 0.8 * (1.0 - (k + 1) as f32 / ghosts.len() as f32);
         for mut seg in body_segments(&view, cam_x, frame) {
@@ -77,9 +54,7 @@ pub fn rollout_png(rollout: &Rollout) -> Result<Vec<u8>, RenderError> {
     shapes.push(distance_label(rollout.distance()));
     let mut pixmap = canvas(&view)?;
     draw(&mut pixmap, &shapes, true);
-    pixmap
-        .encode_png()
-        .map_err(|e| RenderError::Encode(e.to_string()))
+    pixmap.encode_png().map_err(|e| RenderError::Encode(e.to_string()))
 }
 
 /// A rollout as an animated GIF at 20 fps: the camera follows the torso, the distance from
@@ -92,9 +67,7 @@ pub fn rollout_gif(rollout: &Rollout) -> Result<Vec<u8>, RenderError> {
     let mut bytes = Vec::new();
     {
         let encode = |e: gif::EncodingError| RenderError::Encode(e.to_string());
-        let mut encoder =
-            gif::Encoder::new(&mut bytes, GIF_SIZE.0 as u16, GIF_SIZE.1 as u16, &palette)
-                .map_err(encode)?;
+        let mut encoder = gif::Encoder::new(&mut bytes, GIF_SIZE.0 as u16, GIF_SIZE.1 as u16, &palette).map_err(encode)?;
         encoder.set_repeat(gif::Repeat::Infinite).map_err(encode)?;
         let mut pixmap = canvas(&view)?;
         for frame in frames {
@@ -102,12 +75,7 @@ pub fn rollout_gif(rollout: &Rollout) -> Result<Vec<u8>, RenderError> {
             let mut shapes = frame_shapes(&view, frame, first.torso_x);
             shapes.push(distance_label(frame.torso_x - first.torso_x));
             draw(&mut pixmap, &shapes, false);
-            let mut gif_frame = gif::Frame::from_indexed_pixels(
-                GIF_SIZE.0 as u16,
-                GIF_SIZE.1 as u16,
-                indices(&pixmap),
-                None,
-            );
+            let mut gif_frame = gif::Frame::from_indexed_pixels(GIF_SIZE.0 as u16, GIF_SIZE.1 as u16, indices(&pixmap), None);
             gif_frame.delay = (period * 100.0).round() as u16;
             encoder.write_frame(&gif_frame).map_err(encode)?;
         }
@@ -116,18 +84,12 @@ pub fn rollout_gif(rollout: &Rollout) -> Result<Vec<u8>, RenderError> {
 }
 
 fn distance_label(distance: f32) -> Shape {
-    Shape::Text {
-        at: [10.0, 24.0],
-        size: 16.0,
-        text: format!("{distance:.2} m"),
-        color: INK,
-    }
+    Shape::Text { at: [10.0, 24.0], size: 16.0, text: format!("{distance:.2} m"), color: INK }
 }
 
 fn canvas(view: &View) -> Result<Pixmap, RenderError> {
-    let mut pixmap = Pixmap::new(view.width, view.height).ok_or_else(|| {
-        RenderError::Encode(format!("bad image size {}x{}", view.width, view.height))
-    })?;
+    let mut pixmap = Pixmap::new(view.width, view.height)
+        .ok_or_else(|| RenderError::Encode(format!("bad image size {}x{}", view.width, view.height)))?;
     pixmap.fill(color(BACKGROUND));
     Ok(pixmap)
 }
@@ -143,56 +105,24 @@ fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
 
 /// Palette index of every pixel (exact, as GIF frames are drawn without anti-aliasing).
 fn indices(pixmap: &Pixmap) -> Vec<u8> {
-    pixmap
-        .data()
-        .chunks_exact(4)
-        .map(|p| PALETTE.iter().position(|c| c[..] == p[..3]).unwrap_or(0) as u8)
-        .collect()
+    pixmap.data().chunks_exact(4).map(|p| PALETTE.iter().position(|c| c[..] == p[..3]).unwrap_or(0) as u8).collect()
 }
 
 fn draw(pixmap: &mut Pixmap, shapes: &[Shape], anti_alias: bool) {
     for s in shapes {
         match s {
-            Shape::Rect {
-                x,
-                y,
-                w,
-                h,
-                color: c,
-            } => {
+            Shape::Rect { x, y, w, h, color: c } => {
                 if let Some(rect) = Rect::from_xywh(*x, *y, *w, *h) {
                     pixmap.fill_rect(rect, &paint(*c, anti_alias), Transform::identity(), None);
                 }
             }
-            Shape::Line {
-                a,
-                b,
-                width,
-                color: c,
-                round,
-            } => {
-                let cap = if *round {
-                    LineCap::Round
-                } else {
-                    LineCap::Butt
-                };
+            Shape::Line { a, b, width, color: c, round } => {
+                let cap = if *round { LineCap::Round } else { LineCap::Butt };
                 stroke(pixmap, &[[*a, *b]], *width, cap, *c, anti_alias);
             }
-            Shape::Text {
-                at,
-                size,
-                text,
-                color: c,
-            } => {
+            Shape::Text { at, size, text, color: c } => {
                 let segments = seven_segment(text, *at, *size);
-                stroke(
-                    pixmap,
-                    &segments,
-                    (size / 7.0).max(1.5),
-                    LineCap::Round,
-                    *c,
-                    anti_alias,
-                );
+                stroke(pixmap, &segments, (size / 7.0).max(1.5), LineCap::Round, *c, anti_alias);
             }
         }
     }
@@ -205,32 +135,15 @@ fn paint(c: Rgb, anti_alias: bool) -> Paint<'static> {
     paint
 }
 
-fn stroke(
-    pixmap: &mut Pixmap,
-    lines: &[[[f32; 2]; 2]],
-    width: f32,
-    line_cap: LineCap,
-    c: Rgb,
-    anti_alias: bool,
-) {
+fn stroke(pixmap: &mut Pixmap, lines: &[[[f32; 2]; 2]], width: f32, line_cap: LineCap, c: Rgb, anti_alias: bool) {
     let mut pb = PathBuilder::new();
     for [a, b] in lines {
         pb.move_to(a[0], a[1]);
         pb.line_to(b[0], b[1]);
     }
     if let Some(path) = pb.finish() {
-        let stroke = Stroke {
-            width,
-            line_cap,
-            ..Stroke::default()
-        };
-        pixmap.stroke_path(
-            &path,
-            &paint(c, anti_alias),
-            &stroke,
-            Transform::identity(),
-            None,
-        );
+        let stroke = Stroke { width, line_cap, ..Stroke::default() };
+        pixmap.stroke_path(&path, &paint(c, anti_alias), &stroke, Transform::identity(), None);
     }
 }
 

@@ -1,9 +1,6 @@
 //! SVG output: one frame, or a rollout animated with SMIL (plays in any browser).
 
-use super::{
-    RenderError, Rgb, Shape, View, body_segments, caption, frame_shapes, ground_shapes, playback,
-    rollout_caption,
-};
+use super::{RenderError, Rgb, Shape, View, body_segments, caption, frame_shapes, ground_shapes, playback, rollout_caption};
 use crate::{Frame, Rollout};
 use std::fmt::Write;
 
@@ -31,36 +28,32 @@ pub fn rollout_svg(rollout: &Rollout) -> Result<String, RenderError> {
     let (frames, period) = playback(&rollout.frames, rollout.dt, FPS);
     let dur = format!("{:.3}s", frames.len() as f32 * period);
     // The world is drawn once around x = 0 and slid under a fixed camera.
-    let (lo, hi) = frames
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), f| {
-            (lo.min(f.torso_x), hi.max(f.torso_x))
-        });
+    let (lo, hi) = frames.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), f| (lo.min(f.torso_x), hi.max(f.torso_x)));
     let half = WIDTH as f32 / (2.0 * view.scale);
     let mut out = header(&view);
-    let slide: Vec<String> = frames
-        .iter()
-        .map(|f| format!("{:.1},0", -f.torso_x * view.scale))
-        .collect();
-    writeln!(out, r#"<g><animateTransform attributeName="transform" type="translate" dur="{dur}" repeatCount="indefinite" values="{}"/>"#, slide.join(";")).unwrap();
-    ground_shapes(&view, 0.0, (lo - half, hi + half), first.torso_x)
-        .iter()
-        .for_each(|s| shape(&mut out, s));
-    let tracks: Vec<Vec<super::Segment>> = frames
-        .iter()
-        .map(|f| body_segments(&view, 0.0, f))
-        .collect();
+    let slide: Vec<String> = frames.iter().map(|f| format!("{:.1},0", -f.torso_x * view.scale)).collect();
+    writeln!(
+        out,
+        r#"<g><animateTransform attributeName="transform" type="translate" dur="{dur}" repeatCount="indefinite" values="{}"/>"#,
+        slide.join(";")
+    )
+    .unwrap();
+    ground_shapes(&view, 0.0, (lo - half, hi + half), first.torso_x).iter().for_each(|s| shape(&mut out, s));
+    let tracks: Vec<Vec<super::Segment>> = frames.iter().map(|f| body_segments(&view, 0.0, f)).collect();
     for (i, start) in tracks[0].iter().enumerate() {
         let (x1, y1, x2, y2) = (start.a[0], start.a[1], start.b[0], start.b[1]);
-        writeln!(out, r#"<line x1="{x1:.1}" y1="{y1:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="{}" stroke-width="{:.1}" stroke-linecap="round">"#, hex(start.color), start.width).unwrap();
-        let coords: [fn(&super::Segment) -> f32; 4] =
-            [|s| s.a[0], |s| s.a[1], |s| s.b[0], |s| s.b[1]];
+        writeln!(
+            out,
+            r#"<line x1="{x1:.1}" y1="{y1:.1}" x2="{x2:.1}" y2="{y2:.1}" stroke="{}" stroke-width="{:.1}" stroke-linecap="round">"#,
+            hex(start.color),
+            start.width
+        )
+        .unwrap();
+        let coords: [fn(&super::Segment) -> f32; 4] = [|s| s.a[0], |s| s.a[1], |s| s.b[0], |s| s.b[1]];
         for (attr, coord) in ["x1", "y1", "x2", "y2"].iter().zip(coords) {
-            let values: Vec<String> = tracks
-                .iter()
-                .map(|t| format!("{:.1}", coord(&t[i])))
-                .collect();
-            writeln!(out, r#"<animate attributeName="{attr}" dur="{dur}" repeatCount="indefinite" values="{}"/>"#, values.join(";")).unwrap();
+            let values: Vec<String> = tracks.iter().map(|t| format!("{:.1}", coord(&t[i]))).collect();
+            writeln!(out, r#"<animate attributeName="{attr}" dur="{dur}" repeatCount="indefinite" values="{}"/>"#, values.join(";"))
+                .unwrap();
         }
         out.push_str("</line>\n");
     }
@@ -86,13 +79,16 @@ fn shape(out: &mut String, s: &Shape) {
         Shape::Line { a, b, width, color, round } => writeln!(
             out,
             r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{}" stroke-width="{width:.1}" stroke-linecap="{}"/>"#,
-            a[0], a[1], b[0], b[1], hex(*color), if *round { "round" } else { "butt" }
+            a[0],
+            a[1],
+            b[0],
+            b[1],
+            hex(*color),
+            if *round { "round" } else { "butt" }
         ),
-        Shape::Text { at, size, text, color } => writeln!(
-            out,
-            r#"<text x="{:.1}" y="{:.1}" font-size="{size}" fill="{}">{}</text>"#,
-            at[0], at[1], hex(*color), escape(text)
-        ),
+        Shape::Text { at, size, text, color } => {
+            writeln!(out, r#"<text x="{:.1}" y="{:.1}" font-size="{size}" fill="{}">{}</text>"#, at[0], at[1], hex(*color), escape(text))
+        }
     }
     .unwrap();
 }
@@ -102,7 +98,5 @@ fn hex([r, g, b]: Rgb) -> String {
 }
 
 fn escape(text: &str) -> String {
-    text.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
+    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }

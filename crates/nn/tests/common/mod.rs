@@ -12,24 +12,12 @@ pub fn rng(seed: u64) -> ChaCha8Rng {
 
 /// A `rows × cols` matrix of uniform values in `±scale`.
 pub fn random_matrix(rows: usize, cols: usize, scale: f32, rng: &mut impl Rng) -> Matrix {
-    Matrix::from_vec(
-        rows,
-        cols,
-        (0..rows * cols)
-            .map(|_| (2.0 * rng.random::<f32>() - 1.0) * scale)
-            .collect(),
-    )
+    Matrix::from_vec(rows, cols, (0..rows * cols).map(|_| (2.0 * rng.random::<f32>() - 1.0) * scale).collect())
 }
 
 /// A small net whose last layer is not tiny, so gradients through it are well-scaled.
 pub fn small_net(input: usize, hidden: &[usize], output: usize, seed: u64) -> Mlp {
-    let spec = MlpSpec {
-        input,
-        hidden: hidden.to_vec(),
-        output,
-        hidden_bias: 0.1,
-        last_init: 0.3,
-    };
+    let spec = MlpSpec { input, hidden: hidden.to_vec(), output, hidden_bias: 0.1, last_init: 0.3 };
     Mlp::new(&spec, &mut rng(seed))
 }
 
@@ -41,9 +29,7 @@ pub fn params64(net: &Mlp) -> Params64 {
     net.layers
         .iter()
         .map(|l| {
-            let w = (0..l.weight.rows)
-                .map(|r| l.weight.row(r).iter().map(|&v| f64::from(v)).collect())
-                .collect();
+            let w = (0..l.weight.rows).map(|r| l.weight.row(r).iter().map(|&v| f64::from(v)).collect()).collect();
             (w, l.bias.iter().map(|&v| f64::from(v)).collect())
         })
         .collect()
@@ -62,21 +48,13 @@ pub fn forward64(p: &Params64, x: &[Vec<f64>], masks: Option<&DropoutMasks>) -> 
 
 /// [`forward64`] with the mask value of hidden layer `l`, row `r`, unit `j` given by `mask`
 /// (`None`: not masked).
-pub fn forward64_with(
-    p: &Params64,
-    x: &[Vec<f64>],
-    mask: impl Fn(usize, usize, usize) -> Option<f64>,
-) -> Vec<Vec<f64>> {
+pub fn forward64_with(p: &Params64, x: &[Vec<f64>], mask: impl Fn(usize, usize, usize) -> Option<f64>) -> Vec<Vec<f64>> {
     x.iter()
         .enumerate()
         .map(|(r, xr)| {
             let mut h = xr.clone();
             for (l, (w, b)) in p.iter().enumerate() {
-                let mut z: Vec<f64> = w
-                    .iter()
-                    .zip(b)
-                    .map(|(wr, bi)| wr.iter().zip(&h).map(|(a, c)| a * c).sum::<f64>() + bi)
-                    .collect();
+                let mut z: Vec<f64> = w.iter().zip(b).map(|(wr, bi)| wr.iter().zip(&h).map(|(a, c)| a * c).sum::<f64>() + bi).collect();
                 if l + 1 < p.len() {
                     for (j, v) in z.iter_mut().enumerate() {
                         *v = v.max(0.0) * mask(l, r, j).unwrap_or(1.0);
@@ -91,22 +69,12 @@ pub fn forward64_with(
 
 /// Rows of a matrix as f64 vectors.
 pub fn rows64(m: &Matrix) -> Vec<Vec<f64>> {
-    (0..m.rows)
-        .map(|r| m.row(r).iter().map(|&v| f64::from(v)).collect())
-        .collect()
+    (0..m.rows).map(|r| m.row(r).iter().map(|&v| f64::from(v)).collect()).collect()
 }
 
 /// loss = sum(output ⊙ weights), in f64.
 pub fn weighted_sum(out: &[Vec<f64>], weights: &Matrix) -> f64 {
-    out.iter()
-        .enumerate()
-        .map(|(r, o)| {
-            o.iter()
-                .zip(weights.row(r))
-                .map(|(a, &b)| a * f64::from(b))
-                .sum::<f64>()
-        })
-        .sum()
+    out.iter().enumerate().map(|(r, o)| o.iter().zip(weights.row(r)).map(|(a, &b)| a * f64::from(b)).sum::<f64>()).sum()
 }
 
 /// Step of the finite-difference checks: in f64 at the nets' scales, truncation and rounding
@@ -121,12 +89,7 @@ pub fn central_difference(f: impl Fn(f64) -> f64) -> f64 {
 /// Every weight and bias gradient of `grads` with the central difference of `loss` at `p` in
 /// that parameter: `visit(is_bias, analytic, numeric)`, layer by layer, each output unit's
 /// weights before its bias.
-pub fn param_differences(
-    grads: &Grads,
-    p: &Params64,
-    loss: impl Fn(&Params64) -> f64,
-    mut visit: impl FnMut(bool, f32, f64),
-) {
+pub fn param_differences(grads: &Grads, p: &Params64, loss: impl Fn(&Params64) -> f64, mut visit: impl FnMut(bool, f32, f64)) {
     for (l, layer) in grads.layers.iter().enumerate() {
         for o in 0..layer.weight.rows {
             for i in 0..layer.weight.cols {
@@ -151,9 +114,6 @@ pub fn param_differences(
 /// of the reference mean anything.
 pub fn assert_matches_reference(out: &Matrix, out64: &[Vec<f64>]) {
     for (a, b) in out.data.iter().zip(out64.iter().flatten()) {
-        assert!(
-            (f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()),
-            "forward {a} vs reference {b}"
-        );
+        assert!((f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()), "forward {a} vs reference {b}");
     }
 }

@@ -77,10 +77,7 @@ fn best_run<'a>(method: &Method<'a>) -> Option<(&'a RunData, f32)> {
 
 fn animation(ctx: &Ctx<'_>, method: &Method<'_>) -> Result<Item, ReportError> {
     let Some((run, eval_return)) = best_run(method) else {
-        return Ok(Item::NotAvailable(format!(
-            "{}: no run has best/design.json and best/policy.safetensors",
-            method.label
-        )));
+        return Ok(Item::NotAvailable(format!("{}: no run has best/design.json and best/policy.safetensors", method.label)));
     };
     let cfg = run.config.as_ref().expect("a method's runs have a config");
     let played = match play(cfg.env, &run.path("best/policy.safetensors"), cfg.designs.steps_per_episode) {
@@ -92,8 +89,7 @@ fn animation(ctx: &Ctx<'_>, method: &Method<'_>) -> Result<Item, ReportError> {
     let stem = format!("best-{}", slug(&method.label));
     let gif = rollout_gif(&played).map_err(|e| ReportError::Render(e.to_string()))?;
     let svg = rollout_svg(&played).map_err(|e| ReportError::Render(e.to_string()))?;
-    let files =
-        vec![ctx.out.file(&format!("{stem}.gif"), &gif)?, ctx.out.file(&format!("{stem}.svg"), svg.as_bytes())?];
+    let files = vec![ctx.out.file(&format!("{stem}.gif"), &gif)?, ctx.out.file(&format!("{stem}.svg"), svg.as_bytes())?];
     let xi: Vec<String> = played.design.iter().map(|x| format!("{x:.2}")).collect();
     let best = run.best.as_ref().expect("best_run checked it");
     Ok(Item::Figure(Figure {

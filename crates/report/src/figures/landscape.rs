@@ -86,28 +86,21 @@ pub fn landscape(run: &RunData, states: usize) -> Result<Landscape, MapError> {
     let mut rng = ChaCha8Rng::seed_from_u64(SEED);
     let mut start = Matrix::default();
     networks.start_states.sample_into(states, &mut rng, &mut start).map_err(|e| MapError::NoCheckpoint(e.to_string()))?;
-    let mut source =
-        coadapt::uncertainty_source(&cfg, &networks.pop, &networks.critics).map_err(|e| MapError::Source(e.to_string()))?;
+    let mut source = coadapt::uncertainty_source(&cfg, &networks.pop, &networks.critics).map_err(|e| MapError::Source(e.to_string()))?;
 
-    let trajectory: Vec<([f64; 2], DesignKind)> =
-        designs.iter().zip(&run.designs).map(|(x, d)| (plane.project(x), d.kind)).collect();
+    let trajectory: Vec<([f64; 2], DesignKind)> = designs.iter().zip(&run.designs).map(|(x, d)| (plane.project(x), d.kind)).collect();
     let (us, vs) = grid_axes(&trajectory);
     let space = cfg.env.design_space();
     let inside = |xi: &[f64]| {
-        xi.iter()
-            .zip(space.lower().iter().zip(space.upper()))
-            .all(|(&x, (&l, &u))| x >= f64::from(l) - 1e-6 && x <= f64::from(u) + 1e-6)
+        xi.iter().zip(space.lower().iter().zip(space.upper())).all(|(&x, (&l, &u))| x >= f64::from(l) - 1e-6 && x <= f64::from(u) + 1e-6)
     };
     let points: Vec<(usize, usize, Vec<f64>)> = (0..GRID)
         .flat_map(|j| (0..GRID).map(move |i| (i, j)))
         .map(|(i, j)| (i, j, plane.lift([us[i], vs[j]])))
         .filter(|(_, _, xi)| inside(xi))
         .collect();
-    let candidates = Matrix::from_vec(
-        points.len(),
-        space.dim(),
-        points.iter().flat_map(|(_, _, xi)| xi.iter().map(|&x| x as f32)).collect(),
-    );
+    let candidates =
+        Matrix::from_vec(points.len(), space.dim(), points.iter().flat_map(|(_, _, xi)| xi.iter().map(|&x| x as f32)).collect());
     let (mut mu_out, mut sigma_out) = (Vec::new(), Vec::new());
     if !points.is_empty() {
         source.estimate(&candidates, &start, &mut rng, &mut mu_out, &mut sigma_out);
@@ -170,11 +163,7 @@ fn map_figure(ctx: &Ctx<'_>, run: &RunData, map: &Landscape) -> Result<crate::pa
         100.0 * map.plane.explained(),
         map.plane.mean.len(),
         map.states,
-        if flat {
-            " σ = 0 everywhere: this source has no uncertainty (the deterministic baseline), so the σ map is flat."
-        } else {
-            ""
-        }
+        if flat { " σ = 0 everywhere: this source has no uncertainty (the deterministic baseline), so the σ map is flat." } else { "" }
     );
     let title = format!("μ(ξ) and σ(ξ) maps — {}", run.label);
     ctx.out.chart(&format!("maps-{}", slug(&run.label)), &svg, title, caption)

@@ -13,8 +13,7 @@ use crate::stats::{finite_range, median, quantile};
 pub const EXPLODING: f64 = 100.0;
 
 /// The order panels appear in; other `losses/*` keys follow alphabetically.
-const ORDER: [&str; 6] =
-    ["losses/q1", "losses/q2", "losses/policy", "losses/pop_q1", "losses/pop_q2", "losses/pop_policy"];
+const ORDER: [&str; 6] = ["losses/q1", "losses/q2", "losses/policy", "losses/pop_q1", "losses/pop_q2", "losses/pop_policy"];
 
 /// One run's series of one loss: `(step, value)`, `None` where the run logged null.
 fn series(run: &RunData, key: &str) -> Vec<(f64, Option<f64>)> {
@@ -81,36 +80,25 @@ pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
             seed_colors(method)
         );
         let stem = format!("losses-{}", slug(&method.label));
-        items.push(Item::Figure(ctx.out.chart(
-            &stem,
-            &svg,
-            format!("Losses per design — {}", method.label),
-            caption,
-        )?));
+        items.push(Item::Figure(ctx.out.chart(&stem, &svg, format!("Losses per design — {}", method.label), caption)?));
     }
     Ok(items)
 }
 
 /// "run (colour), …": which line is which run.
 fn seed_colors(method: &Method<'_>) -> String {
-    let named =
-        method.runs.iter().enumerate().map(|(k, r)| format!("{} {}", r.label, PALETTE_NAMES[k % PALETTE_NAMES.len()]));
+    let named = method.runs.iter().enumerate().map(|(k, r)| format!("{} {}", r.label, PALETTE_NAMES[k % PALETTE_NAMES.len()]));
     named.collect::<Vec<_>>().join(", ")
 }
 
 fn panel(method: &Method<'_>, key: &str, notes: &mut Vec<String>) -> Chart {
     let all: Vec<Vec<(f64, Option<f64>)>> = method.runs.iter().map(|r| series(r, key)).collect();
     let bad: Vec<Vec<f64>> = all.iter().map(|s| divergences(s)).collect();
-    let kept: Vec<f64> = all
-        .iter()
-        .zip(&bad)
-        .flat_map(|(s, b)| s.iter().filter(|(step, _)| !b.contains(step)).filter_map(|p| p.1))
-        .collect();
+    let kept: Vec<f64> =
+        all.iter().zip(&bad).flat_map(|(s, b)| s.iter().filter(|(step, _)| !b.contains(step)).filter_map(|p| p.1)).collect();
     let log = !kept.is_empty() && kept.iter().all(|v| *v > 0.0);
     let (lo, hi) = y_range(&kept, log);
-    let mut chart = Chart::new(key, 420.0, 260.0)
-        .labels("training episode", if log { "loss (log)" } else { "loss" })
-        .y_range(lo, hi);
+    let mut chart = Chart::new(key, 420.0, 260.0).labels("training episode", if log { "loss (log)" } else { "loss" }).y_range(lo, hi);
     if log {
         chart = chart.y_log();
     }
@@ -121,10 +109,7 @@ fn panel(method: &Method<'_>, key: &str, notes: &mut Vec<String>) -> Chart {
     }
     for (k, ((s, b), run)) in all.iter().zip(&bad).zip(&method.runs).enumerate() {
         let color = PALETTE[k % PALETTE.len()];
-        let pts = s
-            .iter()
-            .map(|&(step, v)| [step, if b.contains(&step) { f64::NAN } else { v.unwrap_or(f64::NAN) }])
-            .collect();
+        let pts = s.iter().map(|&(step, v)| [step, if b.contains(&step) { f64::NAN } else { v.unwrap_or(f64::NAN) }]).collect();
         chart.line(pts, color, 1.4, Dash::Solid);
         if !b.is_empty() {
             let top = if log { 10f64.powf(0.95 * hi.log10() + 0.05 * lo.log10()) } else { hi - 0.05 * (hi - lo) };

@@ -7,8 +7,7 @@ use crate::chart::{Chart, Dash, Shape};
 use crate::group::Method;
 use crate::page::{Item, Table, num, slug};
 use crate::stats::{
-    BOOTSTRAP_SEED, Interval, RESAMPLES, area, best_so_far, bootstrap_mean_ci, designs_to_reach, mean_std_by_position,
-    median,
+    BOOTSTRAP_SEED, Interval, RESAMPLES, area, best_so_far, bootstrap_mean_ci, designs_to_reach, mean_std_by_position, median,
 };
 use coadapt::DesignKind;
 use coadapt_env::EnvKind;
@@ -43,11 +42,7 @@ fn reward_per_design(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Re
         let x = |i: usize| i as f64 + 1.0 + DODGE * (k as f64 - (methods.len() - 1) as f64 / 2.0);
         let point = |i: usize| [x(i), stats[i].map_or(f64::NAN, |(mean, _, _)| mean)];
         chart.error_bars(
-            stats
-                .iter()
-                .enumerate()
-                .filter_map(|(i, s)| s.map(|(mean, std, _)| [x(i), mean - std, mean + std]))
-                .collect(),
+            stats.iter().enumerate().filter_map(|(i, s)| s.map(|(mean, std, _)| [x(i), mean - std, mean + std])).collect(),
             m.color,
         );
         let last_preset = kinds.iter().rposition(|k| *k == DesignKind::Preset);
@@ -55,11 +50,8 @@ fn reward_per_design(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Re
         chart.line(presets.iter().map(|&i| point(i)).collect(), m.color, 2.0, Dash::Solid);
         chart.points(presets.iter().map(|&i| point(i)).collect(), m.color, Shape::Square, 3.5);
         // Each chosen kind is its own line, starting from the last preset (the seed's style).
-        for (kind, dash, shape) in
-            [(DesignKind::Exploit, Dash::Solid, Shape::Circle), (DesignKind::Explore, Dash::Dotted, Shape::Cross)]
-        {
-            let idx: Vec<usize> =
-                last_preset.into_iter().chain((0..kinds.len()).filter(|&i| kinds[i] == kind)).collect();
+        for (kind, dash, shape) in [(DesignKind::Exploit, Dash::Solid, Shape::Circle), (DesignKind::Explore, Dash::Dotted, Shape::Cross)] {
+            let idx: Vec<usize> = last_preset.into_iter().chain((0..kinds.len()).filter(|&i| kinds[i] == kind)).collect();
             chart.line(idx.iter().map(|&i| point(i)).collect(), m.color, 2.0, dash);
             chart.points(idx.iter().filter(|&&i| kinds[i] == kind).map(|&i| point(i)).collect(), m.color, shape, 3.0);
         }
@@ -84,14 +76,8 @@ fn reward_per_design(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Re
     )
 }
 
-fn best_so_far_figure(
-    ctx: &Ctx<'_>,
-    env: EnvKind,
-    methods: &[&Method<'_>],
-) -> Result<crate::page::Figure, ReportError> {
-    let mut chart = Chart::new(format!("Best so far ({env})"), 860.0, 420.0)
-        .labels("design evaluation", "best reward so far")
-        .integer_x();
+fn best_so_far_figure(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
+    let mut chart = Chart::new(format!("Best so far ({env})"), 860.0, 420.0).labels("design evaluation", "best reward so far").integer_x();
     for m in methods {
         let curves: Vec<Vec<f64>> = m.rewards(ctx.opts.reward).iter().map(|r| best_so_far(r)).collect();
         let stats = mean_std_by_position(&curves);
@@ -106,12 +92,7 @@ fn best_so_far_figure(
         ctx.opts.reward.word(),
         runs_by_method(methods)
     );
-    ctx.out.chart(
-        &format!("best-so-far-{}", slug(env.name())),
-        &chart.to_svg(),
-        chart_title("Best so far", env),
-        caption,
-    )
+    ctx.out.chart(&format!("best-so-far-{}", slug(env.name())), &chart.to_svg(), chart_title("Best so far", env), caption)
 }
 
 fn chart_title(what: &str, env: EnvKind) -> String {
@@ -133,12 +114,8 @@ pub fn threshold(ctx: &Ctx<'_>, env: EnvKind) -> (f64, String) {
     if let Some(t) = ctx.opts.threshold {
         return (t, "given with --threshold".into());
     }
-    let finals: Vec<f64> = ctx
-        .methods_of(env)
-        .iter()
-        .flat_map(|m| m.rewards(ctx.opts.reward))
-        .filter_map(|r| best_so_far(&r).last().copied())
-        .collect();
+    let finals: Vec<f64> =
+        ctx.methods_of(env).iter().flat_map(|m| m.rewards(ctx.opts.reward)).filter_map(|r| best_so_far(&r).last().copied()).collect();
     let t = median(&finals).map_or(f64::NAN, |m| DEFAULT_THRESHOLD_SHARE * m);
     (
         t,
@@ -154,11 +131,7 @@ fn summary_table(ctx: &Ctx<'_>, env: EnvKind) -> Table {
     let (threshold, why) = threshold(ctx, env);
     let mut header = vec!["method".to_string(), "complete runs".to_string()];
     header.extend(CHECKPOINTS.iter().map(|k| format!("best so far @{k}")));
-    header.extend([
-        "best so far @last".to_string(),
-        "area under best so far".to_string(),
-        format!("designs to reach {}", num(threshold)),
-    ]);
+    header.extend(["best so far @last".to_string(), "area under best so far".to_string(), format!("designs to reach {}", num(threshold))]);
     let rows = ctx.methods_of(env).iter().map(|m| summary_row(ctx, m, threshold)).collect();
     Table {
         title: format!("Summary — {env}"),

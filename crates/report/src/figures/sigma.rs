@@ -36,8 +36,8 @@ pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
         let (lo, hi) = finite_range(changes.iter().copied()).expect("non-empty, finite");
         let (lo, hi) = (lo.min(0.0), hi.max(0.0));
         let bins = histogram(&changes, lo, hi, BINS);
-        let mut chart = Chart::new(format!("σ after − σ before training — {}", method.label), 760.0, 380.0)
-            .labels("σ after − σ before", "designs");
+        let mut chart =
+            Chart::new(format!("σ after − σ before training — {}", method.label), 760.0, 380.0).labels("σ after − σ before", "designs");
         chart.bars(bins.iter().map(|&(a, b, c)| [a, b, c as f64]).collect(), method.color, 0.85);
         chart.vline(0.0, "#222", Dash::Dashed);
         let all_zero = changes.iter().all(|c| *c == 0.0);

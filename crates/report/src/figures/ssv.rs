@@ -19,8 +19,7 @@ pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
     let mut items = Vec::new();
     let mut not_analysed = Vec::new();
     for run in ctx.usable_runs() {
-        let analyses: Vec<&SsvAnalysis> =
-            run.ssv.iter().filter(|a| !(a.seen.is_empty() && a.unseen.is_empty())).collect();
+        let analyses: Vec<&SsvAnalysis> = run.ssv.iter().filter(|a| !(a.seen.is_empty() && a.unseen.is_empty())).collect();
         if analyses.is_empty() {
             not_analysed.push(run.label.as_str());
             continue;
@@ -60,7 +59,8 @@ fn naming(run: &RunData, a: &SsvAnalysis) -> (String, String) {
 fn std_figure(ctx: &Ctx<'_>, run: &RunData, a: &SsvAnalysis) -> Result<crate::page::Figure, ReportError> {
     let stds = |rows: &[SsvRow]| rows.iter().map(|r| r.std).collect::<Vec<f64>>();
     let title = format!("Start-state std of Q — {}", naming(run, a).1);
-    let (chart, parts) = seen_vs_unseen(&title, "std of Q over start states", "share of designs", &stds(&a.seen), &stds(&a.unseen), "designs", "mean std");
+    let (chart, parts) =
+        seen_vs_unseen(&title, "std of Q over start states", "share of designs", &stds(&a.seen), &stds(&a.unseen), "designs", "mean std");
     let caption = format!(
         "Standard deviation of Q over the start states for each design, from the start-state-variance analysis of run \
          {} (networks {}; ssv_seen, ssv_unseen); bars are shares of each set, dashed lines their means, as the seed's \
@@ -77,7 +77,8 @@ fn std_figure(ctx: &Ctx<'_>, run: &RunData, a: &SsvAnalysis) -> Result<crate::pa
 fn mean_figure(ctx: &Ctx<'_>, run: &RunData, a: &SsvAnalysis) -> Result<crate::page::Figure, ReportError> {
     let means = |rows: &[SsvRow]| rows.iter().filter_map(|r| r.mu).collect::<Vec<f64>>();
     let title = format!("Mean of Q over start states — {}", naming(run, a).1);
-    let (chart, parts) = seen_vs_unseen(&title, "mean of Q over start states", "share of designs", &means(&a.seen), &means(&a.unseen), "designs", "mean");
+    let (chart, parts) =
+        seen_vs_unseen(&title, "mean of Q over start states", "share of designs", &means(&a.seen), &means(&a.unseen), "designs", "mean");
     let caption = format!(
         "Mean of Q over the start states for each design (its predicted return), from the same analysis of run {} \
          (networks {}); bars are shares of each set, dashed lines their means, as the seed's Fig. 6.1. {}.",
@@ -103,7 +104,15 @@ fn states_figure(ctx: &Ctx<'_>, run: &RunData, a: &SsvAnalysis) -> Result<Item, 
     }
     let q = |p: Option<Typical<'_>>| p.map_or_else(Vec::new, |(_, _, v)| v.q.clone());
     let title = format!("Q over start states — {}", naming(run, a).1);
-    let (chart, _) = seen_vs_unseen(&title, "Q on a start state (mean over policy actions)", "share of start states", &q(seen), &q(unseen), "states", "mean");
+    let (chart, _) = seen_vs_unseen(
+        &title,
+        "Q on a start state (mean over policy actions)",
+        "share of start states",
+        &q(seen),
+        &q(unseen),
+        "states",
+        "mean",
+    );
     let describe = |p: Option<Typical<'_>>, name: &str| match p {
         Some((i, row, v)) => format!(
             "{name} design {} (median std of its set): mean {}, std {} over {} start states",
@@ -148,15 +157,7 @@ fn median_std_row(rows: &[SsvRow]) -> Option<usize> {
 
 /// Overlaid histograms (shares of each set) of the seen and the unseen values, with dashed
 /// means; and a sentence per set ("seen (trained on): 3 designs, mean std 0.12 (±0.01)").
-fn seen_vs_unseen(
-    title: &str,
-    x: &str,
-    y: &str,
-    seen: &[f64],
-    unseen: &[f64],
-    unit: &str,
-    statistic: &str,
-) -> (Chart, Vec<String>) {
+fn seen_vs_unseen(title: &str, x: &str, y: &str, seen: &[f64], unseen: &[f64], unit: &str, statistic: &str) -> (Chart, Vec<String>) {
     let (lo, hi) = finite_range(seen.iter().chain(unseen).copied()).unwrap_or((0.0, 1.0));
     let mut chart = Chart::new(title, 760.0, 380.0).labels(x, y);
     let mut parts = Vec::new();

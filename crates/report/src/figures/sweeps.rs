@@ -92,10 +92,7 @@ pub fn find_sweeps<'a>(runs: impl IntoIterator<Item = &'a RunData>) -> Vec<Sweep
         for (env, flat, class_runs) in &classes {
             let rest: BTreeMap<&String, &String> = flat.iter().filter(|(k, _)| *k != key).collect();
             let value = flat.get(key).cloned().unwrap_or_else(|| "(absent)".into());
-            groups
-                .entry((env.name().to_string(), rest))
-                .or_default()
-                .push(SweepPoint { value, runs: class_runs.clone() });
+            groups.entry((env.name().to_string(), rest)).or_default().push(SweepPoint { value, runs: class_runs.clone() });
         }
         for ((env, _), mut points) in groups {
             if points.len() < 2 {
@@ -137,20 +134,12 @@ fn sweep_runs(sweep: &Sweep<'_>) -> String {
 
 /// Fig. 4.5: the reward on each preset design against the dropout rate.
 fn presets_per_rate(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Option<Item>, ReportError> {
-    let presets = sweep
-        .points
-        .iter()
-        .flat_map(|p| &p.runs)
-        .filter_map(|r| r.config.as_ref())
-        .map(|c| c.designs.presets)
-        .min()
-        .unwrap_or(0);
+    let presets = sweep.points.iter().flat_map(|p| &p.runs).filter_map(|r| r.config.as_ref()).map(|c| c.designs.presets).min().unwrap_or(0);
     if presets == 0 {
         return Ok(None);
     }
     let numeric = sweep.points.iter().all(|p| p.value.parse::<f64>().is_ok());
-    let x_of =
-        |k: usize, p: &SweepPoint<'_>| if numeric { p.value.parse().expect("checked numeric") } else { k as f64 };
+    let x_of = |k: usize, p: &SweepPoint<'_>| if numeric { p.value.parse().expect("checked numeric") } else { k as f64 };
     let mut chart = Chart::new(format!("Reward on the presets per {}", sweep.key), 860.0, 420.0).labels(
         if numeric { sweep.key.clone() } else { format!("{} (values in the caption)", sweep.key) },
         format!("{} reward of the preset", ctx.opts.reward.word()),
@@ -182,12 +171,7 @@ fn presets_per_rate(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Option<Item>, Re
         sweep_runs(sweep)
     );
     let stem = format!("sweep-presets-{}-{}", slug(sweep.env.name()), slug(&sweep.key));
-    Ok(Some(Item::Figure(ctx.out.chart(
-        &stem,
-        &chart.to_svg(),
-        format!("Dropout-rate sweep on the presets — {}", sweep.key),
-        caption,
-    )?)))
+    Ok(Some(Item::Figure(ctx.out.chart(&stem, &chart.to_svg(), format!("Dropout-rate sweep on the presets — {}", sweep.key), caption)?)))
 }
 
 /// Mean and std over seeds of the reward on preset `preset`, for each value of the sweep.
@@ -209,18 +193,11 @@ fn mean_rewards(runs: &[&RunData], pick: RewardPick) -> Vec<Option<f64>> {
 
 /// Fig. 4.7: reward per design of each value minus that of the baseline.
 fn drop_against_baseline(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Item, ReportError> {
-    let baseline: Vec<&RunData> = ctx
-        .methods_of(sweep.env)
-        .iter()
-        .filter(|m| m.name == "baseline")
-        .flat_map(|m| m.runs.iter().copied())
-        .collect();
+    let baseline: Vec<&RunData> =
+        ctx.methods_of(sweep.env).iter().filter(|m| m.name == "baseline").flat_map(|m| m.runs.iter().copied()).collect();
     let (reference, reference_name) = if baseline.is_empty() {
         let first = &sweep.points[0];
-        (
-            first.runs.clone(),
-            format!("the runs with {} = {} (no run named \"baseline\" on {})", sweep.key, first.value, sweep.env),
-        )
+        (first.runs.clone(), format!("the runs with {} = {} (no run named \"baseline\" on {})", sweep.key, first.value, sweep.env))
     } else {
         let labels = run_list(baseline.iter().map(|r| r.label.as_str()));
         (baseline, format!("the baseline ({labels})"))
@@ -232,11 +209,8 @@ fn drop_against_baseline(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Item, Repor
     chart.hline(0.0, "#444", Dash::Dashed);
     for (k, point) in sweep.points.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()];
-        let diff: Vec<[f64; 2]> = reward_change(&point.runs, &reference, ctx.opts.reward)
-            .into_iter()
-            .enumerate()
-            .map(|(i, d)| [i as f64 + 1.0, d])
-            .collect();
+        let diff: Vec<[f64; 2]> =
+            reward_change(&point.runs, &reference, ctx.opts.reward).into_iter().enumerate().map(|(i, d)| [i as f64 + 1.0, d]).collect();
         chart.line(diff.clone(), color, 1.8, Dash::Solid);
         chart.points(diff, color, Shape::Circle, 2.5);
         chart.legend(format!("{} = {}", sweep.key, point.value), color, Dash::Solid, Some(Shape::Circle));
@@ -273,11 +247,7 @@ mod tests {
             .enumerate()
             .map(|(index, &r)| coadapt::DesignRecord {
                 index,
-                kind: if index < cfg.designs.presets {
-                    coadapt::DesignKind::Preset
-                } else {
-                    coadapt::DesignKind::Explore
-                },
+                kind: if index < cfg.designs.presets { coadapt::DesignKind::Preset } else { coadapt::DesignKind::Explore },
                 objective: "preset".into(),
                 xi: vec![1.0; 6],
                 mu: None,
@@ -344,11 +314,8 @@ mod tests {
         assert_eq!(reference, [Some(2.0), Some(2.0), Some(2.0)]);
         let change = reward_change(&sweeps[0].points[1].runs, &reference, RewardPick::Best);
         assert_eq!(change, [1.0, 1.0, 3.0], "design 3 rests on the one seed that reached it");
-        let final_change = reward_change(
-            &sweeps[0].points[1].runs,
-            &mean_rewards(&sweeps[0].points[0].runs, RewardPick::Final),
-            RewardPick::Final,
-        );
+        let final_change =
+            reward_change(&sweeps[0].points[1].runs, &mean_rewards(&sweeps[0].points[0].runs, RewardPick::Final), RewardPick::Final);
         assert_eq!(final_change, [0.5, 0.5, 1.5]);
     }
 

@@ -1,0 +1,91 @@
+//! What one episode's updates report: SAC's losses of both network sets and the extra critics'
+//! losses, as the one list of metrics that the metrics log and the divergence guard both read.
+
+use coadapt_sac::Losses;
+
+/// The extra critics' losses of one update, or their mean over an episode: `(metric, loss)`
+/// per critic, in the run's critic order (empty: the run has no extra critic).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CriticLosses(pub Vec<(&'static str, f32)>);
+
+impl CriticLosses {
+    /// Adds `other` (the same critics, as every update of a run has) to these sums.
+    pub fn accumulate(&mut self, other: &CriticLosses) {
+        if self.0.is_empty() {
+            self.0 = other.0.clone();
+            return;
+        }
+        for ((_, sum), (_, v)) in self.0.iter_mut().zip(&other.0) {
+            *sum += v;
+        }
+    }
+
+    /// Every loss divided by `k`.
+    pub fn scaled(mut self, k: f32) -> Self {
+        self.0.iter_mut().for_each(|(_, v)| *v /= k);
+        self
+    }
+
+    /// The loss logged as `metric`, if the run has that critic.
+    pub fn get(&self, metric: &str) -> Option<f32> {
+        self.0.iter().find(|(name, _)| *name == metric).map(|&(_, v)| v)
+    }
+
+    /// Sets the loss logged as `metric` (tests poison a value this way); false if absent.
+    pub fn set(&mut self, metric: &str, value: f32) -> bool {
+        self.0.iter_mut().find(|(name, _)| *name == metric).map(|(_, v)| *v = value).is_some()
+    }
+}
+
+/// Losses averaged over one episode's updates.
+#[derive(Clone, Debug, Default)]
+pub struct EpisodeLosses {
+    /// Individual networks.
+    pub ind: Losses,
+    /// Population networks.
+    pub pop: Losses,
+    /// The population's extra critics (Q′, ensemble), when the run has them.
+    pub critics: CriticLosses,
+}
+
+/// What a logged value is, for the divergence guard's limits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MetricKind {
+    /// A critic's regression loss (limited by `guard.max_critic_loss`).
+    CriticLoss,
+    /// A policy loss (only a non-finite one diverges: it is unbounded below).
+    PolicyLoss,
+    /// Mean Q(s, a) over the batches (limited by `guard.max_abs_q`).
+    QMean,
+}
+
+/// One logged value of an episode's losses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LossMetric {
+    /// Its metrics name, e.g. `losses/pop_q1`.
+    pub name: &'static str,
+    /// Its value.
+    pub value: f32,
+    /// What it is.
+    pub kind: MetricKind,
+}
+
+impl EpisodeLosses {
+    /// Every value the episode logs under `losses/` and `charts/`: the individual then the
+    /// population networks' SAC losses, the extra critics' losses, and the mean Q values.
+    pub fn metrics(&self) -> Vec<LossMetric> {
+        use MetricKind::{CriticLoss, PolicyLoss, QMean};
+        let m = |name, value, kind| LossMetric { name, value, kind };
+        let mut metrics = vec![
+            m("losses/q1", self.ind.q1, CriticLoss),
+            m("losses/q2", self.ind.q2, CriticLoss),
+            m("losses/policy", self.ind.policy, PolicyLoss),
+            m("losses/pop_q1", self.pop.q1, CriticLoss),
+            m("losses/pop_q2", self.pop.q2, CriticLoss),
+            m("losses/pop_policy", self.pop.policy, PolicyLoss),
+        ];
+        metrics.extend(self.critics.0.iter().map(|&(name, value)| m(name, value, CriticLoss)));
+        metrics.extend([m("charts/q1_mean", self.ind.q1_mean, QMean), m("charts/pop_q1_mean", self.pop.q1_mean, QMean)]);
+        metrics
+    }
+}

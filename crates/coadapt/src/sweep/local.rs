@@ -1,0 +1,199 @@
+//! Local sweeps: the runs as child processes of this one, a few at a time, each logging to its
+//! own run.log; a restart skips finished runs and resumes unfinished ones.
+
+use super::{Run, RunStatus, Sweep, SweepError, io_at};
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// What became of one run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    /// It had finished before (`DONE`): not run again.
+    AlreadyDone,
+    /// It ran to the end: started fresh, or resumed.
+    Finished {
+        /// Whether it continued an unfinished run.
+        resumed: bool,
+        /// Wall time of this attempt.
+        elapsed: Duration,
+    },
+    /// It could not run or did not finish.
+    Failed {
+        /// Why, in one line (the child's last error line where there is one).
+        reason: String,
+        /// The run's log.
+        log: PathBuf,
+    },
+}
+
+/// Hooks for progress display; called on the thread that called [`Runner::run`].
+pub trait SweepObserver {
+    /// A child process for the run started.
+    fn started(&mut self, _run: &Run, _resumed: bool) {}
+    /// The run reached its outcome (every selected run reaches exactly one).
+    fn finished(&mut self, _run: &Run, _outcome: &Outcome) {}
+}
+
+/// The outcome of every selected run, in task-index order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepSummary {
+    /// `(task index, outcome)`.
+    pub outcomes: Vec<(usize, Outcome)>,
+}
+
+impl SweepSummary {
+    /// True when every selected run is finished.
+    pub fn all_ok(&self) -> bool {
+        self.failures().next().is_none()
+    }
+
+    /// The failed runs: `(task index, reason, log)`.
+    pub fn failures(&self) -> impl Iterator<Item = (usize, &str, &Path)> {
+        self.outcomes.iter().filter_map(|(i, o)| match o {
+            Outcome::Failed { reason, log } => Some((*i, reason.as_str(), log.as_path())),
+            _ => None,
+        })
+    }
+
+    /// How many runs had finished before this sweep.
+    pub fn already_done(&self) -> usize {
+        self.outcomes.iter().filter(|(_, o)| *o == Outcome::AlreadyDone).count()
+    }
+}
+
+/// Runs sweep runs as `coadapt run` child processes, a bounded number at once.
+#[derive(Clone, Debug)]
+pub struct Runner {
+    exe: PathBuf,
+    jobs: usize,
+    threads_per_run: Option<usize>,
+}
+
+enum Event {
+    Started(usize, bool),
+    Finished(usize, Outcome),
+}
+
+impl Runner {
+    /// Children are `exe run …` (the `coadapt` binary), at most `jobs` (≥ 1) at once.
+    pub fn new(exe: impl Into<PathBuf>, jobs: usize) -> Self {
+        Self { exe: exe.into(), jobs: jobs.max(1), threads_per_run: None }
+    }
+
+    /// Sets `RAYON_NUM_THREADS` for every child, so that `jobs` runs share the cores instead of
+    /// each spawning one thread per core.
+    pub fn threads_per_run(mut self, threads: usize) -> Self {
+        self.threads_per_run = Some(threads.max(1));
+        self
+    }
+
+    /// Runs the runs with these task indices (each ≤ the sweep's last) to their outcomes. A failed
+    /// run does not stop the others.
+    pub fn run(&self, sweep: &Sweep, out: &Path, indices: &[usize], obs: &mut dyn SweepObserver) -> Result<SweepSummary, SweepError> {
+        let runs: Vec<&Run> = indices.iter().map(|&i| sweep.task(i)).collect::<Result<_, _>>()?;
+        let next = AtomicUsize::new(0);
+        let (tx, rx) = mpsc::channel();
+        let mut outcomes = Vec::with_capacity(runs.len());
+        std::thread::scope(|scope| {
+            for _ in 0..self.jobs.min(runs.len()) {
+                let tx = tx.clone();
+                let (next, runs) = (&next, &runs);
+                scope.spawn(move || {
+                    while let Some(run) = runs.get(next.fetch_add(1, Ordering::Relaxed)) {
+                        let outcome = self.execute(run, out, &tx);
+                        let _ = tx.send(Event::Finished(run.index, outcome));
+                    }
+                });
+            }
+            drop(tx);
+            for event in rx {
+                match event {
+                    Event::Started(i, resumed) => obs.started(&sweep.runs[i], resumed),
+                    Event::Finished(i, outcome) => {
+                        obs.finished(&sweep.runs[i], &outcome);
+                        outcomes.push((i, outcome));
+                    }
+                }
+            }
+        });
+        outcomes.sort_by_key(|(i, _)| *i);
+        Ok(SweepSummary { outcomes })
+    }
+
+    /// Takes one run to its outcome, holding a lock on its log throughout.
+    fn execute(&self, run: &Run, out: &Path, tx: &mpsc::Sender<Event>) -> Outcome {
+        let log_path = run.log(out);
+        let failed = |reason: String| Outcome::Failed { reason, log: log_path.clone() };
+        let log = match open_locked_log(run, out) {
+            Ok(log) => log,
+            Err(e) => return failed(e.to_string()),
+        };
+        let status = match run.status(out) {
+            Ok(RunStatus::Done) => return Outcome::AlreadyDone,
+            Ok(status) => status,
+            Err(e) => return failed(e.to_string()),
+        };
+        let resumed = status == RunStatus::Unfinished;
+        let _ = tx.send(Event::Started(run.index, resumed));
+        let start = Instant::now();
+        match self.run_child(run, out, resumed, log) {
+            Ok(()) if run.dir(out).join("DONE").exists() => Outcome::Finished { resumed, elapsed: start.elapsed() },
+            Ok(()) => failed("the run exited successfully but wrote no DONE".into()),
+            Err(reason) => failed(reason),
+        }
+    }
+
+    /// Runs the child to its exit; `Err` says why it failed.
+    fn run_child(&self, run: &Run, out: &Path, resume: bool, mut log: File) -> Result<(), String> {
+        if !resume {
+            write_config(run, out).map_err(|e| e.to_string())?;
+        }
+        let args = run.child_args(out, resume);
+        let line = args.iter().map(|a| a.to_string_lossy()).collect::<Vec<_>>().join(" ");
+        writeln!(log, "== coadapt sweep, task {}: {} {line}", run.index, self.exe.display()).map_err(|e| e.to_string())?;
+        let stderr = log.try_clone().map_err(|e| e.to_string())?;
+        let mut cmd = Command::new(&self.exe);
+        cmd.args(&args).stdin(Stdio::null()).stdout(log).stderr(stderr);
+        if let Some(threads) = self.threads_per_run.filter(|_| std::env::var_os("RAYON_NUM_THREADS").is_none()) {
+            cmd.env("RAYON_NUM_THREADS", threads.to_string());
+        }
+        let status = cmd.status().map_err(|e| format!("cannot start {}: {e}", self.exe.display()))?;
+        if status.success() {
+            return Ok(());
+        }
+        let why = last_error_line(&run.log(out)).unwrap_or_default();
+        Err(format!("{status}{}{why}", if why.is_empty() { "" } else { ": " }))
+    }
+}
+
+/// Opens (appends to) the run's log and locks it: the lock is held, through the child's copies
+/// of the file, until the child exits, so two sweeps never run the same run at once.
+fn open_locked_log(run: &Run, out: &Path) -> Result<File, SweepError> {
+    let dir = run.dir(out);
+    std::fs::create_dir_all(&dir).map_err(io_at(&dir))?;
+    let path = run.log(out);
+    let log = OpenOptions::new().create(true).append(true).open(&path).map_err(io_at(&path))?;
+    match log.try_lock() {
+        Ok(()) => Ok(log),
+        Err(std::fs::TryLockError::WouldBlock) => Err(SweepError::Busy(dir)),
+        Err(std::fs::TryLockError::Error(e)) => Err(io_at(&path)(e)),
+    }
+}
+
+fn write_config(run: &Run, out: &Path) -> Result<(), SweepError> {
+    let path = run.config_path(out);
+    let parent = path.parent().expect("config path has a folder");
+    std::fs::create_dir_all(parent).map_err(io_at(parent))?;
+    std::fs::write(&path, run.config.to_toml()).map_err(io_at(&path))
+}
+
+/// The child's last `error:` line (how `coadapt run` reports a failure), if any.
+fn last_error_line(log: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(log).ok()?;
+    text.lines().rev().find(|l| l.starts_with("error:")).map(|l| l.trim_start_matches("error:").trim().to_string())
+}
