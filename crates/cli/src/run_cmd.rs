@@ -141,7 +141,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
         println!(
             "best design {}/{} [{}] eval return {:.2}; policy in {}",
             best.index + 1,
-            cfg.designs.total,
+            cfg.designs().total,
             best.xi.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(","),
             best.eval_return,
             dir.path("best/policy.safetensors").display()
@@ -189,7 +189,7 @@ struct Progress {
 
 impl Progress {
     fn new(session: &Session, quiet: bool) -> Self {
-        let budget = &session.cfg.designs;
+        let budget = &session.cfg.designs();
         let total: usize = (0..budget.total).map(|i| budget.episodes_for(i)).sum();
         let done: usize = session.state.history.iter().map(|r| r.returns.len()).sum();
         let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(total as u64) };

@@ -29,7 +29,7 @@ fn main() -> Result<(), Box<dyn Error>> {
     let cfg = Config::load(run_dir.join("config.toml").to_str().ok_or("path is not UTF-8")?)?.check()?;
     let s = checkpoint::read_latest(&run_dir, &cfg)?.ok_or("the run has no checkpoint")?;
     let pool = s.start_states.to_matrix();
-    let space = cfg.env.design_space();
+    let space = cfg.env().design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
     let mut rescorer = s.critics.source(SourceKind::QPrime, &s.pop, RESCORE_PASSES).ok_or("the run has no Q′ ([q_prime])")??;
 
@@ -37,10 +37,10 @@ fn main() -> Result<(), Box<dyn Error>> {
         "Run `{}`, after {} designs; {searches} searches per cell, PSO {}×{}{}; T = {} passes in the search, {RESCORE_PASSES} to re-score.\n",
         run_dir.display(),
         s.designs.len(),
-        cfg.method.pso.particles,
-        cfg.method.pso.iterations,
+        cfg.method().pso.particles,
+        cfg.method().pso.iterations,
         if no_early_stop { ", no early stop" } else { " with the config's early stop" },
-        cfg.method.passes
+        cfg.method().passes
     );
     println!(
         "| objective | masks | re-scored objective, mean [95 % CI] | per-search − per-evaluation, paired mean [95 % CI] | mean iterations |"
@@ -50,7 +50,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         let mut scores = Vec::new();
         for masks in [Masks::PerSearch, Masks::PerEvaluation] {
             let mut params =
-                SelectionParams { explore: objective, exploit: objective, schedule: Schedule::Alternate, masks, ..cfg.method.clone() };
+                SelectionParams { explore: objective, exploit: objective, schedule: Schedule::Alternate, masks, ..cfg.method().clone() };
             if no_early_stop {
                 params.pso.early_stop = None;
             }

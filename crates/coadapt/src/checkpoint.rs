@@ -88,13 +88,13 @@ pub fn save(dir: &mut RunDir, cfg: &ValidConfig, s: &mut RunState) -> Result<(),
         write_checkpoint_dir(&dir.path(SNAPSHOTS), &snapshot_name(s.history.len()), &snapshot)?;
     }
     write_checkpoint_dir(&root, &name, &files)?;
-    rotate(&root, cfg.checkpoint.keep)
+    rotate(&root, cfg.checkpoint().keep)
 }
 
 /// Every episode of the newest design is done (the loop's own boundary test; a save after an
 /// interrupt or a rollback can land there too, and then rewrites the same snapshot).
 fn at_design_boundary(cfg: &ValidConfig, s: &RunState) -> bool {
-    !s.history.is_empty() && s.episode >= cfg.designs.episodes_for(s.history.len() - 1)
+    !s.history.is_empty() && s.episode >= cfg.designs().episodes_for(s.history.len() - 1)
 }
 
 /// Folder name of the snapshot after `designs` designs.
@@ -353,7 +353,7 @@ fn read_checkpoint_networks(path: &Path, cfg: &ValidConfig) -> Result<Networks, 
 fn decode_snapshot(path: &Path, files: &[Vec<u8>], cfg: &ValidConfig) -> Result<Networks, RunError> {
     let corrupt = |i: usize| move |e: String| RunError::corrupt(&path.join(SNAPSHOT_FILES[i]), e);
     let info: SnapshotInfo = serde_json::from_slice(&files[0]).map_err(|e| corrupt(0)(e.to_string()))?;
-    let space = cfg.env.design_space();
+    let space = cfg.env().design_space();
     for (i, xi) in info.designs.iter().enumerate() {
         space.check(xi).map_err(|e| corrupt(0)(format!("design {}: {e}", i + 1)))?;
     }
@@ -447,17 +447,17 @@ fn decode(path: &Path, files: &[Vec<u8>], cfg: &ValidConfig) -> Result<(RunState
 /// is the file that was written; this says it fits the run's config).
 fn check_progress(p: &Progress, cfg: &ValidConfig, obs_dim: usize) -> Result<(), String> {
     let Some(current) = p.history.last() else { return Err("no design in the history".into()) };
-    if p.history.len() > cfg.designs.total {
-        return Err(format!("{} designs, more than designs.total = {}", p.history.len(), cfg.designs.total));
+    if p.history.len() > cfg.designs().total {
+        return Err(format!("{} designs, more than designs.total = {}", p.history.len(), cfg.designs().total));
     }
-    let space = cfg.env.design_space();
+    let space = cfg.env().design_space();
     for (i, record) in p.history.iter().enumerate() {
         if record.index != i {
             return Err(format!("design {i} has index {}", record.index));
         }
         space.check(&record.xi).map_err(|e| format!("design {i}: {e}"))?;
     }
-    if p.episode != current.returns.len() || p.episode > cfg.designs.episodes_for(p.history.len() - 1) {
+    if p.episode != current.returns.len() || p.episode > cfg.designs().episodes_for(p.history.len() - 1) {
         return Err(format!("episode {} of design {} does not fit its {} returns", p.episode, current.index, current.returns.len()));
     }
     let episodes: usize = p.history.iter().map(|r| r.returns.len()).sum();
@@ -569,7 +569,7 @@ mod tests {
             index: 0,
             kind: crate::DesignKind::Preset,
             objective: "preset".into(),
-            xi: cfg.env.presets()[0].clone(),
+            xi: cfg.env().presets()[0].clone(),
             mu: None,
             sigma: None,
             mu_after: None,

@@ -138,6 +138,41 @@ impl ValidConfig {
         &self.config
     }
 
+    /// The seed of every random stream.
+    pub fn seed(&self) -> u64 {
+        self.config.seed
+    }
+
+    /// The method's name.
+    pub fn name(&self) -> &str {
+        &self.config.name
+    }
+
+    /// The body.
+    pub fn env(&self) -> EnvKind {
+        self.config.env
+    }
+
+    /// The checked design budget.
+    pub fn designs(&self) -> &DesignBudget {
+        &self.config.designs
+    }
+
+    /// The checked checkpoint settings.
+    pub fn checkpoint(&self) -> &CheckpointParams {
+        &self.config.checkpoint
+    }
+
+    /// The checked divergence guard.
+    pub fn guard(&self) -> &GuardParams {
+        &self.config.guard
+    }
+
+    /// The checked method settings, as written (the checked selection is [`ValidConfig::selection`]).
+    pub fn method(&self) -> &SelectionParams {
+        &self.config.method
+    }
+
     /// The checked SAC settings.
     pub fn sac(&self) -> &Valid<SacParams> {
         &self.sac
@@ -161,13 +196,6 @@ impl ValidConfig {
     /// The checked ensemble settings, when the run trains a Q-ensemble.
     pub fn ensemble(&self) -> Option<&Valid<EnsembleParams>> {
         self.ensemble.as_ref()
-    }
-}
-
-impl std::ops::Deref for ValidConfig {
-    type Target = Config;
-    fn deref(&self) -> &Config {
-        &self.config
     }
 }
 

@@ -33,13 +33,13 @@ impl Observer for () {}
 /// Runs (or continues) the experiment described by `cfg` in `dir` until every design has been
 /// trained, checkpointing at each design boundary. Returns the final state.
 pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn Observer) -> Result<RunState, RunError> {
-    let mut env = cfg.env.build();
+    let mut env = cfg.env().build();
     let mut batches = Batches::default();
     let mut acting = Acting::default();
     'designs: loop {
         // Alg. 2 line 3: a new design once the current one has had all its episodes.
         if s.design_finished(cfg) {
-            if s.history.len() == cfg.designs.total {
+            if s.history.len() == cfg.designs().total {
                 break;
             }
             log::debug!("choosing design {}", s.history.len() + 1);
@@ -49,7 +49,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
         }
         let index = s.history.len() - 1;
         env.set_design(&s.history[index].xi)?;
-        let episodes = cfg.designs.episodes_for(index);
+        let episodes = cfg.designs().episodes_for(index);
         obs.design_started(&s.history[index], episodes, s.episode);
         while s.episode < episodes {
             log::debug!("design {}, episode {}", index + 1, s.episode + 1);
@@ -57,13 +57,13 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             // Per episode, not the env's running count: a resumed run starts a fresh env.
             let unstable_before = env.instabilities();
             let steps = collect_episode(cfg, env.as_mut(), &s.ind, &mut s.buffers, &mut s.streams, &mut acting)?; // lines 10–13
-            let losses = if s.episode >= cfg.designs.initial_episodes {
+            let losses = if s.episode >= cfg.designs().initial_episodes {
                 Some(train(cfg, &mut s, &mut batches)?) // lines 14–15
             } else {
                 None
             };
-            if let Some(d) = losses.as_ref().and_then(|l| guard::check(&cfg.guard, l)) {
-                match cfg.guard.action {
+            if let Some(d) = losses.as_ref().and_then(|l| guard::check(cfg.guard(), l)) {
+                match cfg.guard().action {
                     GuardAction::Rollback => {
                         s = roll_back(cfg, dir, s, d)?;
                         continue 'designs;
@@ -82,7 +82,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
                 checkpoint::save(dir, cfg, &mut s)?;
                 return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
             }
-            if cfg.checkpoint.every_episodes > 0 && s.episode.is_multiple_of(cfg.checkpoint.every_episodes) && s.episode < episodes {
+            if cfg.checkpoint().every_episodes > 0 && s.episode.is_multiple_of(cfg.checkpoint().every_episodes) && s.episode < episodes {
                 checkpoint::save(dir, cfg, &mut s)?;
             }
         }
@@ -98,10 +98,10 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
 /// by `guard.lr_factor`, logged as `guard/*` metrics and checkpointed again; an error after
 /// `guard.max_rollbacks`.
 fn roll_back(cfg: &ValidConfig, dir: &mut RunDir, s: RunState, d: guard::Divergence) -> Result<RunState, RunError> {
-    if s.guard.rollbacks >= cfg.guard.max_rollbacks {
+    if s.guard.rollbacks >= cfg.guard().max_rollbacks {
         return Err(diverged(dir, &s, d, format!("again after {} rollbacks (guard.max_rollbacks)", s.guard.rollbacks)));
     }
-    let guard = GuardState { lr_scale: s.guard.lr_scale * cfg.guard.lr_factor, rollbacks: s.guard.rollbacks + 1 };
+    let guard = GuardState { lr_scale: s.guard.lr_scale * cfg.guard().lr_factor, rollbacks: s.guard.rollbacks + 1 };
     let Some(mut restored) = checkpoint::load_latest(dir, cfg)? else {
         return Err(diverged(dir, &s, d, "before the first checkpoint, so there is nothing to roll back to".into()));
     };
@@ -113,7 +113,7 @@ fn roll_back(cfg: &ValidConfig, dir: &mut RunDir, s: RunState, d: guard::Diverge
         restored.global_episode,
         guard.lr_scale,
         guard.rollbacks,
-        cfg.guard.max_rollbacks
+        cfg.guard().max_rollbacks
     );
     restored.guard = guard;
     restored.apply_lr_scale();
@@ -149,8 +149,8 @@ fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<DesignChoic
     let index = s.history.len();
     let pool = s.buffers.start_state_pool();
     let mut source = uncertainty_source(cfg, &s.pop, &s.critics)?;
-    if index < cfg.designs.presets {
-        let xi = cfg.env.presets()[index].to_vec();
+    if index < cfg.designs().presets {
+        let xi = cfg.env().presets()[index].to_vec();
         // μ, σ of a preset, for the before/after comparison (none before the first episode).
         let (states, mu, sigma) = if pool.rows == 0 {
             (Matrix::default(), None, None)
@@ -161,9 +161,9 @@ fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<DesignChoic
         };
         return Ok(DesignChoiceRecord { kind: DesignKind::Preset, objective: "preset".into(), xi, mu, sigma, states });
     }
-    let space = cfg.env.design_space();
+    let space = cfg.env().design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
-    let step = index - cfg.designs.presets;
+    let step = index - cfg.designs().presets;
     let choice: DesignChoice = cfg.selection().select_design(step, source.as_mut(), &bounds, &pool, &mut s.streams.design)?;
     Ok(DesignChoiceRecord {
         kind: match choice.phase {
@@ -289,7 +289,7 @@ fn collect_episode(
     buffers.push_start_state(&obs)?;
     let mut next_obs = vec![0.0; obs.len()];
     let mut steps = 0;
-    while steps < cfg.designs.steps_per_episode {
+    while steps < cfg.designs().steps_per_episode {
         let action = acting.act(&ind.policy, &obs, false, &mut streams.explore);
         let t = env.step_into(action, &mut next_obs)?;
         buffers.push(&Transition { obs: &obs, action, reward: t.reward, next_obs: &next_obs, terminal: t.terminated })?;
@@ -322,7 +322,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
     let (ind, pop) = rayon::join(
         || {
             updates(
-                cfg.designs.ind_updates,
+                cfg.designs().ind_updates,
                 &mut s.ind,
                 &mut batches.ind,
                 &mut s.streams.ind,
@@ -332,7 +332,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
         },
         || {
             updates(
-                cfg.designs.pop_updates,
+                cfg.designs().pop_updates,
                 &mut s.pop,
                 &mut batches.pop,
                 &mut s.streams.pop,
@@ -345,7 +345,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
             )
         },
     );
-    let critics = critic_sum.scaled(cfg.designs.pop_updates.max(1) as f32);
+    let critics = critic_sum.scaled(cfg.designs().pop_updates.max(1) as f32);
     Ok(EpisodeLosses { ind: ind?, pop: pop?, critics })
 }
 
@@ -375,7 +375,7 @@ fn updates(
 fn evaluate(cfg: &ValidConfig, env: &mut dyn Env, ind: &Sac, streams: &mut Streams, acting: &mut Acting) -> Result<f32, RunError> {
     let mut obs = env.reset(streams.env.next_u64());
     let mut total = 0.0;
-    for _ in 0..cfg.designs.steps_per_episode {
+    for _ in 0..cfg.designs().steps_per_episode {
         let action = acting.act(&ind.policy, &obs, true, &mut streams.explore);
         let t = env.step_into(action, &mut obs)?;
         total += t.reward;
@@ -423,6 +423,6 @@ fn record_episode(
 impl RunState {
     /// True when the current design has had all its episodes (or no design started yet).
     fn design_finished(&self, cfg: &ValidConfig) -> bool {
-        self.history.is_empty() || self.episode >= cfg.designs.episodes_for(self.history.len() - 1)
+        self.history.is_empty() || self.episode >= cfg.designs().episodes_for(self.history.len() - 1)
     }
 }

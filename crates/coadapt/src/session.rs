@@ -21,7 +21,7 @@ pub struct Session {
 pub fn start(cfg: Config, out: &Path) -> Result<Session, RunError> {
     let cfg = cfg.check()?;
     let dir = RunDir::create(out)?;
-    dir.write("config.toml", cfg.to_toml().as_bytes())?;
+    dir.write("config.toml", cfg.get().to_toml().as_bytes())?;
     let state = RunState::new(&cfg);
     Ok(Session { cfg, dir, state })
 }
@@ -38,7 +38,7 @@ pub fn resume(run_dir: &Path, requested: Option<Config>, force: bool) -> Result<
         }
         Some(req) => {
             let cfg = req.check()?;
-            std::fs::write(&path, cfg.to_toml()).map_err(|e| RunError::io(&path, e))?;
+            std::fs::write(&path, cfg.get().to_toml()).map_err(|e| RunError::io(&path, e))?;
             cfg
         }
         None => saved.check()?,

@@ -92,10 +92,10 @@ impl RunState {
 
     /// The state before the first design: fresh networks and empty buffers.
     pub fn new(cfg: &ValidConfig) -> Self {
-        let env = cfg.env.build();
+        let env = cfg.env().build();
         let (obs, action, design) = (env.obs_dim(), env.action_dim(), env.design_space().dim());
         let dims = Dims { robot_obs: obs - design, design, action };
-        let mut init = stream(cfg.seed, 0);
+        let mut init = stream(cfg.seed(), 0);
         let pop = Sac::new(cfg.sac(), obs, action, &mut init);
         let ind = pop.clone();
         let critics = PopCritics::new(cfg, obs, action, &mut init);
@@ -104,7 +104,7 @@ impl RunState {
             ind,
             critics,
             buffers: ReplayBuffers::new(dims, cfg.replay()),
-            streams: Streams::new(cfg.seed),
+            streams: Streams::new(cfg.seed()),
             history: Vec::new(),
             episode: 0,
             global_episode: 0,

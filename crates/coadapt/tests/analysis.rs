@@ -45,7 +45,7 @@ fn the_analysis_writes_seen_and_unseen_designs_and_is_reproducible() {
         assert_eq!(row.xi, record.xi, "seen = the designs the run trained on");
         assert!(row.mean.is_finite() && row.std.is_finite() && row.std > 0.0);
     }
-    let space = cfg.env.design_space();
+    let space = cfg.env().design_space();
     for row in &report.unseen {
         assert!(row.xi.iter().zip(space.lower()).zip(space.upper()).all(|((x, l), u)| l <= x && x <= u));
     }

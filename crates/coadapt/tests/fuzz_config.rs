@@ -10,7 +10,7 @@ use proptest::prelude::*;
 /// Parses and checks `text`; a valid config must survive its own `to_toml`.
 fn parse_and_check(text: &str) -> Result<(), TestCaseError> {
     if let Ok(valid) = Config::from_toml(text).and_then(Config::check) {
-        let again = Config::from_toml(&valid.to_toml());
+        let again = Config::from_toml(&valid.get().to_toml());
         prop_assert_eq!(again.as_ref().ok(), Some(valid.get()), "config.toml does not read back: {:?}", again.as_ref().err());
     }
     Ok(())

@@ -149,7 +149,7 @@ fn a_nan_in_the_checkpointed_data_stops_the_run_after_max_rollbacks() {
     let Err(err) = coadapt::run(&cfg, &mut dir, state, &mut ()) else { panic!("a run on NaN data finished") };
     let message = err.to_string();
     assert!(matches!(err, RunError::Diverged { .. }), "{message}");
-    assert!(message.contains("NaN") && message.contains(&format!("after {} rollbacks", cfg.guard.max_rollbacks)), "{message}");
+    assert!(message.contains("NaN") && message.contains(&format!("after {} rollbacks", cfg.guard().max_rollbacks)), "{message}");
     assert!(newest_checkpoint_is_finite(tmp.path()));
 }
 

@@ -14,14 +14,7 @@ use common::*;
 
 /// Compares the engine's gradients of `L = sum(out ⊙ G)` with f64 central differences.
 fn check_gradients(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64) {
-    let mut r = rng(seed);
-    let x = random_matrix(rows, net.input_dim(), 1.0, &mut r);
-    let g = random_matrix(rows, net.output_dim(), 1.0, &mut r);
-    let mut tape = Tape::new();
-    let mut grads = Grads::zeros_like(net);
-    let mut grad_x = Matrix::default();
-    net.forward(&x, masks, &mut tape);
-    net.backward(&tape, &g, &mut grads, Some(&mut grad_x));
+    let EnginePass { x, g, tape, grads, grad_x } = engine_pass(net, rows, masks, seed);
 
     let p = params64(net);
     let x64 = rows64(&x);

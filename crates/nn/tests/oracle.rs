@@ -6,7 +6,7 @@
 mod common;
 
 use candle_core::{Device, Tensor, Var};
-use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape};
+use coadapt_nn::{DropoutMasks, DropoutSpec, Matrix, Mlp, MlpSpec, Precision};
 use common::*;
 
 fn tensor(m: &Matrix) -> Tensor {
@@ -40,15 +40,7 @@ fn assert_close(what: &str, a: &[f32], b: &[f32], tol: f32) {
 const BF16_TOL: f32 = 0.5;
 
 fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64, tol: f32) {
-    let mut r = rng(seed);
-    let x = random_matrix(rows, net.input_dim(), 1.0, &mut r);
-    let g = random_matrix(rows, net.output_dim(), 1.0, &mut r);
-
-    let mut tape = Tape::new();
-    let mut grads = Grads::zeros_like(net);
-    let mut grad_x = Matrix::default();
-    net.forward(&x, masks, &mut tape);
-    net.backward(&tape, &g, &mut grads, Some(&mut grad_x));
+    let EnginePass { x, g, tape, grads, grad_x } = engine_pass(net, rows, masks, seed);
 
     let xv = Var::from_tensor(&tensor(&x)).unwrap();
     let params: Vec<(Var, Var)> = net

@@ -73,7 +73,7 @@ struct Progress {
 
 impl Progress {
     fn new(session: &Session, progress: bool) -> Self {
-        let budget = &session.cfg.designs;
+        let budget = &session.cfg.designs();
         let total: usize = (0..budget.total).map(|i| budget.episodes_for(i)).sum();
         let done: usize = session.state.history.iter().map(|r| r.returns.len()).sum();
         let bar = if progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };

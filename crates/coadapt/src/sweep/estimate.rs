@@ -103,7 +103,7 @@ fn time_pieces(cal: Config, scratch: &Path) -> Result<Calibration, RunError> {
     let s = session::start(cal, scratch)?;
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
     let mut clock =
-        Clock { last: Instant::now(), episodes: Vec::new(), boundaries: Vec::new(), last_design: cfg.designs.total - 1, stop: false };
+        Clock { last: Instant::now(), episodes: Vec::new(), boundaries: Vec::new(), last_design: cfg.designs().total - 1, stop: false };
     match crate::run(&cfg, &mut dir, state, &mut clock) {
         Ok(_) | Err(RunError::Interrupted { .. }) => {}
         Err(e) => return Err(e),
@@ -118,7 +118,7 @@ fn time_pieces(cal: Config, scratch: &Path) -> Result<Calibration, RunError> {
         collect_episode_s: mean(&collect),
         train_episode_s: mean(&train),
         checkpoint_s,
-        search_iteration_s: (search_boundary - checkpoint_s).max(0.0) / cfg.method.pso.iterations as f64,
+        search_iteration_s: (search_boundary - checkpoint_s).max(0.0) / cfg.method().pso.iterations as f64,
     })
 }
 

@@ -1,7 +1,7 @@
 //! Shared test helpers: random inputs and an independent f64 reference of the MLP.
 #![allow(dead_code)]
 
-use coadapt_nn::{DropoutMasks, Grads, Matrix, Mlp, MlpSpec};
+use coadapt_nn::{DropoutMasks, Grads, Matrix, Mlp, MlpSpec, Tape};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -116,4 +116,25 @@ pub fn assert_matches_reference(out: &Matrix, out64: &[Vec<f64>]) {
     for (a, b) in out.data.iter().zip(out64.iter().flatten()) {
         assert!((f64::from(*a) - b).abs() < 1e-5 * (1.0 + b.abs()), "forward {a} vs reference {b}");
     }
+}
+
+/// The engine's pass on random inputs, drawn from `seed`: the inputs `x`, a random output
+/// gradient `g` (of `L = sum(out ⊙ g)`), the tape, and the parameter and input gradients.
+pub struct EnginePass {
+    pub x: Matrix,
+    pub g: Matrix,
+    pub tape: Tape,
+    pub grads: Grads,
+    pub grad_x: Matrix,
+}
+
+/// [`EnginePass`] of `net` on `rows` random rows, with `masks` when given.
+pub fn engine_pass(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64) -> EnginePass {
+    let mut r = rng(seed);
+    let x = random_matrix(rows, net.input_dim(), 1.0, &mut r);
+    let g = random_matrix(rows, net.output_dim(), 1.0, &mut r);
+    let (mut tape, mut grads, mut grad_x) = (Tape::new(), Grads::zeros_like(net), Matrix::default());
+    net.forward(&x, masks, &mut tape);
+    net.backward(&tape, &g, &mut grads, Some(&mut grad_x));
+    EnginePass { x, g, tape, grads, grad_x }
 }

@@ -90,7 +90,7 @@ pub fn landscape(run: &RunData, states: usize) -> Result<Landscape, MapError> {
 
     let trajectory: Vec<([f64; 2], DesignKind)> = designs.iter().zip(&run.designs).map(|(x, d)| (plane.project(x), d.kind)).collect();
     let (us, vs) = grid_axes(&trajectory);
-    let space = cfg.env.design_space();
+    let space = cfg.env().design_space();
     let inside = |xi: &[f64]| {
         xi.iter().zip(space.lower().iter().zip(space.upper())).all(|(&x, (&l, &u))| x >= f64::from(l) - 1e-6 && x <= f64::from(u) + 1e-6)
     };
