@@ -106,7 +106,7 @@ pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, 
     let states = sample_rows(&pool, p.states, &mut rng);
     let space = cfg.env().design_space();
     let unseen: Vec<Vec<f32>> = (0..p.unseen.unwrap_or(seen.len())).map(|_| space.sample(&mut rng)).collect();
-    let mut source = StartStateVariance::new(&pop.policy, &pop.q1, p.actions)?;
+    let mut source = StartStateVariance::new(&pop.policy, &pop.q1.net, p.actions)?;
     let mut rows = |designs: &[Vec<f32>]| -> Vec<SsvRow> {
         designs
             .iter()

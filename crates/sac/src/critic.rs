@@ -55,29 +55,42 @@ pub(crate) fn q_spec(sac: &SacParams, obs_dim: usize, act_dim: usize) -> MlpSpec
     }
 }
 
-/// A Q net, its target and its optimiser. The target starts as an exact copy of the net.
+/// A Q network with its target net and its optimiser: each of SAC's twin critics, Q′, and
+/// every ensemble member. Checkpoint names: `{name}.*`, `{name}_target.*`, `adam.{name}.*`.
 #[derive(Clone, Debug, PartialEq)]
-pub(crate) struct Critic {
+pub struct Critic {
+    /// The critic Q(s, a).
     pub net: Mlp,
+    /// Its target net Q̄, which follows it ([`TargetUpdate`]).
     pub target: Mlp,
+    /// Its Adam.
     pub adam: Adam,
 }
 
 impl Critic {
-    pub fn new(spec: &MlpSpec, lr: f32, precision: Precision, rng: &mut impl Rng) -> Self {
+    /// A fresh critic of `spec` whose target starts as an exact copy of it.
+    pub(crate) fn new(spec: &MlpSpec, lr: f32, precision: Precision, rng: &mut impl Rng) -> Self {
         let net = Mlp::new(spec, rng).with_precision(precision);
         let adam = Adam::new(&net, lr);
         Self { target: net.clone(), net, adam }
     }
 
-    /// Clamps `grads` elementwise to `±clamp` and takes one Adam step.
-    pub fn step(&mut self, grads: &mut Grads, clamp: f32) {
+    /// A critic of `net` and its own `target` (SAC draws its targets at random, as rlkit does).
+    pub(crate) fn with_target(net: Mlp, target: Mlp, lr: f32) -> Self {
+        let adam = Adam::new(&net, lr);
+        Self { net, target, adam }
+    }
+
+    /// Clamps `grads` elementwise to `±clamp`, takes one Adam step, then moves the target
+    /// (`follow`).
+    pub(crate) fn step(&mut self, grads: &mut Grads, clamp: f32, follow: TargetUpdate) {
         grads.clamp(clamp);
         self.adam.step(&mut self.net, grads);
+        follow.apply(&self.net, &mut self.target, self.adam.step_count());
     }
 
     /// `"{name}.*"`, `"{name}_target.*"` and `"adam.{name}.*"`.
-    pub fn named_tensors(&self, name: &str) -> Vec<NamedTensor<'_>> {
+    pub(crate) fn named_tensors(&self, name: &str) -> Vec<NamedTensor<'_>> {
         let mut t = self.net.named_tensors(name);
         t.extend(self.target.named_tensors(&format!("{name}_target")));
         t.extend(self.adam.named_tensors(&format!("adam.{name}")));
@@ -85,7 +98,7 @@ impl Critic {
     }
 
     /// Loads what [`Critic::named_tensors`] wrote, all or nothing.
-    pub fn load_named(&mut self, name: &str, tensors: &TensorMap) -> Result<(), SacError> {
+    pub(crate) fn load_named(&mut self, name: &str, tensors: &TensorMap) -> Result<(), SacError> {
         let mut loaded = self.clone();
         loaded.net.load_named(name, tensors)?;
         loaded.target.load_named(&format!("{name}_target"), tensors)?;

@@ -182,8 +182,7 @@ impl EnsembleCritics {
             let grads = ws.grads.get_or_insert_with(|| Grads::zeros_like(&member.net));
             grads.zero();
             member.net.backward(&ws.tape, &ws.grad_q, grads, None);
-            member.step(grads, sac.grad_clamp);
-            follow.apply(&member.net, &mut member.target, member.adam.step_count());
+            member.step(grads, sac.grad_clamp, follow);
         }
         loss / n as f32
     }

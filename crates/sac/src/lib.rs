@@ -23,7 +23,7 @@ pub mod qprime;
 pub mod sac;
 
 pub use buffer::{Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams, StartStates, Transition};
-pub use critic::TargetUpdate;
+pub use critic::{Critic, TargetUpdate};
 pub use dropout::{CriticDropout, CriticMasks, Passes, PolicyReduce, UMode};
 pub use ensemble::{EnsembleCritics, EnsembleParams, EnsembleRole, PolicyCritic};
 pub use error::SacError;

@@ -280,9 +280,7 @@ impl QPrimeCritic {
             c.step(sac.grad_clamp);
             c.dropout.write_rates(&mut self.rates);
         }
-        self.critic.step(grads, sac.grad_clamp);
-        let step = self.critic.adam.step_count();
-        p.target_update.apply(&self.critic.net, &mut self.critic.target, step);
+        self.critic.step(grads, sac.grad_clamp, p.target_update);
         loss / u
     }
 

@@ -127,10 +127,10 @@ struct Oracle {
 impl Oracle {
     fn new(sac: &Sac) -> Res<Self> {
         Ok(Self {
-            q1: Net::from("q1", &sac.q1)?,
-            q2: Net::from("q2", &sac.q2)?,
-            q1_target: Net::from("q1_target", &sac.q1_target)?,
-            q2_target: Net::from("q2_target", &sac.q2_target)?,
+            q1: Net::from("q1", &sac.q1.net)?,
+            q2: Net::from("q2", &sac.q2.net)?,
+            q1_target: Net::from("q1_target", &sac.q1.target)?,
+            q2_target: Net::from("q2_target", &sac.q2.target)?,
             policy: Net::from("policy", &sac.policy.net)?,
             adam: BTreeMap::new(),
             t: 0,

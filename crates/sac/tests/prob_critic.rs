@@ -57,8 +57,8 @@ fn passes_with_the_same_masks_are_one_pass() {
         let batch = random_batch(&mut rng);
         let mut noise = Noise::default();
         noise.fill(ROWS, ACT, &mut rng);
-        noise.q1.draw(&one, &a.q1, ROWS, &mut rng);
-        noise.q2.draw(&one, &a.q2, ROWS, &mut rng);
+        noise.q1.draw(&one, &a.q1.net, ROWS, &mut rng);
+        noise.q2.draw(&one, &a.q2.net, ROWS, &mut rng);
         let doubled = |m: &CriticMasks| CriticMasks {
             loss: [m.loss.clone(), m.loss.clone()].concat(),
             target: [m.target.clone(), m.target.clone()].concat(),
@@ -95,18 +95,18 @@ fn dropout_changes_the_update() {
 fn hard_target_copy_every_n_updates() {
     let p = SacParams { hard_target_every: Some(3), ..params(None) };
     let mut sac = new_sac(&p);
-    let initial = sac.q1_target.clone();
+    let initial = sac.q1.target.clone();
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     for step in 1..=6 {
         sac.update(&random_batch(&mut rng), &mut rng);
         if step % 3 == 0 {
-            assert_eq!(sac.q1_target, sac.q1, "update {step}: a copy");
-            assert_eq!(sac.q2_target, sac.q2, "update {step}: a copy");
+            assert_eq!(sac.q1.target, sac.q1.net, "update {step}: a copy");
+            assert_eq!(sac.q2.target, sac.q2.net, "update {step}: a copy");
         } else {
-            assert_ne!(sac.q1_target, sac.q1, "update {step}: no copy yet");
+            assert_ne!(sac.q1.target, sac.q1.net, "update {step}: no copy yet");
         }
         if step < 3 {
-            assert_eq!(sac.q1_target, initial, "update {step}: the target did not move");
+            assert_eq!(sac.q1.target, initial, "update {step}: the target did not move");
         }
     }
 }
@@ -134,9 +134,9 @@ fn dropout_settings_are_checked() {
 #[test]
 fn the_policy_can_bootstrap_from_another_critic() {
     let mut twin = new_sac(&params(None));
-    twin.q2 = twin.q1.clone();
+    twin.q2.net = twin.q1.net.clone();
     let (mut boot, mut other) = (twin.clone(), twin.clone());
-    let (q1, stranger) = (twin.q1.clone(), new_sac(&SacParams { q_last_init: 0.5, ..params(None) }).q1);
+    let (q1, stranger) = (twin.q1.net.clone(), new_sac(&SacParams { q_last_init: 0.5, ..params(None) }).q1.net);
     let batch = random_batch(&mut ChaCha8Rng::seed_from_u64(7));
     let l_twin = twin.update(&batch, &mut ChaCha8Rng::seed_from_u64(8));
     let l_boot = boot.update_bootstrapping(&batch, &mut ChaCha8Rng::seed_from_u64(8), Some(&q1));
@@ -145,7 +145,7 @@ fn the_policy_can_bootstrap_from_another_critic() {
     let l_other = other.update_bootstrapping(&batch, &mut ChaCha8Rng::seed_from_u64(8), Some(&stranger));
     assert_ne!(l_other.policy, l_twin.policy);
     assert_ne!(other.policy.net, twin.policy.net);
-    assert_eq!(other.q1, twin.q1, "the critics' own updates do not depend on the policy's critic");
+    assert_eq!(other.q1.net, twin.q1.net, "the critics' own updates do not depend on the policy's critic");
 }
 
 /// The Adam step count stored under `name` (`adam.q1.step`, …: `[hi, lo]`, hi · 2^24 + lo).
@@ -167,7 +167,7 @@ fn u_steps_are_more_critic_steps_and_the_same_policy_step() {
     assert_eq!((adam_steps(&a, "adam.q1.step"), adam_steps(&a, "adam.policy.step")), (1.0, 1.0));
     assert_eq!((adam_steps(&s, "adam.q1.step"), adam_steps(&s, "adam.q2.step"), adam_steps(&s, "adam.policy.step")), (3.0, 3.0, 1.0));
     assert_eq!(a.policy.net, s.policy.net, "one policy step, from the same critics");
-    assert_ne!(a.q1, s.q1, "three steps move Q1 elsewhere than one");
+    assert_ne!(a.q1.net, s.q1.net, "three steps move Q1 elsewhere than one");
 }
 
 /// The W policy passes: the seed's loss is α log π − min(mean_w Q1_w, mean_w Q2_w); the mean of
@@ -182,7 +182,7 @@ fn the_policy_loss_is_the_min_of_the_pass_means() {
         let seed = rng.random();
         let twin = |reduce| {
             let mut sac = new_sac(&params(Some(of(reduce))));
-            sac.q2 = sac.q1.clone();
+            sac.q2.net = sac.q1.net.clone();
             sac
         };
         let (mut thesis, mut ours) = (twin(PolicyReduce::MinOfMeans), twin(PolicyReduce::MeanOfMins));
@@ -190,6 +190,6 @@ fn the_policy_loss_is_the_min_of_the_pass_means() {
         let l_ours = ours.update(&batch, &mut ChaCha8Rng::seed_from_u64(seed)).policy;
         assert!(l_thesis < l_ours, "min of means {l_thesis} vs mean of mins {l_ours}");
         assert_ne!(thesis.policy.net, ours.policy.net);
-        assert_eq!(thesis.q1, ours.q1, "the critics' own losses do not read the policy passes");
+        assert_eq!(thesis.q1.net, ours.q1.net, "the critics' own losses do not read the policy passes");
     }
 }

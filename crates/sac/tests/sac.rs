@@ -243,7 +243,7 @@ fn learns_a_design_conditioned_bandit() {
     let probe = Matrix::from_vec(4, 1, vec![-0.5, 0.0, 0.5, 0.0]);
     coadapt_sac::loss::q_input(&obs, &probe, &mut q_in);
     let (mut q, mut tape) = (Matrix::default(), coadapt_nn::Tape::new());
-    sac.q1.predict(&q_in, None, &mut q, &mut tape);
+    sac.q1.net.predict(&q_in, None, &mut q, &mut tape);
     for (row, &value) in q.data.iter().enumerate() {
         let truth = -(probe.data[row] - obs.row(row)[1]).powi(2);
         assert!((value - truth).abs() < 0.01, "row {row}: Q {value}, true {truth}");

@@ -136,12 +136,12 @@ impl PopCritics {
 pub fn uncertainty_source<'a>(cfg: &ValidConfig, pop: &'a Sac, critics: &'a PopCritics) -> Result<Box<dyn Uncertainty + 'a>, RunError> {
     let (policy, act) = (&pop.policy.net, pop.act_dim());
     let source: Box<dyn Uncertainty + 'a> = match cfg.method().source {
-        SourceKind::DeterministicQ => Box::new(DeterministicQ::new(PolicyQ::new(policy, &pop.q1, act)?)),
+        SourceKind::DeterministicQ => Box::new(DeterministicQ::new(PolicyQ::new(policy, &pop.q1.net, act)?)),
         SourceKind::ProbCritic => {
             let d = pop.params().dropout.as_ref().expect("the config check makes prob-critic need [sac.dropout]");
-            Box::new(QPrime::new(policy, &pop.q1, act, d.spec(), cfg.method().passes)?)
+            Box::new(QPrime::new(policy, &pop.q1.net, act, d.spec(), cfg.method().passes)?)
         }
-        SourceKind::StartStateVariance => Box::new(StartStateVariance::new(&pop.policy, &pop.q1, cfg.method().actions)?),
+        SourceKind::StartStateVariance => Box::new(StartStateVariance::new(&pop.policy, &pop.q1.net, cfg.method().actions)?),
         kind => critics.source(kind, pop, cfg.method().passes).expect("the config check makes a source need the section of its critic")?,
     };
     Ok(source)

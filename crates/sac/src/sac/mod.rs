@@ -16,15 +16,16 @@ pub use update::Noise;
 
 use std::path::Path;
 
-use coadapt_nn::{Adam, Mlp, MlpSpec, NamedTensor, TensorMap};
+use coadapt_nn::{Adam, Mlp, NamedTensor, TensorMap};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::SacError;
 use crate::buffer::Batch;
+use crate::critic::{Critic, q_spec};
 use crate::params::Valid;
 use crate::policy::Policy;
-use update::{Optimizers, Workspace};
+use update::Workspace;
 
 /// What one update reports (means over the batch).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -41,7 +42,7 @@ pub struct Losses {
     pub log_pi: f32,
 }
 
-/// Twin-Q SAC: Q networks `q1`, `q2`, their targets, the policy, and an Adam per trained net.
+/// Twin-Q SAC: two [`Critic`]s (each a Q net, its target and its Adam), the policy and its Adam.
 ///
 /// Field names are checkpoint prefixes: `q1.fc0.weight`, `q1_target.last_fc.bias`,
 /// `policy.fc2.weight`, `adam.q1.exp_avg.fc0.weight`, `adam.policy.step`, ….
@@ -49,17 +50,13 @@ pub struct Losses {
 #[derive(Clone, Debug)]
 pub struct Sac {
     params: SacParams,
-    /// First critic Q1(s, a); the design search scores with it.
-    pub q1: Mlp,
-    /// Second critic Q2(s, a).
-    pub q2: Mlp,
-    /// Polyak-averaged copy of Q1 for the targets.
-    pub q1_target: Mlp,
-    /// Polyak-averaged copy of Q2 for the targets.
-    pub q2_target: Mlp,
+    /// First critic Q1(s, a) with its target; the design search scores with `q1.net`.
+    pub q1: Critic,
+    /// Second critic Q2(s, a) with its target.
+    pub q2: Critic,
     /// The tanh-Gaussian policy.
     pub policy: Policy,
-    adam: Optimizers,
+    policy_adam: Adam,
     noise: Noise,
     ws: Workspace,
 }
@@ -69,23 +66,14 @@ impl Sac {
     /// reference's order: q1, q2, q1_target, q2_target, policy. As in rlkit, the targets start
     /// from their own random weights, not as copies of q1 and q2.
     pub fn new(params: &Valid<SacParams>, obs_dim: usize, act_dim: usize, rng: &mut impl Rng) -> Self {
-        let q_spec = MlpSpec {
-            input: obs_dim + act_dim,
-            hidden: params.q_hidden.clone(),
-            output: 1,
-            hidden_bias: params.hidden_bias_init,
-            last_init: params.q_last_init,
-        };
-        let [q1, q2, q1_target, q2_target] = std::array::from_fn(|_| Mlp::new(&q_spec, rng).with_precision(params.precision));
+        let [q1, q2, q1_target, q2_target] =
+            std::array::from_fn(|_| Mlp::new(&q_spec(params, obs_dim, act_dim), rng).with_precision(params.precision));
         let mut policy = Policy::new(obs_dim, act_dim, params.policy_hidden.clone(), params.hidden_bias_init, params.policy_last_init, rng);
         policy.net.set_precision(params.precision);
-        let adam = Optimizers {
-            q1: Adam::new(&q1, params.q_lr),
-            q2: Adam::new(&q2, params.q_lr),
-            policy: Adam::new(&policy.net, params.policy_lr),
-        };
+        let policy_adam = Adam::new(&policy.net, params.policy_lr);
         let ws = Workspace::new(&q1, &q2, &policy);
-        Self { params: (**params).clone(), q1, q2, q1_target, q2_target, policy, adam, noise: Noise::default(), ws }
+        let (q1, q2) = (Critic::with_target(q1, q1_target, params.q_lr), Critic::with_target(q2, q2_target, params.q_lr));
+        Self { params: (**params).clone(), q1, q2, policy, policy_adam, noise: Noise::default(), ws }
     }
 
     /// The settings it was made with.
@@ -106,14 +94,14 @@ impl Sac {
     /// Sets every optimiser's learning rate to `scale` × its configured one (`q_lr`,
     /// `policy_lr`): the divergence guard's smaller step after a rollback.
     pub fn set_lr_scale(&mut self, scale: f32) {
-        self.adam.q1.lr = self.params.q_lr * scale;
-        self.adam.q2.lr = self.params.q_lr * scale;
-        self.adam.policy.lr = self.params.policy_lr * scale;
+        self.q1.adam.lr = self.params.q_lr * scale;
+        self.q2.adam.lr = self.params.q_lr * scale;
+        self.policy_adam.lr = self.params.policy_lr * scale;
     }
 
     /// Updates completed since creation or the last [`Sac::copy_from`].
     pub fn updates(&self) -> u64 {
-        self.adam.policy.step_count()
+        self.policy_adam.step_count()
     }
 
     /// One SAC update on `batch`, with reparameterisation noise drawn from `rng` as
@@ -129,8 +117,8 @@ impl Sac {
         let mut noise = std::mem::take(&mut self.noise);
         noise.fill(batch.len(), self.act_dim(), rng);
         if let Some(d) = &self.params.dropout {
-            noise.q1.draw(d, &self.q1, batch.len(), rng);
-            noise.q2.draw(d, &self.q2, batch.len(), rng);
+            noise.q1.draw(d, &self.q1.net, batch.len(), rng);
+            noise.q2.draw(d, &self.q2.net, batch.len(), rng);
         }
         let losses = self.update_inner(batch, &noise, policy_critic);
         self.noise = noise;
@@ -178,17 +166,16 @@ impl Sac {
     /// When the two were built with other network shapes.
     pub fn copy_from(&mut self, pop: &Sac) {
         assert!(
-            self.q1.layers.len() == pop.q1.layers.len() && self.policy.net.layers.len() == pop.policy.net.layers.len(),
+            self.q1.net.layers.len() == pop.q1.net.layers.len() && self.policy.net.layers.len() == pop.policy.net.layers.len(),
             "Sac::copy_from: networks of other shapes"
         );
-        self.q1.copy_from(&pop.q1);
-        self.q2.copy_from(&pop.q2);
-        self.q1_target.copy_from(&pop.q1_target);
-        self.q2_target.copy_from(&pop.q2_target);
+        for (mine, theirs) in [(&mut self.q1, &pop.q1), (&mut self.q2, &pop.q2)] {
+            mine.net.copy_from(&theirs.net);
+            mine.target.copy_from(&theirs.target);
+            mine.adam.reset();
+        }
         self.policy.net.copy_from(&pop.policy.net);
-        self.adam.q1.reset();
-        self.adam.q2.reset();
-        self.adam.policy.reset();
+        self.policy_adam.reset();
     }
 
     /// Makes both critics copies of `net` and both target nets copies of `target` (a Q_ind
@@ -198,10 +185,10 @@ impl Sac {
     /// # Panics
     /// When `net` or `target` has another shape than the critics.
     pub fn copy_critics_from(&mut self, net: &Mlp, target: &Mlp) {
-        self.q1.copy_from(net);
-        self.q2.copy_from(net);
-        self.q1_target.copy_from(target);
-        self.q2_target.copy_from(target);
+        for critic in [&mut self.q1, &mut self.q2] {
+            critic.net.copy_from(net);
+            critic.target.copy_from(target);
+        }
     }
 
     /// Every network and optimiser tensor, for checkpoints: `q1.*`, `q2.*`, `q1_target.*`,
@@ -210,30 +197,20 @@ impl Sac {
     pub fn named_tensors(&self) -> Vec<NamedTensor<'_>> {
         let mut t = self.q1.named_tensors("q1");
         t.extend(self.q2.named_tensors("q2"));
-        t.extend(self.q1_target.named_tensors("q1_target"));
-        t.extend(self.q2_target.named_tensors("q2_target"));
         t.extend(self.policy.named_tensors("policy"));
-        t.extend(self.adam.q1.named_tensors("adam.q1"));
-        t.extend(self.adam.q2.named_tensors("adam.q2"));
-        t.extend(self.adam.policy.named_tensors("adam.policy"));
+        t.extend(self.policy_adam.named_tensors("adam.policy"));
         t
     }
 
     /// Loads what [`Sac::named_tensors`] wrote, all or nothing: on error `self` is unchanged.
     pub fn load_named(&mut self, tensors: &TensorMap) -> Result<(), SacError> {
-        let (mut q1, mut q2, mut q1_target, mut q2_target) =
-            (self.q1.clone(), self.q2.clone(), self.q1_target.clone(), self.q2_target.clone());
-        let mut policy = self.policy.clone();
-        let mut adam = self.adam.clone();
+        let (mut q1, mut q2, mut policy, mut policy_adam) =
+            (self.q1.clone(), self.q2.clone(), self.policy.clone(), self.policy_adam.clone());
         q1.load_named("q1", tensors)?;
         q2.load_named("q2", tensors)?;
-        q1_target.load_named("q1_target", tensors)?;
-        q2_target.load_named("q2_target", tensors)?;
         policy.load_named("policy", tensors)?;
-        adam.q1.load_named("adam.q1", tensors)?;
-        adam.q2.load_named("adam.q2", tensors)?;
-        adam.policy.load_named("adam.policy", tensors)?;
-        (self.q1, self.q2, self.q1_target, self.q2_target, self.policy, self.adam) = (q1, q2, q1_target, q2_target, policy, adam);
+        policy_adam.load_named("adam.policy", tensors)?;
+        (self.q1, self.q2, self.policy, self.policy_adam) = (q1, q2, policy, policy_adam);
         Ok(())
     }
 

@@ -1,12 +1,11 @@
 //! One SAC update: its noise, its scratch and the update itself ([`Sac::update_with_noise`]
 //! documents the steps).
 
-use coadapt_nn::{Adam, DropoutMasks, Grads, Matrix, Mlp, Tape};
+use coadapt_nn::{DropoutMasks, Grads, Matrix, Mlp, Tape};
 use rand::Rng;
 
 use super::{Losses, Sac};
 use crate::buffer::Batch;
-use crate::critic::TargetUpdate;
 use crate::dropout::{CriticDropout, CriticMasks, PolicyReduce, UMode};
 use crate::loss::{action_grads, critic_loss, min_value, policy_loss, q_input, soft_targets};
 use crate::policy::{Policy, PolicySample, fill_normal};
@@ -31,14 +30,6 @@ impl Noise {
         fill_normal(&mut self.obs, rows, act_dim, rng);
         fill_normal(&mut self.next_obs, rows, act_dim, rng);
     }
-}
-
-/// Adam state of every trained net (target nets have none).
-#[derive(Clone, Debug, PartialEq)]
-pub(super) struct Optimizers {
-    pub(super) q1: Adam,
-    pub(super) q2: Adam,
-    pub(super) policy: Adam,
 }
 
 /// A critic's pass on (s, a) and the gradients of its own loss.
@@ -205,7 +196,7 @@ impl Sac {
         assert_eq!(batch.terminals.len(), n, "Sac::update: one terminal per row");
         let p = &self.params;
         let ws = &mut self.ws;
-        let (q1, q2, q1_target, q2_target, policy) = (&self.q1, &self.q2, &self.q1_target, &self.q2_target, &self.policy);
+        let (q1, q2, q1_target, q2_target, policy) = (&self.q1.net, &self.q2.net, &self.q1.target, &self.q2.target, &self.policy);
         q_input(&batch.obs, &batch.actions, &mut ws.q_in);
         let passes = PassCounts::of(p.dropout.as_ref());
         // Whose values the policy loss reads: the twin critics, or one critic in both arms of
@@ -280,11 +271,11 @@ impl Sac {
                 ws.policy_grads.zero();
                 self.policy.backward(&mut ws.pi, &ws.grad_actions, &ws.grad_log_prob, &mut ws.policy_grads);
                 ws.policy_grads.clamp(clamp);
-                self.adam.policy.step(&mut self.policy.net, &ws.policy_grads);
+                self.policy_adam.step(&mut self.policy.net, &ws.policy_grads);
             },
             || {
-                step_critic(&mut self.q1, &mut self.q1_target, &mut self.adam.q1, &mut ws.c1.own.grads, clamp, follow);
-                step_critic(&mut self.q2, &mut self.q2_target, &mut self.adam.q2, &mut ws.c2.own.grads, clamp, follow);
+                self.q1.step(&mut ws.c1.own.grads, clamp, follow);
+                self.q2.step(&mut ws.c2.own.grads, clamp, follow);
             },
         );
         // `u_mode = steps`: the further critic steps, pass u on the same batch and targets.
@@ -294,13 +285,13 @@ impl Sac {
             let (c1, c2) = (&mut ws.c1, &mut ws.c2);
             let (e1, e2) = rayon::join(
                 || {
-                    let l = c1.own_passes(&self.q1, x, targets, &noise.q1.loss[u..=u], 1);
-                    step_critic(&mut self.q1, &mut self.q1_target, &mut self.adam.q1, &mut c1.own.grads, clamp, follow);
+                    let l = c1.own_passes(&self.q1.net, x, targets, &noise.q1.loss[u..=u], 1);
+                    self.q1.step(&mut c1.own.grads, clamp, follow);
                     l
                 },
                 || {
-                    let l = c2.own_passes(&self.q2, x, targets, &noise.q2.loss[u..=u], 1);
-                    step_critic(&mut self.q2, &mut self.q2_target, &mut self.adam.q2, &mut c2.own.grads, clamp, follow);
+                    let l = c2.own_passes(&self.q2.net, x, targets, &noise.q2.loss[u..=u], 1);
+                    self.q2.step(&mut c2.own.grads, clamp, follow);
                     l
                 },
             );
@@ -309,13 +300,6 @@ impl Sac {
         let k = (1 + passes.extra_steps) as f32;
         Losses { q1: sum1.0 / k, q2: sum2.0 / k, policy, q1_mean: sum1.1 / k, log_pi: mean(&ws.pi.log_prob) }
     }
-}
-
-/// Clamps `grads`, steps `net` with Adam, then moves its target (`follow`).
-fn step_critic(net: &mut Mlp, target: &mut Mlp, adam: &mut Adam, grads: &mut Grads, clamp: f32, follow: TargetUpdate) {
-    grads.clamp(clamp);
-    adam.step(net, grads);
-    follow.apply(net, target, adam.step_count());
 }
 
 /// Passes per update through each critic: U on (s, a) (in one loss, or one per gradient step),
