@@ -25,16 +25,6 @@ impl CriticLosses {
         self.0.iter_mut().for_each(|(_, v)| *v /= k);
         self
     }
-
-    /// The loss logged as `metric`, if the run has that critic.
-    pub fn get(&self, metric: &str) -> Option<f32> {
-        self.0.iter().find(|(name, _)| *name == metric).map(|&(_, v)| v)
-    }
-
-    /// Sets the loss logged as `metric` (tests poison a value this way); false if absent.
-    pub fn set(&mut self, metric: &str, value: f32) -> bool {
-        self.0.iter_mut().find(|(name, _)| *name == metric).map(|(_, v)| *v = value).is_some()
-    }
 }
 
 /// Losses averaged over one episode's updates.
