@@ -14,11 +14,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
+import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional, Union
+from typing import Any, Iterator, Optional, Union
 
 import gymnasium
 import numpy as np
@@ -82,6 +85,7 @@ def run(
     seed: Optional[int] = None,
     out: Optional[PathLike] = None,
     progress: bool = True,
+    report: bool = True,
 ) -> Path:
     """Runs one co-adaptation experiment, exactly as ``coadapt run --config CONFIG --seed
     SEED --out OUT`` does, and returns its run directory.
@@ -89,16 +93,40 @@ def run(
     ``config`` is a TOML file or a preset (``paper``, ``cpu``, ``smoke``, the methods'
     names); ``seed`` overrides its seed; ``out`` defaults to ``runs/<config>-seed<seed>``.
     The loop runs in Rust without the GIL. Ctrl-C stops it at the end of the episode after a
-    checkpoint and raises ``KeyboardInterrupt``; continue with :func:`resume`. A bad config
-    raises ``ValueError`` with the CLI's message.
+    checkpoint and raises ``KeyboardInterrupt``; SIGTERM (a batch scheduler's stop) does the
+    same and raises ``SystemExit(143)``, so the interpreter exits as the CLI does. Continue
+    with :func:`resume`. A finished run writes its HTML report to ``OUT/report/index.html``
+    (``report=False`` skips it). A bad config raises ``ValueError`` with the CLI's message.
     """
-    return Path(core.run(config, seed, None if out is None else os.fspath(out), progress))
+    with _sigterm_checkpoints():
+        return Path(core.run(config, seed, None if out is None else os.fspath(out), progress, report))
 
 
-def resume(run_dir: PathLike, progress: bool = True) -> Path:
+def resume(run_dir: PathLike, progress: bool = True, report: bool = True) -> Path:
     """Continues the unfinished run in ``run_dir`` from its newest checkpoint (``coadapt run
-    --resume``) and returns its directory."""
-    return Path(core.resume(os.fspath(run_dir), progress))
+    --resume``) and returns its directory; signals and the report as in :func:`run`."""
+    with _sigterm_checkpoints():
+        return Path(core.resume(os.fspath(run_dir), progress, report))
+
+
+@contextlib.contextmanager
+def _sigterm_checkpoints() -> Iterator[None]:
+    """While a run trains, SIGTERM raises ``SystemExit(128 + 15)`` at the loop's next signal
+    check (after every episode), which checkpoints and stops the run, instead of killing the
+    process mid-write. Python lets only the main thread set handlers; elsewhere SIGTERM keeps
+    its handler."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _exit_on_signal)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _exit_on_signal(signum: int, _frame: Any) -> None:
+    raise SystemExit(128 + signum)
 
 
 @dataclass(frozen=True)

@@ -61,6 +61,13 @@ def test_run_equals_the_cli_bit_for_bit(cli, smoke_run, tmp_path):
     assert (smoke_run / "DONE").exists()
 
 
+def test_a_finished_run_writes_its_report_as_the_cli_does(smoke_run):
+    """`coadapt run` ends by writing RUN/report/; `coadapt.run` wrote none before."""
+    index = smoke_run / "report" / "index.html"
+    assert index.is_file()
+    assert "coadapt report" in index.read_text()
+
+
 def test_load_run_reads_designs_metrics_and_config(smoke_run):
     run = coadapt.load_run(smoke_run)
     assert run.config["seed"] == 3 and run.config["env"] == "half-cheetah"
@@ -107,25 +114,39 @@ def test_bad_configs_raise_value_error_with_the_cli_message(cli, tmp_path):
     assert str(raised.value) == ran.stderr.strip().removeprefix("error: ")
 
 
-def test_ctrl_c_checkpoints_and_resume_finishes_the_same_run(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_signal_checkpoints_and_resume_finishes_the_same_run(tmp_path, signum):
+    """Ctrl-C raises KeyboardInterrupt with the way to continue; SIGTERM (a scheduler's stop)
+    exits with 143 as the CLI does, the way to continue on stderr. Before SIGTERM was handled,
+    it killed the process mid-episode with no checkpoint since the design's start."""
     config = tmp_path / "interruptible.toml"
     config.write_text(INTERRUPTIBLE)
     out = tmp_path / "interrupted"
-    script = f"import coadapt; coadapt.run(config={str(config)!r}, out={str(out)!r}, progress=False)"
+    # A child of a background job inherits SIGINT ignored, and Python then installs no
+    # KeyboardInterrupt handler: restore it, so that the test does not depend on how it was started.
+    script = (
+        "import signal; signal.signal(signal.SIGINT, signal.default_int_handler); import coadapt; "
+        f"coadapt.run(config={str(config)!r}, out={str(out)!r}, progress=False, report=False)"
+    )
     child = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True)
     metrics = out / "metrics.jsonl"
     while child.poll() is None and not (metrics.exists() and metrics.read_text().count("\n") >= 2):
         time.sleep(0.01)
     assert child.poll() is None, "the run ended before it could be interrupted"
-    child.send_signal(signal.SIGINT)
+    child.send_signal(signum)
     _, stderr = child.communicate(timeout=120)
-    assert child.returncode != 0
-    assert f"KeyboardInterrupt: stopped after a checkpoint; continue with coadapt.resume('{out}')" in stderr
+    hint = f"stopped after a checkpoint; continue with coadapt.resume('{out}')"
+    if signum == signal.SIGINT:
+        assert child.returncode != 0
+        assert f"KeyboardInterrupt: {hint}" in stderr
+    else:
+        assert child.returncode == 128 + signal.SIGTERM, stderr
+        assert hint in stderr
     assert any((out / "checkpoints").iterdir())
     assert not (out / "DONE").exists()
 
-    coadapt.resume(out, progress=False)
-    whole = coadapt.run(config=str(config), out=tmp_path / "whole", progress=False)
+    coadapt.resume(out, progress=False, report=False)
+    whole = coadapt.run(config=str(config), out=tmp_path / "whole", progress=False, report=False)
     assert (out / "designs.csv").read_bytes() == (whole / "designs.csv").read_bytes()
     with pytest.raises(ValueError, match="finished"):
         coadapt.resume(out, progress=False)

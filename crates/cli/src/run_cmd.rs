@@ -1,8 +1,8 @@
 //! `coadapt run`: one co-adaptation experiment, with a progress bar.
 
+use coadapt::progress::{Display, RunProgress};
 use coadapt::session::{self, Session};
-use coadapt::{Config, DesignRecord, Observer, RunError};
-use indicatif::{ProgressBar, ProgressStyle};
+use coadapt::{Config, RunError};
 use signal_hook::consts::{SIGINT, SIGTERM};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -124,7 +124,8 @@ fn stop_signal() -> usize {
 pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
     let session = open_session(args)?;
     watch_signals()?;
-    let mut progress = Progress::new(&session, args.quiet);
+    let display = if args.quiet { Display::Lines } else { Display::Bar };
+    let mut progress = RunProgress::new(&session, display, || stop_signal() != 0);
     let Session { cfg, mut dir, state } = session;
     let final_state = match coadapt::run(&cfg, &mut dir, state, &mut progress) {
         Err(e @ RunError::Interrupted { .. }) => {
@@ -157,8 +158,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
 /// The finished run's report in `DIR/report/`; a failure here is reported, not fatal: the
 /// run's results are complete without it.
 fn write_report(run_dir: &std::path::Path) {
-    let out = run_dir.join("report");
-    match coadapt_report::generate(&[run_dir.to_path_buf()], &out, &coadapt_report::ReportOptions::default()) {
+    match coadapt_report::generate_for_run(run_dir) {
         Ok(report) => println!("report: {}", report.index.display()),
         Err(e) => eprintln!("warning: the run finished, but its report failed: {e}"),
     }
@@ -178,58 +178,4 @@ fn open_session(args: &RunArgs) -> Result<Session, CliError> {
         Some(dir) => session::resume(dir, requested, args.force)?,
         None => session::start(requested.expect("a config without --resume"), &args.out)?,
     })
-}
-
-/// Progress bar over all training episodes of the run.
-struct Progress {
-    bar: ProgressBar,
-    total_designs: usize,
-    quiet: bool,
-}
-
-impl Progress {
-    fn new(session: &Session, quiet: bool) -> Self {
-        let budget = &session.cfg.designs();
-        let total: usize = (0..budget.total).map(|i| budget.episodes_for(i)).sum();
-        let done: usize = session.state.history.iter().map(|r| r.returns.len()).sum();
-        let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(total as u64) };
-        bar.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} episodes, ETA {eta} | {msg}")
-                .expect("valid template")
-                .progress_chars("=> "),
-        );
-        bar.set_position(done as u64);
-        Self { bar, total_designs: budget.total, quiet }
-    }
-
-    fn finish(&self) {
-        self.bar.finish();
-    }
-}
-
-impl Observer for Progress {
-    fn design_started(&mut self, record: &DesignRecord, episodes: usize, episode: usize) {
-        let xi: Vec<String> = record.xi.iter().map(|x| format!("{x:.2}")).collect();
-        self.bar.set_prefix(format!("design {}/{} ({})", record.index + 1, self.total_designs, record.kind.as_str()));
-        let line = format!(
-            "design {}/{} {} [{}] by {}: {} episodes{}",
-            record.index + 1,
-            self.total_designs,
-            record.kind.as_str(),
-            xi.join(","),
-            record.objective,
-            episodes,
-            if episode > 0 { format!(", resuming at {episode}") } else { String::new() }
-        );
-        if self.quiet { eprintln!("{line}") } else { self.bar.println(line) }
-    }
-
-    fn episode_finished(&mut self, _design: usize, _episode: usize, eval_return: f32) {
-        self.bar.inc(1);
-        self.bar.set_message(format!("eval return {eval_return:.1}"));
-    }
-
-    fn stop_requested(&mut self) -> bool {
-        stop_signal() != 0
-    }
 }

@@ -10,14 +10,15 @@
 //! Q on 10 designs, then compares seen and unseen ones), whose files then carry the count in
 //! their name (`ssv_seen-at-design-10.csv`).
 
+use crate::ConfigError;
 use crate::RunError;
 use crate::checkpoint::{self, Networks};
-use crate::config::at_least;
 use crate::fsio::write_atomic;
 use crate::session::saved_config;
 use coadapt_design::sources::mean_and_std;
 use coadapt_design::{StartStateVariance, sample_rows};
 use coadapt_nn::Matrix;
+use coadapt_params::at_least;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::fmt::Write as _;
@@ -88,7 +89,7 @@ pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, 
     for (field, value) in
         [("states", p.states), ("actions", p.actions), ("unseen", p.unseen.unwrap_or(1)), ("at_design", p.at_design.unwrap_or(1))]
     {
-        at_least(field, value, 1)?;
+        at_least(field, value, 1).map_err(ConfigError::from)?;
     }
     let cfg = saved_config(run_dir)?.check()?;
     let networks = match p.at_design {

@@ -299,7 +299,7 @@ pub fn read_snapshot(run_dir: &Path, cfg: &ValidConfig, designs: usize) -> Resul
             (Some(first), Some(last)) => format!("the run has snapshots after designs {first} to {last}"),
             _ => format!("the run has no snapshot in {SNAPSHOTS}/ (written at design boundaries since this version)"),
         };
-        return Err(crate::ConfigError::Range { field: "at_design".into(), value: designs.to_string(), allowed }.into());
+        return Err(crate::ConfigError::from(coadapt_params::Invalid::because("at_design", designs, allowed)).into());
     }
     let path = run_dir.join(SNAPSHOTS).join(snapshot_name(designs));
     let files = read_listed(&path, &read_manifest(&path)?, &SNAPSHOT_FILES)?;

@@ -8,7 +8,8 @@ pub use crate::error::ConfigError;
 use crate::guard::GuardParams;
 use coadapt_design::{Selection, SelectionParams, SourceKind};
 use coadapt_env::EnvKind;
-use coadapt_sac::{EnsembleParams, QPrimeParams, ReplayParams, SacParams, Valid};
+use coadapt_params::{Check, Invalid, Valid, at_least, at_most};
+use coadapt_sac::{CriticDropout, EnsembleParams, QPrimeParams, ReplayParams, SacParams};
 use serde::{Deserialize, Serialize};
 
 mod inherit;
@@ -128,8 +129,23 @@ pub struct ValidConfig {
     sac: Valid<SacParams>,
     replay: Valid<ReplayParams>,
     selection: Selection,
+    source: Source,
     q_prime: Option<Valid<QPrimeParams>>,
     ensemble: Option<Valid<EnsembleParams>>,
+}
+
+/// `method.source`, checked together with the section of the critic it reads: a source that
+/// needs a critic exists only where the config trains it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Source {
+    /// Q_pop1 on π_pop's mean action: σ ≡ 0 (the baseline).
+    DeterministicQ,
+    /// The spread of Q_pop1 over start states (the thesis's heuristic).
+    StartStateVariance,
+    /// MC dropout inside SAC's own critic, with these settings (`[sac.dropout]`).
+    ProbCritic(CriticDropout),
+    /// The source an extra critic offers (Q′ from `[q_prime]`, the ensemble from `[ensemble]`).
+    ExtraCritic(SourceKind),
 }
 
 impl ValidConfig {
@@ -186,6 +202,11 @@ impl ValidConfig {
     /// The checked design selection.
     pub fn selection(&self) -> &Selection {
         &self.selection
+    }
+
+    /// The checked uncertainty source, with the settings of the critic it reads.
+    pub fn source(&self) -> &Source {
+        &self.source
     }
 
     /// The checked Q′ settings, when the run trains a Q′.
@@ -257,50 +278,37 @@ impl Config {
         toml::to_string_pretty(self).expect("a Config always serializes")
     }
 
-    /// Validates every field.
+    /// Validates every field; each section's errors carry the section in the field's path.
     pub fn check(self) -> Result<ValidConfig, ConfigError> {
-        self.designs.check(self.env.presets().len())?;
-        self.checkpoint.check()?;
-        self.guard.check()?;
-        let replay = self.buffers.clone().check().map_err(|e| nested_sac("buffers", e))?;
-        let sac = self.sac.clone().check().map_err(|e| nested_sac("sac", e))?;
-        let selection = self.method.check().map_err(|e| ConfigError::Nested(format!("method.{e}")))?;
-        let q_prime = self.q_prime.clone().map(QPrimeParams::check).transpose().map_err(|e| nested_sac("q_prime", e))?;
-        let ensemble = self.ensemble.clone().map(EnsembleParams::check).transpose().map_err(|e| nested_sac("ensemble", e))?;
+        self.designs.validate(self.env.presets().len())?;
+        at_least("checkpoint.keep", self.checkpoint.keep, 1)?;
+        self.guard.validate().map_err(|e| e.within("guard"))?;
+        let replay = self.buffers.clone().check().map_err(|e| e.within("buffers"))?;
+        let sac = self.sac.clone().check().map_err(|e| e.within("sac"))?;
+        let selection = self.method.clone().check().map_err(|e| e.within("method"))?;
+        let q_prime = self.q_prime.clone().map(QPrimeParams::check).transpose().map_err(|e| e.within("q_prime"))?;
+        let ensemble = self.ensemble.clone().map(EnsembleParams::check).transpose().map_err(|e| e.within("ensemble"))?;
         if let Some(e) = &ensemble {
             at_most("ensemble.members", e.members, self.buffers.pop_batch, "buffers.pop_batch: each member trains on its share")?;
         }
-        self.check_source_has_critic()?;
-        Ok(ValidConfig { config: self, sac, replay, selection, q_prime, ensemble })
+        let source = self.source()?;
+        Ok(ValidConfig { config: self, sac, replay, selection, source, q_prime, ensemble })
     }
 
-    /// A source that reads an extra critic needs that critic's section.
-    fn check_source_has_critic(&self) -> Result<(), ConfigError> {
-        let missing = match self.method.source {
-            SourceKind::DeterministicQ => None,
-            SourceKind::QPrime => self.q_prime.is_none().then_some(("q-prime", "[q_prime]")),
-            SourceKind::Ensemble => self.ensemble.is_none().then_some(("ensemble", "[ensemble]")),
-            SourceKind::ProbCritic => self.sac.dropout.is_none().then_some(("prob-critic", "[sac.dropout]")),
-            SourceKind::StartStateVariance => None,
+    /// `method.source` with the section of the critic it reads, which it needs.
+    fn source(&self) -> Result<Source, Invalid> {
+        let kind = self.method.source;
+        let needs = |value: &str, section: &str| {
+            Invalid::because("method.source", value, format!("needs a {section} section, the critic it reads"))
         };
-        match missing {
-            None => Ok(()),
-            Some((value, section)) => Err(ConfigError::Range {
-                field: "method.source".into(),
-                value: value.into(),
-                allowed: format!("needs a {section} section, the critic it reads"),
-            }),
+        match kind {
+            SourceKind::DeterministicQ => Ok(Source::DeterministicQ),
+            SourceKind::StartStateVariance => Ok(Source::StartStateVariance),
+            SourceKind::ProbCritic => self.sac.dropout.clone().map(Source::ProbCritic).ok_or_else(|| needs("prob-critic", "[sac.dropout]")),
+            SourceKind::QPrime if self.q_prime.is_none() => Err(needs("q-prime", "[q_prime]")),
+            SourceKind::Ensemble if self.ensemble.is_none() => Err(needs("ensemble", "[ensemble]")),
+            SourceKind::QPrime | SourceKind::Ensemble => Ok(Source::ExtraCritic(kind)),
         }
-    }
-}
-
-/// A SAC-crate range error, with the field's full path.
-fn nested_sac(section: &str, e: coadapt_sac::SacError) -> ConfigError {
-    match e {
-        coadapt_sac::SacError::Invalid { field, value, allowed } => {
-            ConfigError::Range { field: format!("{section}.{field}"), value, allowed: format!("must be {allowed}") }
-        }
-        other => ConfigError::Nested(format!("{section}: {other}")),
     }
 }
 
@@ -347,21 +355,6 @@ fn edit_distance(a: &str, b: &str) -> usize {
     row[b.len()]
 }
 
-/// `field = value` must be at least `min`.
-pub(crate) fn at_least(field: &str, value: usize, min: usize) -> Result<(), ConfigError> {
-    if value >= min {
-        return Ok(());
-    }
-    Err(ConfigError::Range { field: field.into(), value: value.to_string(), allowed: format!("must be at least {min}") })
-}
-
-fn at_most(field: &str, value: usize, max: usize, why: &str) -> Result<(), ConfigError> {
-    if value <= max {
-        return Ok(());
-    }
-    Err(ConfigError::Range { field: field.into(), value: value.to_string(), allowed: format!("must be at most {max} ({why})") })
-}
-
 /// Upper bounds of the budget's counts: far beyond any real run (the paper's is 50 designs of
 /// 100–300 episodes of 1000 steps), low enough that episode and step totals cannot overflow.
 const MAX_DESIGNS: usize = 100_000;
@@ -369,17 +362,17 @@ const MAX_EPISODES: usize = 1_000_000;
 const MAX_STEPS: usize = 1_000_000;
 
 impl DesignBudget {
-    fn check(&self, n_presets: usize) -> Result<(), ConfigError> {
+    fn validate(&self, n_presets: usize) -> Result<(), Invalid> {
         at_least("designs.total", self.total, 1)?;
         at_most("designs.total", self.total, MAX_DESIGNS, "a sane budget")?;
         if self.presets == 0 {
             // The first design search scores candidates on start states, and only a trained
             // design gives those (and a Q worth searching).
-            return Err(ConfigError::Range {
-                field: "designs.presets".into(),
-                value: "0".into(),
-                allowed: "must be at least 1: the first design search needs the start states and critic of a trained preset".into(),
-            });
+            return Err(Invalid::new(
+                "designs.presets",
+                0,
+                "at least 1: the first design search needs the start states and critic of a trained preset",
+            ));
         }
         at_most("designs.presets", self.presets, n_presets, "the body's preset designs")?;
         at_most("designs.presets", self.presets, self.total, "designs.total")?;
@@ -395,11 +388,5 @@ impl DesignBudget {
     /// Training episodes on the design at `index` (presets first).
     pub fn episodes_for(&self, index: usize) -> usize {
         if index < self.presets { self.episodes_init } else { self.episodes }
-    }
-}
-
-impl CheckpointParams {
-    fn check(&self) -> Result<(), ConfigError> {
-        at_least("checkpoint.keep", self.keep, 1)
     }
 }

@@ -1,6 +1,7 @@
 //! The crate's error types: a config that is not valid (a usage error) and why a run stopped.
 
 use crate::rundir;
+use coadapt_params::Invalid;
 use std::path::{Path, PathBuf};
 
 /// A config field that is out of its allowed range, or a file that is not a config.
@@ -9,19 +10,9 @@ pub enum ConfigError {
     /// The TOML does not parse or does not match the schema (unknown key, wrong type).
     #[error("{0}")]
     Parse(String),
-    /// A field's value is outside its allowed range.
-    #[error("{field} = {value}: {allowed}")]
-    Range {
-        /// Dotted path of the field, as in the file.
-        field: String,
-        /// The rejected value.
-        value: String,
-        /// The allowed range, in words.
-        allowed: String,
-    },
-    /// A nested part's own validation failed (SAC, PSO, method).
-    #[error("{0}")]
-    Nested(String),
+    /// A field's value is not allowed (its dotted path as in the file).
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
     /// `--config NAME` names neither a file nor a shipped preset.
     #[error("no config file or preset named '{name}' (presets: {known})")]
     UnknownPreset {

@@ -4,8 +4,8 @@
 //! dropout critics). A reproduction reports divergence instead of repairing it:
 //! `guard.action = "log"` records it and trains on, `"stop"` ends the run at the first one.
 
-use crate::error::ConfigError;
 use crate::losses::{EpisodeLosses, MetricKind};
+use coadapt_params::{Check, Invalid, require};
 use serde::{Deserialize, Serialize};
 
 /// When an episode's updates count as diverged and what to do about it (`[guard]`).
@@ -90,22 +90,12 @@ pub fn check(params: &GuardParams, l: &EpisodeLosses) -> Option<Divergence> {
     })
 }
 
-impl GuardParams {
+impl Check for GuardParams {
     /// Checks every field; the error names it.
-    pub fn check(&self) -> Result<(), ConfigError> {
-        let range = |field: &str, value: f32, allowed: &str| {
-            Err(ConfigError::Range { field: format!("guard.{field}"), value: value.to_string(), allowed: allowed.into() })
-        };
+    fn validate(&self) -> Result<(), Invalid> {
         let positive = |v: f32| v.is_finite() && v > 0.0;
-        if !positive(self.max_critic_loss) {
-            return range("max_critic_loss", self.max_critic_loss, "must be finite and > 0");
-        }
-        if !positive(self.max_abs_q) {
-            return range("max_abs_q", self.max_abs_q, "must be finite and > 0");
-        }
-        if !(self.lr_factor > 0.0 && self.lr_factor <= 1.0) {
-            return range("lr_factor", self.lr_factor, "must be in (0, 1]");
-        }
-        Ok(())
+        require(positive(self.max_critic_loss), "max_critic_loss", self.max_critic_loss, "finite and > 0")?;
+        require(positive(self.max_abs_q), "max_abs_q", self.max_abs_q, "finite and > 0")?;
+        require(self.lr_factor > 0.0 && self.lr_factor <= 1.0, "lr_factor", self.lr_factor, "in (0, 1]")
     }
 }

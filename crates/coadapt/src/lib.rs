@@ -5,7 +5,8 @@
 //! - [`run()`]: the loop of Alg. 2/4 in one function;
 //! - [`critics`]: the population's extra critics (Q′, ensemble) and [`uncertainty_source`];
 //! - [`state`] and [`checkpoint`]: everything a run needs to continue exactly after a stop;
-//! - [`rundir`]: the files a run writes.
+//! - [`rundir`]: the files a run writes;
+//! - [`progress`]: the progress bar and design lines a run shows, in the CLI and from Python.
 #![warn(missing_docs)]
 
 pub mod analysis;
@@ -16,6 +17,7 @@ mod error;
 mod fsio;
 pub mod guard;
 pub mod losses;
+pub mod progress;
 mod run;
 pub mod rundir;
 pub mod session;

@@ -5,6 +5,7 @@
 use coadapt::sweep::{Outcome, RunStatus, Runner, SlurmOptions, Sweep, SweepError, SweepFile, SweepObserver};
 use coadapt::{Config, ConfigError};
 use coadapt_env::EnvKind;
+use coadapt_params::Invalid;
 use std::path::{Path, PathBuf};
 
 fn sweep(text: &str) -> Result<Sweep, SweepError> {
@@ -150,7 +151,7 @@ fn invalid_sweeps_name_the_field() {
 #[test]
 fn an_invalid_override_value_is_a_config_range_error() {
     let err = sweep("seeds = 1\n[[methods]]\nname = \"m\"\nconfig = \"smoke\"\nset.designs.presets = 9\n").unwrap_err();
-    let SweepError::Method { method, source: ConfigError::Range { field, .. } } = &err else { panic!("{err:?}") };
+    let SweepError::Method { method, source: ConfigError::Invalid(Invalid { field, .. }) } = &err else { panic!("{err:?}") };
     assert_eq!((method.as_str(), field.as_str()), ("m", "designs.presets"));
 }
 

@@ -14,10 +14,8 @@ pub mod select;
 pub mod sources;
 
 pub use objective::{Objective, Phase, Schedule};
-pub use pso::{BoundsError, EarlyStop, Pso, PsoParams, PsoParamsError, PsoResult};
-pub use select::{
-    DesignChoice, Masks, SelectError, Selection, SelectionParams, SelectionParamsError, SourceKind, estimate_at, random_design, sample_rows,
-};
+pub use pso::{BoundsError, EarlyStop, Pso, PsoParams, PsoResult};
+pub use select::{DesignChoice, Masks, SelectError, Selection, SelectionParams, SourceKind, estimate_at, random_design, sample_rows};
 pub use sources::{
     DeterministicQ, Ensemble, PolicyQ, PolicyQError, QFunction, QPrime, StartStateVariance, Uncertainty, substitute_designs,
 };

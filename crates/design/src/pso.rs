@@ -24,6 +24,7 @@
 //! The tests in `tests/pso.rs` pin the update rule, the velocity start and the early stop.
 
 use coadapt_nn::Matrix;
+use coadapt_params::{Invalid, at_least, at_most, require};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -70,34 +71,6 @@ impl Default for PsoParams {
     }
 }
 
-/// An invalid [`PsoParams`] field, named as in the config, with its allowed range.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum PsoParamsError {
-    /// `particles` is 0.
-    #[error("pso.particles = {0}: must be at least 1")]
-    Particles(usize),
-    /// `particles` is above [`MAX_PARTICLES`].
-    #[error("pso.particles = {0}: must be at most {MAX_PARTICLES} (the swarm is one batch of every network pass)")]
-    TooManyParticles(usize),
-    /// `iterations` is 0.
-    #[error("pso.iterations = {0}: must be at least 1")]
-    Iterations(usize),
-    /// `c1`, `c2` or `w` is negative or not finite.
-    #[error("pso.{field} = {value}: must be finite and >= 0")]
-    Weight {
-        /// Which weight.
-        field: &'static str,
-        /// The rejected value.
-        value: f32,
-    },
-    /// `early_stop.patience` is 0.
-    #[error("pso.early_stop.patience = {0}: must be at least 1")]
-    Patience(usize),
-    /// `early_stop.rel_tol` is negative or not finite.
-    #[error("pso.early_stop.rel_tol = {0}: must be finite and >= 0")]
-    RelTol(f32),
-}
-
 /// Search bounds that cannot be searched.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum BoundsError {
@@ -117,31 +90,21 @@ pub enum BoundsError {
 }
 
 impl PsoParams {
-    /// Validates every field (linfa style): the only way to get a [`Pso`].
-    pub fn check(&self) -> Result<Pso, PsoParamsError> {
-        if self.particles == 0 {
-            return Err(PsoParamsError::Particles(self.particles));
-        }
-        if self.particles > MAX_PARTICLES {
-            return Err(PsoParamsError::TooManyParticles(self.particles));
-        }
-        if self.iterations == 0 {
-            return Err(PsoParamsError::Iterations(self.iterations));
-        }
-        for (field, value) in [("c1", self.c1), ("c2", self.c2), ("w", self.w)] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(PsoParamsError::Weight { field, value });
-            }
+    /// Validates every field (linfa style): the only way to get a [`Pso`]. The fields are
+    /// named `pso.…`, as in a method's config section.
+    pub fn check(self) -> Result<Pso, Invalid> {
+        at_least("pso.particles", self.particles, 1)?;
+        at_most("pso.particles", self.particles, MAX_PARTICLES, "the swarm is one batch of every network pass")?;
+        at_least("pso.iterations", self.iterations, 1)?;
+        for (field, value) in [("pso.c1", self.c1), ("pso.c2", self.c2), ("pso.w", self.w)] {
+            require(value.is_finite() && value >= 0.0, field, value, "finite and >= 0")?;
         }
         if let Some(stop) = self.early_stop {
-            if stop.patience == 0 {
-                return Err(PsoParamsError::Patience(stop.patience));
-            }
-            if !(stop.rel_tol.is_finite() && stop.rel_tol >= 0.0) {
-                return Err(PsoParamsError::RelTol(stop.rel_tol));
-            }
+            at_least("pso.early_stop.patience", stop.patience, 1)?;
+            let tol = stop.rel_tol;
+            require(tol.is_finite() && tol >= 0.0, "pso.early_stop.rel_tol", tol, "finite and >= 0")?;
         }
-        Ok(Pso { params: self.clone() })
+        Ok(Pso { params: self })
     }
 }
 

@@ -2,9 +2,10 @@
 //! maximises that objective over a source's (μ, σ), or a uniform draw stands in for the search.
 
 use crate::objective::{Objective, Phase, Schedule};
-use crate::pso::{BoundsError, Pso, PsoParams, PsoParamsError, PsoResult, check_bounds, uniform};
+use crate::pso::{BoundsError, Pso, PsoParams, PsoResult, check_bounds, uniform};
 use crate::sources::Uncertainty;
 use coadapt_nn::Matrix;
+use coadapt_params::{Invalid, at_least, at_most, require};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -96,61 +97,22 @@ impl Default for SelectionParams {
 /// Most start states a design estimate may average over (they are batch rows, allocated up front).
 pub const MAX_START_STATES: usize = 1 << 20;
 
-/// An invalid [`SelectionParams`] field, named as in the config, with its allowed range.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum SelectionParamsError {
-    /// λ of `explore` or `exploit` is negative or not finite.
-    #[error("{field}.lambda = {value}: must be finite and >= 0")]
-    Lambda {
-        /// `"explore"` or `"exploit"`.
-        field: &'static str,
-        /// The rejected λ.
-        value: f32,
-    },
-    /// `schedule.ratio.explore` is 0.
-    #[error("schedule.ratio.explore = {0}: must be at least 1")]
-    Ratio(usize),
-    /// `start_states` is 0.
-    #[error("start_states = {0}: must be at least 1")]
-    StartStates(usize),
-    /// `start_states` is above [`MAX_START_STATES`].
-    #[error("start_states = {0}: must be at most {MAX_START_STATES} (every candidate is scored on all of them in one batch)")]
-    TooManyStartStates(usize),
-    /// `passes` is 0.
-    #[error("passes = 0: must be at least 1")]
-    Passes,
-    /// `actions` is 0.
-    #[error("actions = 0: must be at least 1")]
-    Actions,
-    /// A field of `pso`.
-    #[error(transparent)]
-    Pso(#[from] PsoParamsError),
-}
-
 impl SelectionParams {
     /// Validates every field (linfa style): the only way to get a [`Selection`].
-    pub fn check(&self) -> Result<Selection, SelectionParamsError> {
-        for (field, objective) in [("explore", self.explore), ("exploit", self.exploit)] {
-            if let Some(value) = objective.lambda().filter(|l| !(l.is_finite() && *l >= 0.0)) {
-                return Err(SelectionParamsError::Lambda { field, value });
+    pub fn check(self) -> Result<Selection, Invalid> {
+        for (field, objective) in [("explore.lambda", self.explore), ("exploit.lambda", self.exploit)] {
+            if let Some(lambda) = objective.lambda() {
+                require(lambda.is_finite() && lambda >= 0.0, field, lambda, "finite and >= 0")?;
             }
         }
-        if let Schedule::Ratio { explore: 0 } = self.schedule {
-            return Err(SelectionParamsError::Ratio(0));
+        if let Schedule::Ratio { explore } = self.schedule {
+            at_least("schedule.ratio.explore", explore, 1)?;
         }
-        if self.start_states == 0 {
-            return Err(SelectionParamsError::StartStates(0));
-        }
-        if self.start_states > MAX_START_STATES {
-            return Err(SelectionParamsError::TooManyStartStates(self.start_states));
-        }
-        if self.passes == 0 {
-            return Err(SelectionParamsError::Passes);
-        }
-        if self.actions == 0 {
-            return Err(SelectionParamsError::Actions);
-        }
-        Ok(Selection { pso: self.pso.check()?, params: self.clone() })
+        at_least("start_states", self.start_states, 1)?;
+        at_most("start_states", self.start_states, MAX_START_STATES, "every candidate is scored on all of them in one batch")?;
+        at_least("passes", self.passes, 1)?;
+        at_least("actions", self.actions, 1)?;
+        Ok(Selection { pso: self.pso.clone().check()?, params: self })
     }
 }
 

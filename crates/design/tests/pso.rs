@@ -1,7 +1,8 @@
 //! The PSO on functions with a known maximum, its update rule, its early stop and its settings.
 
-use coadapt_design::{BoundsError, EarlyStop, Pso, PsoParams, PsoParamsError, PsoResult};
+use coadapt_design::{BoundsError, EarlyStop, Pso, PsoParams, PsoResult};
 use coadapt_nn::Matrix;
+use coadapt_params::Invalid;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::f32::consts::TAU;
@@ -185,13 +186,13 @@ fn early_stop_with_relative_tolerance_ignores_tiny_gains() {
 fn invalid_settings_name_the_field_and_range() {
     let bad = |p: PsoParams| p.check().unwrap_err();
     let d = PsoParams::default;
-    assert_eq!(bad(PsoParams { particles: 0, ..d() }), PsoParamsError::Particles(0));
-    assert_eq!(bad(PsoParams { iterations: 0, ..d() }), PsoParamsError::Iterations(0));
+    assert_eq!(bad(PsoParams { particles: 0, ..d() }), Invalid::new("pso.particles", 0, "at least 1"));
+    assert_eq!(bad(PsoParams { iterations: 0, ..d() }), Invalid::new("pso.iterations", 0, "at least 1"));
     assert_eq!(bad(PsoParams { c2: -0.1, ..d() }).to_string(), "pso.c2 = -0.1: must be finite and >= 0");
-    assert!(matches!(bad(PsoParams { w: f32::NAN, ..d() }), PsoParamsError::Weight { field: "w", .. }));
+    assert_eq!(bad(PsoParams { w: f32::NAN, ..d() }).field, "pso.w");
     let stop = |patience, rel_tol| PsoParams { early_stop: Some(EarlyStop { patience, rel_tol }), ..d() };
-    assert_eq!(bad(stop(0, 0.0)), PsoParamsError::Patience(0));
-    assert_eq!(bad(stop(3, -1.0)), PsoParamsError::RelTol(-1.0));
+    assert_eq!(bad(stop(0, 0.0)), Invalid::new("pso.early_stop.patience", 0, "at least 1"));
+    assert_eq!(bad(stop(3, -1.0)), Invalid::new("pso.early_stop.rel_tol", -1.0, "finite and >= 0"));
 }
 
 #[test]

@@ -3,9 +3,10 @@
 
 use coadapt_design::{
     DesignChoice, DeterministicQ, Masks, Objective, Phase, PolicyQ, PolicyQError, PsoParams, Schedule, SelectError, Selection,
-    SelectionParams, SelectionParamsError, Uncertainty, substitute_designs,
+    SelectionParams, Uncertainty, substitute_designs,
 };
 use coadapt_nn::{Matrix, Mlp, MlpSpec, Tape};
+use coadapt_params::Invalid;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -337,8 +338,11 @@ fn config_reads_from_toml_and_rejects_bad_fields() {
     let d = SelectionParams::default;
     let err = bad(SelectionParams { explore: Objective::Ucb { lambda: -1.0 }, ..d() });
     assert_eq!(err.to_string(), "explore.lambda = -1: must be finite and >= 0");
-    assert_eq!(bad(SelectionParams { schedule: Schedule::Ratio { explore: 0 }, ..d() }), SelectionParamsError::Ratio(0));
-    assert_eq!(bad(SelectionParams { start_states: 0, ..d() }), SelectionParamsError::StartStates(0));
+    assert_eq!(
+        bad(SelectionParams { schedule: Schedule::Ratio { explore: 0 }, ..d() }),
+        Invalid::new("schedule.ratio.explore", 0, "at least 1")
+    );
+    assert_eq!(bad(SelectionParams { start_states: 0, ..d() }), Invalid::new("start_states", 0, "at least 1"));
     let err = bad(SelectionParams { pso: PsoParams { particles: 0, ..PsoParams::default() }, ..d() });
     assert_eq!(err.to_string(), "pso.particles = 0: must be at least 1");
 }

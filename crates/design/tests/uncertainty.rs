@@ -5,6 +5,7 @@
 
 use coadapt_design::{Ensemble, PolicyQError, QPrime, Uncertainty};
 use coadapt_nn::{ConcreteSpec, DropoutMasks, DropoutRates, DropoutSpec, Matrix, Mlp, MlpSpec, Tape};
+use coadapt_params::Check;
 use coadapt_sac::{Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacParams};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -25,7 +26,7 @@ fn zero_policy(rng: &mut ChaCha8Rng) -> Policy {
     Policy::new(1, 1, vec![8], 0.1, 0.0, rng)
 }
 
-fn sac_params() -> coadapt_sac::Valid<SacParams> {
+fn sac_params() -> coadapt_params::Valid<SacParams> {
     SacParams { q_hidden: vec![64, 64], q_lr: 1e-3, discount: 0.0, ..SacParams::default() }.check().unwrap()
 }
 

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::NnError;
 use crate::io::{NamedTensor, TensorMap, join_key, lookup};
 use crate::mlp::{Grads, Linear, Mlp, linear_tensors, load_linears};
+use coadapt_params::Invalid;
 
 /// Step counts are stored as two exact f32 words: `hi * 2^24 + lo`.
 const STEP_WORD: u64 = 1 << 24;
@@ -196,11 +197,7 @@ impl StepRule {
 /// The step count stored under `"{prefix}.step"`.
 fn load_step(prefix: &str, tensors: &TensorMap) -> Result<u64, NnError> {
     let words = lookup(tensors, &join_key(prefix, "step"), &[2])?;
-    step_from_words(words).ok_or_else(|| NnError::Invalid {
-        field: "adam.step",
-        value: format!("{words:?}"),
-        allowed: "two non-negative integers below 2^24",
-    })
+    step_from_words(words).ok_or_else(|| Invalid::new("adam.step", format!("{words:?}"), "two non-negative integers below 2^24").into())
 }
 
 /// The step count held in two words; saturating casts, so a hand-edited serde checkpoint cannot

@@ -31,6 +31,7 @@ use crate::error::NnError;
 use crate::io::{NamedTensor, TensorMap, join_key, lookup};
 use crate::matrix::Matrix;
 use crate::mlp::{Grads, Mlp, RelaxedPass, Tape};
+use coadapt_params::{Check, Invalid, require};
 
 /// Settings of concrete dropout.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -54,20 +55,14 @@ impl Default for ConcreteSpec {
     }
 }
 
-impl ConcreteSpec {
+impl Check for ConcreteSpec {
     /// Checks `temperature > 0` and both regularisers `>= 0`, all finite.
-    pub fn check(&self) -> Result<(), NnError> {
-        let invalid = |field, value: f32, allowed| Err(NnError::Invalid { field, value: value.to_string(), allowed });
-        if !(self.temperature.is_finite() && self.temperature > 0.0) {
-            return invalid("concrete.temperature", self.temperature, "finite and > 0");
-        }
-        if !(self.weight_regularizer.is_finite() && self.weight_regularizer >= 0.0) {
-            return invalid("concrete.weight_regularizer", self.weight_regularizer, "finite and >= 0");
-        }
-        if !(self.dropout_regularizer.is_finite() && self.dropout_regularizer >= 0.0) {
-            return invalid("concrete.dropout_regularizer", self.dropout_regularizer, "finite and >= 0");
-        }
-        Ok(())
+    fn validate(&self) -> Result<(), Invalid> {
+        let t = self.temperature;
+        require(t.is_finite() && t > 0.0, "concrete.temperature", t, "finite and > 0")?;
+        let (w, d) = (self.weight_regularizer, self.dropout_regularizer);
+        require(w.is_finite() && w >= 0.0, "concrete.weight_regularizer", w, "finite and >= 0")?;
+        require(d.is_finite() && d >= 0.0, "concrete.dropout_regularizer", d, "finite and >= 0")
     }
 }
 
@@ -116,10 +111,8 @@ impl ConcreteDropout {
     /// Concrete dropout on the hidden layers of `net` (all of them, or all but the last without
     /// `last_hidden`), every rate starting at `init_p`.
     pub fn new(spec: ConcreteSpec, net: &Mlp, init_p: f32, last_hidden: bool) -> Result<Self, NnError> {
-        spec.check()?;
-        if !(init_p > 0.0 && init_p < 1.0) {
-            return Err(NnError::Invalid { field: "concrete.init_p", value: init_p.to_string(), allowed: "(0, 1)" });
-        }
+        spec.validate()?;
+        require(init_p > 0.0 && init_p < 1.0, "concrete.init_p", init_p, "in (0, 1)")?;
         let n_hidden = net.layers.len() - 1;
         let layers: Vec<usize> = (0..n_hidden).filter(|&l| l + 1 < n_hidden || last_hidden).collect();
         let p = f64::from(init_p);

@@ -3,9 +3,9 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::NnError;
 use crate::matrix::Matrix;
 use crate::mlp::Mlp;
+use coadapt_params::{Check, Invalid, require};
 
 /// Monte-Carlo dropout (inverted: kept units are scaled by `1/(1-p)`, so test mode = no mask).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -16,14 +16,10 @@ pub struct DropoutSpec {
     pub last_hidden: bool,
 }
 
-impl DropoutSpec {
+impl Check for DropoutSpec {
     /// Checks that `p` is in `[0, 1)`.
-    pub fn check(&self) -> Result<(), NnError> {
-        if (0.0..1.0).contains(&self.p) {
-            Ok(())
-        } else {
-            Err(NnError::Invalid { field: "dropout.p", value: self.p.to_string(), allowed: "[0, 1)" })
-        }
+    fn validate(&self) -> Result<(), Invalid> {
+        require((0.0..1.0).contains(&self.p), "dropout.p", self.p, "in [0, 1)")
     }
 }
 
@@ -96,7 +92,7 @@ impl DropoutMasks {
     /// next to the matmuls). With `p = 0` every mask is exactly 1 and `rng` is not used.
     ///
     /// # Panics
-    /// If `spec.check()` fails or `groups == 0` (validate configs on load).
+    /// If `spec.validate()` fails or `groups == 0` (validate configs on load).
     pub fn sample(spec: &DropoutSpec, net: &Mlp, groups: usize, rng: &mut impl Rng) -> Self {
         Self::sample_rates(&DropoutRates::Uniform(*spec), net, groups, rng)
     }

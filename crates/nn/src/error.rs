@@ -1,5 +1,6 @@
 //! The one error type of the crate.
 
+use coadapt_params::Invalid;
 use std::path::PathBuf;
 
 /// Everything that can go wrong when loading, saving or configuring networks.
@@ -49,13 +50,6 @@ pub enum NnError {
         name: String,
     },
     /// A parameter is outside its allowed range.
-    #[error("invalid `{field}` = {value}: must be in {allowed}")]
-    Invalid {
-        /// Field name, e.g. `dropout.p`.
-        field: &'static str,
-        /// Value given, printed.
-        value: String,
-        /// Allowed range, in words.
-        allowed: &'static str,
-    },
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
 }

@@ -20,6 +20,7 @@ use crate::gemm::{Prepared, View, matmul_at};
 use crate::io::{NamedTensor, TensorMap, join_key, layer_name, lookup};
 use crate::matrix::Matrix;
 use crate::precision::Precision;
+use coadapt_params::{Check, Invalid, at_least, require};
 
 /// Rows per block in [`Mlp::predict`]: big enough for efficient matmuls, small enough that a
 /// block's activations stay in L2 cache.
@@ -49,26 +50,16 @@ impl MlpSpec {
     pub fn rlkit(input: usize, hidden: Vec<usize>, output: usize) -> Self {
         Self { input, hidden, output, hidden_bias: 0.1, last_init: 3e-3 }
     }
+}
 
+impl Check for MlpSpec {
     /// Checks that every width is positive and the init values are finite, `last_init >= 0`.
-    pub fn check(&self) -> Result<(), NnError> {
-        let invalid = |field, value: String, allowed| Err(NnError::Invalid { field, value, allowed });
-        if self.input == 0 {
-            return invalid("mlp.input", self.input.to_string(), ">= 1");
-        }
-        if self.output == 0 {
-            return invalid("mlp.output", self.output.to_string(), ">= 1");
-        }
-        if self.hidden.contains(&0) {
-            return invalid("mlp.hidden", format!("{:?}", self.hidden), "widths >= 1");
-        }
-        if !self.hidden_bias.is_finite() {
-            return invalid("mlp.hidden_bias", self.hidden_bias.to_string(), "finite values");
-        }
-        if !(self.last_init.is_finite() && self.last_init >= 0.0) {
-            return invalid("mlp.last_init", self.last_init.to_string(), "[0, inf)");
-        }
-        Ok(())
+    fn validate(&self) -> Result<(), Invalid> {
+        at_least("mlp.input", self.input, 1)?;
+        at_least("mlp.output", self.output, 1)?;
+        require(!self.hidden.contains(&0), "mlp.hidden", format!("{:?}", self.hidden), "widths of at least 1")?;
+        require(self.hidden_bias.is_finite(), "mlp.hidden_bias", self.hidden_bias, "finite")?;
+        require(self.last_init.is_finite() && self.last_init >= 0.0, "mlp.last_init", self.last_init, "in [0, inf)")
     }
 }
 

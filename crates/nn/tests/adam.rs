@@ -126,7 +126,7 @@ fn adam_load_rejects_bad_step_words_and_wrong_shapes_without_changing_state() {
     let mut bad_step = good.clone();
     bad_step.insert("opt.step".into(), (vec![2], vec![0.0, -3.5]));
     let mut target = Adam::new(&net, 1e-3);
-    assert!(matches!(target.load_named("opt", &bad_step), Err(NnError::Invalid { field: "adam.step", .. })));
+    assert!(matches!(target.load_named("opt", &bad_step), Err(NnError::Invalid(e)) if e.field == "adam.step"));
 
     let mut bad_shape = good.clone();
     bad_shape.insert("opt.exp_avg_sq.fc0.weight".into(), (vec![2, 3], vec![0.5; 6]));

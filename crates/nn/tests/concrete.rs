@@ -298,7 +298,7 @@ fn logits_and_their_optimiser_round_trip_through_safetensors() {
 fn invalid_settings_name_the_field() {
     let net = small_net(3, &[6], 1, 10);
     let field = |spec: ConcreteSpec, p: f32| match ConcreteDropout::new(spec, &net, p, true) {
-        Err(coadapt_nn::NnError::Invalid { field, .. }) => field,
+        Err(coadapt_nn::NnError::Invalid(invalid)) => invalid.field,
         other => panic!("expected an error, got {other:?}"),
     };
     let d = ConcreteSpec::default();

@@ -3,7 +3,8 @@
 
 mod common;
 
-use coadapt_nn::{DropoutMasks, DropoutRates, DropoutSpec, Matrix, Mlp, MlpSpec, NnError, Tape};
+use coadapt_nn::{DropoutMasks, DropoutRates, DropoutSpec, Matrix, Mlp, MlpSpec, Tape};
+use coadapt_params::Check;
 use common::*;
 
 fn net() -> Mlp {
@@ -101,8 +102,8 @@ fn same_seed_gives_the_same_masks_and_resample_reuses_them() {
 #[test]
 fn spec_check_rejects_p_outside_unit_interval() {
     for p in [1.0, 1.5, -0.1, f32::NAN] {
-        let err = DropoutSpec { p, last_hidden: true }.check();
-        assert!(matches!(err, Err(NnError::Invalid { field: "dropout.p", .. })), "p = {p}");
+        let err = DropoutSpec { p, last_hidden: true }.check().expect_err("p outside [0, 1)");
+        assert_eq!(err.field, "dropout.p", "p = {p}");
     }
     assert!(DropoutSpec { p: 0.99, last_hidden: false }.check().is_ok());
 }

@@ -2,7 +2,8 @@
 
 mod common;
 
-use coadapt_nn::{Mlp, MlpSpec, NnError};
+use coadapt_nn::{Mlp, MlpSpec};
+use coadapt_params::Check;
 use common::*;
 
 /// Checks that `values` look uniform in `±bound`: inside it, reaching near it, mean ~0 and
@@ -54,11 +55,8 @@ fn same_seed_gives_the_same_net_and_another_seed_does_not() {
 #[test]
 fn spec_check_names_the_bad_field() {
     let ok = MlpSpec::rlkit(3, vec![4], 1);
-    assert!(ok.check().is_ok());
-    let field = |s: MlpSpec| match s.check() {
-        Err(NnError::Invalid { field, .. }) => field,
-        other => panic!("expected Invalid, got {other:?}"),
-    };
+    assert!(ok.validate().is_ok());
+    let field = |s: MlpSpec| s.check().expect_err("expected Invalid").field;
     assert_eq!(field(MlpSpec { input: 0, ..ok.clone() }), "mlp.input");
     assert_eq!(field(MlpSpec { output: 0, ..ok.clone() }), "mlp.output");
     assert_eq!(field(MlpSpec { hidden: vec![4, 0], ..ok.clone() }), "mlp.hidden");

@@ -1,11 +1,12 @@
 //! The run API: `coadapt.run` and `coadapt.resume` drive the CLI's loop (`coadapt::run`)
-//! with the GIL released; Ctrl-C checkpoints first, as in the CLI.
+//! with the GIL released; Ctrl-C (and SIGTERM, through `coadapt.run`) checkpoints first, as in
+//! the CLI, and a finished run writes its HTML report as the CLI does.
 
 use crate::errors::run_error;
+use coadapt::progress::{Display, RunProgress};
 use coadapt::session::{self, Session};
-use coadapt::{Config, DesignRecord, Observer, RunError};
-use indicatif::{ProgressBar, ProgressStyle};
-use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
+use coadapt::{Config, RunError};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeWarning, PyValueError};
 use pyo3::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -13,23 +14,23 @@ use std::path::{Path, PathBuf};
 /// returns the run directory. `seed` overrides the config's seed; `out` defaults to
 /// `runs/<config>-seed<seed>`.
 #[pyfunction]
-#[pyo3(signature = (config = "cpu", seed = None, out = None, progress = true))]
-pub fn run(py: Python<'_>, config: &str, seed: Option<u64>, out: Option<PathBuf>, progress: bool) -> PyResult<PathBuf> {
+#[pyo3(signature = (config = "cpu", seed = None, out = None, progress = true, report = true))]
+pub fn run(py: Python<'_>, config: &str, seed: Option<u64>, out: Option<PathBuf>, progress: bool, report: bool) -> PyResult<PathBuf> {
     let mut cfg = Config::load(config).map_err(|e| PyValueError::new_err(e.to_string()))?;
     if let Some(seed) = seed {
         cfg.seed = seed;
     }
     let out = out.unwrap_or_else(|| default_out(config, cfg.seed));
     let session = session::start(cfg, &out).map_err(run_error)?;
-    drive(py, session, progress)
+    drive(py, session, progress, report)
 }
 
 /// Continues the unfinished run in `run_dir` from its newest checkpoint, with its own config.
 #[pyfunction]
-#[pyo3(signature = (run_dir, progress = true))]
-pub fn resume(py: Python<'_>, run_dir: PathBuf, progress: bool) -> PyResult<PathBuf> {
+#[pyo3(signature = (run_dir, progress = true, report = true))]
+pub fn resume(py: Python<'_>, run_dir: PathBuf, progress: bool, report: bool) -> PyResult<PathBuf> {
     let session = session::resume(&run_dir, None, false).map_err(run_error)?;
-    drive(py, session, progress)
+    drive(py, session, progress, report)
 }
 
 /// The resolved config of the run in `run_dir` (its `config.toml`), as JSON.
@@ -45,62 +46,41 @@ fn default_out(config: &str, seed: u64) -> PathBuf {
     PathBuf::from("runs").join(format!("{name}-seed{seed}"))
 }
 
-/// Runs the session to its end without the GIL. A signal that Python turns into an exception
-/// (Ctrl-C: `KeyboardInterrupt`) stops the loop at the end of the episode, after a checkpoint,
-/// and is raised with the way to continue.
-fn drive(py: Python<'_>, session: Session, progress: bool) -> PyResult<PathBuf> {
-    let mut observer = Progress::new(&session, progress);
+/// Runs the session to its end without the GIL, then (with `report`) writes its HTML report
+/// to `RUN/report/`; a report that fails is a warning, since the run's results are complete.
+/// A signal that Python turns into an exception (Ctrl-C: `KeyboardInterrupt`; SIGTERM:
+/// `SystemExit`, see `coadapt.run`) stops the loop at the end of the episode, after a
+/// checkpoint, and is raised; the way to continue is in a `KeyboardInterrupt`'s message, and
+/// printed to stderr for any other exception.
+fn drive(py: Python<'_>, session: Session, progress: bool, report: bool) -> PyResult<PathBuf> {
+    let mut interrupt: Option<PyErr> = None;
+    let display = if progress { Display::Bar } else { Display::Hidden };
+    let mut observer = RunProgress::new(&session, display, || {
+        if let Err(err) = Python::attach(|py| py.check_signals()) {
+            interrupt = Some(err);
+        }
+        interrupt.is_some()
+    });
     let Session { cfg, mut dir, state } = session;
     let result = py.detach(|| coadapt::run(&cfg, &mut dir, state, &mut observer));
-    observer.bar.finish();
-    match (result, observer.interrupt) {
-        (Err(RunError::Interrupted { dir }), Some(err)) if err.is_instance_of::<PyKeyboardInterrupt>(py) => {
-            Err(PyKeyboardInterrupt::new_err(format!("stopped after a checkpoint; continue with coadapt.resume('{}')", dir.display())))
+    observer.finish();
+    drop(observer);
+    match (result, interrupt) {
+        (Err(RunError::Interrupted { dir }), Some(err)) => {
+            let hint = format!("stopped after a checkpoint; continue with coadapt.resume('{}')", dir.display());
+            if err.is_instance_of::<PyKeyboardInterrupt>(py) {
+                return Err(PyKeyboardInterrupt::new_err(hint));
+            }
+            eprintln!("{hint}");
+            Err(err)
         }
-        (Err(RunError::Interrupted { .. }), Some(err)) => Err(err),
+        (Ok(_), _) if report => {
+            if let Err(e) = py.detach(|| coadapt_report::generate_for_run(dir.root())) {
+                let warning = py.get_type::<PyRuntimeWarning>();
+                PyErr::warn(py, &warning, &std::ffi::CString::new(format!("the run finished, but its report failed: {e}"))?, 1)?;
+            }
+            Ok(dir.root().to_path_buf())
+        }
         (result, _) => result.map(|_| dir.root().to_path_buf()).map_err(run_error),
-    }
-}
-
-/// A progress bar over all training episodes of the run (hidden without `progress`), and the
-/// check for Python signals after every episode.
-struct Progress {
-    bar: ProgressBar,
-    total_designs: usize,
-    /// The exception a signal handler raised; the loop then stops.
-    interrupt: Option<PyErr>,
-}
-
-impl Progress {
-    fn new(session: &Session, progress: bool) -> Self {
-        let budget = &session.cfg.designs();
-        let total: usize = (0..budget.total).map(|i| budget.episodes_for(i)).sum();
-        let done: usize = session.state.history.iter().map(|r| r.returns.len()).sum();
-        let bar = if progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
-        bar.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} episodes, ETA {eta} | {msg}")
-                .expect("valid template")
-                .progress_chars("=> "),
-        );
-        bar.set_position(done as u64);
-        Self { bar, total_designs: budget.total, interrupt: None }
-    }
-}
-
-impl Observer for Progress {
-    fn design_started(&mut self, record: &DesignRecord, _episodes: usize, _episode: usize) {
-        self.bar.set_prefix(format!("design {}/{} ({})", record.index + 1, self.total_designs, record.kind.as_str()));
-    }
-
-    fn episode_finished(&mut self, _design: usize, _episode: usize, eval_return: f32) {
-        self.bar.inc(1);
-        self.bar.set_message(format!("eval return {eval_return:.1}"));
-    }
-
-    fn stop_requested(&mut self) -> bool {
-        if let Err(err) = Python::attach(|py| py.check_signals()) {
-            self.interrupt = Some(err);
-        }
-        self.interrupt.is_some()
     }
 }

@@ -106,6 +106,12 @@ pub struct Report {
     pub figures: usize,
 }
 
+/// The report of one finished run in `RUN/report/`, with the default options: what `coadapt
+/// run` and `coadapt.run` write at the end of a run.
+pub fn generate_for_run(run_dir: &Path) -> Result<Report, ReportError> {
+    generate(&[run_dir.to_path_buf()], &run_dir.join("report"), &ReportOptions::default())
+}
+
 /// Reads every run below `inputs` (run directories, or folders with run directories up to two
 /// levels down) and writes the report into `out`.
 pub fn generate(inputs: &[PathBuf], out: &Path, opts: &ReportOptions) -> Result<Report, ReportError> {

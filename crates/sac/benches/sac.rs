@@ -7,6 +7,7 @@
 //! `update/one-thread` inside a 1-thread pool (no parallelism: the cost of the work alone).
 
 use coadapt_nn::{Matrix, Precision};
+use coadapt_params::Check;
 use coadapt_sac::{Batch, Dims, ReplayBuffers, ReplayParams, Sac, SacParams, Transition};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};

@@ -5,8 +5,8 @@ use coadapt_nn::{Adam, Grads, Mlp, MlpSpec, NamedTensor, Precision, TensorMap};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::params::require;
 use crate::{SacError, SacParams};
+use coadapt_params::{Check, Invalid, require};
 
 /// How a target net follows its critic.
 ///
@@ -27,19 +27,21 @@ pub enum TargetUpdate {
 }
 
 impl TargetUpdate {
-    pub(crate) fn check(&self) -> Result<(), SacError> {
-        match *self {
-            Self::Soft { tau } => require(tau > 0.0 && tau <= 1.0, "target_update.soft.tau", tau, "in (0, 1]"),
-            Self::Hard { every } => require(every >= 1, "target_update.hard.every", every, "at least 1"),
-        }
-    }
-
     /// Moves `target` toward `net` after update number `step` (1-based).
     pub(crate) fn apply(&self, net: &Mlp, target: &mut Mlp, step: u64) {
         match *self {
             Self::Soft { tau } => target.soft_update_from(net, tau),
             Self::Hard { every } if step.is_multiple_of(every) => target.copy_from(net),
             Self::Hard { .. } => {}
+        }
+    }
+}
+
+impl Check for TargetUpdate {
+    fn validate(&self) -> Result<(), Invalid> {
+        match *self {
+            Self::Soft { tau } => require(tau > 0.0 && tau <= 1.0, "target_update.soft.tau", tau, "in (0, 1]"),
+            Self::Hard { every } => require(every >= 1, "target_update.hard.every", every, "at least 1"),
         }
     }
 }

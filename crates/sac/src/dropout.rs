@@ -7,8 +7,7 @@ use coadapt_nn::{DropoutMasks, DropoutSpec, Mlp};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::SacError;
-use crate::params::require;
+use coadapt_params::{Check, Invalid, require};
 
 /// How a critic pass outside its own loss sees the dropout.
 ///
@@ -39,7 +38,7 @@ impl Passes {
         }
     }
 
-    fn check(&self, field: &'static str) -> Result<(), SacError> {
+    fn validate(&self, field: &str) -> Result<(), Invalid> {
         match *self {
             Self::TestMode => Ok(()),
             Self::Mc { passes } => require(passes >= 1, field, passes, "at least 1"),
@@ -108,17 +107,19 @@ impl Default for CriticDropout {
 }
 
 impl CriticDropout {
-    /// Checks every field; the error names the field (`dropout.p`, …).
-    pub fn check(&self) -> Result<(), SacError> {
-        require((0.0..1.0).contains(&self.p), "dropout.p", self.p, "in [0, 1)")?;
-        require(self.loss_passes >= 1, "dropout.loss_passes", self.loss_passes, "at least 1")?;
-        self.targets.check("dropout.targets.mc.passes")?;
-        self.policy.check("dropout.policy.mc.passes")
-    }
-
     /// The dropout of every stochastic pass through Q1 and Q2.
     pub fn spec(&self) -> DropoutSpec {
         DropoutSpec { p: self.p, last_hidden: self.last_hidden_dropout }
+    }
+}
+
+impl Check for CriticDropout {
+    /// Checks every field; the error names the field (`dropout.p`, …).
+    fn validate(&self) -> Result<(), Invalid> {
+        require((0.0..1.0).contains(&self.p), "dropout.p", self.p, "in [0, 1)")?;
+        require(self.loss_passes >= 1, "dropout.loss_passes", self.loss_passes, "at least 1")?;
+        self.targets.validate("dropout.targets.mc.passes")?;
+        self.policy.validate("dropout.policy.mc.passes")
     }
 }
 

@@ -14,9 +14,9 @@ use serde::{Deserialize, Serialize};
 use crate::buffer::Batch;
 use crate::critic::{Critic, q_spec};
 use crate::loss::{critic_loss, q_input, soft_targets};
-use crate::params::{Valid, require};
 use crate::policy::{Policy, PolicySample, fill_normal};
 use crate::{SacError, SacParams};
+use coadapt_params::{Check, Invalid, Valid, require};
 
 /// Ensemble settings; widths, init, learning rate, clamp, γ, α and τ are SAC's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -62,9 +62,9 @@ impl Default for EnsembleParams {
     }
 }
 
-impl EnsembleParams {
+impl Check for EnsembleParams {
     /// Checks every field.
-    pub fn check(self) -> Result<Valid<Self>, SacError> {
+    fn validate(&self) -> Result<(), Invalid> {
         require(self.members >= 1, "members", self.members, "at least 1")?;
         match self.policy_critic {
             PolicyCritic::Member(k) => require(k < self.members, "policy_critic.member", k, "below members (0-based)")?,
@@ -75,7 +75,7 @@ impl EnsembleParams {
                 "a member ({ member = k }) with role = \"replace\": the ensemble stands in for SAC's twin Q",
             )?,
         }
-        Ok(Valid::checked(self))
+        Ok(())
     }
 }
 

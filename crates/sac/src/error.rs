@@ -1,20 +1,14 @@
 //! The one error type of the crate.
 
 use coadapt_nn::NnError;
+use coadapt_params::Invalid;
 
 /// Everything that can go wrong in the replay buffers, the SAC settings and SAC checkpoints.
 #[derive(Debug, thiserror::Error)]
 pub enum SacError {
     /// A setting is outside its allowed range.
-    #[error("invalid `{field}` = {value}: must be {allowed}")]
-    Invalid {
-        /// Field name, e.g. `tau` or `hidden`.
-        field: &'static str,
-        /// The value given, printed.
-        value: String,
-        /// The allowed range, in words.
-        allowed: &'static str,
-    },
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
     /// A slice handed in has the wrong length for the buffer's dimensions.
     #[error("{what} has {found} values, expected {expected}")]
     Length {

@@ -79,6 +79,19 @@ pub fn policy_loss(
     sum / n as f32
 }
 
+/// Policy loss `mean(α · log π(ã|s) − Q(s, ã))` of one critic and its gradients d/dQ and
+/// d/d log π (the ensemble's policy reads one member: min(Q, Q) without its second pass).
+pub fn policy_loss_one_critic(log_prob: &[f32], q: &Matrix, alpha: f32, grad_q: &mut Matrix, grad_log_prob: &mut Vec<f32>) -> f32 {
+    let n = log_prob.len();
+    assert!(q.len() == n, "policy_loss_one_critic: one value per row");
+    grad_q.resize(q.rows, q.cols);
+    grad_q.data.fill(-1.0 / n as f32);
+    grad_log_prob.clear();
+    grad_log_prob.resize(n, alpha / n as f32);
+    let sum: f32 = log_prob.iter().zip(&q.data).fold(0.0, |sum, (&lp, &v)| sum + (alpha * lp - v));
+    sum / n as f32
+}
+
 /// Rows `obs ++ actions`: the input of a Q network.
 pub fn q_input(obs: &Matrix, actions: &Matrix, out: &mut Matrix) {
     assert_eq!(obs.rows, actions.rows, "q_input: one action per observation");
@@ -91,13 +104,18 @@ pub fn q_input(obs: &Matrix, actions: &Matrix, out: &mut Matrix) {
     }
 }
 
-/// d loss / d action from the Q nets' input gradients (`rows × (obs + act)`): the sum of their
-/// action columns, into `out` (`rows × act`).
-pub fn action_grads(grad_inputs: [&Matrix; 2], obs_dim: usize, out: &mut Matrix) {
-    let [a, b] = grad_inputs;
-    let act = a.cols - obs_dim;
-    out.resize(a.rows, act);
-    for ((dst, ga), gb) in out.data.chunks_exact_mut(act).zip(a.data.chunks_exact(a.cols)).zip(b.data.chunks_exact(b.cols)) {
-        dst.iter_mut().zip(&ga[obs_dim..]).zip(&gb[obs_dim..]).for_each(|((d, x), y)| *d = x + y);
+/// d loss / d action from the Q nets' input gradients (`rows × (obs + act)`, at least one):
+/// the sum of their action columns, into `out` (`rows × act`).
+pub fn action_grads(grad_inputs: &[&Matrix], obs_dim: usize, out: &mut Matrix) {
+    let (first, rest) = grad_inputs.split_first().expect("action_grads: at least one critic");
+    let act = first.cols - obs_dim;
+    out.resize(first.rows, act);
+    for (dst, g) in out.data.chunks_exact_mut(act).zip(first.data.chunks_exact(first.cols)) {
+        dst.copy_from_slice(&g[obs_dim..]);
+    }
+    for m in rest {
+        for (dst, g) in out.data.chunks_exact_mut(act).zip(m.data.chunks_exact(m.cols)) {
+            dst.iter_mut().zip(&g[obs_dim..]).for_each(|(d, x)| *d += x);
+        }
     }
 }

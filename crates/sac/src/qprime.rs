@@ -13,8 +13,8 @@
 //! and the design search) draws Bernoulli masks with the learned rates ([`QPrimeCritic::dropout`]).
 
 use coadapt_nn::{
-    ConcreteDropout, ConcreteSpec, DropoutMasks, DropoutRates, DropoutSpec, FlatAdam, Grads, Matrix, Mlp, NamedTensor, NnError,
-    RelaxedMasks, Tape, TensorMap,
+    ConcreteDropout, ConcreteSpec, DropoutMasks, DropoutRates, DropoutSpec, FlatAdam, Grads, Matrix, Mlp, NamedTensor, RelaxedMasks,
+    TensorMap,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -22,10 +22,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::buffer::Batch;
 use crate::critic::{Critic, TargetUpdate, q_spec};
-use crate::loss::{critic_loss, q_input, soft_targets};
-use crate::params::{Valid, require};
+use crate::loss::{q_input, soft_targets};
+use crate::mc::{LossScratch, PassScratch, Redrawn, Relaxed, loss_passes, mean_prediction};
 use crate::policy::{Policy, PolicySample, fill_normal};
 use crate::{SacError, SacParams};
+use coadapt_params::{Check, Invalid, Valid, require};
 
 /// Q′ settings. Its widths, init, learning rate, gradient clamp, discount, reward scale and α
 /// are SAC's ([`SacParams`]), so Q′ regresses to the same soft Bellman target as Q_pop.
@@ -67,30 +68,24 @@ impl Default for QPrimeParams {
 }
 
 impl QPrimeParams {
-    /// Checks every field; the error names the first field out of range.
-    pub fn check(self) -> Result<Valid<Self>, SacError> {
-        require((0.0..1.0).contains(&self.p), "p", self.p, "in [0, 1)")?;
-        require(self.loss_passes >= 1, "loss_passes", self.loss_passes, "at least 1")?;
-        require(self.target_passes >= 1, "target_passes", self.target_passes, "at least 1")?;
-        self.target_update.check()?;
-        if let Some(spec) = &self.concrete {
-            require(self.p > 0.0, "p", self.p, "in (0, 1) with concrete dropout (the initial rate)")?;
-            spec.check().map_err(nn_invalid)?;
-        }
-        Ok(Valid::checked(self))
-    }
-
     /// The dropout of every Q′ pass.
     pub fn dropout(&self) -> DropoutSpec {
         DropoutSpec { p: self.p, last_hidden: self.last_hidden_dropout }
     }
 }
 
-/// An nn setting error as the crate's, keeping the field name.
-fn nn_invalid(e: NnError) -> SacError {
-    match e {
-        NnError::Invalid { field, value, allowed } => SacError::Invalid { field, value, allowed },
-        other => SacError::Nn(other),
+impl Check for QPrimeParams {
+    /// Checks every field; the error names the first field out of range.
+    fn validate(&self) -> Result<(), Invalid> {
+        require((0.0..1.0).contains(&self.p), "p", self.p, "in [0, 1)")?;
+        require(self.loss_passes >= 1, "loss_passes", self.loss_passes, "at least 1")?;
+        require(self.target_passes >= 1, "target_passes", self.target_passes, "at least 1")?;
+        self.target_update.validate()?;
+        if let Some(spec) = &self.concrete {
+            require(self.p > 0.0, "p", self.p, "in (0, 1) with concrete dropout (the initial rate)")?;
+            spec.validate()?;
+        }
+        Ok(())
     }
 }
 
@@ -123,12 +118,10 @@ struct Workspace {
     q_in: Matrix,
     q_in_next: Matrix,
     masks: Option<DropoutMasks>,
-    target_out: Matrix,
-    target_scratch: Tape,
-    next_value: Vec<f32>,
+    target_scratch: PassScratch,
+    next_value: Matrix,
     targets: Vec<f32>,
-    tape: Tape,
-    grad_q: Matrix,
+    loss: LossScratch,
     grads: Option<Grads>,
 }
 
@@ -227,19 +220,12 @@ impl QPrimeCritic {
         // Allocated from a fixed stream, so that `rng` sees the same draws on the first update
         // of a fresh or a just-loaded Q′ (exact resume); every pass redraws the masks from `rng`.
         let masks = ws.masks.get_or_insert_with(|| DropoutMasks::sample_rates(rates, net, rows, &mut ChaCha8Rng::seed_from_u64(0)));
-        ws.next_value.clear();
-        ws.next_value.resize(rows, 0.0);
-        for _ in 0..p.target_passes {
-            masks.resample_rates(rates, target, rows, rng);
-            target.predict(&ws.q_in_next, Some(&*masks), &mut ws.target_out, &mut ws.target_scratch);
-            ws.next_value.iter_mut().zip(&ws.target_out.data).for_each(|(v, q)| *v += q);
-        }
-        let t = p.target_passes as f32;
-        ws.next_value.iter_mut().for_each(|v| *v /= t);
+        let mut bernoulli = Redrawn { masks, rates, rng };
+        mean_prediction(target, &ws.q_in_next, p.target_passes, &mut bernoulli, &mut ws.next_value, &mut ws.target_scratch);
         soft_targets(
             &batch.rewards,
             &batch.terminals,
-            &ws.next_value,
+            &ws.next_value.data,
             &ws.pi_next.log_prob,
             sac.discount,
             sac.alpha,
@@ -249,39 +235,22 @@ impl QPrimeCritic {
 
         let grads = ws.grads.get_or_insert_with(|| Grads::zeros_like(net));
         grads.zero();
-        if let Some(c) = concrete.as_deref_mut() {
-            c.grad_logits.fill(0.0);
-        }
-        let u = p.loss_passes as f32;
-        let mut loss = 0.0;
-        for _ in 0..p.loss_passes {
-            let q = match concrete.as_deref_mut() {
-                Some(c) => {
-                    c.dropout.sample(net, rows, rng, &mut c.masks);
-                    c.dropout.forward(net, &ws.q_in, &c.masks, &mut ws.tape)
-                }
-                None => {
-                    masks.resample_rates(rates, net, rows, rng);
-                    net.forward(&ws.q_in, Some(&*masks), &mut ws.tape)
-                }
-            };
-            loss += critic_loss(q, &ws.targets, &mut ws.grad_q);
-            ws.grad_q.data.iter_mut().for_each(|g| *g /= u);
-            match concrete.as_deref_mut() {
-                Some(c) => {
-                    let Concrete { dropout, masks, grad_logits, .. } = c;
-                    dropout.backward(net, &ws.tape, masks, &ws.grad_q, grads, grad_logits);
-                }
-                None => net.backward(&ws.tape, &ws.grad_q, grads, None),
+        let (x, targets, u) = (&ws.q_in, &ws.targets, p.loss_passes);
+        let (loss, _) = match concrete.as_deref_mut() {
+            Some(Concrete { dropout, masks, grad_logits, .. }) => {
+                grad_logits.fill(0.0);
+                let mut relaxed = Relaxed { dropout, masks, grad_logits, rng: bernoulli.rng };
+                loss_passes(net, x, targets, u, &mut relaxed, &mut ws.loss, grads)
             }
-        }
+            None => loss_passes(net, x, targets, u, &mut bernoulli, &mut ws.loss, grads),
+        };
         if let Some(c) = concrete {
             c.dropout.regularizer(net, grads, &mut c.grad_logits);
             c.step(sac.grad_clamp);
             c.dropout.write_rates(&mut self.rates);
         }
         self.critic.step(grads, sac.grad_clamp, p.target_update);
-        loss / u
+        loss
     }
 
     /// Every network and optimiser tensor, for checkpoints.

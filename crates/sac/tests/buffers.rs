@@ -1,5 +1,6 @@
 //! Replay buffers: observation rebuild, memory per transition, sampling, serialisation.
 
+use coadapt_params::Check;
 use coadapt_sac::{Batch, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams, SacError, StartStates, Transition};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -178,12 +179,8 @@ fn individual_batch_is_26_population_then_230_individual_rows() {
 #[test]
 fn replay_params_errors_name_the_field() {
     let bad = ReplayParams { pop_batch: 0, ..Default::default() };
-    match bad.check() {
-        Err(SacError::Invalid { field, allowed, .. }) => {
-            assert_eq!((field, allowed), ("pop_batch", ">= 1"))
-        }
-        other => panic!("expected an Invalid error, got {other:?}"),
-    }
+    let err = bad.check().expect_err("pop_batch = 0");
+    assert_eq!((err.field.as_str(), err.allowed.as_str()), ("pop_batch", "must be >= 1"));
     let parsed: ReplayParams = serde_json::from_str(r#"{"pop_batch": 128}"#).unwrap();
     assert_eq!(parsed, ReplayParams { pop_batch: 128, ..Default::default() });
     assert!(serde_json::from_str::<ReplayParams>(r#"{"pop_bach": 128}"#).is_err(), "unknown keys are rejected");

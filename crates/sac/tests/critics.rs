@@ -4,20 +4,21 @@
 mod common;
 
 use coadapt_nn::{ConcreteSpec, DropoutRates, from_safetensors_bytes, to_safetensors_bytes};
-use coadapt_sac::{Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacError, SacParams, TargetUpdate};
+use coadapt_params::Check;
+use coadapt_sac::{Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacParams, TargetUpdate};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 const OBS: usize = 7;
 const ACT: usize = 2;
 
-fn sac() -> coadapt_sac::Valid<SacParams> {
+fn sac() -> coadapt_params::Valid<SacParams> {
     SacParams { q_hidden: vec![32, 32], q_lr: 1e-3, ..SacParams::default() }.check().unwrap()
 }
 
 /// [`sac`] with γ = 0: the target is the reward, fixed, so the loss on a fixed batch must fall
 /// (a bootstrapped target moves as the critic learns).
-fn myopic() -> coadapt_sac::Valid<SacParams> {
+fn myopic() -> coadapt_params::Valid<SacParams> {
     SacParams { discount: 0.0, ..sac().into_inner() }.check().unwrap()
 }
 
@@ -54,7 +55,7 @@ fn q_prime_training_reduces_its_loss_on_a_fixed_batch() {
 }
 
 /// Q′ with concrete dropout from p = 0.2 on both hidden layers of [`sac`]'s Q nets.
-fn concrete_params() -> coadapt_sac::Valid<QPrimeParams> {
+fn concrete_params() -> coadapt_params::Valid<QPrimeParams> {
     QPrimeParams { p: 0.2, loss_passes: 2, target_passes: 2, concrete: Some(ConcreteSpec::default()), ..QPrimeParams::default() }
         .check()
         .unwrap()
@@ -182,10 +183,7 @@ fn concrete_checkpoints_round_trip_exactly() {
 
 #[test]
 fn invalid_settings_name_the_field() {
-    let err = |p: QPrimeParams| match p.check() {
-        Err(SacError::Invalid { field, .. }) => field,
-        other => panic!("expected an error, got {other:?}"),
-    };
+    let err = |p: QPrimeParams| p.check().expect_err("an invalid field").field;
     assert_eq!(err(QPrimeParams { p: 1.0, ..QPrimeParams::default() }), "p");
     assert_eq!(err(QPrimeParams { p: -0.1, ..QPrimeParams::default() }), "p");
     assert_eq!(err(QPrimeParams { loss_passes: 0, ..QPrimeParams::default() }), "loss_passes");
@@ -196,11 +194,12 @@ fn invalid_settings_name_the_field() {
     assert_eq!(err(QPrimeParams { p: 0.0, ..concrete(ConcreteSpec::default()) }), "p");
     assert_eq!(err(concrete(ConcreteSpec { temperature: -0.1, ..ConcreteSpec::default() })), "concrete.temperature");
     assert_eq!(err(concrete(ConcreteSpec { dropout_regularizer: -1.0, ..ConcreteSpec::default() })), "concrete.dropout_regularizer");
-    assert!(matches!(EnsembleParams { members: 0, ..EnsembleParams::default() }.check(), Err(SacError::Invalid { field: "members", .. })));
-    assert!(matches!(
-        EnsembleParams { members: 3, policy_critic: coadapt_sac::PolicyCritic::Member(3), ..EnsembleParams::default() }.check(),
-        Err(SacError::Invalid { field: "policy_critic.member", .. })
-    ));
+    let field = |p: EnsembleParams| p.check().expect_err("an invalid field").field;
+    assert_eq!(field(EnsembleParams { members: 0, ..EnsembleParams::default() }), "members");
+    assert_eq!(
+        field(EnsembleParams { members: 3, policy_critic: coadapt_sac::PolicyCritic::Member(3), ..EnsembleParams::default() }),
+        "policy_critic.member"
+    );
 }
 
 /// The tensor `name` of a critic's checkpoint.
@@ -243,7 +242,7 @@ fn the_ensembles_role_says_who_reads_it() {
         build(EnsembleParams { role: EnsembleRole::Beside, policy_critic: PolicyCritic::TwinQ, ..EnsembleParams::default() }, &mut rng);
     assert!(beside.individual_critic().is_none() && beside.policy_critic().is_none(), "nothing reads it but σ");
     let err = EnsembleParams { policy_critic: PolicyCritic::TwinQ, ..EnsembleParams::default() }.check().unwrap_err();
-    assert!(matches!(err, SacError::Invalid { field: "policy_critic", .. }), "{err}");
+    assert_eq!(err.field, "policy_critic", "{err}");
 }
 
 /// Regression (issue 10 §6): after a rollback, concrete Q′'s dropout-logit optimiser kept its

@@ -10,6 +10,7 @@
 //! thread outside the pool goes through rayon's global injector queue, which allocates a block
 //! every 63 jobs.
 
+use coadapt_params::Check;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 

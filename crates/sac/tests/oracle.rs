@@ -9,6 +9,7 @@
 //! while coadapt-sac's closed form (−ε²/2 − log s) agrees with float64 to 6e-7. The float64
 //! oracle is the truth both are measured against.
 
+use coadapt_params::Check;
 use std::collections::BTreeMap;
 
 use candle_core::{DType, Device, Tensor, Var};

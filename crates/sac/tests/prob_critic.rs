@@ -2,6 +2,7 @@
 
 mod common;
 
+use coadapt_params::Check;
 use coadapt_sac::{Batch, CriticDropout, CriticMasks, Noise, Passes, PolicyReduce, Sac, SacParams, UMode};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -129,8 +130,9 @@ fn dropout_settings_are_checked() {
 }
 
 /// The ensemble's policy bootstraps from one critic: with Q2 an exact copy of Q1, SAC's
-/// min(Q1, Q2) ties everywhere and splits its gradient in halves, so reading Q1 in both arms
-/// is the same update bit for bit; another critic gives another policy.
+/// min(Q1, Q2) ties everywhere and splits its gradient in halves, so the one-critic loss on Q1
+/// (one pass, the whole gradient) is the same update bit for bit; another critic gives another
+/// policy.
 #[test]
 fn the_policy_can_bootstrap_from_another_critic() {
     let mut twin = new_sac(&params(None));

@@ -3,6 +3,7 @@
 mod common;
 
 use coadapt_nn::{Matrix, Precision, amx_available, from_safetensors_bytes, to_safetensors_bytes};
+use coadapt_params::Check;
 use coadapt_sac::{Batch, Dims, Policy, PolicySample, ReplayBuffers, ReplayParams, Sac, SacError, SacParams, Transition};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -196,10 +197,7 @@ fn settings_are_checked_field_by_field() {
         (SacParams { policy_hidden: vec![200, 0], ..Default::default() }, "policy_hidden"),
     ];
     for (params, expected) in cases {
-        match params.check() {
-            Err(SacError::Invalid { field, .. }) => assert_eq!(field, expected),
-            other => panic!("{expected}: expected an Invalid error, got {other:?}"),
-        }
+        assert_eq!(params.check().expect_err(expected).field, expected);
     }
     let parsed: SacParams = serde_json::from_str(r#"{"alpha": 0.2}"#).unwrap();
     assert_eq!(parsed, SacParams { alpha: 0.2, ..Default::default() });

@@ -12,7 +12,7 @@ mod ensemble;
 mod q_prime;
 
 use crate::RunError;
-use crate::config::ValidConfig;
+use crate::config::{Source, ValidConfig};
 use crate::losses::CriticLosses;
 use coadapt_design::{DeterministicQ, PolicyQ, PolicyQError, QPrime, SourceKind, StartStateVariance, Uncertainty};
 use coadapt_nn::{Mlp, NamedTensor, TensorMap};
@@ -135,14 +135,13 @@ impl PopCritics {
 /// extra critic that offers it (Q′ with T = `method.passes` dropout passes, the ensemble).
 pub fn uncertainty_source<'a>(cfg: &ValidConfig, pop: &'a Sac, critics: &'a PopCritics) -> Result<Box<dyn Uncertainty + 'a>, RunError> {
     let (policy, act) = (&pop.policy.net, pop.act_dim());
-    let source: Box<dyn Uncertainty + 'a> = match cfg.method().source {
-        SourceKind::DeterministicQ => Box::new(DeterministicQ::new(PolicyQ::new(policy, &pop.q1.net, act)?)),
-        SourceKind::ProbCritic => {
-            let d = pop.params().dropout.as_ref().expect("the config check makes prob-critic need [sac.dropout]");
-            Box::new(QPrime::new(policy, &pop.q1.net, act, d.spec(), cfg.method().passes)?)
-        }
-        SourceKind::StartStateVariance => Box::new(StartStateVariance::new(&pop.policy, &pop.q1.net, cfg.method().actions)?),
-        kind => critics.source(kind, pop, cfg.method().passes).expect("the config check makes a source need the section of its critic")?,
+    let source: Box<dyn Uncertainty + 'a> = match cfg.source() {
+        Source::DeterministicQ => Box::new(DeterministicQ::new(PolicyQ::new(policy, &pop.q1.net, act)?)),
+        Source::ProbCritic(d) => Box::new(QPrime::new(policy, &pop.q1.net, act, d.spec(), cfg.method().passes)?),
+        Source::StartStateVariance => Box::new(StartStateVariance::new(&pop.policy, &pop.q1.net, cfg.method().actions)?),
+        // PopCritics builds every critic whose section the config has, and the config check
+        // gives this source only where that section is.
+        &Source::ExtraCritic(kind) => critics.source(kind, pop, cfg.method().passes).expect("the critic of a checked source is trained")?,
     };
     Ok(source)
 }

@@ -3,6 +3,7 @@
 use super::{Run, Sweep, SweepError};
 use crate::config::{Config, ConfigError, merge};
 use coadapt_env::EnvKind;
+use coadapt_params::Invalid;
 use serde::Deserialize;
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -107,11 +108,8 @@ impl MethodSpec {
         let err = |source| SweepError::Method { method: self.name.clone(), source };
         for field in ["name", "seed"] {
             if let Some(value) = self.set.get(field).or(shared.get(field)) {
-                return Err(err(ConfigError::Range {
-                    field: format!("set.{field}"),
-                    value: value.to_string(),
-                    allowed: "set by the sweep (method name, seeds), not overridable".into(),
-                }));
+                let reason = "set by the sweep (method name, seeds), not overridable";
+                return Err(err(Invalid::because(format!("set.{field}"), value, reason).into()));
             }
         }
         let file = base.join(&self.config);
@@ -135,8 +133,8 @@ impl MethodSpec {
     }
 }
 
-fn range(field: &str, value: impl ToString, allowed: &str) -> SweepError {
-    SweepError::Range { field: field.into(), value: value.to_string(), allowed: allowed.into() }
+fn range(field: &str, value: impl std::fmt::Display, allowed: &str) -> SweepError {
+    Invalid::because(field, value, allowed).into()
 }
 
 /// A method name must be one path component that every file system and shell takes as is.

@@ -44,6 +44,7 @@ pub use slurm::SlurmOptions;
 use crate::config::{Config, ConfigError};
 use crate::session::config_diff;
 use coadapt_env::EnvKind;
+use coadapt_params::Invalid;
 use std::ffi::OsString;
 use std::io;
 use std::path::{Path, PathBuf};
@@ -59,16 +60,9 @@ pub enum SweepError {
         /// What the parser said.
         message: String,
     },
-    /// A field's value is outside its allowed range.
-    #[error("{field} = {value}: {allowed}")]
-    Range {
-        /// Dotted path of the field, as in the file.
-        field: String,
-        /// The rejected value.
-        value: String,
-        /// The allowed range, in words.
-        allowed: String,
-    },
+    /// A field of the sweep file is not allowed.
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
     /// A method's resolved config is invalid.
     #[error("method '{method}': {source}")]
     Method {
@@ -109,7 +103,7 @@ pub enum SweepError {
 impl SweepError {
     /// True for errors in what the user asked (exit code 2), false for failures while running.
     pub fn is_usage(&self) -> bool {
-        matches!(self, Self::Parse { .. } | Self::Range { .. } | Self::Method { .. } | Self::TaskIndex { .. })
+        matches!(self, Self::Parse { .. } | Self::Invalid(_) | Self::Method { .. } | Self::TaskIndex { .. })
     }
 }
 

@@ -24,7 +24,7 @@ impl IndividualBuffer {
     /// An empty buffer holding at most `capacity` transitions (oldest overwritten first).
     pub fn new(dims: Dims, capacity: usize) -> Result<Self, SacError> {
         if capacity == 0 {
-            return Err(SacError::Invalid { field: "individual_capacity", value: "0".into(), allowed: ">= 1" });
+            return Err(coadapt_params::Invalid::new("individual_capacity", 0, "at least 1").into());
         }
         Ok(Self { ring: Ring::new(dims, capacity), xi: None })
     }

@@ -44,11 +44,8 @@ impl PopulationBuffer {
     /// Adds `xi` to the design table; transitions of it are pushed under the returned id.
     pub fn add_design(&mut self, xi: &[f32]) -> Result<DesignId, SacError> {
         check_len("xi", self.ring.dims.design, xi.len())?;
-        let id = DesignId::try_from(self.n_designs()).map_err(|_| SacError::Invalid {
-            field: "design id",
-            value: self.n_designs().to_string(),
-            allowed: "below 2^32",
-        })?;
+        let n = self.n_designs();
+        let id = DesignId::try_from(n).map_err(|_| SacError::from(coadapt_params::Invalid::new("design id", n, "below 2^32")))?;
         self.designs.extend_from_slice(xi);
         self.n_designs += 1;
         Ok(id)

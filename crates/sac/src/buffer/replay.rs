@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::{Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, StartStates, Transition};
 use crate::SacError;
 use crate::codec::{Decoder, Encoder};
-use crate::params::{Valid, require};
+use coadapt_params::{Check, Invalid, Valid, require};
 
 /// Replay settings; the defaults are those of the reference (Luck et al. 2019).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,8 +35,15 @@ impl Default for ReplayParams {
 }
 
 impl ReplayParams {
+    /// Rows of an individual batch.
+    pub fn ind_batch(&self) -> usize {
+        self.ind_batch_from_individual + self.ind_batch_from_population
+    }
+}
+
+impl Check for ReplayParams {
     /// Checks every field; the error names the first field out of range.
-    pub fn check(self) -> Result<Valid<Self>, SacError> {
+    fn validate(&self) -> Result<(), Invalid> {
         require(self.individual_capacity >= 1, "individual_capacity", self.individual_capacity, ">= 1")?;
         // Batches are allocated whole and their two parts added: the upper bounds keep a typo
         // from aborting on allocation or overflowing the sum.
@@ -49,12 +56,7 @@ impl ReplayParams {
         ] {
             require(rows <= MAX_BATCH, field, rows, "at most 1048576")?;
         }
-        Ok(Valid::checked(self))
-    }
-
-    /// Rows of an individual batch.
-    pub fn ind_batch(&self) -> usize {
-        self.ind_batch_from_individual + self.ind_batch_from_population
+        Ok(())
     }
 }
 

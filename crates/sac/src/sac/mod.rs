@@ -23,8 +23,8 @@ use serde::{Deserialize, Serialize};
 use crate::SacError;
 use crate::buffer::Batch;
 use crate::critic::{Critic, q_spec};
-use crate::params::Valid;
 use crate::policy::Policy;
+use coadapt_params::Valid;
 use update::Workspace;
 
 /// What one update reports (means over the batch).
@@ -110,9 +110,11 @@ impl Sac {
         self.update_bootstrapping(batch, rng, None)
     }
 
-    /// [`Sac::update`] whose policy loss reads `policy_critic` (both of its min's arms) instead
-    /// of min(Q1, Q2): the ensemble's policy bootstraps from one member (the seed's §3.3). The
-    /// critics' own losses are unchanged. `None` is [`Sac::update`].
+    /// [`Sac::update`] whose policy loss reads `policy_critic` alone, `mean(α log π − Q)`,
+    /// instead of min(Q1, Q2): the ensemble's policy bootstraps from one member (the seed's
+    /// §3.3). With a probabilistic critic its W passes take Q1's policy masks (Q2's are drawn
+    /// all the same, so the random stream does not depend on the choice). The critics' own
+    /// losses are unchanged. `None` is [`Sac::update`].
     pub fn update_bootstrapping(&mut self, batch: &Batch, rng: &mut impl Rng, policy_critic: Option<&Mlp>) -> Losses {
         let mut noise = std::mem::take(&mut self.noise);
         noise.fill(batch.len(), self.act_dim(), rng);

@@ -3,10 +3,9 @@
 use coadapt_nn::Precision;
 use serde::{Deserialize, Serialize};
 
-use crate::SacError;
 use crate::critic::TargetUpdate;
 use crate::dropout::CriticDropout;
-use crate::params::{Valid, require};
+use coadapt_params::{Check, Invalid, require};
 
 /// SAC settings; the defaults are rlkit's as the reference (Luck et al. 2019) uses them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -85,9 +84,11 @@ impl SacParams {
             None => TargetUpdate::Soft { tau: self.tau },
         }
     }
+}
 
+impl Check for SacParams {
     /// Checks every field; the error names the first field out of range.
-    pub fn check(self) -> Result<Valid<Self>, SacError> {
+    fn validate(&self) -> Result<(), Invalid> {
         // The upper bound turns a typo such as `[2000000000]` into an error, not an abort on
         // allocation.
         let widths_ok = |w: &[usize]| w.iter().all(|&n| (1..=MAX_WIDTH).contains(&n));
@@ -109,8 +110,8 @@ impl SacParams {
             require(every >= 1, "hard_target_every", every, "at least 1")?;
         }
         if let Some(d) = &self.dropout {
-            d.check()?;
+            d.validate()?;
         }
-        Ok(Valid::checked(self))
+        Ok(())
     }
 }

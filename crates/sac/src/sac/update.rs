@@ -7,7 +7,8 @@ use rand::Rng;
 use super::{Losses, Sac};
 use crate::buffer::Batch;
 use crate::dropout::{CriticDropout, CriticMasks, PolicyReduce, UMode};
-use crate::loss::{action_grads, critic_loss, min_value, policy_loss, q_input, soft_targets};
+use crate::loss::{action_grads, min_value, policy_loss, policy_loss_one_critic, q_input, soft_targets};
+use crate::mc::{Drawn, LossScratch, PassScratch, add_into, loss_passes, mean, mean_prediction, scale};
 use crate::policy::{Policy, PolicySample, fill_normal};
 
 /// The noise of one update: ε for π(·|s) and for π(·|s′) (`rows × act`), and with a
@@ -32,12 +33,11 @@ impl Noise {
     }
 }
 
-/// A critic's pass on (s, a) and the gradients of its own loss.
+/// A critic's passes on (s, a) and the gradients of its own loss.
 #[derive(Clone, Debug)]
 struct CriticPass {
-    tape: Tape,
-    /// d critic loss / d Q(s, a).
-    grad_q: Matrix,
+    /// The tape of the latest pass and d critic loss / d Q(s, a).
+    scratch: LossScratch,
     /// d critic loss / d parameters.
     grads: Grads,
 }
@@ -68,34 +68,22 @@ struct CriticScratch {
     for_policy: Vec<PolicyPass>,
     /// V̄(s′, a′) of this critic's target net: the mean of its target passes.
     target: Matrix,
-    target_pass: Matrix,
-    target_scratch: Tape,
+    target_scratch: PassScratch,
 }
 
 impl CriticScratch {
     fn new(net: &Mlp) -> Self {
         Self {
-            own: CriticPass { tape: Tape::new(), grad_q: Matrix::default(), grads: Grads::zeros_like(net) },
+            own: CriticPass { scratch: LossScratch::default(), grads: Grads::zeros_like(net) },
             for_policy: vec![PolicyPass::default()],
             target: Matrix::default(),
-            target_pass: Matrix::default(),
-            target_scratch: Tape::new(),
+            target_scratch: PassScratch::default(),
         }
     }
 
     /// V̄(s′, a′): the mean of `count` passes of `target` on `x_next`.
     fn target_value(&mut self, target: &Mlp, x_next: &Matrix, masks: &[DropoutMasks], count: usize) {
-        for (i, m) in CriticMasks::passes(masks, count).enumerate() {
-            let out = if i == 0 { &mut self.target } else { &mut self.target_pass };
-            target.predict(x_next, m, out, &mut self.target_scratch);
-            if i > 0 {
-                add_into(&mut self.target, &self.target_pass);
-            }
-        }
-        if count > 1 {
-            let k = count as f32;
-            self.target.data.iter_mut().for_each(|v| *v /= k);
-        }
+        mean_prediction(target, x_next, count, &mut Drawn::new(masks), &mut self.target, &mut self.target_scratch);
     }
 
     /// The critic's `count` passes on the policy's actions (s, ã), kept for the policy loss.
@@ -120,25 +108,8 @@ impl CriticScratch {
     fn own_passes(&mut self, q: &Mlp, x: &Matrix, targets: &[f32], masks: &[DropoutMasks], count: usize) -> (f32, f32) {
         let own = &mut self.own;
         own.grads.zero();
-        let (mut loss, mut q_mean) = (0.0, 0.0);
-        for m in CriticMasks::passes(masks, count) {
-            let out = q.forward(x, m, &mut own.tape);
-            q_mean += mean(&out.data);
-            loss += critic_loss(own.tape.output(), targets, &mut own.grad_q);
-            if count > 1 {
-                let k = count as f32;
-                own.grad_q.data.iter_mut().for_each(|g| *g /= k);
-            }
-            q.backward(&own.tape, &own.grad_q, &mut own.grads, None);
-        }
-        let k = count as f32;
-        (loss / k, q_mean / k)
+        loss_passes(q, x, targets, count, &mut Drawn::new(masks), &mut own.scratch, &mut own.grads)
     }
-}
-
-/// `acc += x`, elementwise.
-fn add_into(acc: &mut Matrix, x: &Matrix) {
-    acc.data.iter_mut().zip(&x.data).for_each(|(a, b)| *a += b);
 }
 
 /// Buffers of an update, kept between updates so that steady state allocates nothing.
@@ -199,9 +170,10 @@ impl Sac {
         let (q1, q2, q1_target, q2_target, policy) = (&self.q1.net, &self.q2.net, &self.q1.target, &self.q2.target, &self.policy);
         q_input(&batch.obs, &batch.actions, &mut ws.q_in);
         let passes = PassCounts::of(p.dropout.as_ref());
-        // Whose values the policy loss reads: the twin critics, or one critic in both arms of
-        // the min (whose tie rule then gives it the whole gradient, half through each arm).
-        let (pq1, pq2) = policy_critic.map_or((q1, q2), |q| (q, q));
+        // Whose values the policy loss reads: min(Q1, Q2), or one critic alone (in Q1's slot,
+        // with Q1's policy masks).
+        let twin = policy_critic.is_none();
+        let pq1 = policy_critic.unwrap_or(q1);
 
         // The policy on s′ and on s.
         rayon::join(
@@ -224,7 +196,9 @@ impl Sac {
             || {
                 let c = &mut ws.c2;
                 c.target_value(q2_target, &ws.q_in_next, &noise.q2.target, passes.target);
-                c.policy_forwards(pq2, &ws.q_in_new, &noise.q2.policy, passes.policy);
+                if twin {
+                    c.policy_forwards(q2, &ws.q_in_new, &noise.q2.policy, passes.policy);
+                }
             },
         );
 
@@ -239,14 +213,11 @@ impl Sac {
             p.reward_scale,
             &mut ws.targets,
         );
-        let policy = policy_loss_over_passes(
-            [&mut ws.c1, &mut ws.c2],
-            &ws.pi.log_prob,
-            p.alpha,
-            passes.reduce,
-            &mut ws.pass_means,
-            &mut ws.grad_log_prob,
-        );
+        let (log_prob, glp) = (&ws.pi.log_prob, &mut ws.grad_log_prob);
+        let policy = match twin {
+            true => policy_loss_over_passes([&mut ws.c1, &mut ws.c2], log_prob, p.alpha, passes.reduce, &mut ws.pass_means, glp),
+            false => one_critic_policy_loss(&mut ws.c1, log_prob, p.alpha, glp),
+        };
 
         // Gradients at the pre-update parameters, one critic per thread (equal work): d policy
         // loss / d (s, ã) through it, and its own loss's passes with their parameter gradients.
@@ -257,11 +228,14 @@ impl Sac {
                 ws.c1.own_passes(q1, &ws.q_in, targets, &noise.q1.loss, passes.loss)
             },
             || {
-                ws.c2.policy_backward(pq2);
+                if twin {
+                    ws.c2.policy_backward(q2);
+                }
                 ws.c2.own_passes(q2, &ws.q_in, targets, &noise.q2.loss, passes.loss)
             },
         );
-        action_grads([&ws.c1.for_policy[0].grad_input, &ws.c2.for_policy[0].grad_input], batch.obs.cols, &mut ws.grad_actions);
+        let grad_inputs = [&ws.c1.for_policy[0].grad_input, &ws.c2.for_policy[0].grad_input];
+        action_grads(&grad_inputs[..if twin { 2 } else { 1 }], batch.obs.cols, &mut ws.grad_actions);
 
         // Nothing reads Q1, Q2 any more: the policy's gradient and step ∥ the critics' steps.
         let clamp = p.grad_clamp;
@@ -371,14 +345,14 @@ fn policy_loss_over_passes(
     loss
 }
 
-/// `m /= k` elementwise (nothing for k = 1).
-fn scale(m: &mut Matrix, k: usize) {
-    if k > 1 {
-        let k = k as f32;
-        m.data.iter_mut().for_each(|v| *v /= k);
+/// The policy loss of one critic over its W policy passes: their mean, each pass's d/dQ
+/// scaled by 1/W (min-of-means and mean-of-mins agree for one critic).
+fn one_critic_policy_loss(c: &mut CriticScratch, log_prob: &[f32], alpha: f32, grad_log_prob: &mut Vec<f32>) -> f32 {
+    let w = c.for_policy.len();
+    let mut loss = 0.0;
+    for pass in &mut c.for_policy {
+        loss += policy_loss_one_critic(log_prob, pass.tape.output(), alpha, &mut pass.grad_q, grad_log_prob);
+        scale(&mut pass.grad_q, w);
     }
-}
-
-fn mean(v: &[f32]) -> f32 {
-    v.iter().sum::<f32>() / v.len() as f32
+    loss / w as f32
 }
