@@ -29,6 +29,10 @@ pub struct ReportArgs {
     /// links into --out, which must be in the file's folder or below.
     #[arg(long)]
     markdown: Option<PathBuf>,
+    /// The method the paired table compares the others with, seed by seed (default: the
+    /// method named `baseline`).
+    #[arg(long, value_name = "METHOD")]
+    baseline: Option<String>,
 }
 
 /// `--reward` values.
@@ -46,7 +50,13 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
         Reward::Best => RewardPick::Best,
         Reward::Final => RewardPick::Final,
     };
-    let opts = ReportOptions { threshold: args.threshold, reward, markdown: args.markdown.clone(), map_states: args.map_states };
+    let opts = ReportOptions {
+        threshold: args.threshold,
+        reward,
+        markdown: args.markdown.clone(),
+        map_states: args.map_states,
+        baseline: args.baseline.clone(),
+    };
     let report = generate(&args.dirs, &args.out, &opts)?;
     if report.partial > 0 || report.missing > 0 {
         eprintln!(

@@ -3,6 +3,7 @@
 
 use crate::chart::PALETTE;
 use crate::load::{RewardPick, RunData};
+use crate::stats::best_so_far;
 use coadapt::DesignKind;
 use coadapt_env::EnvKind;
 
@@ -30,6 +31,16 @@ impl Method<'_> {
     /// Each run's reward per design.
     pub fn rewards(&self, pick: RewardPick) -> Vec<Vec<f64>> {
         self.runs.iter().map(|r| r.rewards(pick)).collect()
+    }
+
+    /// Each run's best-so-far curve of its rewards.
+    pub fn best_so_far(&self, pick: RewardPick) -> Vec<Vec<f64>> {
+        self.runs.iter().map(|r| best_so_far(&r.rewards(pick))).collect()
+    }
+
+    /// Each run's seed with its best-so-far curve (runs without a config have no seed).
+    pub fn best_so_far_by_seed(&self, pick: RewardPick) -> Vec<(u64, Vec<f64>)> {
+        self.runs.iter().filter_map(|r| Some((r.config.as_ref()?.seed, best_so_far(&r.rewards(pick))))).collect()
     }
 
     /// The kind of design at each position, as most of its runs have it.

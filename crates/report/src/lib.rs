@@ -51,11 +51,14 @@ pub struct ReportOptions {
     pub markdown: Option<PathBuf>,
     /// Start states each point of the μ/σ maps averages over ([`MAP_STATES`] by default).
     pub map_states: usize,
+    /// The method the paired table compares every other with; `None`: the one named
+    /// `baseline` (no paired table without it).
+    pub baseline: Option<String>,
 }
 
 impl Default for ReportOptions {
     fn default() -> Self {
-        Self { threshold: None, reward: RewardPick::default(), markdown: None, map_states: MAP_STATES }
+        Self { threshold: None, reward: RewardPick::default(), markdown: None, map_states: MAP_STATES, baseline: None }
     }
 }
 
@@ -161,7 +164,7 @@ fn sections(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Result<Vec<Section>, Re
     Ok(vec![
         Section::new("0. Runs", runs_items(ctx, missing), || "no run found".into()),
         Section::new("1. Reward per design evaluation", figures::rewards::figures(ctx)?, no_runs),
-        Section::new("2. Summary per method", figures::rewards::summary_tables(ctx), no_runs),
+        Section::new("2. Summary per method", [figures::paired::tables(ctx), figures::rewards::summary_tables(ctx)].concat(), no_runs),
         Section::new("3a. Dropout-rate sweep on the presets (Fig. 4.5)", dropout, || {
             "no dropout-rate sweep: no runs that differ only in a dropout rate (a config field `…p` or `…dropout…`)".into()
         }),

@@ -126,9 +126,98 @@ pub fn median(values: &[f64]) -> Option<f64> {
     Some(quantile(&finite, 0.5))
 }
 
+/// Two-sided exact sign test of paired differences: the probability, if each nonzero
+/// difference were positive or negative with equal chance, of a split at least as uneven as
+/// the one seen. Zero and non-finite differences are left out; `None` when none is left.
+pub fn sign_test(diffs: &[f64]) -> Option<SignTest> {
+    let wins = diffs.iter().filter(|d| d.is_finite() && **d > 0.0).count();
+    let losses = diffs.iter().filter(|d| d.is_finite() && **d < 0.0).count();
+    let n = wins + losses;
+    if n == 0 {
+        return None;
+    }
+    // P(X <= k) for X ~ Binomial(n, 1/2), k the smaller side, doubled; one term at a time so
+    // that no factorial overflows.
+    let mut term = 0.5f64.powi(n as i32);
+    let mut tail = term;
+    for i in 0..wins.min(losses) {
+        term *= (n - i) as f64 / (i + 1) as f64;
+        tail += term;
+    }
+    Some(SignTest { wins, losses, p: (2.0 * tail).min(1.0) })
+}
+
+/// The result of [`sign_test`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SignTest {
+    /// Positive differences.
+    pub wins: usize,
+    /// Negative differences.
+    pub losses: usize,
+    /// Two-sided p-value.
+    pub p: f64,
+}
+
+/// The 97.5 % quantile of Student's t with `dof` degrees of freedom (a 95 % two-sided
+/// interval): tabulated up to 10, then the Cornish–Fisher expansion (error < 1e-3 there).
+pub fn t_975(dof: usize) -> f64 {
+    const Z: f64 = 1.959_963_984_540_054;
+    const TABLE: [f64; 10] =
+        [12.706_205, 4.302_653, 3.182_446, 2.776_445, 2.570_582, 2.446_912, 2.364_624, 2.306_004, 2.262_157, 2.228_139];
+    match dof {
+        0 => f64::INFINITY,
+        1..=10 => TABLE[dof - 1],
+        _ => {
+            let v = dof as f64;
+            let (z3, z5, z7) = (Z.powi(3), Z.powi(5), Z.powi(7));
+            Z + (z3 + Z) / (4.0 * v)
+                + (5.0 * z5 + 16.0 * z3 + 3.0 * Z) / (96.0 * v * v)
+                + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * Z) / (384.0 * v.powi(3))
+        }
+    }
+}
+
+/// Most seeds [`seeds_for_half_width`] looks at.
+pub const MAX_SEEDS: usize = 100_000;
+
+/// The fewest seeds (at least 2) whose t interval of a mean, t_975(n − 1) · sd / √n, is at
+/// most `half_width` for values of standard deviation `sd`; `None` past [`MAX_SEEDS`].
+pub fn seeds_for_half_width(sd: f64, half_width: f64) -> Option<usize> {
+    (2..=MAX_SEEDS).find(|&n| t_975(n - 1) * sd / (n as f64).sqrt() <= half_width)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Binomial(5, 1/2): P(X <= 1) = 6/32, so a 4–1 split has two-sided p = 12/32; 5–0 has
+    /// 2/32; ties and NaN are left out.
+    #[test]
+    fn sign_test_is_the_exact_binomial_tail() {
+        let t = sign_test(&[1.0, 2.0, -1.0, 3.0, 0.5, 0.0, f64::NAN]).unwrap();
+        assert_eq!((t.wins, t.losses), (4, 1));
+        assert!((t.p - 12.0 / 32.0).abs() < 1e-12, "{t:?}");
+        assert!((sign_test(&[1.0; 5]).unwrap().p - 2.0 / 32.0).abs() < 1e-12);
+        assert_eq!(sign_test(&[2.0, -2.0]).unwrap().p, 1.0);
+        assert_eq!(sign_test(&[0.0]), None);
+    }
+
+    /// Against tabulated quantiles of Student's t.
+    #[test]
+    fn t_quantiles_match_the_tables() {
+        for (dof, t) in [(1, 12.706), (3, 3.182), (9, 2.262), (11, 2.201), (15, 2.131), (29, 2.045), (1000, 1.962)] {
+            assert!((t_975(dof) - t).abs() < 2e-3, "dof {dof}: {} vs {t}", t_975(dof));
+        }
+    }
+
+    /// sd = 1, half-width 1: n = 7 gives 2.447 / √7 = 0.925 <= 1 while n = 6 gives
+    /// 2.571 / √6 = 1.05.
+    #[test]
+    fn seeds_for_a_half_width() {
+        assert_eq!(seeds_for_half_width(1.0, 1.0), Some(7));
+        assert_eq!(seeds_for_half_width(0.0, 1.0), Some(2));
+        assert_eq!(seeds_for_half_width(1.0, 1e-9), None);
+    }
 
     #[test]
     fn mean_and_sample_std_of_known_data() {

@@ -157,6 +157,54 @@ fn the_summary_table_holds_the_runs_numbers() {
     assert!(cells[2].starts_with("– (budget 3)"), "a 3-design budget has no design 10: {row}");
 }
 
+/// A copy of a run as another method whose every evaluation return is `shift` higher.
+fn shifted_copy(from: &Path, to: &Path, method: &str, shift: f64) {
+    std::fs::create_dir_all(to).unwrap();
+    for name in ["config.toml", "DONE", "metrics.jsonl"] {
+        std::fs::copy(from.join(name), to.join(name)).unwrap();
+    }
+    let config = read(&from.join("config.toml")).replace("name = \"baseline\"", &format!("name = \"{method}\""));
+    std::fs::write(to.join("config.toml"), config).unwrap();
+    let csv = read(&from.join("designs.csv"));
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let shifted_cols = ["best_return", "final_return", "returns"].map(|c| header.iter().position(|h| *h == c).unwrap());
+    let shift_list = |cell: &str| cell.split(';').map(|v| (v.parse::<f64>().unwrap() + shift).to_string()).collect::<Vec<_>>().join(";");
+    let rows = csv.lines().skip(1).map(|line| {
+        let cells: Vec<String> =
+            line.split(',').enumerate().map(|(i, c)| if shifted_cols.contains(&i) { shift_list(c) } else { c.to_string() }).collect();
+        cells.join(",")
+    });
+    let text: Vec<String> = std::iter::once(csv.lines().next().unwrap().to_string()).chain(rows).collect();
+    std::fs::write(to.join("designs.csv"), text.join("\n") + "\n").unwrap();
+}
+
+/// The paired table leads section 2: a method whose every return is the baseline's + 10 on
+/// the same seeds differs by exactly +10 at every best-so-far column, wins on every seed
+/// (sign test: 2 of 2, p = 0.5) and needs the fewest seeds (its differences do not vary).
+#[test]
+fn the_paired_table_gives_each_seeds_difference_to_the_baseline() {
+    let f = fixture();
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-paired");
+    let _ = std::fs::remove_dir_all(&root);
+    let sweep = root.join("sweep");
+    for seed in 0..2 {
+        let run = format!("half-cheetah/seed-{seed}");
+        let base = f.sweep.join("baseline").join(&run);
+        shifted_copy(&base, &sweep.join("baseline").join(&run), "baseline", 0.0);
+        shifted_copy(&base, &sweep.join("shifted").join(&run), "shifted", 10.0);
+    }
+    let report = generate(std::slice::from_ref(&sweep), &root.join("report"), &ReportOptions::default()).unwrap();
+    let summary = read(&report.summary);
+    let paired = summary.find("Paired differences to baseline").unwrap_or_else(|| panic!("{summary}"));
+    assert!(paired < summary.find("### Summary").unwrap(), "the paired table leads the section");
+    let row = summary.lines().find(|l| l.starts_with("| shifted | 2 |")).unwrap_or_else(|| panic!("{summary}"));
+    let ten = format!("{} [{0}, {0}] (n = 2); 2+ / 0−, p = 0.50", num(10.0));
+    let cells: Vec<&str> = row.split(" | ").collect();
+    assert_eq!(cells[2], ten, "Δ best so far @last: {row}");
+    assert!(cells[3].starts_with(&format!("{} [", num(30.0))), "Δ area over 3 designs: {row}");
+    assert!(cells[5].starts_with("2 (sd of Δ 0.00"), "{row}");
+}
+
 #[test]
 fn sections_without_data_say_not_available() {
     let html = read(&fixture().report.index);

@@ -4,6 +4,7 @@
 pub mod gallery;
 pub mod landscape;
 pub mod losses;
+pub mod paired;
 pub mod rewards;
 pub mod sigma;
 pub mod ssv;

@@ -6,9 +6,7 @@ use crate::ReportError;
 use crate::chart::{Chart, Dash, Shape};
 use crate::group::Method;
 use crate::page::{Item, Table, num, slug};
-use crate::stats::{
-    BOOTSTRAP_SEED, Interval, RESAMPLES, area, best_so_far, bootstrap_mean_ci, designs_to_reach, mean_std_by_position, median,
-};
+use crate::stats::{BOOTSTRAP_SEED, Interval, RESAMPLES, area, bootstrap_mean_ci, designs_to_reach, mean_std_by_position, median};
 use coadapt::DesignKind;
 use coadapt_env::EnvKind;
 
@@ -79,7 +77,7 @@ fn reward_per_design(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Re
 fn best_so_far_figure(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
     let mut chart = Chart::new(format!("Best so far ({env})"), 860.0, 420.0).labels("design evaluation", "best reward so far").integer_x();
     for m in methods {
-        let curves: Vec<Vec<f64>> = m.rewards(ctx.opts.reward).iter().map(|r| best_so_far(r)).collect();
+        let curves = m.best_so_far(ctx.opts.reward);
         let stats = mean_std_by_position(&curves);
         let rows = || stats.iter().enumerate().filter_map(|(i, s)| s.map(|s| (i as f64 + 1.0, s)));
         chart.band(rows().map(|(x, (mean, std, _))| [x, mean - std, mean + std]).collect(), m.color);
@@ -115,7 +113,7 @@ pub fn threshold(ctx: &Ctx<'_>, env: EnvKind) -> (f64, String) {
         return (t, "given with --threshold".into());
     }
     let finals: Vec<f64> =
-        ctx.methods_of(env).iter().flat_map(|m| m.rewards(ctx.opts.reward)).filter_map(|r| best_so_far(&r).last().copied()).collect();
+        ctx.methods_of(env).iter().flat_map(|m| m.best_so_far(ctx.opts.reward)).filter_map(|c| c.last().copied()).collect();
     let t = median(&finals).map_or(f64::NAN, |m| DEFAULT_THRESHOLD_SHARE * m);
     (
         t,
@@ -152,18 +150,60 @@ fn summary_table(ctx: &Ctx<'_>, env: EnvKind) -> Table {
 }
 
 fn summary_row(ctx: &Ctx<'_>, m: &Method<'_>, threshold: f64) -> Vec<String> {
-    let curves: Vec<Vec<f64>> = m.rewards(ctx.opts.reward).iter().map(|r| best_so_far(r)).collect();
+    let curves = m.best_so_far(ctx.opts.reward);
     let total = m.total_designs();
-    let at = |k: usize| -> Vec<f64> { curves.iter().filter_map(|c| c.get(k - 1).copied()).collect() };
+    let values = |measure: Measure| -> Vec<f64> { curves.iter().filter_map(|c| measure.of(c, total, threshold)).collect() };
     let mut row = vec![m.label.clone(), m.completeness()];
-    row.extend(CHECKPOINTS.iter().map(|&k| if k <= total { cell(&at(k)) } else { format!("– (budget {total})") }));
-    row.push(format!("{} (design {total})", cell(&at(total.max(1)))));
-    let whole: Vec<&Vec<f64>> = curves.iter().filter(|c| c.len() >= total).collect();
-    row.push(cell(&whole.iter().map(|c| area(&c[..total])).collect::<Vec<_>>()));
-    let reached: Vec<f64> = curves.iter().filter_map(|c| designs_to_reach(c, threshold)).map(|k| k as f64).collect();
+    row.extend(CHECKPOINTS.iter().map(|&k| if k <= total { cell(&values(Measure::At(k))) } else { format!("– (budget {total})") }));
+    row.push(format!("{} (design {total})", cell(&values(Measure::Last))));
+    row.push(cell(&values(Measure::Area)));
+    let reached = values(Measure::DesignsToReach);
     let decided = curves.iter().filter(|c| c.len() >= total || designs_to_reach(c, threshold).is_some()).count();
     row.push(format!("{} (reached by {}/{decided})", cell(&reached), reached.len()));
     row
+}
+
+/// A number the summary reads off one run's best-so-far curve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Measure {
+    /// The best so far after k designs.
+    At(usize),
+    /// The best so far at the budget's last design.
+    Last,
+    /// The area under the best-so-far curve (runs that finished their budget).
+    Area,
+    /// Designs until the best so far first reaches the threshold.
+    DesignsToReach,
+}
+
+impl Measure {
+    /// The measures of a budget of `total` designs: the checkpoints before its end, its end,
+    /// the area and the designs to the threshold.
+    pub fn of_budget(total: usize) -> Vec<Self> {
+        let checkpoints = CHECKPOINTS.iter().filter(|&&k| k < total).map(|&k| Self::At(k));
+        checkpoints.chain([Self::Last, Self::Area, Self::DesignsToReach]).collect()
+    }
+
+    /// Its column name.
+    pub fn name(self, total: usize, threshold: f64) -> String {
+        match self {
+            Self::At(k) => format!("best so far @{k}"),
+            Self::Last => format!("best so far @last ({total})"),
+            Self::Area => "area under best so far".into(),
+            Self::DesignsToReach => format!("designs to reach {}", num(threshold)),
+        }
+    }
+
+    /// Its value on a run's best-so-far `curve` in a budget of `total` designs; `None` where
+    /// the run has not got that far (or never reached the threshold).
+    pub fn of(self, curve: &[f64], total: usize, threshold: f64) -> Option<f64> {
+        match self {
+            Self::At(k) => curve.get(k - 1).copied(),
+            Self::Last => curve.get(total.max(1) - 1).copied(),
+            Self::Area => (curve.len() >= total).then(|| area(&curve[..total])),
+            Self::DesignsToReach => designs_to_reach(curve, threshold).map(|k| k as f64),
+        }
+    }
 }
 
 /// "mean [lo, hi] (n = k)", or "–" without values.
