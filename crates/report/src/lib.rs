@@ -174,7 +174,11 @@ fn sections(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Result<Vec<Section>, Re
         Section::new("4. Q and policy losses per design (Fig. 4.6)", figures::losses::figures(ctx)?, no_runs),
         Section::new("5. μ(ξ) and σ(ξ) maps (Fig. 4.11/4.12)", figures::landscape::figures(ctx)?, no_runs),
         Section::new("6. Change of σ after training (Fig. 4.13)", figures::sigma::figures(ctx)?, no_runs),
-        Section::new("7. Visited designs and the best design in motion (Fig. 4.14)", figures::gallery::items(ctx)?, no_runs),
+        Section::new(
+            "7. Visited designs and the best design in motion (Fig. 4.14)",
+            [figures::choices::tables(ctx), figures::gallery::items(ctx)?].concat(),
+            no_runs,
+        ),
         Section::new("8. Start-state variance, seen vs unseen designs (Fig. 4.3, 4.4, 6.1)", figures::ssv::figures(ctx)?, || {
             "no run has ssv_seen.csv / ssv_unseen.csv (written by the start-state-variance analysis)".into()
         }),

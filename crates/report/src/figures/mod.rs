@@ -1,6 +1,7 @@
 //! The report's figures, one module per part of issue 5's list. Each reads only the loaded run
 //! directories and writes its files through the [`Writer`].
 
+pub mod choices;
 pub mod gallery;
 pub mod landscape;
 pub mod losses;
