@@ -1,6 +1,6 @@
 //! `coadapt run`: one co-adaptation experiment, with a progress bar.
 
-use coadapt::progress::{Display, RunProgress};
+use coadapt::progress::{RunProgress, View};
 use coadapt::session::{self, Session};
 use coadapt::{Config, RunError};
 use signal_hook::consts::{SIGINT, SIGTERM};
@@ -124,8 +124,8 @@ fn stop_signal() -> usize {
 pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
     let session = open_session(args)?;
     watch_signals()?;
-    let display = if args.quiet { Display::Lines } else { Display::Bar };
-    let mut progress = RunProgress::new(&session, display, || stop_signal() != 0);
+    let view = if args.quiet { View::Lines } else { View::Bar };
+    let mut progress = RunProgress::new(&session, view, || stop_signal() != 0);
     let Session { cfg, mut dir, state } = session;
     let final_state = match coadapt::run(&cfg, &mut dir, state, &mut progress) {
         Err(e @ RunError::Interrupted { .. }) => {

@@ -9,7 +9,7 @@ use crate::session::Session;
 
 /// How a run shows its progress.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Display {
+pub enum View {
     /// The bar on stderr, each design's line printed above it.
     Bar,
     /// Only the designs' lines, on stderr (`coadapt run --quiet`: logs stay readable).
@@ -22,25 +22,25 @@ pub enum Display {
 /// should checkpoint and return (a signal arrived).
 pub struct RunProgress<S> {
     bar: ProgressBar,
-    display: Display,
+    view: View,
     total_designs: usize,
     stop: S,
 }
 
 impl<S: FnMut() -> bool> RunProgress<S> {
     /// The bar of `session`'s run, at the episodes it has already trained.
-    pub fn new(session: &Session, display: Display, stop: S) -> Self {
+    pub fn new(session: &Session, view: View, stop: S) -> Self {
         let budget = session.cfg.designs();
         let total: usize = (0..budget.total).map(|i| budget.episodes_for(i)).sum();
         let done: usize = session.state.history.iter().map(|r| r.returns.len()).sum();
-        let bar = if display == Display::Bar { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
+        let bar = if view == View::Bar { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
         bar.set_style(
             ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} episodes, ETA {eta} | {msg}")
                 .expect("valid template")
                 .progress_chars("=> "),
         );
         bar.set_position(done as u64);
-        Self { bar, display, total_designs: budget.total, stop }
+        Self { bar, view, total_designs: budget.total, stop }
     }
 
     /// Leaves the bar where it is (the run ended or stopped).
@@ -57,10 +57,10 @@ impl<S: FnMut() -> bool> Observer for RunProgress<S> {
         let xi: Vec<String> = record.xi.iter().map(|x| format!("{x:.2}")).collect();
         let resuming = if episode > 0 { format!(", resuming at {episode}") } else { String::new() };
         let line = format!("design {number}/{total} {kind} [{}] by {}: {episodes} episodes{resuming}", xi.join(","), record.objective);
-        match self.display {
-            Display::Bar => self.bar.println(line),
-            Display::Lines => eprintln!("{line}"),
-            Display::Hidden => {}
+        match self.view {
+            View::Bar => self.bar.println(line),
+            View::Lines => eprintln!("{line}"),
+            View::Hidden => {}
         }
     }
 

@@ -3,7 +3,7 @@
 //! the CLI, and a finished run writes its HTML report as the CLI does.
 
 use crate::errors::run_error;
-use coadapt::progress::{Display, RunProgress};
+use coadapt::progress::{RunProgress, View};
 use coadapt::session::{self, Session};
 use coadapt::{Config, RunError};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeWarning, PyValueError};
@@ -54,8 +54,8 @@ fn default_out(config: &str, seed: u64) -> PathBuf {
 /// printed to stderr for any other exception.
 fn drive(py: Python<'_>, session: Session, progress: bool, report: bool) -> PyResult<PathBuf> {
     let mut interrupt: Option<PyErr> = None;
-    let display = if progress { Display::Bar } else { Display::Hidden };
-    let mut observer = RunProgress::new(&session, display, || {
+    let view = if progress { View::Bar } else { View::Hidden };
+    let mut observer = RunProgress::new(&session, view, || {
         if let Err(err) = Python::attach(|py| py.check_signals()) {
             interrupt = Some(err);
         }
