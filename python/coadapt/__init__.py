@@ -138,7 +138,8 @@ class Run:
     #: The resolved config (every field), as in ``config.toml``.
     config: dict[str, Any]
     #: ``designs.csv``: one row per design (index, kind, objective, ``xi_0``…, μ/σ, returns
-    #: as a list of floats per design, best and final return).
+    #: as a list of floats per design, best and final return, and ``robust_return``: the mean
+    #: of the deterministic episodes after the design's training).
     designs: pd.DataFrame
     #: ``metrics.jsonl``: one row per episode (``step``, ``charts/eval_return``, losses, …).
     metrics: pd.DataFrame

@@ -2,6 +2,7 @@
 
 mod analyze_cmd;
 mod env_cmd;
+mod fidelity_cmd;
 mod report_cmd;
 mod run_cmd;
 mod sweep_cmd;
@@ -29,6 +30,9 @@ enum Command {
     Env(env_cmd::EnvArgs),
     /// Analyse a run directory (the start-state-variance analysis); the report draws it.
     Analyze(analyze_cmd::AnalyzeArgs),
+    /// Measure a protocol's fidelity: does its per-design budget rank designs (presets and
+    /// random ones) as a longer training of each does? (Spearman ρ; fit at >= 0.8)
+    Fidelity(fidelity_cmd::FidelityArgs),
 }
 
 /// Prints the library crates' (MuJoCo's among them) log lines to stderr: warnings and errors,
@@ -87,6 +91,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep_cmd::run(args).map_err(run_cmd::CliError::from_sweep),
         Command::Env(args) => env_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::from_env),
         Command::Analyze(args) => analyze_cmd::run(args).map(|()| ExitCode::SUCCESS),
+        Command::Fidelity(args) => fidelity_cmd::run(args),
     };
     match result {
         Ok(code) => code,

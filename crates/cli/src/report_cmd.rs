@@ -17,7 +17,8 @@ pub struct ReportArgs {
     /// best-so-far of all runs of a body).
     #[arg(long)]
     threshold: Option<f64>,
-    /// Which evaluation return stands for a design: its best or its last.
+    /// Which evaluation return stands for a design: its best, its last, or its robust return
+    /// (the mean of the deterministic episodes after its training).
     #[arg(long, value_enum, default_value_t = Reward::Best)]
     reward: Reward,
     /// Start states each point of the μ/σ maps is averaged over, drawn from the run's start
@@ -42,6 +43,8 @@ enum Reward {
     Best,
     /// The evaluation return after its last training episode.
     Final,
+    /// The mean of the deterministic episodes after its training (`designs.robust_evals`).
+    Robust,
 }
 
 /// Runs `coadapt report` and prints the path of `index.html`.
@@ -49,6 +52,7 @@ pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     let reward = match args.reward {
         Reward::Best => RewardPick::Best,
         Reward::Final => RewardPick::Final,
+        Reward::Robust => RewardPick::Robust,
     };
     let opts = ReportOptions {
         threshold: args.threshold,

@@ -100,7 +100,7 @@ static STOP_SIGNAL: std::sync::OnceLock<Arc<AtomicUsize>> = std::sync::OnceLock:
 
 /// SIGINT and SIGTERM only set a flag: the loop finishes the episode and the write in flight,
 /// checkpoints, and returns. A second signal exits at once.
-fn watch_signals() -> Result<(), CliError> {
+pub(crate) fn watch_signals() -> Result<(), CliError> {
     let flag = Arc::clone(STOP_SIGNAL.get_or_init(|| Arc::new(AtomicUsize::new(0))));
     for signal in [SIGINT, SIGTERM] {
         let flag = Arc::clone(&flag);
@@ -116,7 +116,7 @@ fn watch_signals() -> Result<(), CliError> {
     Ok(())
 }
 
-fn stop_signal() -> usize {
+pub(crate) fn stop_signal() -> usize {
     STOP_SIGNAL.get().map_or(0, |flag| flag.load(Ordering::Relaxed))
 }
 

@@ -266,6 +266,13 @@ pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunStat
     Ok(Some(state))
 }
 
+/// The whole state of the newest usable checkpoint of the run in `run_dir`, read only (to
+/// fork from a finished run, as the fidelity protocol forks from its preset phase). `None`
+/// when the run has no checkpoint yet.
+pub fn read_state(run_dir: &Path, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
+    Ok(newest(&run_dir.join("checkpoints"), |path| load(path, cfg))?.map(|((state, _), _)| state))
+}
+
 /// The population networks of a checkpoint or snapshot, with the start states and the designs
 /// they had seen: all that the analyses and the report's maps read.
 pub struct Networks {
@@ -575,6 +582,7 @@ mod tests {
             mu_after: None,
             sigma_after: None,
             returns: vec![0.5; episodes],
+            robust_return: None,
         }];
         (s.episode, s.global_episode) = (episodes, episodes as u64);
     }

@@ -69,6 +69,12 @@ pub struct DesignBudget {
     pub ind_updates: usize,
     /// Population SAC updates after each training episode (reference: 250).
     pub pop_updates: usize,
+    /// Deterministic evaluation episodes after each design's last training episode (0 to 1000);
+    /// their mean is the design's `robust_return` in `designs.csv`, a steadier measure than the
+    /// best of its per-episode evaluations. Every design of a run starts them from the same K
+    /// reset seeds (common random numbers), drawn from a stream of their own, so they change
+    /// nothing else in the run. 0 = none.
+    pub robust_evals: usize,
 }
 
 /// Checkpointing.
@@ -111,6 +117,7 @@ impl Default for DesignBudget {
             steps_per_episode: 1000,
             ind_updates: 1000,
             pop_updates: 250,
+            robust_evals: 5,
         }
     }
 }
@@ -360,6 +367,7 @@ fn edit_distance(a: &str, b: &str) -> usize {
 const MAX_DESIGNS: usize = 100_000;
 const MAX_EPISODES: usize = 1_000_000;
 const MAX_STEPS: usize = 1_000_000;
+const MAX_ROBUST_EVALS: usize = 1000;
 
 impl DesignBudget {
     fn validate(&self, n_presets: usize) -> Result<(), Invalid> {
@@ -382,7 +390,8 @@ impl DesignBudget {
         at_most("designs.episodes", self.episodes, MAX_EPISODES, "a sane budget")?;
         at_least("designs.steps_per_episode", self.steps_per_episode, 1)?;
         at_most("designs.steps_per_episode", self.steps_per_episode, MAX_STEPS, "a sane budget")?;
-        at_most("designs.initial_episodes", self.initial_episodes, self.episodes.min(self.episodes_init), "episodes per design")
+        at_most("designs.initial_episodes", self.initial_episodes, self.episodes.min(self.episodes_init), "episodes per design")?;
+        at_most("designs.robust_evals", self.robust_evals, MAX_ROBUST_EVALS, "a sane budget")
     }
 
     /// Training episodes on the design at `index` (presets first).

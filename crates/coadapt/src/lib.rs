@@ -6,6 +6,7 @@
 //! - [`critics`]: the population's extra critics (Q′, ensemble) and [`uncertainty_source`];
 //! - [`state`] and [`checkpoint`]: everything a run needs to continue exactly after a stop;
 //! - [`rundir`]: the files a run writes;
+//! - [`fidelity`]: does a protocol's per-design budget rank designs as a longer training does?
 //! - [`progress`]: the progress bar and design lines a run shows, in the CLI and from Python.
 #![warn(missing_docs)]
 
@@ -14,6 +15,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod critics;
 mod error;
+pub mod fidelity;
 mod fsio;
 pub mod guard;
 pub mod losses;

@@ -7,7 +7,7 @@ use crate::critics::uncertainty_source;
 use crate::guard::{self, GuardAction, GuardState};
 use crate::losses::{CriticLosses, EpisodeLosses};
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
-use crate::state::{RunState, Streams};
+use crate::state::{RunState, Streams, robust_eval_seeds};
 use coadapt_design::{DesignChoice, Objective, Phase, estimate_at, sample_rows};
 use coadapt_env::Env;
 use coadapt_nn::Matrix;
@@ -72,7 +72,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
                     GuardAction::Stop => return Err(diverged(dir, &s, d, "(guard.action = \"stop\")".into())),
                 }
             }
-            let eval_return = evaluate(cfg, env.as_mut(), &s.ind, &mut s.streams, &mut acting)?;
+            let eval_return = evaluate(cfg, env.as_mut(), &s.ind, s.streams.env.next_u64(), &mut acting)?;
             let sps = steps as f32 / t0.elapsed().as_secs_f32();
             let episode = s.episode;
             (s.episode, s.global_episode) = (episode + 1, s.global_episode + 1);
@@ -86,6 +86,8 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
                 checkpoint::save(dir, cfg, &mut s)?;
             }
         }
+        // The design's steadier measure, from the run's fixed reset seeds (no stream is read).
+        s.history[index].robust_return = robust_return(cfg, env.as_mut(), &s.ind, &mut acting)?;
         assess_trained_design(cfg, &mut s)?;
         dir.write_designs(&s.history)?;
         checkpoint::save(dir, cfg, &mut s)?; // a design boundary
@@ -230,11 +232,7 @@ struct DesignChoiceRecord {
 /// fresh optimisers; Q_ind from an ensemble member where the ensemble replaces Q_pop), and the
 /// individual buffer is emptied for the new design.
 fn start_design(s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunError> {
-    s.ind.copy_from(&s.pop);
-    if let Some((net, target)) = s.critics.individual_critic() {
-        s.ind.copy_critics_from(net, target);
-    }
-    s.buffers.start_design(&choice.xi)?;
+    start_individual(&s.pop, &s.critics, &mut s.ind, &mut s.buffers, &choice.xi)?;
     s.history.push(DesignRecord {
         index: s.history.len(),
         kind: choice.kind,
@@ -245,39 +243,63 @@ fn start_design(s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunE
         mu_after: None,
         sigma_after: None,
         returns: Vec::new(),
+        robust_return: None,
     });
     s.design_states = choice.states;
     s.episode = 0;
     Ok(())
 }
 
+/// The individual side of [`start_design`]: `ind` becomes a copy of the population (its
+/// optimisers fresh), and the individual buffer is emptied for design `xi`.
+pub(crate) fn start_individual(
+    pop: &Sac,
+    critics: &crate::PopCritics,
+    ind: &mut Sac,
+    buffers: &mut ReplayBuffers,
+    xi: &[f32],
+) -> Result<(), RunError> {
+    ind.copy_from(pop);
+    if let Some((net, target)) = critics.individual_critic() {
+        ind.copy_critics_from(net, target);
+    }
+    buffers.start_design(xi)?;
+    Ok(())
+}
+
 /// Scratch of single-observation policy passes during rollouts.
 #[derive(Default)]
-struct Acting {
+pub(crate) struct Acting {
     obs: Matrix,
     actions: Matrix,
     sample: PolicySample,
 }
 
 impl Acting {
-    /// The policy's action at `obs`: a sample (exploration) or tanh(mean) (evaluation).
-    fn act(&mut self, policy: &coadapt_sac::Policy, obs: &[f32], deterministic: bool, rng: &mut rand_chacha::ChaCha8Rng) -> &[f32] {
+    /// A sample of the stochastic policy at `obs` (exploration).
+    fn sample(&mut self, policy: &coadapt_sac::Policy, obs: &[f32], rng: &mut rand_chacha::ChaCha8Rng) -> &[f32] {
+        self.set_obs(obs);
+        policy.act(&self.obs, rng, &mut self.sample);
+        &self.sample.actions.data
+    }
+
+    /// tanh(mean) of the policy at `obs` (evaluation): draws no random number.
+    fn deterministic(&mut self, policy: &coadapt_sac::Policy, obs: &[f32]) -> &[f32] {
+        self.set_obs(obs);
+        policy.deterministic(&self.obs, &mut self.actions, &mut self.sample);
+        &self.actions.data
+    }
+
+    fn set_obs(&mut self, obs: &[f32]) {
         self.obs.resize(1, obs.len());
         self.obs.data.copy_from_slice(obs);
-        if deterministic {
-            policy.deterministic(&self.obs, &mut self.actions, &mut self.sample);
-            &self.actions.data
-        } else {
-            policy.act(&self.obs, rng, &mut self.sample);
-            &self.sample.actions.data
-        }
     }
 }
 
 /// Alg. 2 lines 10–13: one episode with the stochastic individual policy; every transition
 /// goes to the individual and population buffers, the first state to the start states.
 /// Returns the number of steps taken.
-fn collect_episode(
+pub(crate) fn collect_episode(
     cfg: &ValidConfig,
     env: &mut dyn Env,
     ind: &Sac,
@@ -290,7 +312,7 @@ fn collect_episode(
     let mut next_obs = vec![0.0; obs.len()];
     let mut steps = 0;
     while steps < cfg.designs().steps_per_episode {
-        let action = acting.act(&ind.policy, &obs, false, &mut streams.explore);
+        let action = acting.sample(&ind.policy, &obs, &mut streams.explore);
         let t = env.step_into(action, &mut next_obs)?;
         buffers.push(&Transition { obs: &obs, action, reward: t.reward, next_obs: &next_obs, terminal: t.terminated })?;
         steps += 1;
@@ -351,7 +373,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
 
 /// `n` updates (`update`: SAC's, and whatever trains on the same batch) of `sac` on batches
 /// drawn by `sample`; returns the mean SAC losses.
-fn updates(
+pub(crate) fn updates(
     n: usize,
     sac: &mut Sac,
     batch: &mut Batch,
@@ -370,20 +392,31 @@ fn updates(
     Ok(Losses { q1: sum.q1 / k, q2: sum.q2 / k, policy: sum.policy / k, q1_mean: sum.q1_mean / k, log_pi: sum.log_pi / k })
 }
 
-/// One deterministic episode of the individual policy; its return is the figure logged. Nothing
-/// is stored in the buffers.
-fn evaluate(cfg: &ValidConfig, env: &mut dyn Env, ind: &Sac, streams: &mut Streams, acting: &mut Acting) -> Result<f32, RunError> {
-    let mut obs = env.reset(streams.env.next_u64());
+/// One deterministic episode of the individual policy from the reset `seed`; its return is the
+/// figure logged. Nothing is stored in the buffers.
+pub(crate) fn evaluate(cfg: &ValidConfig, env: &mut dyn Env, ind: &Sac, seed: u64, acting: &mut Acting) -> Result<f32, RunError> {
+    let mut obs = env.reset(seed);
     let mut total = 0.0;
     for _ in 0..cfg.designs().steps_per_episode {
-        let action = acting.act(&ind.policy, &obs, true, &mut streams.explore);
-        let t = env.step_into(action, &mut obs)?;
+        let t = env.step_into(acting.deterministic(&ind.policy, &obs), &mut obs)?;
         total += t.reward;
         if t.done() {
             break;
         }
     }
     Ok(total)
+}
+
+/// The design's robust return: the mean of `designs.robust_evals` deterministic episodes of
+/// the trained individual policy from the run's fixed reset seeds (none when 0). It reads no
+/// stream of the run, so the rest of the run is as without it.
+pub(crate) fn robust_return(cfg: &ValidConfig, env: &mut dyn Env, ind: &Sac, acting: &mut Acting) -> Result<Option<f32>, RunError> {
+    let seeds = robust_eval_seeds(cfg.seed(), cfg.designs().robust_evals);
+    let mut total = 0.0;
+    for &seed in &seeds {
+        total += evaluate(cfg, env, ind, seed, acting)?;
+    }
+    Ok((!seeds.is_empty()).then(|| total / seeds.len() as f32))
 }
 
 /// Logs episode `episode` of the current design, just counted: its return in the design's

@@ -2,7 +2,8 @@
 //!
 //! ```text
 //! DIR/config.toml          the resolved config (every field)
-//! DIR/designs.csv          one row per design: kind, ξ, μ/σ at selection, eval returns, best
+//! DIR/designs.csv          one row per design: kind, ξ, μ/σ at selection, eval returns, best,
+//!                          last and robust return
 //! DIR/metrics.jsonl        one JSON object per episode (losses/*, charts/*, design/*)
 //! DIR/tb/                  TensorBoard scalars
 //! DIR/best/                the best design so far (design.json) and its policy (policy.safetensors)
@@ -66,6 +67,11 @@ pub struct DesignRecord {
     /// Deterministic evaluation return after each training episode.
     #[serde(with = "any_f32::vec")]
     pub returns: Vec<f32>,
+    /// Mean return of the `designs.robust_evals` deterministic episodes after the last training
+    /// episode, from the run's fixed reset seeds (absent before then, with `robust_evals = 0`,
+    /// and in runs written before it existed).
+    #[serde(default, with = "any_f32::option")]
+    pub robust_return: Option<f32>,
 }
 
 impl DesignRecord {
@@ -399,7 +405,8 @@ fn verify_designs(path: &Path, history: &[DesignRecord]) -> Result<(), RunDirErr
         other => other.map_err(io_at(path))?,
     };
     let text = std::str::from_utf8(&bytes).map_err(|e| corrupt(path, format!("not UTF-8: {e}")))?;
-    let text = numbered_from_one(text);
+    let numbered = numbered_from_one(text);
+    let text = with_robust_column(&numbered);
     let expected = designs_csv(history);
     let (mut want, mut have) = (expected.lines(), text.lines());
     let header = want.next().expect("designs_csv writes a header");
@@ -446,6 +453,26 @@ fn numbered_from_one(text: &str) -> std::borrow::Cow<'_, str> {
     out.into()
 }
 
+/// A `designs.csv` written before `robust_return` existed gets the column, empty, after
+/// `final_return`, so that a run started then still resumes; its designs have no robust return.
+fn with_robust_column(text: &str) -> std::borrow::Cow<'_, str> {
+    let header = text.lines().next().unwrap_or_default().split(',').collect::<Vec<_>>();
+    let Some(at) = header.iter().position(|&c| c == "final_return").filter(|_| !header.contains(&"robust_return")) else {
+        return text.into();
+    };
+    let insert = |line: &str, field: &str| {
+        let mut fields: Vec<&str> = line.split(',').collect();
+        fields.insert((at + 1).min(fields.len()), field);
+        fields.join(",")
+    };
+    let mut lines = text.split_inclusive('\n');
+    let mut out = insert(lines.next().unwrap_or_default(), "robust_return");
+    for line in lines {
+        out.push_str(&insert(line, ""));
+    }
+    out.into()
+}
+
 fn truncate(path: &Path, len: u64) -> Result<(), RunDirError> {
     let file = OpenOptions::new().write(true).open(path).map_err(io_at(path))?;
     file.set_len(len).map_err(io_at(path))?;
@@ -465,14 +492,14 @@ pub fn designs_csv(history: &[DesignRecord]) -> String {
     for i in 0..dim {
         out.push_str(&format!(",xi_{i}"));
     }
-    out.push_str(",mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n");
+    out.push_str(",mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,robust_return,returns\n");
     for r in history {
         let xi: String = r.xi.iter().map(|x| format!(",{x}")).collect();
         let opt = |v: Option<f32>| v.map_or(String::new(), |v| v.to_string());
         let last = r.returns.last().map_or(String::new(), |v| v.to_string());
         let returns: Vec<String> = r.returns.iter().map(|v| v.to_string()).collect();
         out.push_str(&format!(
-            "{},{},{}{xi},{},{},{},{},{},{},{last},{}\n",
+            "{},{},{}{xi},{},{},{},{},{},{},{last},{},{}\n",
             r.index + 1,
             r.kind.as_str(),
             r.objective,
@@ -482,6 +509,7 @@ pub fn designs_csv(history: &[DesignRecord]) -> String {
             opt(r.sigma_after),
             r.returns.len(),
             if r.returns.is_empty() { String::new() } else { r.best().to_string() },
+            opt(r.robust_return),
             returns.join(";"),
         ));
     }
@@ -554,12 +582,13 @@ mod tests {
             mu_after: Some(0.5),
             sigma_after: None,
             returns: vec![1.0, 3.0, 2.0],
+            robust_return: Some(2.5),
         };
         let csv = designs_csv(&[rec]);
         assert_eq!(
             csv,
-            "design,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
-             1,preset,preset,1,1.5,,,0.5,,3,3,2,1;3;2\n"
+            "design,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,robust_return,returns\n\
+             1,preset,preset,1,1.5,,,0.5,,3,3,2,2.5,1;3;2\n"
         );
     }
 
@@ -575,13 +604,15 @@ mod tests {
                 mu_after: None,
                 sigma_after: None,
                 returns: vec![1.0, 2.0],
+                robust_return: None,
             })
             .collect()
     }
 
     /// Bug: `designs.csv` numbered designs from 0 while `coadapt run` printed "design 7/10"
     /// for the 7th (and "best design #6" for it at the end). Designs are now numbered from 1
-    /// everywhere; a run directory written before still resumes.
+    /// everywhere; a run directory written before still resumes (as one written before
+    /// `robust_return` existed does).
     #[test]
     fn a_designs_csv_numbered_from_0_still_resumes() {
         let history = two_designs();
@@ -592,7 +623,7 @@ mod tests {
         let legacy = "index,kind,objective,xi_0,xi_1,mu,sigma,mu_after,sigma_after,episodes,best_return,final_return,returns\n\
                       0,preset,preset,1,1.5,,,,,2,2,2,1;2\n\
                       1,exploit,mean,2,1.5,,,,,2,2,2,1;2\n";
-        assert_eq!(numbered_from_one(legacy), csv);
+        assert_eq!(with_robust_column(&numbered_from_one(legacy)), csv);
         std::fs::write(&path, legacy).unwrap();
         verify_designs(&path, &history).unwrap();
         let shifted = legacy.replace("\n1,exploit", "\n2,exploit");

@@ -7,7 +7,7 @@ use crate::guard::GuardState;
 use crate::rundir::{BestDesign, DesignRecord};
 use coadapt_nn::Matrix;
 use coadapt_sac::{Dims, ReplayBuffers, Sac};
-use rand::SeedableRng;
+use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -33,8 +33,9 @@ pub struct Streams {
     pub design: ChaCha8Rng,
 }
 
-/// One stream of the run's seed.
-fn stream(seed: u64, id: u64) -> ChaCha8Rng {
+/// One stream of the run's seed (ids 0–6 are the run's, 7 the robust evaluations', 8 the
+/// fidelity protocol's random designs).
+pub(crate) fn stream(seed: u64, id: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(id);
     rng
@@ -52,6 +53,14 @@ impl Streams {
             critics: stream(seed, 6),
         }
     }
+}
+
+/// Reset seeds of the `k` robust evaluations that close every design (`designs.robust_evals`):
+/// the same for every design of the run, so that designs are compared from the same start
+/// draws, and from a stream no other part reads, so that adding them changes nothing else.
+pub fn robust_eval_seeds(seed: u64, k: usize) -> Vec<u64> {
+    let mut rng = stream(seed, 7);
+    (0..k).map(|_| rng.next_u64()).collect()
 }
 
 /// The state of a run between two episodes.

@@ -53,6 +53,29 @@ fn one_seed_gives_an_identical_run() {
     assert_ne!(common::read(a.path(), "designs.csv"), common::read(c.path(), "designs.csv"), "the seed must matter");
 }
 
+/// The robust evaluations that close each design read no stream of the run: with and without
+/// them, every design, return, metric and policy is the same; only the column differs. The K
+/// reset seeds are distinct, and the first k of them do not depend on K.
+#[test]
+fn robust_evaluations_change_nothing_else() {
+    let (with, without) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let mut cfg = smoke(5);
+    cfg.designs.robust_evals = 3;
+    let a = common::run_to_end(cfg.clone(), with.path());
+    cfg.designs.robust_evals = 0;
+    let b = common::run_to_end(cfg, without.path());
+    assert!(a.history.iter().all(|r| r.robust_return.is_some_and(f32::is_finite)), "{:?}", a.history);
+    assert!(b.history.iter().all(|r| r.robust_return.is_none()));
+    let strip =
+        |h: &[coadapt::DesignRecord]| h.iter().cloned().map(|r| coadapt::DesignRecord { robust_return: None, ..r }).collect::<Vec<_>>();
+    assert_eq!(strip(&a.history), b.history);
+    assert_eq!(common::metrics_without_timing(with.path()), common::metrics_without_timing(without.path()));
+    assert_eq!(common::read(with.path(), "best/policy.safetensors"), common::read(without.path(), "best/policy.safetensors"));
+    let seeds = coadapt::state::robust_eval_seeds(5, 3);
+    assert_eq!(seeds, coadapt::state::robust_eval_seeds(5, 5)[..3], "the first k seeds do not depend on k");
+    assert!(seeds[0] != seeds[1] && seeds[1] != seeds[2]);
+}
+
 /// Stopping after any design boundary and resuming gives the same results, bit for bit.
 #[test]
 fn resume_from_a_design_boundary_is_exact() {

@@ -88,9 +88,10 @@ impl RunData {
         self.config.as_ref().map_or("?", |c| c.name.as_str())
     }
 
-    /// The reward of each design: its best or final evaluation return (NaN when it has none).
+    /// The reward of each design: its best, final or robust evaluation return (NaN when it has
+    /// none).
     pub fn rewards(&self, pick: RewardPick) -> Vec<f64> {
-        self.designs.iter().map(|d| pick.of(&d.returns)).collect()
+        self.designs.iter().map(|d| pick.of(d)).collect()
     }
 
     /// Path of a file in the run.
@@ -107,15 +108,19 @@ pub enum RewardPick {
     Best,
     /// The return after its last training episode.
     Final,
+    /// The mean of the deterministic episodes after its training, from the run's fixed reset
+    /// seeds (`designs.robust_evals`; NaN in runs without them).
+    Robust,
 }
 
 impl RewardPick {
-    /// The design's reward from its returns (NaN when there are none).
-    pub fn of(self, returns: &[f32]) -> f64 {
-        let finite = returns.iter().copied().filter(|r| r.is_finite()).map(f64::from);
+    /// The design's reward (NaN when it has none).
+    pub fn of(self, design: &DesignRecord) -> f64 {
+        let returns = &design.returns;
         match self {
-            Self::Best => finite.fold(f64::NAN, f64::max),
+            Self::Best => returns.iter().copied().filter(|r| r.is_finite()).map(f64::from).fold(f64::NAN, f64::max),
             Self::Final => returns.last().map_or(f64::NAN, |&r| f64::from(r)),
+            Self::Robust => design.robust_return.map_or(f64::NAN, f64::from),
         }
     }
 
@@ -124,6 +129,7 @@ impl RewardPick {
         match self {
             Self::Best => "best",
             Self::Final => "final",
+            Self::Robust => "robust",
         }
     }
 }
@@ -311,6 +317,8 @@ struct CsvLayout {
     /// The column that numbers the designs, and the number of the first: `design` from 1, or
     /// `index` from 0 in files written before designs were numbered from 1.
     number: (usize, usize),
+    /// `robust_return`, absent in files written before it existed.
+    robust: Option<usize>,
 }
 
 const DESIGN_COLUMNS: [&str; 10] =
@@ -323,7 +331,7 @@ impl CsvLayout {
         let xi = (0..).map_while(|i| columns.iter().position(|c| *c == format!("xi_{i}"))).collect();
         let column = |name: &str| columns.iter().position(|c| *c == name);
         let number = column("design").map(|c| (c, 1)).or_else(|| column("index").map(|c| (c, 0)))?;
-        Some(Self { width: columns.len(), xi, at: at?, number })
+        Some(Self { width: columns.len(), xi, at: at?, number, robust: column("robust_return") })
     }
 
     fn parse(&self, line: &str) -> Result<DesignRecord, String> {
@@ -367,6 +375,7 @@ impl CsvLayout {
             mu_after: optional(get("mu_after"), "mu_after")?,
             sigma_after: optional(get("sigma_after"), "sigma_after")?,
             returns,
+            robust_return: self.robust.map(|at| optional(fields[at], "robust_return")).transpose()?.flatten(),
         })
     }
 }

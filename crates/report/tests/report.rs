@@ -148,7 +148,8 @@ fn the_summary_table_holds_the_runs_numbers() {
     };
     let mean = (best_of(0) + best_of(1)) / 2.0;
     let summary = read(&f.report.summary);
-    let row = summary.lines().find(|l| l.starts_with("| baseline |")).unwrap_or_else(|| panic!("{summary}"));
+    let table = summary.split("Summary — ").nth(1).unwrap_or_else(|| panic!("no summary table: {summary}"));
+    let row = table.lines().find(|l| l.starts_with("| baseline |")).unwrap_or_else(|| panic!("{summary}"));
     let cells: Vec<&str> = row.split(" | ").collect();
     assert_eq!(cells[1], "2/3", "complete runs: {row}");
     let last = cells[4];

@@ -152,6 +152,7 @@ mod tests {
             mu_after: None,
             sigma_after: None,
             returns: Vec::new(),
+            robust_return: None,
         }
     }
 

@@ -45,3 +45,39 @@ impl<'a> Ctx<'a> {
         self.runs.iter().filter(|r| r.config.is_some())
     }
 }
+
+/// A finished smoke run whose design i reached `rewards[i]` at its first episode and half that
+/// at its last (one preset first), for the figures' tests.
+#[cfg(test)]
+pub(crate) fn with_rewards(label: &str, edit: impl FnOnce(&mut coadapt::Config), rewards: &[f32]) -> RunData {
+    let mut cfg = coadapt::Config::load("smoke").unwrap();
+    cfg.designs.presets = 1;
+    edit(&mut cfg);
+    let designs = rewards
+        .iter()
+        .enumerate()
+        .map(|(index, &r)| coadapt::DesignRecord {
+            index,
+            kind: if index < cfg.designs.presets { coadapt::DesignKind::Preset } else { coadapt::DesignKind::Explore },
+            objective: "preset".into(),
+            xi: vec![1.0; 6],
+            mu: None,
+            sigma: None,
+            mu_after: None,
+            sigma_after: None,
+            returns: vec![r, 0.5 * r],
+            robust_return: None,
+        })
+        .collect();
+    RunData {
+        dir: label.into(),
+        label: label.into(),
+        config: Some(cfg),
+        designs,
+        metrics: Vec::new(),
+        best: None,
+        done: true,
+        problems: Vec::new(),
+        ssv: Vec::new(),
+    }
+}

@@ -5,9 +5,11 @@ use super::Ctx;
 use crate::ReportError;
 use crate::chart::{Chart, Dash, Shape};
 use crate::group::Method;
+use crate::load::RewardPick;
 use crate::page::{Item, Table, num, slug};
 use crate::stats::{BOOTSTRAP_SEED, Interval, RESAMPLES, area, bootstrap_mean_ci, designs_to_reach, mean_std_by_position, median};
 use coadapt::DesignKind;
+use coadapt::fidelity::spearman;
 use coadapt_env::EnvKind;
 
 /// Design counts at which the table reads the best-so-far curve (plus the last design).
@@ -24,8 +26,48 @@ pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
         let methods = ctx.methods_of(env);
         items.push(Item::Figure(reward_per_design(ctx, env, &methods)?));
         items.push(Item::Figure(best_so_far_figure(ctx, env, &methods)?));
+        items.extend(measures_table(env, &methods).map(Item::Table));
     }
     Ok(items)
+}
+
+/// The two measures of a design side by side, per method, over every design that has a robust
+/// return: the best evaluation during its training (the seed's measure, a maximum of noisy
+/// single episodes) and the mean of the deterministic episodes after it. None when no design
+/// has a robust return (runs written before it, or `designs.robust_evals = 0`).
+fn measures_table(env: EnvKind, methods: &[&Method<'_>]) -> Option<Table> {
+    let rows: Vec<Vec<String>> = methods
+        .iter()
+        .filter_map(|m| {
+            let pairs: Vec<(f64, f64)> = m
+                .runs
+                .iter()
+                .flat_map(|r| r.designs.iter())
+                .map(|d| (RewardPick::Best.of(d), RewardPick::Robust.of(d)))
+                .filter(|(b, r)| b.is_finite() && r.is_finite())
+                .collect();
+            if pairs.is_empty() {
+                return None;
+            }
+            let (best, robust): (Vec<f64>, Vec<f64>) = pairs.iter().copied().unzip();
+            let gap: Vec<f64> = pairs.iter().map(|(b, r)| b - r).collect();
+            let mean = |v: &[f64]| num(v.iter().sum::<f64>() / v.len() as f64);
+            let rho = spearman(&best, &robust).map_or("–".into(), |r| format!("{r:.2}"));
+            Some(vec![m.label.clone(), pairs.len().to_string(), mean(&best), mean(&robust), mean(&gap), rho])
+        })
+        .collect();
+    (!rows.is_empty()).then(|| Table {
+        title: format!("Best vs robust return per design ({env})"),
+        caption: "Per method, over every design with a robust return (all seeds pooled): the mean best evaluation return \
+                  during the design's training (the seed's measure), the mean robust return (the mean of \
+                  `designs.robust_evals` deterministic episodes after its last training episode, from the run's fixed reset \
+                  seeds), their mean gap, and Spearman's rank correlation ρ between the two over the designs. A large gap or a \
+                  low ρ says the best-of-episodes measure ranks designs by evaluation noise; `coadapt report --reward robust` \
+                  draws every figure with the robust one."
+            .into(),
+        header: ["method", "designs", "mean best", "mean robust", "mean best − robust", "Spearman ρ"].map(String::from).to_vec(),
+        rows,
+    })
 }
 
 fn reward_per_design(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
@@ -211,5 +253,29 @@ fn cell(values: &[f64]) -> String {
     match bootstrap_mean_ci(values, 0.95, RESAMPLES, BOOTSTRAP_SEED) {
         Some(Interval { mean, lo, hi, n }) => format!("{} [{}, {}] (n = {n})", num(mean), num(lo), num(hi)),
         None => "–".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::figures::with_rewards;
+
+    /// Best returns 1, 2, 3 (the first episode of each design) against robust returns 0.5,
+    /// 2.5, 1.5: means 2 and 1.5, gap 0.5, ranks (1, 2, 3) vs (1, 3, 2) give ρ = 0.5. A design
+    /// without a robust return is left out; a method with none has no row.
+    #[test]
+    fn the_measures_table_compares_best_and_robust_returns() {
+        let mut run = with_rewards("a/0", |_| {}, &[1.0, 2.0, 3.0, 9.0]);
+        for (d, robust) in run.designs.iter_mut().zip([Some(0.5), Some(2.5), Some(1.5), None]) {
+            d.robust_return = robust;
+        }
+        let bare = with_rewards("b/0", |c| c.name = "other".into(), &[1.0, 2.0]);
+        let method =
+            |name: &str, r| Method { env: EnvKind::HalfCheetah, name: name.into(), label: name.into(), color: "#000", runs: vec![r] };
+        let (a, b) = (method("baseline", &run), method("other", &bare));
+        let table = measures_table(EnvKind::HalfCheetah, &[&a, &b]).unwrap();
+        assert_eq!(table.rows, [["baseline", "3", &num(2.0), &num(1.5), &num(0.5), "0.50"].map(String::from)]);
+        assert!(measures_table(EnvKind::HalfCheetah, &[&b]).is_none());
     }
 }

@@ -230,44 +230,11 @@ fn drop_against_baseline(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Item, Repor
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::figures::with_rewards;
     use crate::load::RunData;
 
     fn run(label: &str, edit: impl FnOnce(&mut Config)) -> RunData {
         with_rewards(label, edit, &[])
-    }
-
-    /// A finished run whose design i reached `rewards[i]` at its first episode and half that at
-    /// its last (presets first).
-    fn with_rewards(label: &str, edit: impl FnOnce(&mut Config), rewards: &[f32]) -> RunData {
-        let mut cfg = Config::load("smoke").unwrap();
-        cfg.designs.presets = 1;
-        edit(&mut cfg);
-        let designs = rewards
-            .iter()
-            .enumerate()
-            .map(|(index, &r)| coadapt::DesignRecord {
-                index,
-                kind: if index < cfg.designs.presets { coadapt::DesignKind::Preset } else { coadapt::DesignKind::Explore },
-                objective: "preset".into(),
-                xi: vec![1.0; 6],
-                mu: None,
-                sigma: None,
-                mu_after: None,
-                sigma_after: None,
-                returns: vec![r, 0.5 * r],
-            })
-            .collect();
-        RunData {
-            dir: label.into(),
-            label: label.into(),
-            config: Some(cfg),
-            designs,
-            metrics: Vec::new(),
-            best: None,
-            done: true,
-            problems: Vec::new(),
-            ssv: Vec::new(),
-        }
     }
 
     #[test]

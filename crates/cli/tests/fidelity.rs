@@ -1,0 +1,60 @@
+//! `coadapt fidelity` end to end on the `smoke` budget: what it writes, that a second call
+//! reuses the finished preset phase and measures the same, and its usage errors.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+const COADAPT: &str = env!("CARGO_BIN_EXE_coadapt");
+
+/// `coadapt fidelity` on smoke with 3 random designs, the long budget `factor` × the short.
+fn fidelity(out: &Path, factor: &str, extra: &[&str]) -> Output {
+    let mut args = vec!["fidelity", "--config", "smoke", "--random", "3", "--factor", factor, "--quiet", "--out"];
+    args.push(out.to_str().unwrap());
+    args.extend(extra);
+    Command::new(COADAPT).args(args).output().unwrap()
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn a_second_call_reuses_the_preset_phase_and_measures_the_same() {
+    let tmp = tempfile::tempdir().unwrap();
+    let first = fidelity(tmp.path(), "2", &[]);
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    assert!(stdout.contains("Spearman rank correlation, 2 vs 4 episodes per design, over 4 designs"), "{stdout}");
+    let csv = read(&tmp.path().join("fidelity.csv"));
+    assert_eq!(csv.lines().count(), 1 + 4, "{csv}");
+    assert!(csv.lines().nth(1).unwrap().starts_with("1,preset,") && csv.lines().nth(2).unwrap().starts_with("2,random,"));
+    let json: serde_json::Value = serde_json::from_str(&read(&tmp.path().join("fidelity.json"))).unwrap();
+    assert_eq!((json["short_episodes"].as_u64(), json["long_episodes"].as_u64()), (Some(2), Some(4)));
+    assert!(read(&tmp.path().join("protocol.toml")).contains("total = 3"), "the protocol, not its preset phase");
+    let presets_log = read(&tmp.path().join("presets/metrics.jsonl"));
+    let second = fidelity(tmp.path(), "2", &[]);
+    assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
+    assert_eq!(read(&tmp.path().join("presets/metrics.jsonl")), presets_log, "the preset phase is not trained again");
+    assert_eq!(read(&tmp.path().join("fidelity.csv")), csv);
+    // A protocol with a longer budget per chosen design shares the preset phase.
+    let longer = tmp.path().join("longer.toml");
+    std::fs::write(&longer, "base = \"smoke\"\n[designs]\nepisodes = 3\n").unwrap();
+    let args = ["fidelity", "--config", longer.to_str().unwrap(), "--random", "1", "--factor", "2", "--quiet", "--out"];
+    let third = Command::new(COADAPT).args(args).arg(tmp.path()).output().unwrap();
+    assert!(third.status.success(), "{}", String::from_utf8_lossy(&third.stderr));
+    assert_eq!(read(&tmp.path().join("presets/metrics.jsonl")), presets_log, "the same preset phase");
+    assert!(String::from_utf8_lossy(&third.stdout).contains("3 vs 6 episodes per design, over 2 designs"));
+}
+
+#[test]
+fn bad_parameters_and_a_foreign_preset_phase_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = fidelity(tmp.path(), "1", &[]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("fidelity.factor = 1: must be at least 2"));
+    assert!(fidelity(tmp.path(), "2", &[]).status.success());
+    let other = fidelity(tmp.path(), "2", &["--seed", "9"]);
+    let stderr = String::from_utf8_lossy(&other.stderr);
+    assert_eq!(other.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("holds the preset phase of another config") && stderr.contains("seed: 0 -> 9"), "{stderr}");
+}

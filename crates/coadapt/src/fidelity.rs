@@ -1,0 +1,302 @@
+//! The fidelity of a protocol: do its per-design returns rank designs as a longer training
+//! of each design does? A comparison of design-selection methods is only as good as the
+//! returns it compares, so a protocol is fit to compare methods when this rank correlation is
+//! high (the goal is Spearman ρ ≥ 0.8).
+//!
+//! From one preset phase (the protocol's own, trained once), every design of a fixed set (the
+//! run's presets, then random ones) is trained as the loop trains a chosen design: the
+//! individual networks copied from the population, the individual buffer emptied, then
+//! `factor` × `designs.episodes` episodes with the protocol's updates and evaluations. The
+//! first `designs.episodes` of them are exactly the protocol's training of that design (the
+//! longer training only goes on from there, every stream where the loop has it), so one
+//! training gives both the short and the long returns. The population networks are not
+//! updated: nothing a design's returns depend on reads them after the copy. Every design starts
+//! from the same state and streams (common random numbers), so designs differ only by design.
+
+use crate::RunError;
+use crate::config::ValidConfig;
+use crate::fsio::write_atomic;
+use crate::run::{Acting, collect_episode, evaluate, robust_return, start_individual, updates};
+use crate::state::{RunState, stream};
+use coadapt_params::{Check, Invalid, at_least, at_most};
+use coadapt_sac::Batch;
+use rand::{Rng, RngCore};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// What the fidelity protocol measures beyond the run's own config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FidelityParams {
+    /// Random designs (uniform in the design space) measured after the presets (0 to 1000).
+    pub random: usize,
+    /// The long training is this many times the protocol's `designs.episodes` (2 to 100).
+    pub factor: usize,
+}
+
+impl Default for FidelityParams {
+    fn default() -> Self {
+        Self { random: 10, factor: 4 }
+    }
+}
+
+impl Check for FidelityParams {
+    fn validate(&self) -> Result<(), Invalid> {
+        at_most("fidelity.random", self.random, 1000, "a sane budget")?;
+        at_least("fidelity.factor", self.factor, 2)?;
+        at_most("fidelity.factor", self.factor, 100, "a sane budget")
+    }
+}
+
+/// Where a measured design comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Origin {
+    /// One of the run's presets (the designs its preset phase trained on).
+    Preset,
+    /// Uniform in the design space, from the run's seed.
+    Random,
+}
+
+impl Origin {
+    /// The name written to `fidelity.csv`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Preset => "preset",
+            Self::Random => "random",
+        }
+    }
+}
+
+/// The two measures of one design after one length of training.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Returns {
+    /// The best evaluation return during the training (the seed's measure).
+    pub best: f32,
+    /// The mean of the `designs.robust_evals` deterministic episodes after it (none when 0).
+    pub robust: Option<f32>,
+}
+
+/// One design of the fixed set, trained for the protocol's budget and `factor` times it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DesignFidelity {
+    /// Where it comes from.
+    pub origin: Origin,
+    /// The design vector ξ.
+    pub xi: Vec<f32>,
+    /// Evaluation return after each of the long training's episodes.
+    pub returns: Vec<f32>,
+    /// After the protocol's `designs.episodes`.
+    pub short: Returns,
+    /// After `factor` × `designs.episodes`.
+    pub long: Returns,
+}
+
+/// The fixed set of designs: the run's presets, then `random` uniform ones from a stream of
+/// the seed that the run itself never reads.
+pub fn designs(cfg: &ValidConfig, params: &FidelityParams) -> Vec<(Origin, Vec<f32>)> {
+    let space = cfg.env().design_space();
+    let mut rng = stream(cfg.seed(), 8);
+    let presets = cfg.env().presets().into_iter().take(cfg.designs().presets).map(|xi| (Origin::Preset, xi));
+    let random = (0..params.random)
+        .map(|_| (Origin::Random, space.lower().iter().zip(space.upper()).map(|(&lo, &hi)| rng.random_range(lo..=hi)).collect()))
+        .collect::<Vec<_>>();
+    presets.chain(random).collect()
+}
+
+/// Trains every design of `designs` from `base` (the end of the preset phase), two at a time
+/// on the machine's cores; `done` hears of each design as it finishes. `None` when `stop`
+/// answered true (checked after every episode): nothing is kept.
+pub fn measure(
+    cfg: &ValidConfig,
+    base: &RunState,
+    designs: &[(Origin, Vec<f32>)],
+    factor: usize,
+    done: &(dyn Fn(usize, &DesignFidelity) + Sync),
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Option<Vec<DesignFidelity>>, RunError> {
+    let measured: Result<Vec<Option<DesignFidelity>>, RunError> = designs
+        .par_iter()
+        .enumerate()
+        .map(|(i, (origin, xi))| {
+            let design = train_design(cfg, base, *origin, xi, factor, stop)?;
+            if let Some(d) = &design {
+                done(i, d);
+            }
+            Ok(design)
+        })
+        .collect();
+    Ok(measured?.into_iter().collect())
+}
+
+/// The loop's training of one chosen design (individual side), `factor` × `designs.episodes`
+/// episodes long, with both measures after the short and the long budget.
+fn train_design(
+    cfg: &ValidConfig,
+    base: &RunState,
+    origin: Origin,
+    xi: &[f32],
+    factor: usize,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Option<DesignFidelity>, RunError> {
+    let (mut ind, mut buffers) = (base.ind.clone(), base.buffers.clone());
+    start_individual(&base.pop, &base.critics, &mut ind, &mut buffers, xi)?;
+    let (mut streams, mut env, mut acting, mut batch) = (base.streams.clone(), cfg.env().build(), Acting::default(), Batch::default());
+    env.set_design(xi)?;
+    let budget = cfg.designs().episodes;
+    let mut returns = Vec::with_capacity(factor * budget);
+    let mut short = None;
+    for episode in 0..factor * budget {
+        collect_episode(cfg, env.as_mut(), &ind, &mut buffers, &mut streams, &mut acting)?;
+        if episode >= cfg.designs().initial_episodes {
+            updates(
+                cfg.designs().ind_updates,
+                &mut ind,
+                &mut batch,
+                &mut streams.ind,
+                |rng, batch| buffers.individual_batch(rng, batch),
+                |sac, batch, rng| sac.update(batch, rng),
+            )?;
+        }
+        returns.push(evaluate(cfg, env.as_mut(), &ind, streams.env.next_u64(), &mut acting)?);
+        if episode + 1 == budget {
+            short = Some(Returns { best: best(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? });
+        }
+        if stop() {
+            return Ok(None);
+        }
+    }
+    let long = Returns { best: best(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? };
+    let short = short.expect("factor >= 1 reaches the short budget");
+    Ok(Some(DesignFidelity { origin, xi: xi.to_vec(), returns, short, long }))
+}
+
+fn best(returns: &[f32]) -> f32 {
+    returns.iter().copied().fold(f32::NAN, f32::max)
+}
+
+/// The rank correlations of one measured set: short against long training, per measure.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Fidelity {
+    /// Spearman ρ of the best evaluation returns (`None` below 3 designs or when constant).
+    pub best: Option<f64>,
+    /// Spearman ρ of the robust returns.
+    pub robust: Option<f64>,
+}
+
+impl Fidelity {
+    /// Both correlations of `designs`.
+    pub fn of(designs: &[DesignFidelity]) -> Self {
+        let column = |f: fn(&Returns) -> Option<f32>, long: bool| -> Vec<f64> {
+            designs.iter().map(|d| f(if long { &d.long } else { &d.short }).map_or(f64::NAN, f64::from)).collect()
+        };
+        let rho = |f: fn(&Returns) -> Option<f32>| spearman(&column(f, false), &column(f, true));
+        Self { best: rho(|r| Some(r.best)), robust: rho(|r| r.robust) }
+    }
+}
+
+/// `fidelity.csv`: one row per design, its measures after the short and the long training and
+/// every evaluation return (`;`-separated).
+pub fn csv(designs: &[DesignFidelity]) -> String {
+    let dim = designs.first().map_or(0, |d| d.xi.len());
+    let mut out = String::from("design,origin");
+    (0..dim).for_each(|i| out.push_str(&format!(",xi_{i}")));
+    out.push_str(",best_short,robust_short,best_long,robust_long,returns\n");
+    let opt = |v: Option<f32>| v.map_or(String::new(), |v| v.to_string());
+    for (i, d) in designs.iter().enumerate() {
+        let xi: String = d.xi.iter().map(|x| format!(",{x}")).collect();
+        let returns: Vec<String> = d.returns.iter().map(f32::to_string).collect();
+        out.push_str(&format!(
+            "{},{}{xi},{},{},{},{},{}\n",
+            i + 1,
+            d.origin.as_str(),
+            d.short.best,
+            opt(d.short.robust),
+            d.long.best,
+            opt(d.long.robust),
+            returns.join(";")
+        ));
+    }
+    out
+}
+
+/// Writes `protocol.toml` (the resolved config measured), `fidelity.csv` and `fidelity.json`
+/// (the correlations, the budgets and the parameters) into `out`, each atomically.
+pub fn write(out: &Path, cfg: &ValidConfig, params: &FidelityParams, designs: &[DesignFidelity]) -> Result<Fidelity, RunError> {
+    let fidelity = Fidelity::of(designs);
+    let summary = serde_json::json!({
+        "spearman_best": fidelity.best,
+        "spearman_robust": fidelity.robust,
+        "designs": designs.len(),
+        "short_episodes": cfg.designs().episodes,
+        "long_episodes": params.factor * cfg.designs().episodes,
+        "ind_updates": cfg.designs().ind_updates,
+        "robust_evals": cfg.designs().robust_evals,
+        "fidelity": params,
+    });
+    let files = [
+        ("protocol.toml", cfg.get().to_toml().into_bytes()),
+        ("fidelity.csv", csv(designs).into_bytes()),
+        ("fidelity.json", format!("{summary:#}\n").into_bytes()),
+    ];
+    for (name, bytes) in files {
+        let path = out.join(name);
+        write_atomic(&path, &bytes).map_err(|e| RunError::io(&path, e))?;
+    }
+    Ok(fidelity)
+}
+
+/// Spearman's rank correlation of the pairs whose both values are finite: Pearson's
+/// correlation of their ranks, ties given their mean rank. `None` below 3 pairs or when one
+/// side is constant.
+pub fn spearman(a: &[f64], b: &[f64]) -> Option<f64> {
+    let (x, y): (Vec<f64>, Vec<f64>) = a.iter().zip(b).filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(&x, &y)| (x, y)).unzip();
+    if x.len() < 3 {
+        return None;
+    }
+    pearson(&ranks(&x), &ranks(&y))
+}
+
+/// Ranks from 1, ties given the mean of the ranks they span.
+fn ranks(values: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&i, &j| values[i].total_cmp(&values[j]));
+    let mut ranks = vec![0.0; values.len()];
+    let mut start = 0;
+    while start < order.len() {
+        let end = (start..order.len()).find(|&k| values[order[k]] != values[order[start]]).unwrap_or(order.len());
+        let mean_rank = (start + end + 1) as f64 / 2.0;
+        for &i in &order[start..end] {
+            ranks[i] = mean_rank;
+        }
+        start = end;
+    }
+    ranks
+}
+
+fn pearson(x: &[f64], y: &[f64]) -> Option<f64> {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let cov: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let (vx, vy): (f64, f64) = (x.iter().map(|a| (a - mx).powi(2)).sum(), y.iter().map(|b| (b - my).powi(2)).sum());
+    (vx > 0.0 && vy > 0.0).then(|| cov / (vx * vy).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Against values worked by hand: a monotone map gives 1, its reverse −1; with ties
+    /// x = (1, 2, 2, 3), y = (1, 3, 2, 4) rank as (1, 2.5, 2.5, 4) and (1, 3, 2, 4), whose
+    /// Pearson correlation is 4.5 / √(4.5 · 5) = 0.9487; NaN pairs are left out.
+    #[test]
+    fn spearman_ranks_with_ties() {
+        let x = [0.1, 5.0, 2.0, 3.0];
+        assert_eq!(spearman(&x, &x.map(|v: f64| v.exp())), Some(1.0));
+        assert_eq!(spearman(&x, &x.map(|v| -v * v)), Some(-1.0));
+        let rho = spearman(&[1.0, 2.0, 2.0, 3.0, f64::NAN], &[1.0, 3.0, 2.0, 4.0, 7.0]).unwrap();
+        assert!((rho - 4.5 / (4.5f64 * 5.0).sqrt()).abs() < 1e-12, "{rho}");
+        assert_eq!(spearman(&[1.0, 2.0], &[2.0, 1.0]), None);
+        assert_eq!(spearman(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]), None);
+    }
+}
