@@ -177,7 +177,7 @@ fn summary_table(ctx: &Ctx<'_>, env: EnvKind) -> Table {
         title: format!("Summary — {env}"),
         caption: format!(
             "Mean over seeds with its 95 % percentile-bootstrap interval [lo, hi] ({RESAMPLES} resamples, fixed seed), and the \
-             number of seeds n it rests on. Best so far @k: the best {} reward among the first k designs (seeds that reached \
+             number of seeds n it rests on. Best so far @k: the highest {} reward among the first k designs (seeds that reached \
              k designs). @last: at the method's last design (its budget). Area: the sum of the best-so-far curve over all \
              designs, one unit per design (finished runs only). Designs to reach: the first design whose best so far is at \
              least the threshold {} ({why}), over the seeds that reached it. A percentile bootstrap cannot reach beyond the \
