@@ -16,7 +16,8 @@
 use crate::RunError;
 use crate::config::ValidConfig;
 use crate::fsio::write_atomic;
-use crate::run::{Acting, collect_episode, evaluate, robust_return, start_individual, updates};
+use crate::run::{Acting, collect_episode, evaluate, individual_updates, robust_return, start_individual};
+use crate::rundir::best_return;
 use crate::state::{RunState, stream};
 use coadapt_params::{Check, Invalid, at_least, at_most};
 use coadapt_sac::Batch;
@@ -99,8 +100,7 @@ pub fn designs(cfg: &ValidConfig, params: &FidelityParams) -> Vec<(Origin, Vec<f
     let mut rng = stream(cfg.seed(), 8);
     let presets = cfg.env().presets().into_iter().take(cfg.designs().presets).map(|xi| (Origin::Preset, xi));
     let random = (0..params.random)
-        .map(|_| (Origin::Random, space.lower().iter().zip(space.upper()).map(|(&lo, &hi)| rng.random_range(lo..=hi)).collect()))
-        .collect::<Vec<_>>();
+        .map(|_| (Origin::Random, space.lower().iter().zip(space.upper()).map(|(&lo, &hi)| rng.random_range(lo..=hi)).collect()));
     presets.chain(random).collect()
 }
 
@@ -149,30 +149,19 @@ fn train_design(
     for episode in 0..factor * budget {
         collect_episode(cfg, env.as_mut(), &ind, &mut buffers, &mut streams, &mut acting)?;
         if episode >= cfg.designs().initial_episodes {
-            updates(
-                cfg.designs().ind_updates,
-                &mut ind,
-                &mut batch,
-                &mut streams.ind,
-                |rng, batch| buffers.individual_batch(rng, batch),
-                |sac, batch, rng| sac.update(batch, rng),
-            )?;
+            individual_updates(cfg, &mut ind, &mut batch, &mut streams.ind, &buffers)?;
         }
         returns.push(evaluate(cfg, env.as_mut(), &ind, streams.env.next_u64(), &mut acting)?);
         if episode + 1 == budget {
-            short = Some(Returns { best: best(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? });
+            short = Some(Returns { best: best_return(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? });
         }
         if stop() {
             return Ok(None);
         }
     }
-    let long = Returns { best: best(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? };
+    let long = Returns { best: best_return(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? };
     let short = short.expect("factor >= 1 reaches the short budget");
     Ok(Some(DesignFidelity { origin, xi: xi.to_vec(), returns, short, long }))
-}
-
-fn best(returns: &[f32]) -> f32 {
-    returns.iter().copied().fold(f32::NAN, f32::max)
 }
 
 /// The rank correlations of one measured set: short against long training, per measure.

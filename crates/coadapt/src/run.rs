@@ -342,16 +342,7 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
     let (critics, critics_rng) = (&mut s.critics, &mut s.streams.critics);
     let mut critic_sum = CriticLosses::default();
     let (ind, pop) = rayon::join(
-        || {
-            updates(
-                cfg.designs().ind_updates,
-                &mut s.ind,
-                &mut batches.ind,
-                &mut s.streams.ind,
-                |rng, batch| buffers.individual_batch(rng, batch),
-                |sac, batch, rng| sac.update(batch, rng),
-            )
-        },
+        || individual_updates(cfg, &mut s.ind, &mut batches.ind, &mut s.streams.ind, buffers),
         || {
             updates(
                 cfg.designs().pop_updates,
@@ -371,9 +362,28 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
     Ok(EpisodeLosses { ind: ind?, pop: pop?, critics })
 }
 
+/// The individual side of [`train`]: `designs.ind_updates` SAC updates of `ind` on batches of
+/// the individual buffer (with its population share).
+pub(crate) fn individual_updates(
+    cfg: &ValidConfig,
+    ind: &mut Sac,
+    batch: &mut Batch,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    buffers: &ReplayBuffers,
+) -> Result<Losses, RunError> {
+    updates(
+        cfg.designs().ind_updates,
+        ind,
+        batch,
+        rng,
+        |rng, batch| buffers.individual_batch(rng, batch),
+        |sac, batch, rng| sac.update(batch, rng),
+    )
+}
+
 /// `n` updates (`update`: SAC's, and whatever trains on the same batch) of `sac` on batches
 /// drawn by `sample`; returns the mean SAC losses.
-pub(crate) fn updates(
+fn updates(
     n: usize,
     sac: &mut Sac,
     batch: &mut Batch,

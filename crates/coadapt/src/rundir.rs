@@ -77,8 +77,13 @@ pub struct DesignRecord {
 impl DesignRecord {
     /// Best evaluation return on this design (NaN before the first episode).
     pub fn best(&self) -> f32 {
-        self.returns.iter().copied().fold(f32::NAN, f32::max)
+        best_return(&self.returns)
     }
+}
+
+/// The best of `returns` (NaN when there are none).
+pub(crate) fn best_return(returns: &[f32]) -> f32 {
+    returns.iter().copied().fold(f32::NAN, f32::max)
 }
 
 /// The best design of the run so far, as written to `best/design.json`, where it is numbered
