@@ -83,7 +83,7 @@ class CoadaptEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r}; expected None or 'rgb_array'")
         xi = None if design is None else [float(x) for x in np.asarray(design, np.float64).ravel()]
-        self._core = core.Env(env, xi)
+        self._core = core.Env(env, xi, design_in_obs)
         self.env_name = env
         self.render_mode = render_mode
         self.design_in_obs = design_in_obs
@@ -93,7 +93,6 @@ class CoadaptEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.design_names = design_names(env)
         self.observation_space = _observation_space(env, design_in_obs)
         self.action_space = _action_space(self._core.action_dim)
-        self._obs_len = self.observation_space.shape[0]
         self.dt = self._core.dt
         # Playback at the simulated rate (Gymnasium reads this for videos).
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
@@ -119,14 +118,13 @@ class CoadaptEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if options and "design" in options:
             self.set_design(options["design"])
         episode_seed = seed if seed is not None else _draw_seed(self.np_random)
-        obs = self._core.reset(episode_seed)
-        return obs[: self._obs_len], self._info()
+        return self._core.reset(episode_seed), self._info(self._core.instabilities)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One step of 0.0165 s: ``(obs, reward, terminated, truncated, info)``; ``info`` holds
         the design and the count of unstable episodes."""
-        obs, reward, terminated, truncated = self._core.step(np.ascontiguousarray(action, np.float32).ravel())
-        return obs[: self._obs_len], float(reward), terminated, truncated, self._info()
+        obs, reward, terminated, truncated, instabilities = self._core.step(np.ascontiguousarray(action, np.float32))
+        return obs, reward, terminated, truncated, self._info(instabilities)
 
     def render(self) -> Optional[np.ndarray]:
         """The body as a ``(320, 640, 3)`` ``uint8`` RGB image in ``"rgb_array"`` mode."""
@@ -134,9 +132,9 @@ class CoadaptEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             return self._core.render_rgb()
         return None
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self, instabilities: int) -> dict[str, Any]:
         # A copy each time: Gymnasium's checker wants no object shared between two calls.
-        return {"design": self._design.copy(), "instabilities": self._core.instabilities}
+        return {"design": self._design.copy(), "instabilities": instabilities}
 
     def _design_array(self) -> np.ndarray:
         xi = np.array(self._core.design, np.float32)

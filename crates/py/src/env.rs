@@ -2,7 +2,7 @@
 
 use crate::errors::{env_error, not_contiguous};
 use coadapt_env::{Env, EnvError, EnvKind, random_policy, render, rollout};
-use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use std::sync::{Mutex, MutexGuard};
@@ -18,26 +18,30 @@ pub fn lock<T>(env: &Mutex<T>) -> MutexGuard<'_, T> {
     env.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
-/// One design-parametrised body (`coadapt_env::Env`). Observations end with ξ; stepping
-/// releases the GIL.
+/// One design-parametrised body (`coadapt_env::Env`). Observations end with ξ unless it was
+/// made `with_design=False`; stepping releases the GIL.
 #[pyclass(name = "Env", module = "coadapt._coadapt", frozen)]
 pub struct PyEnv {
     kind: EnvKind,
+    /// Observation values returned: the robot's, then (with the design) ξ.
+    obs_len: usize,
     env: Mutex<Box<dyn Env>>,
 }
 
 #[pymethods]
 impl PyEnv {
-    /// The body `env` (`"half-cheetah"`, `"walker2d"`, …) with `design`, or its default design.
+    /// The body `env` (`"half-cheetah"`, `"walker2d"`, …) with `design`, or its default design;
+    /// `with_design=False` drops ξ from the observations it returns.
     #[new]
-    #[pyo3(signature = (env, design = None))]
-    fn new(env: &str, design: Option<Vec<f32>>) -> PyResult<Self> {
+    #[pyo3(signature = (env, design = None, with_design = true))]
+    fn new(env: &str, design: Option<Vec<f32>>, with_design: bool) -> PyResult<Self> {
         let kind = env_kind(env).map_err(env_error)?;
         let env = match design {
             Some(xi) => kind.build_with(&xi).map_err(env_error)?,
             None => kind.build(),
         };
-        Ok(Self { kind, env: Mutex::new(env) })
+        let obs_len = if with_design { env.obs_dim() } else { env.obs_dim() - env.design().len() };
+        Ok(Self { kind, obs_len, env: Mutex::new(env) })
     }
 
     /// The env's serialised name.
@@ -46,10 +50,10 @@ impl PyEnv {
         self.kind.name()
     }
 
-    /// Observation length (robot values, then ξ).
+    /// Observation length (robot values, then ξ unless made `with_design=False`).
     #[getter]
     fn obs_dim(&self) -> usize {
-        lock(&self.env).obs_dim()
+        self.obs_len
     }
 
     /// Action length.
@@ -89,22 +93,25 @@ impl PyEnv {
 
     /// Starts an episode; the same seed gives the same initial state.
     fn reset<'py>(&self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f32>> {
-        let obs = py.detach(|| lock(&self.env).reset(seed));
+        let mut obs = py.detach(|| lock(&self.env).reset(seed));
+        obs.truncate(self.obs_len);
         PyArray1::from_vec(py, obs)
     }
 
-    /// One step: `(obs, reward, terminated, truncated)`, with a fresh observation array.
-    fn step<'py>(&self, py: Python<'py>, action: PyReadonlyArray1<'py, f32>) -> PyResult<(Bound<'py, PyArray1<f32>>, f32, bool, bool)> {
+    /// One step: `(obs, reward, terminated, truncated, instabilities)`, with a fresh
+    /// observation array; `action` is any contiguous `float32` array of `action_dim` values.
+    fn step<'py>(&self, py: Python<'py>, action: PyReadonlyArrayDyn<'py, f32>) -> PyResult<Step<'py>> {
         // Copied: Python code may write to the array while the GIL is released.
         let action = action.as_slice().map_err(|_| not_contiguous("action"))?.to_vec();
-        let (obs, t) = py
+        // The lock is taken without the GIL: a thread holding it may be waiting for the GIL.
+        let (obs, t, instabilities) = py
             .detach(|| {
                 let mut env = lock(&self.env);
                 let mut obs = vec![0.0; env.obs_dim()];
-                env.step_into(&action, &mut obs).map(|t| (obs, t))
+                env.step_into(&action, &mut obs).map(|t| (obs, t, env.instabilities()))
             })
             .map_err(env_error)?;
-        Ok((PyArray1::from_vec(py, obs), t.reward, t.terminated, t.truncated))
+        Ok((PyArray1::from_slice(py, &obs[..self.obs_len]), t.reward, t.terminated, t.truncated, instabilities))
     }
 
     /// The body drawn by the env's rasteriser (camera on the torso), as a `(height, width, 3)`
@@ -120,6 +127,9 @@ impl PyEnv {
         PyArray1::from_vec(py, rgb).reshape(shape)
     }
 }
+
+/// A step as Python gets it: observation, reward, terminated, truncated, instabilities so far.
+type Step<'py> = (Bound<'py, PyArray1<f32>>, f32, bool, bool, u64);
 
 /// A design space as Python gets it: names, lower bounds, upper bounds, default.
 type SpaceParts = (Vec<String>, Vec<f32>, Vec<f32>, Vec<f32>);
