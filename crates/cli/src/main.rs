@@ -3,6 +3,7 @@
 mod analyze_cmd;
 mod env_cmd;
 mod fidelity_cmd;
+mod presets_cmd;
 mod report_cmd;
 mod run_cmd;
 mod sweep_cmd;
@@ -33,6 +34,10 @@ enum Command {
     /// Measure a protocol's fidelity: does its per-design budget rank designs (presets and
     /// random ones) as a longer training of each does? (Spearman ρ; fit at >= 0.8)
     Fidelity(fidelity_cmd::FidelityArgs),
+    /// Train the preset phase of several runs of one seed once (methods whose SAC training
+    /// on the presets is identical); each then continues alone (`run --resume`). `sweep` does
+    /// this itself for every seed.
+    Presets(presets_cmd::PresetsArgs),
 }
 
 /// Prints the library crates' (MuJoCo's among them) log lines to stderr: warnings and errors,
@@ -92,6 +97,7 @@ fn main() -> ExitCode {
         Command::Env(args) => env_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::from_env),
         Command::Analyze(args) => analyze_cmd::run(args).map(|()| ExitCode::SUCCESS),
         Command::Fidelity(args) => fidelity_cmd::run(args),
+        Command::Presets(args) => presets_cmd::run(args),
     };
     match result {
         Ok(code) => code,

@@ -33,6 +33,10 @@ pub struct SweepArgs {
     /// Write a job script instead of running: `slurm` writes OUT/sweep.sbatch, a job array.
     #[arg(long, value_enum, conflicts_with = "task_index")]
     emit: Option<Emit>,
+    /// Train every run's presets alone, instead of once per seed for the methods whose
+    /// training on the presets is identical (the runs end bit for bit the same either way).
+    #[arg(long)]
+    no_share_presets: bool,
     /// With --emit slurm: the partition (#SBATCH --partition).
     #[arg(long, requires = "emit")]
     partition: Option<String>,
@@ -80,7 +84,7 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<ExitCode> {
     let jobs = args.jobs.unwrap_or(cores);
     anyhow::ensure!(jobs >= 1, "--jobs = 0: must be at least 1");
     let exe = std::env::current_exe().context("cannot find the coadapt executable")?;
-    let runner = Runner::new(exe, jobs).threads_per_run(cores / jobs.min(indices.len()).max(1));
+    let runner = Runner::new(exe, jobs).threads_per_run(cores / jobs.min(indices.len()).max(1)).share_presets(!args.no_share_presets);
     let mut progress = Progress::new(&sweep, &args.out, &indices, jobs);
     let summary = runner.run(&sweep, &args.out, &indices, &mut progress)?;
     progress.bar.finish_and_clear();
@@ -241,5 +245,14 @@ impl SweepObserver for Progress {
             }
         }
         self.refresh();
+    }
+
+    fn presets_finished(&mut self, runs: &[&Run], result: &Result<(), String>) {
+        let tasks: Vec<String> = runs.iter().map(|r| r.index.to_string()).collect();
+        let (env, seed) = (runs[0].env.name(), runs[0].seed);
+        match result {
+            Ok(()) => self.line(format!("presets {env} seed {seed}: trained once for tasks {}", tasks.join(","))),
+            Err(why) => self.line(format!("presets {env} seed {seed}: not shared ({why}); each run trains its own")),
+        }
     }
 }

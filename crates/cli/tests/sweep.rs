@@ -145,3 +145,33 @@ fn estimate_prints_the_hours_of_every_run_and_runs_nothing() {
     assert!(!out.join("smoke").exists(), "nothing ran");
     assert!(!out.join(".sweep/calibration").exists(), "the scratch runs are removed");
 }
+
+
+/// A sweep whose methods share their presets (baseline and Q′ at smoke size, two seeds) ends,
+/// run by run, bit for bit as the same sweep with `--no-share-presets`: designs, metrics and
+/// best policies.
+#[test]
+fn a_sweep_with_shared_presets_ends_as_one_without() {
+    let dir = scratch("shared-presets");
+    let sweep = dir.join("sweep.toml");
+    std::fs::write(&sweep, include_str!("../../coadapt/tests/fixtures/shared-presets.toml")).unwrap();
+    let (shared, alone) = (dir.join("shared"), dir.join("alone"));
+    let out = coadapt_sweep(&sweep, &shared, &["--jobs", "2"]);
+    assert!(out.status.success(), "{}", text(&out));
+    for (seed, tasks) in [(3, "0,2"), (7, "1,3")] {
+        assert!(text(&out).contains(&format!("presets half-cheetah seed {seed}: trained once for tasks {tasks}")), "{}", text(&out));
+        let log = std::fs::read_to_string(shared.join(format!(".sweep/presets/half-cheetah/seed-{seed}.log"))).unwrap();
+        assert!(log.contains("presets trained once for baseline, qprime"), "{log}");
+    }
+    let out = coadapt_sweep(&sweep, &alone, &["--jobs", "2", "--no-share-presets"]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(!alone.join(".sweep/presets").exists());
+    for run in ["baseline/half-cheetah/seed-3", "qprime/half-cheetah/seed-3", "baseline/half-cheetah/seed-7", "qprime/half-cheetah/seed-7"] {
+        let (a, b) = (shared.join(run), alone.join(run));
+        assert!(std::fs::read_to_string(a.join("run.log")).unwrap().contains("presets trained once"));
+        for file in ["designs.csv", "best/policy.safetensors", "DONE"] {
+            assert!(common::read(&a, file) == common::read(&b, file), "{run}: {file} differs");
+        }
+        assert_eq!(common::metrics_without_timing(&a), common::metrics_without_timing(&b), "{run}: metrics");
+    }
+}

@@ -6,6 +6,7 @@
 //! - [`critics`]: the population's extra critics (Q′, ensemble) and [`uncertainty_source`];
 //! - [`state`] and [`checkpoint`]: everything a run needs to continue exactly after a stop;
 //! - [`rundir`]: the files a run writes;
+//! - [`presets`]: the preset phase of several methods of a seed, trained once;
 //! - [`fidelity`]: does a protocol's per-design budget rank designs as a longer training does?
 //! - [`progress`]: the progress bar and design lines a run shows, in the CLI and from Python.
 #![warn(missing_docs)]
@@ -19,6 +20,7 @@ pub mod fidelity;
 mod fsio;
 pub mod guard;
 pub mod losses;
+pub mod presets;
 pub mod progress;
 mod run;
 pub mod rundir;

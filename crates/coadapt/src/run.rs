@@ -147,7 +147,7 @@ fn diverged(dir: &RunDir, s: &RunState, d: guard::Divergence, why: String) -> Ru
 
 /// The design at position `history.len()`: a preset, else the method's choice (Alg. 2 line 16:
 /// PSO on Q_pop for exploitation, a random design for exploration; Alg. 4: μ ± σ of Q′).
-fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<DesignChoiceRecord, RunError> {
+pub(crate) fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<DesignChoiceRecord, RunError> {
     let index = s.history.len();
     let pool = s.buffers.start_state_pool();
     let mut source = uncertainty_source(cfg, &s.pop, &s.critics)?;
@@ -182,7 +182,7 @@ fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<DesignChoic
 
 /// `design/mu` and `design/sigma` of a design decision, at the episode count it was made at
 /// (none for a preset chosen before any start state was seen), with Q′'s learned dropout rates.
-fn log_design_choice(dir: &mut RunDir, s: &RunState, choice: &DesignChoiceRecord) -> Result<(), RunError> {
+pub(crate) fn log_design_choice(dir: &mut RunDir, s: &RunState, choice: &DesignChoiceRecord) -> Result<(), RunError> {
     let rates = s.critics.rate_metrics();
     let mut metrics: Vec<(&str, f32)> = rates.iter().map(|(name, p)| (name.as_str(), *p)).collect();
     if let (Some(mu), Some(sigma)) = (choice.mu, choice.sigma) {
@@ -196,7 +196,7 @@ fn log_design_choice(dir: &mut RunDir, s: &RunState, choice: &DesignChoiceRecord
 
 /// μ and σ of the design just trained on, on the start states it was chosen with: did training
 /// on it shrink its uncertainty (the seed's Fig. 4.13)?
-fn assess_trained_design(cfg: &ValidConfig, s: &mut RunState) -> Result<(), RunError> {
+pub(crate) fn assess_trained_design(cfg: &ValidConfig, s: &mut RunState) -> Result<(), RunError> {
     if s.design_states.rows == 0 {
         return Ok(());
     }
@@ -218,7 +218,7 @@ fn objective_name(objective: Objective) -> String {
 }
 
 /// A chosen design with what the run directory logs about its choice.
-struct DesignChoiceRecord {
+pub(crate) struct DesignChoiceRecord {
     kind: DesignKind,
     objective: String,
     xi: Vec<f32>,
@@ -231,7 +231,7 @@ struct DesignChoiceRecord {
 /// Alg. 4 lines 5–8: the individual networks start as copies of the population ones (with
 /// fresh optimisers; Q_ind from an ensemble member where the ensemble replaces Q_pop), and the
 /// individual buffer is emptied for the new design.
-fn start_design(s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunError> {
+pub(crate) fn start_design(s: &mut RunState, choice: DesignChoiceRecord) -> Result<(), RunError> {
     start_individual(&s.pop, &s.critics, &mut s.ind, &mut s.buffers, &choice.xi)?;
     s.history.push(DesignRecord {
         index: s.history.len(),
@@ -326,7 +326,7 @@ pub(crate) fn collect_episode(
 
 /// Reused batch buffers of the individual and population updates.
 #[derive(Default)]
-struct Batches {
+pub(crate) struct Batches {
     ind: Batch,
     pop: Batch,
 }
@@ -338,9 +338,27 @@ struct Batches {
 /// they run on two cores at once, each with its own random stream (the result does not depend
 /// on timing).
 fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<EpisodeLosses, RunError> {
+    let (losses, _) = train_with(cfg, s, batches, &mut [])?;
+    Ok(losses)
+}
+
+/// Another run's extra critics and their stream, trained alongside a run's own on its batches
+/// (shared presets: [`crate::presets`]).
+pub(crate) type CriticSet<'a> = (&'a mut crate::PopCritics, &'a mut rand_chacha::ChaCha8Rng);
+
+/// [`train`], whose population updates also train each of `others` on the same batch with the
+/// same π_pop, each from its own stream, exactly as that set's own run would; returns their
+/// losses too.
+pub(crate) fn train_with(
+    cfg: &ValidConfig,
+    s: &mut RunState,
+    batches: &mut Batches,
+    others: &mut [CriticSet<'_>],
+) -> Result<(EpisodeLosses, Vec<CriticLosses>), RunError> {
     let buffers = &s.buffers;
     let (critics, critics_rng) = (&mut s.critics, &mut s.streams.critics);
     let mut critic_sum = CriticLosses::default();
+    let mut other_sums = vec![CriticLosses::default(); others.len()];
     let (ind, pop) = rayon::join(
         || individual_updates(cfg, &mut s.ind, &mut batches.ind, &mut s.streams.ind, buffers),
         || {
@@ -353,13 +371,17 @@ fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<E
                 |pop, batch, rng| {
                     let losses = pop.update_bootstrapping(batch, rng, critics.policy_critic());
                     critic_sum.accumulate(&critics.update(batch, &pop.policy, critics_rng));
+                    for ((set, rng), sum) in others.iter_mut().zip(&mut other_sums) {
+                        sum.accumulate(&set.update(batch, &pop.policy, rng));
+                    }
                     losses
                 },
             )
         },
     );
-    let critics = critic_sum.scaled(cfg.designs().pop_updates.max(1) as f32);
-    Ok(EpisodeLosses { ind: ind?, pop: pop?, critics })
+    let k = cfg.designs().pop_updates.max(1) as f32;
+    let others = other_sums.into_iter().map(|sum| sum.scaled(k)).collect();
+    Ok((EpisodeLosses { ind: ind?, pop: pop?, critics: critic_sum.scaled(k) }, others))
 }
 
 /// The individual side of [`train`]: `designs.ind_updates` SAC updates of `ind` on batches of
@@ -431,7 +453,7 @@ pub(crate) fn robust_return(cfg: &ValidConfig, env: &mut dyn Env, ind: &Sac, act
 
 /// Logs episode `episode` of the current design, just counted: its return in the design's
 /// history, metrics (at the run's new episode count), and the best policy so far.
-fn record_episode(
+pub(crate) fn record_episode(
     dir: &mut RunDir,
     s: &mut RunState,
     episode: usize,
@@ -465,7 +487,7 @@ fn record_episode(
 
 impl RunState {
     /// True when the current design has had all its episodes (or no design started yet).
-    fn design_finished(&self, cfg: &ValidConfig) -> bool {
+    pub(crate) fn design_finished(&self, cfg: &ValidConfig) -> bool {
         self.history.is_empty() || self.episode >= cfg.designs().episodes_for(self.history.len() - 1)
     }
 }

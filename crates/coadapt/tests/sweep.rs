@@ -400,3 +400,14 @@ fn the_estimate_extrapolates_a_calibration_to_the_budget() {
     cfg.checkpoint.every_episodes = 0;
     assert_eq!(hours(&cfg), 73.0 + 300.0 + 10000.0);
 }
+
+/// Runs share their presets when body, seed and preset phase are equal: another selection
+/// method or Q′ does not matter, another preset budget or seed does (tasks: baseline 0, 1;
+/// qprime 2, 3; longer-presets 4, 5).
+#[test]
+fn preset_groups_are_the_runs_of_one_seed_with_equal_preset_phases() {
+    let longer = "[[methods]]\nname = \"longer-presets\"\nconfig = \"smoke\"\nset.designs.episodes_init = 5\n";
+    let sweep = sweep(&format!("{}{longer}", include_str!("fixtures/shared-presets.toml"))).unwrap();
+    assert_eq!(sweep.preset_groups(&[0, 1, 2, 3, 4, 5]), [vec![0, 2], vec![1, 3]]);
+    assert_eq!(sweep.preset_groups(&[0, 3, 4]), Vec::<Vec<usize>>::new(), "a group needs two selected runs");
+}

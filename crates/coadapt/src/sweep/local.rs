@@ -1,5 +1,6 @@
 //! Local sweeps: the runs as child processes of this one, a few at a time, each logging to its
-//! own run.log; a restart skips finished runs and resumes unfinished ones.
+//! own run.log; a restart skips finished runs and resumes unfinished ones. First, the methods
+//! of each seed train their presets once (`coadapt presets`), where they can.
 
 use super::{Run, RunStatus, Sweep, SweepError, io_at};
 use std::fs::{File, OpenOptions};
@@ -37,6 +38,9 @@ pub trait SweepObserver {
     fn started(&mut self, _run: &Run, _resumed: bool) {}
     /// The run reached its outcome (every selected run reaches exactly one).
     fn finished(&mut self, _run: &Run, _outcome: &Outcome) {}
+    /// The shared preset phase of `runs` (one seed) ended: `Err` says why it failed (each
+    /// run then trains its own presets).
+    fn presets_finished(&mut self, _runs: &[&Run], _result: &Result<(), String>) {}
 }
 
 /// The outcome of every selected run, in task-index order.
@@ -72,17 +76,26 @@ pub struct Runner {
     exe: PathBuf,
     jobs: usize,
     threads_per_run: Option<usize>,
+    share_presets: bool,
 }
 
 enum Event {
     Started(usize, bool),
     Finished(usize, Outcome),
+    PresetsFinished(Vec<usize>, Result<(), String>),
 }
 
 impl Runner {
     /// Children are `exe run …` (the `coadapt` binary), at most `jobs` (≥ 1) at once.
     pub fn new(exe: impl Into<PathBuf>, jobs: usize) -> Self {
-        Self { exe: exe.into(), jobs: jobs.max(1), threads_per_run: None }
+        Self { exe: exe.into(), jobs: jobs.max(1), threads_per_run: None, share_presets: true }
+    }
+
+    /// Whether the methods of a seed train their presets once before the runs (default: yes;
+    /// the runs end bit for bit as without it).
+    pub fn share_presets(mut self, share: bool) -> Self {
+        self.share_presets = share;
+        self
     }
 
     /// Sets `RAYON_NUM_THREADS` for every child, so that `jobs` runs share the cores instead of
@@ -96,33 +109,97 @@ impl Runner {
     /// run does not stop the others.
     pub fn run(&self, sweep: &Sweep, out: &Path, indices: &[usize], obs: &mut dyn SweepObserver) -> Result<SweepSummary, SweepError> {
         let runs: Vec<&Run> = indices.iter().map(|&i| sweep.task(i)).collect::<Result<_, _>>()?;
+        let mut outcomes = Vec::with_capacity(runs.len());
+        let mut on_event = |event| match event {
+            Event::Started(i, resumed) => obs.started(&sweep.runs[i], resumed),
+            Event::Finished(i, outcome) => {
+                obs.finished(&sweep.runs[i], &outcome);
+                outcomes.push((i, outcome));
+            }
+            Event::PresetsFinished(group, result) => {
+                let runs: Vec<&Run> = group.iter().map(|&i| &sweep.runs[i]).collect();
+                obs.presets_finished(&runs, &result);
+            }
+        };
+        if self.share_presets {
+            let groups: Vec<Vec<&Run>> =
+                sweep.preset_groups(indices).into_iter().map(|g| g.iter().map(|&i| &sweep.runs[i]).collect()).collect();
+            self.each(&groups, &mut on_event, |group, tx| {
+                if let Some(result) = self.execute_presets(group, out) {
+                    let _ = tx.send(Event::PresetsFinished(group.iter().map(|r| r.index).collect(), result));
+                }
+            });
+        }
+        self.each(&runs, &mut on_event, |run, tx| {
+            let outcome = self.execute(run, out, tx);
+            let _ = tx.send(Event::Finished(run.index, outcome));
+        });
+        outcomes.sort_by_key(|(i, _)| *i);
+        Ok(SweepSummary { outcomes })
+    }
+
+    /// `work` on every item, at most `jobs` at once; the events the workers send are handled
+    /// here, on the calling thread.
+    fn each<T: Sync>(&self, items: &[T], on_event: &mut dyn FnMut(Event), work: impl Fn(&T, &mpsc::Sender<Event>) + Sync) {
         let next = AtomicUsize::new(0);
         let (tx, rx) = mpsc::channel();
-        let mut outcomes = Vec::with_capacity(runs.len());
         std::thread::scope(|scope| {
-            for _ in 0..self.jobs.min(runs.len()) {
-                let tx = tx.clone();
-                let (next, runs) = (&next, &runs);
+            for _ in 0..self.jobs.min(items.len()) {
+                let (tx, next, work) = (tx.clone(), &next, &work);
                 scope.spawn(move || {
-                    while let Some(run) = runs.get(next.fetch_add(1, Ordering::Relaxed)) {
-                        let outcome = self.execute(run, out, &tx);
-                        let _ = tx.send(Event::Finished(run.index, outcome));
+                    while let Some(item) = items.get(next.fetch_add(1, Ordering::Relaxed)) {
+                        work(item, &tx);
                     }
                 });
             }
             drop(tx);
-            for event in rx {
-                match event {
-                    Event::Started(i, resumed) => obs.started(&sweep.runs[i], resumed),
-                    Event::Finished(i, outcome) => {
-                        obs.finished(&sweep.runs[i], &outcome);
-                        outcomes.push((i, outcome));
-                    }
-                }
-            }
+            rx.into_iter().for_each(on_event);
         });
-        outcomes.sort_by_key(|(i, _)| *i);
-        Ok(SweepSummary { outcomes })
+    }
+
+    /// The shared preset phase of `group` (one seed's runs), among those not finished, holding
+    /// their logs' locks: `None` when fewer than two are left, else whether the child ran.
+    fn execute_presets(&self, group: &[&Run], out: &Path) -> Option<Result<(), String>> {
+        let open: Vec<&Run> =
+            group.iter().copied().filter(|r| matches!(r.status(out), Ok(RunStatus::Fresh | RunStatus::Unfinished))).collect();
+        if open.len() < 2 {
+            return None;
+        }
+        let locks = match open.iter().map(|r| open_locked_log(r, out)).collect::<Result<Vec<File>, _>>() {
+            Ok(locks) => locks,
+            Err(e) => return Some(Err(e.to_string())),
+        };
+        Some(self.presets_child(&open, out, locks).map_err(|e| e.to_string()))
+    }
+
+    /// Runs `coadapt presets` for `runs` to its exit, its output in their presets log; a line in
+    /// each run's log points there.
+    fn presets_child(&self, runs: &[&Run], out: &Path, mut run_logs: Vec<File>) -> Result<(), Box<dyn std::error::Error>> {
+        let mut args: Vec<std::ffi::OsString> = vec!["presets".into(), "--quiet".into()];
+        for run in runs {
+            write_config(run, out)?;
+            args.extend(["--config".into(), run.config_path(out).into(), "--out".into(), run.dir(out).into()]);
+        }
+        let path = runs[0].presets_log(out);
+        std::fs::create_dir_all(path.parent().expect("a folder")).map_err(io_at(&path))?;
+        let names: Vec<&str> = runs.iter().map(|r| r.method.as_str()).collect();
+        for log in &mut run_logs {
+            writeln!(log, "== coadapt sweep: presets trained once for {} (log: {})", names.join(", "), path.display())?;
+        }
+        let log = OpenOptions::new().create(true).append(true).open(&path).map_err(io_at(&path))?;
+        let status = self.command(&args, log)?.status()?;
+        if status.success() { Ok(()) } else { Err(format!("coadapt presets: {status}, see {}", path.display()).into()) }
+    }
+
+    /// `exe args…`, its stdout and stderr into `log`, with the per-run thread count.
+    fn command(&self, args: &[std::ffi::OsString], log: File) -> std::io::Result<Command> {
+        let stderr = log.try_clone()?;
+        let mut cmd = Command::new(&self.exe);
+        cmd.args(args).stdin(Stdio::null()).stdout(log).stderr(stderr);
+        if let Some(threads) = self.threads_per_run.filter(|_| std::env::var_os("RAYON_NUM_THREADS").is_none()) {
+            cmd.env("RAYON_NUM_THREADS", threads.to_string());
+        }
+        Ok(cmd)
     }
 
     /// Takes one run to its outcome, holding a lock on its log throughout.
@@ -156,12 +233,7 @@ impl Runner {
         let args = run.child_args(out, resume);
         let line = args.iter().map(|a| a.to_string_lossy()).collect::<Vec<_>>().join(" ");
         writeln!(log, "== coadapt sweep, task {}: {} {line}", run.index, self.exe.display()).map_err(|e| e.to_string())?;
-        let stderr = log.try_clone().map_err(|e| e.to_string())?;
-        let mut cmd = Command::new(&self.exe);
-        cmd.args(&args).stdin(Stdio::null()).stdout(log).stderr(stderr);
-        if let Some(threads) = self.threads_per_run.filter(|_| std::env::var_os("RAYON_NUM_THREADS").is_none()) {
-            cmd.env("RAYON_NUM_THREADS", threads.to_string());
-        }
+        let mut cmd = self.command(&args, log).map_err(|e| e.to_string())?;
         let status = cmd.status().map_err(|e| format!("cannot start {}: {e}", self.exe.display()))?;
         if status.success() {
             return Ok(());

@@ -137,6 +137,11 @@ impl Run {
         out.join(self.rel_dir())
     }
 
+    /// The log of the shared preset phase of this run's body and seed (`coadapt presets`).
+    pub fn presets_log(&self, out: &Path) -> PathBuf {
+        out.join(".sweep/presets").join(self.env.name()).join(format!("seed-{}.log", self.seed))
+    }
+
     /// The run's log (its child process's stdout and stderr).
     pub fn log(&self, out: &Path) -> PathBuf {
         self.dir(out).join("run.log")
@@ -215,6 +220,21 @@ impl Sweep {
     /// The run with task index `index`.
     pub fn task(&self, index: usize) -> Result<&Run, SweepError> {
         self.runs.get(index).ok_or(SweepError::TaskIndex { index, count: self.runs.len() })
+    }
+
+    /// The runs among `indices` that can train their presets once, in groups of two or more
+    /// (task indices, ascending): runs of one body and seed whose preset phases are equal
+    /// ([`crate::presets::preset_phase`]).
+    pub fn preset_groups(&self, indices: &[usize]) -> Vec<Vec<usize>> {
+        let mut groups: Vec<(Config, Vec<usize>)> = Vec::new();
+        for &i in indices {
+            let Some(phase) = self.runs.get(i).and_then(|r| crate::presets::preset_phase(&r.config)) else { continue };
+            match groups.iter_mut().find(|(p, _)| *p == phase) {
+                Some((_, members)) => members.push(i),
+                None => groups.push((phase, vec![i])),
+            }
+        }
+        groups.into_iter().map(|(_, members)| members).filter(|m| m.len() >= 2).collect()
     }
 
     /// The task index of the run of `method` on `env` with `seed`, if the sweep has it.

@@ -1,0 +1,113 @@
+//! Shared presets (issue 12 §2): the methods of a seed trained together on their presets, then
+//! each alone, end exactly as each run from scratch.
+
+mod common;
+
+use coadapt::presets::{self, Shared};
+use coadapt::{Config, Observer, RunError, session};
+use std::path::Path;
+
+/// The three methods of the CPU comparison at smoke size: 2 presets of 3 episodes (a
+/// checkpoint every 2 episodes), then 2 chosen designs.
+fn member(name: &str) -> Config {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs").join(format!("{name}.toml"));
+    let mut cfg = Config::load(path.to_str().unwrap()).unwrap();
+    let smoke = Config::load("smoke").unwrap();
+    (cfg.designs, cfg.buffers, cfg.sac) = (smoke.designs, smoke.buffers, smoke.sac);
+    (cfg.designs.presets, cfg.designs.total) = (2, 4);
+    (cfg.method.pso, cfg.method.start_states) = (smoke.method.pso, smoke.method.start_states);
+    cfg.checkpoint.every_episodes = 2;
+    cfg.seed = 3;
+    cfg
+}
+
+const METHODS: [&str; 3] = ["baseline", "qprime-p0.2", "qprime-p0"];
+
+/// Asks to stop after `after` episodes, as Ctrl-C does.
+struct StopAfter {
+    after: usize,
+    seen: usize,
+}
+
+impl Observer for StopAfter {
+    fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {
+        self.seen += 1;
+    }
+    fn stop_requested(&mut self) -> bool {
+        self.seen == self.after
+    }
+}
+
+/// Each member's run, its presets trained together with the others' (stopped in the middle of
+/// the second preset and resumed there), then run alone to its end, equals the same run from
+/// scratch: designs (μ and σ included), every metric, the best policy and the last checkpoint.
+#[test]
+fn a_forked_run_ends_as_the_same_run_from_scratch() {
+    let (scratch, shared) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for name in METHODS {
+        common::run_to_end(member(name), &scratch.path().join(name));
+    }
+    let mut members: Vec<session::Session> = METHODS.iter().map(|n| session::start(member(n), &shared.path().join(n)).unwrap()).collect();
+    let stopped = presets::run_shared(&mut members, &mut StopAfter { after: 4, seen: 0 });
+    assert!(matches!(stopped, Err(RunError::Interrupted { .. })), "{stopped:?}");
+    drop(members);
+
+    let mut members: Vec<session::Session> =
+        METHODS.iter().map(|n| session::resume(&shared.path().join(n), None, false).unwrap()).collect();
+    assert_eq!(members[0].state.global_episode, 4, "resumed at the stop");
+    assert_eq!(presets::run_shared(&mut members, &mut ()).unwrap(), Shared::Done);
+    assert!(members.iter().all(|m| m.state.history.len() == 2 && m.state.episode == 3), "stops after the last preset");
+    drop(members);
+
+    for name in METHODS {
+        let s = session::resume(&shared.path().join(name), None, false).unwrap();
+        let (cfg, mut dir) = (s.cfg, s.dir);
+        coadapt::run(&cfg, &mut dir, s.state, &mut ()).unwrap();
+        let (a, b) = (scratch.path().join(name), shared.path().join(name));
+        for file in ["designs.csv", "best/policy.safetensors", "best/design.json", "DONE"] {
+            assert!(common::read(&a, file) == common::read(&b, file), "{name}: {file} differs");
+        }
+        assert_eq!(common::metrics_without_timing(&a), common::metrics_without_timing(&b), "{name}: metrics");
+        let (ca, cb) = (common::newest_checkpoint(&a), common::newest_checkpoint(&b));
+        assert_eq!(ca.file_name(), cb.file_name());
+        for file in ["pop.safetensors", "ind.safetensors", "buffers.bin", "start_states.bin"] {
+            assert!(common::read(&ca, file) == common::read(&cb, file), "{name}: checkpoint {file} differs");
+        }
+        // The state without the logs' byte lengths, which count the digits of `charts/sps`.
+        let state = |dir: &Path| {
+            let mut v: serde_json::Value = serde_json::from_slice(&common::read(dir, "state.json")).unwrap();
+            v.as_object_mut().unwrap().remove("logs");
+            v
+        };
+        assert_eq!(state(&ca), state(&cb), "{name}: checkpoint state");
+    }
+    let q = String::from_utf8(common::read(&shared.path().join("qprime-p0.2"), "metrics.jsonl")).unwrap();
+    assert!(q.contains("\"losses/q_prime\""), "the member's own critic is trained and logged in the shared phase");
+}
+
+/// Members whose preset phases differ, or that stand at different points, train alone: the
+/// shared phase touches nothing of theirs.
+#[test]
+fn members_that_cannot_share_are_left_alone() {
+    let tmp = tempfile::tempdir().unwrap();
+    let start = |name: &str, cfg: Config| session::start(cfg, &tmp.path().join(name)).unwrap();
+    let mut longer = member("qprime-p0.2");
+    longer.designs.episodes_init += 1;
+    let mut members = vec![start("a", member("baseline")), start("b", longer)];
+    assert!(matches!(presets::run_shared(&mut members, &mut ()).unwrap(), Shared::NotShareable(why) if why.contains("other presets")));
+    assert_eq!(members[0].state.global_episode, 0);
+
+    let mut ensemble = member("ensemble-3");
+    ensemble.name = "ensemble-3".into();
+    let mut members = vec![start("c", member("baseline")), start("d", ensemble)];
+    assert!(matches!(presets::run_shared(&mut members, &mut ()).unwrap(), Shared::NotShareable(why) if why.contains("ensemble")));
+
+    // A member stopped after 2 episodes of its own stands at another point than a fresh one.
+    let s = start("f", member("qprime-p0"));
+    let (cfg, mut dir) = (s.cfg, s.dir);
+    assert!(coadapt::run(&cfg, &mut dir, s.state, &mut StopAfter { after: 2, seen: 0 }).is_err());
+    let mut members = vec![start("e", member("baseline")), session::resume(&tmp.path().join("f"), None, false).unwrap()];
+    let shared = presets::run_shared(&mut members, &mut ()).unwrap();
+    assert!(matches!(&shared, Shared::NotShareable(why) if why.contains("another point")), "{shared:?}");
+    assert_eq!(members[0].state.global_episode, 0);
+}
