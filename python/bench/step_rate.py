@@ -1,17 +1,17 @@
 """Env steps per second from Python, coadapt's envs side by side with Gymnasium's own
 ``HalfCheetah-v5`` (MuJoCo's Python bindings), all measured in this one run.
 
-    .venv/bin/python python/bench/step_rate.py [--seconds 1] [--rounds 7] [--envs 64]
+    .venv/bin/python python/bench/step_rate.py [--seconds 0.2] [--rounds 30] [--envs 64]
 
 Every figure is measured once per round, the rounds one after another, and each ratio is taken
-within a round: this machine's rates drift by up to 1.5x between seconds, which a ratio of two
-figures taken in the same second cancels. The ratios printed are the medians over the rounds,
+within a round: this machine's rates drift by up to 2x between seconds, which a ratio of two
+figures taken a second apart mostly cancels. The ratios printed are the medians over the rounds,
 with their range.
 
 Each ratio compares equal bodies: the one-env figures all use the unscaled design (xi = 1, the
 body Gymnasium's cheetah has), the batch figures all use the same N random designs. A body's
-physics cost depends on its design (longer legs, more contacts: xi = 2 costs ~1.4x xi = 1 per
-step), so mixing designs would misread the binding's overhead.
+physics cost depends on its design (its contacts with the ground: 1.1-1.4x between xi = 1 and
+xi = 2 here), so mixing designs would misread the binding's overhead.
 
 The ceilings are what a binding of zero cost would reach: the env stepped in Rust alone
 (actions drawn there) against Gymnasium. Physics per step is not the same: Gymnasium's
@@ -105,8 +105,8 @@ def ratio_line(label: str, num: list[float], den: list[float]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=1.0, help="measuring time per figure and round")
-    parser.add_argument("--rounds", type=int, default=7, help="rounds; ratios are medians over them")
+    parser.add_argument("--seconds", type=float, default=0.2, help="measuring time per figure and round")
+    parser.add_argument("--rounds", type=int, default=30, help="rounds; ratios are medians over them")
     parser.add_argument("--envs", type=int, default=64, help="bodies in the vector envs")
     args = parser.parse_args()
     warnings.filterwarnings("ignore", message=".*settotalmass.*")
