@@ -111,3 +111,33 @@ fn members_that_cannot_share_are_left_alone() {
     assert!(matches!(&shared, Shared::NotShareable(why) if why.contains("another point")), "{shared:?}");
     assert_eq!(members[0].state.global_episode, 0);
 }
+
+/// When a member's divergence guard fires in the shared phase, the members part: each then
+/// resumes alone from its last checkpoint and meets the divergence as its own run does (here
+/// `guard.action = "log"` on a limit every episode crosses), ending as that run from scratch.
+#[test]
+fn members_part_where_a_guard_fires_and_end_as_their_own_runs() {
+    let (scratch, shared) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let logging = |name: &str| {
+        let mut cfg = member(name);
+        cfg.guard.action = coadapt::guard::GuardAction::Log;
+        cfg.guard.max_abs_q = 1e-9;
+        cfg
+    };
+    let names = ["baseline", "qprime-p0.2"];
+    let mut members: Vec<session::Session> = names.iter().map(|n| session::start(logging(n), &shared.path().join(n)).unwrap()).collect();
+    let parted = presets::run_shared(&mut members, &mut ()).unwrap();
+    assert!(matches!(&parted, Shared::Parted(why) if why.contains("charts/q1_mean")), "{parted:?}");
+    drop(members);
+    for name in names {
+        common::run_to_end(logging(name), &scratch.path().join(name));
+        let s = session::resume(&shared.path().join(name), None, false).unwrap();
+        let (cfg, mut dir) = (s.cfg, s.dir);
+        coadapt::run(&cfg, &mut dir, s.state, &mut ()).unwrap();
+        let (a, b) = (scratch.path().join(name), shared.path().join(name));
+        assert!(common::read(&a, "designs.csv") == common::read(&b, "designs.csv"), "{name}: designs differ");
+        let metrics = common::metrics_without_timing(&a);
+        assert!(metrics.iter().any(|m| m.get("guard/diverged_value").is_some()), "the guard logged");
+        assert_eq!(metrics, common::metrics_without_timing(&b), "{name}: metrics");
+    }
+}
