@@ -101,7 +101,7 @@ static STOP_SIGNAL: std::sync::OnceLock<Arc<AtomicUsize>> = std::sync::OnceLock:
 /// SIGINT and SIGTERM only set a flag: the loop finishes the episode and the write in flight,
 /// checkpoints, and returns. A second signal exits at once.
 pub(crate) fn watch_signals() -> Result<(), CliError> {
-    let flag = Arc::clone(STOP_SIGNAL.get_or_init(|| Arc::new(AtomicUsize::new(0))));
+    let flag = stop_flag();
     for signal in [SIGINT, SIGTERM] {
         let flag = Arc::clone(&flag);
         let handler = move || {
@@ -118,6 +118,11 @@ pub(crate) fn watch_signals() -> Result<(), CliError> {
 
 pub(crate) fn stop_signal() -> usize {
     STOP_SIGNAL.get().map_or(0, |flag| flag.load(Ordering::Relaxed))
+}
+
+/// The flag [`watch_signals`]' handlers set, for code that polls it (the sweep's runner).
+pub(crate) fn stop_flag() -> Arc<AtomicUsize> {
+    Arc::clone(STOP_SIGNAL.get_or_init(|| Arc::new(AtomicUsize::new(0))))
 }
 
 /// Runs `coadapt run`.

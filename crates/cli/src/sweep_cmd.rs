@@ -1,5 +1,6 @@
 //! `coadapt sweep`: many runs from one sweep file, as local processes or a Slurm job array.
 
+use crate::run_cmd::{stop_flag, stop_signal, watch_signals};
 use anyhow::Context;
 use coadapt::sweep::{Calibration, Outcome, Run, RunStatus, Runner, SlurmOptions, Sweep, SweepObserver, SweepSummary};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -84,12 +85,22 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<ExitCode> {
     let jobs = args.jobs.unwrap_or(cores);
     anyhow::ensure!(jobs >= 1, "--jobs = 0: must be at least 1");
     let exe = std::env::current_exe().context("cannot find the coadapt executable")?;
-    let runner = Runner::new(exe, jobs).threads_per_run(cores / jobs.min(indices.len()).max(1)).share_presets(!args.no_share_presets);
+    // SIGINT and SIGTERM reach the runs through the runner, which forwards them: a terminal's
+    // Ctrl-C reaches them anyway, a `kill` of this process or a scheduler's SIGTERM would not.
+    watch_signals().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let runner = Runner::new(exe, jobs)
+        .threads_per_run(cores / jobs.min(indices.len()).max(1))
+        .share_presets(!args.no_share_presets)
+        .stop_on(stop_flag());
     let mut progress = Progress::new(&sweep, &args.out, &indices, jobs);
     let summary = runner.run(&sweep, &args.out, &indices, &mut progress)?;
     progress.bar.finish_and_clear();
     print_summary(&sweep, &summary);
-    Ok(if summary.all_ok() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(match stop_signal() {
+        0 if summary.all_ok() => ExitCode::SUCCESS,
+        0 => ExitCode::from(1),
+        signal => ExitCode::from(128 + signal as u8),
+    })
 }
 
 /// `--task-index`, else `$SLURM_ARRAY_TASK_ID`, else none (the whole sweep).
@@ -182,8 +193,11 @@ fn emit_slurm(sweep: &Sweep, args: &SweepArgs) -> anyhow::Result<()> {
 
 fn print_summary(sweep: &Sweep, summary: &SweepSummary) {
     let failed: Vec<_> = summary.failures().collect();
-    let ran = summary.outcomes.len() - summary.already_done() - failed.len();
+    let ran = summary.outcomes.len() - summary.already_done() - failed.len() - summary.stopped();
     println!("sweep: {ran} finished now, {} already finished, {} failed", summary.already_done(), failed.len());
+    if stop_signal() != 0 {
+        println!("  stopped by a signal: {} runs checkpointed; the same command resumes the sweep", summary.stopped());
+    }
     for (index, reason, log) in failed {
         println!("  FAILED task {index} {}: {reason}\n    log: {}", sweep.runs()[index].rel_dir().display(), log.display());
     }
@@ -236,6 +250,7 @@ impl SweepObserver for Progress {
         self.bar.inc(1);
         match outcome {
             Outcome::AlreadyDone => {}
+            Outcome::Stopped => self.line(format!("stop   task {} {} (checkpointed)", run.index, run.rel_dir().display())),
             Outcome::Finished { elapsed, .. } => {
                 self.line(format!("done   task {} {} in {:.1} s", run.index, run.rel_dir().display(), elapsed.as_secs_f64()))
             }

@@ -146,7 +146,6 @@ fn estimate_prints_the_hours_of_every_run_and_runs_nothing() {
     assert!(!out.join(".sweep/calibration").exists(), "the scratch runs are removed");
 }
 
-
 /// A sweep whose methods share their presets (baseline and Q′ at smoke size, two seeds) ends,
 /// run by run, bit for bit as the same sweep with `--no-share-presets`: designs, metrics and
 /// best policies.
@@ -166,7 +165,8 @@ fn a_sweep_with_shared_presets_ends_as_one_without() {
     let out = coadapt_sweep(&sweep, &alone, &["--jobs", "2", "--no-share-presets"]);
     assert!(out.status.success(), "{}", text(&out));
     assert!(!alone.join(".sweep/presets").exists());
-    for run in ["baseline/half-cheetah/seed-3", "qprime/half-cheetah/seed-3", "baseline/half-cheetah/seed-7", "qprime/half-cheetah/seed-7"] {
+    for run in ["baseline/half-cheetah/seed-3", "qprime/half-cheetah/seed-3", "baseline/half-cheetah/seed-7", "qprime/half-cheetah/seed-7"]
+    {
         let (a, b) = (shared.join(run), alone.join(run));
         assert!(std::fs::read_to_string(a.join("run.log")).unwrap().contains("presets trained once"));
         for file in ["designs.csv", "best/policy.safetensors", "DONE"] {
@@ -174,4 +174,38 @@ fn a_sweep_with_shared_presets_ends_as_one_without() {
         }
         assert_eq!(common::metrics_without_timing(&a), common::metrics_without_timing(&b), "{run}: metrics");
     }
+}
+
+/// Regression: a SIGTERM to `coadapt sweep` (a `kill`, or a scheduler ending the job) reached
+/// none of its runs, which went on unsupervised. The sweep now passes it on: each running run
+/// checkpoints and stops, the sweep exits 143 and starts nothing more, and the same command
+/// then finishes the sweep.
+#[test]
+fn sigterm_to_the_sweep_stops_and_checkpoints_its_runs() {
+    let dir = scratch("sigterm");
+    let sweep = dir.join("sweep.toml");
+    std::fs::write(&sweep, "seeds = 3\n[[methods]]\nname = \"smoke\"\nconfig = \"smoke\"\nset.designs.total = 12\n").unwrap();
+    let out = dir.join("out");
+    let mut cmd = Command::new(COADAPT);
+    cmd.args(["sweep", "--jobs", "2", "--config"]).arg(&sweep).arg("--out").arg(&out).env_remove("SLURM_ARRAY_TASK_ID");
+    let mut child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let training = |seed| std::fs::read_to_string(run_dir(&out, seed).join("metrics.jsonl")).is_ok_and(|m| m.lines().count() >= 2);
+    let start = std::time::Instant::now();
+    while !(training(0) && training(1)) {
+        assert!(start.elapsed().as_secs() < 300, "the runs never started training");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    // SAFETY: kill(2) on the pid of a child this test spawned and has not reaped.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(143), "the sweep exits as a SIGTERM'd process does");
+    for seed in [0, 1] {
+        let log = std::fs::read_to_string(run_dir(&out, seed).join("run.log")).unwrap();
+        assert!(log.contains("stopped after a checkpoint"), "seed {seed}: the run got the signal and checkpointed:\n{log}");
+        assert!(!run_dir(&out, seed).join("DONE").exists());
+    }
+    assert!(!run_dir(&out, 2).exists(), "no run starts after the signal");
+    let finish = coadapt_sweep(&sweep, &out, &["--jobs", "2"]);
+    assert!(finish.status.success(), "{}", text(&finish));
+    assert!((0..3).all(|seed| run_dir(&out, seed).join("DONE").exists()));
 }

@@ -7,6 +7,7 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -23,6 +24,8 @@ pub enum Outcome {
         /// Wall time of this attempt.
         elapsed: Duration,
     },
+    /// A signal stopped the sweep; the run got it too and checkpointed (it resumes next time).
+    Stopped,
     /// It could not run or did not finish.
     Failed {
         /// Why, in one line (the child's last error line where there is one).
@@ -64,6 +67,11 @@ impl SweepSummary {
         })
     }
 
+    /// How many runs a stop signal interrupted (each checkpointed).
+    pub fn stopped(&self) -> usize {
+        self.outcomes.iter().filter(|(_, o)| *o == Outcome::Stopped).count()
+    }
+
     /// How many runs had finished before this sweep.
     pub fn already_done(&self) -> usize {
         self.outcomes.iter().filter(|(_, o)| *o == Outcome::AlreadyDone).count()
@@ -77,6 +85,7 @@ pub struct Runner {
     jobs: usize,
     threads_per_run: Option<usize>,
     share_presets: bool,
+    stop: Arc<AtomicUsize>,
 }
 
 enum Event {
@@ -88,7 +97,19 @@ enum Event {
 impl Runner {
     /// Children are `exe run …` (the `coadapt` binary), at most `jobs` (≥ 1) at once.
     pub fn new(exe: impl Into<PathBuf>, jobs: usize) -> Self {
-        Self { exe: exe.into(), jobs: jobs.max(1), threads_per_run: None, share_presets: true }
+        Self { exe: exe.into(), jobs: jobs.max(1), threads_per_run: None, share_presets: true, stop: Arc::default() }
+    }
+
+    /// The signal number the caller's handler sets when the sweep is asked to stop (0 = go
+    /// on): the runner then sends that signal to every child it runs, so that each
+    /// checkpoints, and starts no more.
+    pub fn stop_on(mut self, signal: Arc<AtomicUsize>) -> Self {
+        self.stop = signal;
+        self
+    }
+
+    fn stop_signal(&self) -> usize {
+        self.stop.load(Ordering::Relaxed)
     }
 
     /// Whether the methods of a seed train their presets once before the runs (default: yes;
@@ -147,7 +168,7 @@ impl Runner {
             for _ in 0..self.jobs.min(items.len()) {
                 let (tx, next, work) = (tx.clone(), &next, &work);
                 scope.spawn(move || {
-                    while let Some(item) = items.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    while let Some(item) = items.get(next.fetch_add(1, Ordering::Relaxed)).filter(|_| self.stop_signal() == 0) {
                         work(item, &tx);
                     }
                 });
@@ -187,15 +208,38 @@ impl Runner {
             writeln!(log, "== coadapt sweep: presets trained once for {} (log: {})", names.join(", "), path.display())?;
         }
         let log = OpenOptions::new().create(true).append(true).open(&path).map_err(io_at(&path))?;
-        let status = self.command(&args, log)?.status()?;
+        let status = self.wait(self.command(&args, log)?.spawn()?)?;
         if status.success() { Ok(()) } else { Err(format!("coadapt presets: {status}, see {}", path.display()).into()) }
     }
 
-    /// `exe args…`, its stdout and stderr into `log`, with the per-run thread count.
+    /// Waits for `child` to exit, passing on the stop signal when it comes.
+    fn wait(&self, mut child: std::process::Child) -> std::io::Result<std::process::ExitStatus> {
+        let mut forwarded = false;
+        loop {
+            if let Some(status) = child.try_wait()? {
+                return Ok(status);
+            }
+            let signal = self.stop_signal();
+            if signal != 0 && !forwarded {
+                let pid = rustix::process::Pid::from_raw(child.id() as i32).expect("a child's pid is positive");
+                if let Some(signal) = rustix::process::Signal::from_named_raw(signal as i32) {
+                    // It may have exited since try_wait: then there is nothing to stop.
+                    let _ = rustix::process::kill_process(pid, signal);
+                }
+                forwarded = true;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// `exe args…`, its stdout and stderr into `log`, with the per-run thread count. The child
+    /// has its own process group, so that a terminal's Ctrl-C reaches it once, through
+    /// [`Runner::stop_on`], and not a second time directly (which would end it unsaved).
     fn command(&self, args: &[std::ffi::OsString], log: File) -> std::io::Result<Command> {
+        use std::os::unix::process::CommandExt;
         let stderr = log.try_clone()?;
         let mut cmd = Command::new(&self.exe);
-        cmd.args(args).stdin(Stdio::null()).stdout(log).stderr(stderr);
+        cmd.args(args).stdin(Stdio::null()).stdout(log).stderr(stderr).process_group(0);
         if let Some(threads) = self.threads_per_run.filter(|_| std::env::var_os("RAYON_NUM_THREADS").is_none()) {
             cmd.env("RAYON_NUM_THREADS", threads.to_string());
         }
@@ -220,6 +264,7 @@ impl Runner {
         let start = Instant::now();
         match self.run_child(run, out, resumed, log) {
             Ok(()) if run.dir(out).join("DONE").exists() => Outcome::Finished { resumed, elapsed: start.elapsed() },
+            Err(_) if self.stop_signal() != 0 => Outcome::Stopped,
             Ok(()) => failed("the run exited successfully but wrote no DONE".into()),
             Err(reason) => failed(reason),
         }
@@ -234,7 +279,8 @@ impl Runner {
         let line = args.iter().map(|a| a.to_string_lossy()).collect::<Vec<_>>().join(" ");
         writeln!(log, "== coadapt sweep, task {}: {} {line}", run.index, self.exe.display()).map_err(|e| e.to_string())?;
         let mut cmd = self.command(&args, log).map_err(|e| e.to_string())?;
-        let status = cmd.status().map_err(|e| format!("cannot start {}: {e}", self.exe.display()))?;
+        let child = cmd.spawn().map_err(|e| format!("cannot start {}: {e}", self.exe.display()))?;
+        let status = self.wait(child).map_err(|e| e.to_string())?;
         if status.success() {
             return Ok(());
         }
