@@ -82,15 +82,10 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
         while members[0].state.episode < episodes {
             let t0 = Instant::now();
             let unstable_before = env.instabilities();
-            let (lead, rest) = members.split_first_mut().expect("at least two members");
-            let s = &mut lead.state;
+            let s = &mut members[0].state;
             let steps = run::collect_episode(&cfg, env.as_mut(), &s.ind, &mut s.buffers, &mut s.streams, &mut acting)?;
             let losses = if s.episode >= cfg.designs().initial_episodes {
-                let mut others: Vec<CriticSet<'_>> =
-                    rest.iter_mut().map(|m| (&mut m.state.critics, &mut m.state.streams.critics)).collect();
-                let (own, others) = run::train_with(&cfg, s, &mut batches, &mut others)?;
-                let each = others.into_iter().map(|critics| EpisodeLosses { critics, ..own.clone() });
-                std::iter::once(own.clone()).chain(each).map(Some).collect()
+                train_members(&cfg, members, &mut batches)?.into_iter().map(Some).collect()
             } else {
                 vec![None; members.len()]
             };
@@ -125,6 +120,16 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
         }
         save_all(members)?; // a design boundary
     }
+}
+
+/// One episode's updates of the lead's SAC networks, with every member's critics trained on
+/// the same population batches: each member's losses (the lead's SAC losses, its own critics').
+fn train_members(cfg: &ValidConfig, members: &mut [Session], batches: &mut Batches) -> Result<Vec<EpisodeLosses>, RunError> {
+    let (lead, rest) = members.split_first_mut().expect("at least two members");
+    let mut others: Vec<CriticSet<'_>> = rest.iter_mut().map(|m| (&mut m.state.critics, &mut m.state.streams.critics)).collect();
+    let (own, others) = run::train_with(cfg, &mut lead.state, batches, &mut others)?;
+    let each = others.into_iter().map(|critics| EpisodeLosses { critics, ..own.clone() });
+    Ok(std::iter::once(own.clone()).chain(each).collect())
 }
 
 /// Why `members` cannot share their presets from where they stand, if they cannot.
