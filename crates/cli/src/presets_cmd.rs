@@ -38,8 +38,7 @@ pub fn run(args: &PresetsArgs) -> Result<ExitCode, CliError> {
     watch_signals()?;
     let view = if args.quiet { View::Lines } else { View::Bar };
     let mut progress = RunProgress::new(&members[0], view, || stop_signal() != 0);
-    let names: Vec<&str> = members.iter().map(|m| m.cfg.get().name.as_str()).collect::<Vec<_>>();
-    let names = names.join(", ");
+    let names = members.iter().map(|m| m.cfg.get().name.as_str()).collect::<Vec<_>>().join(", ");
     match presets::run_shared(&mut members, &mut progress) {
         Ok(Shared::Done) => println!("presets trained once for {names}; each continues alone"),
         Ok(Shared::NotShareable(why)) => println!("presets not shared ({why}): each run trains its own"),

@@ -266,6 +266,7 @@ impl SweepObserver for Progress {
         let tasks: Vec<String> = runs.iter().map(|r| r.index.to_string()).collect();
         let (env, seed) = (runs[0].env.name(), runs[0].seed);
         match result {
+            Err(_) if stop_signal() != 0 => self.line(format!("presets {env} seed {seed}: stopped (checkpointed)")),
             Ok(()) => self.line(format!("presets {env} seed {seed}: trained once for tasks {}", tasks.join(","))),
             Err(why) => self.line(format!("presets {env} seed {seed}: not shared ({why}); each run trains its own")),
         }
