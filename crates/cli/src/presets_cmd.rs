@@ -41,7 +41,7 @@ pub fn run(args: &PresetsArgs) -> Result<ExitCode, CliError> {
     let names = members.iter().map(|m| m.cfg.get().name.as_str()).collect::<Vec<_>>().join(", ");
     match presets::run_shared(&mut members, &mut progress) {
         Ok(Shared::Done) => println!("presets trained once for {names}; each continues alone"),
-        Ok(Shared::NotShareable(why)) => println!("presets not shared ({why}): each run trains its own"),
+        Ok(Shared::NotShareable(why)) => println!("presets not shared ({why}): each run goes on alone"),
         Ok(Shared::Parted(why)) => println!("presets shared up to the last checkpoint, then parted ({why}): each run goes on alone"),
         Err(e @ RunError::Interrupted { .. }) => {
             progress.finish();

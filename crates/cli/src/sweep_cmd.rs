@@ -151,12 +151,28 @@ fn estimate(sweep: &Sweep, out: &Path) -> anyhow::Result<()> {
         hours.push(h);
     }
     let longest = hours.iter().copied().fold(0.0, f64::max);
+    let total = hours.iter().sum::<f64>();
     println!(
-        "total {:.1} core-hours over {} runs; the longest run {} (--time for --cpus-per-task 1; searches counted in full, an early stop only shortens them)",
-        hours.iter().sum::<f64>(),
+        "total {total:.1} core-hours over {} runs; the longest run {} (--time for --cpus-per-task 1; searches counted in full, an early stop only shortens them)",
         hours.len(),
         slurm_time(longest)
     );
+    let all: Vec<usize> = (0..sweep.runs().len()).collect();
+    let saved: f64 = sweep
+        .preset_groups(&all)
+        .iter()
+        .map(|group| {
+            let lead = &sweep.runs()[group[0]];
+            (group.len() - 1) as f64 * calibrations[&(lead.method.as_str(), lead.env.name())].preset_hours(&lead.config)
+        })
+        .sum();
+    if saved > 0.0 {
+        println!(
+            "a local sweep trains each seed's shared presets once (the default): about {:.1} core-hours, {:.0} % less (array tasks do not share)",
+            total - saved,
+            100.0 * saved / total
+        );
+    }
     Ok(())
 }
 
@@ -262,13 +278,13 @@ impl SweepObserver for Progress {
         self.refresh();
     }
 
-    fn presets_finished(&mut self, runs: &[&Run], result: &Result<(), String>) {
+    fn presets_finished(&mut self, runs: &[&Run], result: &Result<String, String>) {
         let tasks: Vec<String> = runs.iter().map(|r| r.index.to_string()).collect();
-        let (env, seed) = (runs[0].env.name(), runs[0].seed);
+        let head = format!("seed {} of {}, tasks {}", runs[0].seed, runs[0].env.name(), tasks.join(","));
         match result {
-            Err(_) if stop_signal() != 0 => self.line(format!("presets {env} seed {seed}: stopped (checkpointed)")),
-            Ok(()) => self.line(format!("presets {env} seed {seed}: trained once for tasks {}", tasks.join(","))),
-            Err(why) => self.line(format!("presets {env} seed {seed}: not shared ({why}); each run trains its own")),
+            Err(_) if stop_signal() != 0 => self.line(format!("{head}: presets stopped (checkpointed)")),
+            Ok(said) => self.line(format!("{head}: {said}")),
+            Err(why) => self.line(format!("{head}: presets not shared ({why}); each run trains its own")),
         }
     }
 }

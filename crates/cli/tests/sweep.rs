@@ -144,6 +144,23 @@ fn estimate_prints_the_hours_of_every_run_and_runs_nothing() {
     assert!(report.contains("core-hours over 2 runs"), "{report}");
     assert!(!out.join("smoke").exists(), "nothing ran");
     assert!(!out.join(".sweep/calibration").exists(), "the scratch runs are removed");
+    assert!(!report.contains("presets once"), "one method has no presets to share: {report}");
+}
+
+/// With methods that share their presets, `--estimate` also says what a local sweep costs when
+/// each seed trains them once.
+#[test]
+fn estimate_counts_the_shared_presets_of_a_local_sweep() {
+    let dir = scratch("estimate-shared");
+    let sweep = dir.join("sweep.toml");
+    std::fs::write(&sweep, include_str!("../../coadapt/tests/fixtures/shared-presets.toml")).unwrap();
+    let estimated = coadapt_sweep(&sweep, &dir.join("out"), &["--estimate"]);
+    let report = text(&estimated);
+    assert!(estimated.status.success(), "{report}");
+    let line = report.lines().find(|l| l.contains("shared presets once")).unwrap_or_else(|| panic!("{report}"));
+    let less: f64 = line.split(", ").nth(1).and_then(|t| t.split_whitespace().next()).unwrap().parse().unwrap();
+    // Two methods per seed: the second run's presets, a part of its run but not all of it.
+    assert!(less > 0.0 && less < 50.0, "{report}");
 }
 
 /// A sweep whose methods share their presets (baseline and Q′ at smoke size, two seeds) ends,
@@ -158,7 +175,8 @@ fn a_sweep_with_shared_presets_ends_as_one_without() {
     let out = coadapt_sweep(&sweep, &shared, &["--jobs", "2"]);
     assert!(out.status.success(), "{}", text(&out));
     for (seed, tasks) in [(3, "0,2"), (7, "1,3")] {
-        assert!(text(&out).contains(&format!("presets half-cheetah seed {seed}: trained once for tasks {tasks}")), "{}", text(&out));
+        let said = format!("seed {seed} of half-cheetah, tasks {tasks}: presets trained once for baseline, qprime; each continues alone");
+        assert!(text(&out).contains(&said), "{}", text(&out));
         let log = std::fs::read_to_string(shared.join(format!(".sweep/presets/half-cheetah/seed-{seed}.log"))).unwrap();
         assert!(log.contains("presets trained once for baseline, qprime"), "{log}");
     }
@@ -174,6 +192,22 @@ fn a_sweep_with_shared_presets_ends_as_one_without() {
         }
         assert_eq!(common::metrics_without_timing(&a), common::metrics_without_timing(&b), "{run}: metrics");
     }
+    presets_past_their_phase_are_not_said_to_be_shared(&sweep, &shared);
+}
+
+/// Runs resumed past their presets are not said to train them once: the sweep printed "trained
+/// once" whenever `coadapt presets` exited 0, also when it had found nothing to share.
+fn presets_past_their_phase_are_not_said_to_be_shared(sweep: &Path, out: &Path) {
+    for run in ["baseline/half-cheetah/seed-3", "qprime/half-cheetah/seed-3"] {
+        std::fs::remove_file(out.join(run).join("DONE")).unwrap();
+    }
+    let again = coadapt_sweep(sweep, out, &["--jobs", "2"]);
+    let said = text(&again);
+    assert!(again.status.success(), "{said}");
+    assert!(said.contains("seed 3 of half-cheetah, tasks 0,2: presets not shared (baseline is past its presets)"), "{said}");
+    assert!(!said.contains("trained once"), "{said}");
+    let log = std::fs::read_to_string(out.join("qprime/half-cheetah/seed-3/run.log")).unwrap();
+    assert!(log.contains("== coadapt sweep: presets not shared (baseline is past its presets)"), "{log}");
 }
 
 /// Regression: a SIGTERM to `coadapt sweep` (a `kill`, or a scheduler ending the job) reached

@@ -289,6 +289,26 @@ fn runner_skips_finished_runs_and_refuses_a_run_held_by_another_process() {
     assert!(reason.contains("another process"), "{reason}");
 }
 
+/// A local sweep runs seed by seed, every method of a seed before the next seed, so that one
+/// cut short leaves complete seeds for the paired statistics (it ran method by method, and a
+/// sweep stopped half-way had every baseline seed and no other method's).
+#[test]
+fn runner_goes_seed_by_seed_over_every_method() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = sweep(GRID).unwrap();
+    let mut record = Record::default();
+    let all: Vec<usize> = (0..sweep.runs().len()).collect();
+    Runner::new("/bin/false", 1).share_presets(false).run(&sweep, tmp.path(), &all, &mut record).unwrap();
+    let started: Vec<(u64, usize)> = record
+        .events
+        .iter()
+        .filter_map(|e| e.strip_prefix("start "))
+        .map(|i| i.parse::<usize>().unwrap())
+        .map(|i| (sweep.task(i).unwrap().seed, i))
+        .collect();
+    assert_eq!(started, [(3, 0), (3, 2), (3, 4), (3, 6), (7, 1), (7, 3), (7, 5), (7, 7)]);
+}
+
 #[test]
 fn runner_rejects_an_index_past_the_last_run() {
     let sweep = sweep(GRID).unwrap();
@@ -399,6 +419,8 @@ fn the_estimate_extrapolates_a_calibration_to_the_budget() {
     assert_eq!(hours(&cfg), 73.0 + 600.0 + 10000.0);
     cfg.checkpoint.every_episodes = 0;
     assert_eq!(hours(&cfg), 73.0 + 300.0 + 10000.0);
+    // The preset phase: the preset's 31 s of episodes and its boundary's checkpoint.
+    assert_eq!((cal.preset_hours(&cfg) * 3600.0 * 1e6).round() / 1e6, 31.0 + 100.0);
 }
 
 /// Runs share their presets when body, seed and preset phase are equal: another selection

@@ -40,19 +40,25 @@ impl Calibration {
     /// design the schedule chooses by a search (a random draw costs none). An early stop only
     /// shortens a search, so the searches are an upper bound.
     pub fn hours(&self, cfg: &Config) -> f64 {
-        let d = &cfg.designs;
-        let mut seconds = 0.0;
-        for index in 0..d.total {
-            let episodes = d.episodes_for(index);
-            let collect = d.initial_episodes.min(episodes);
-            let every = cfg.checkpoint.every_episodes;
-            let inner_checkpoints = episodes.saturating_sub(1).checked_div(every).unwrap_or(0);
-            seconds += collect as f64 * self.collect_episode_s
-                + (episodes - collect) as f64 * self.train_episode_s
-                + (1 + inner_checkpoints) as f64 * self.checkpoint_s;
-        }
-        seconds += (searches(cfg) * cfg.method.pso.iterations) as f64 * self.search_iteration_s;
-        seconds / 3600.0
+        let designs: f64 = (0..cfg.designs.total).map(|index| self.design_seconds(cfg, index)).sum();
+        let searches = (searches(cfg) * cfg.method.pso.iterations) as f64 * self.search_iteration_s;
+        (designs + searches) / 3600.0
+    }
+
+    /// The hours of `cfg`'s preset phase within [`Self::hours`]: what each run but one of a
+    /// shared preset group saves (its own extra critics' updates aside).
+    pub fn preset_hours(&self, cfg: &Config) -> f64 {
+        (0..cfg.designs.presets.min(cfg.designs.total)).map(|index| self.design_seconds(cfg, index)).sum::<f64>() / 3600.0
+    }
+
+    /// Design `index`'s collect-only and training episodes and its checkpoints, in seconds.
+    fn design_seconds(&self, cfg: &Config, index: usize) -> f64 {
+        let episodes = cfg.designs.episodes_for(index);
+        let collect = cfg.designs.initial_episodes.min(episodes);
+        let inner_checkpoints = episodes.saturating_sub(1).checked_div(cfg.checkpoint.every_episodes).unwrap_or(0);
+        collect as f64 * self.collect_episode_s
+            + (episodes - collect) as f64 * self.train_episode_s
+            + (1 + inner_checkpoints) as f64 * self.checkpoint_s
     }
 
     /// Measures the pieces of a run of `cfg` on one core, in the scratch run directory

@@ -1,6 +1,7 @@
 //! Local sweeps: the runs as child processes of this one, a few at a time, each logging to its
 //! own run.log; a restart skips finished runs and resumes unfinished ones. First, the methods
-//! of each seed train their presets once (`coadapt presets`), where they can.
+//! of each seed train their presets once (`coadapt presets`), where they can; then the runs go
+//! seed by seed, so that a sweep cut short leaves whole seeds.
 
 use super::{Run, RunStatus, Sweep, SweepError, io_at};
 use std::fs::{File, OpenOptions};
@@ -41,9 +42,10 @@ pub trait SweepObserver {
     fn started(&mut self, _run: &Run, _resumed: bool) {}
     /// The run reached its outcome (every selected run reaches exactly one).
     fn finished(&mut self, _run: &Run, _outcome: &Outcome) {}
-    /// The shared preset phase of `runs` (one seed) ended: `Err` says why it failed (each
-    /// run then trains its own presets).
-    fn presets_finished(&mut self, _runs: &[&Run], _result: &Result<(), String>) {}
+    /// The shared preset phase of `runs` (one seed) ended: `Ok` holds what `coadapt presets`
+    /// said of it (trained once, not shared and why, or parted), `Err` why it failed. Each run
+    /// goes on alone either way.
+    fn presets_finished(&mut self, _runs: &[&Run], _result: &Result<String, String>) {}
 }
 
 /// The outcome of every selected run, in task-index order.
@@ -91,7 +93,7 @@ pub struct Runner {
 enum Event {
     Started(usize, bool),
     Finished(usize, Outcome),
-    PresetsFinished(Vec<usize>, Result<(), String>),
+    PresetsFinished(Vec<usize>, Result<String, String>),
 }
 
 impl Runner {
@@ -126,10 +128,11 @@ impl Runner {
         self
     }
 
-    /// Runs the runs with these task indices (each ≤ the sweep's last) to their outcomes. A failed
-    /// run does not stop the others.
+    /// Runs the runs with these task indices (each ≤ the sweep's last) to their outcomes, seed by
+    /// seed ([`Sweep::seed_major`]). A failed run does not stop the others.
     pub fn run(&self, sweep: &Sweep, out: &Path, indices: &[usize], obs: &mut dyn SweepObserver) -> Result<SweepSummary, SweepError> {
-        let runs: Vec<&Run> = indices.iter().map(|&i| sweep.task(i)).collect::<Result<_, _>>()?;
+        indices.iter().try_for_each(|&i| sweep.task(i).map(drop))?;
+        let runs: Vec<&Run> = sweep.seed_major(indices).into_iter().map(|i| &sweep.runs[i]).collect();
         let mut outcomes = Vec::with_capacity(runs.len());
         let mut on_event = |event| match event {
             Event::Started(i, resumed) => obs.started(&sweep.runs[i], resumed),
@@ -179,8 +182,8 @@ impl Runner {
     }
 
     /// The shared preset phase of `group` (one seed's runs), among those not finished, holding
-    /// their logs' locks: `None` when fewer than two are left, else whether the child ran.
-    fn execute_presets(&self, group: &[&Run], out: &Path) -> Option<Result<(), String>> {
+    /// their logs' locks: `None` when fewer than two are left, else what the child said.
+    fn execute_presets(&self, group: &[&Run], out: &Path) -> Option<Result<String, String>> {
         let open: Vec<&Run> =
             group.iter().copied().filter(|r| matches!(r.status(out), Ok(RunStatus::Fresh | RunStatus::Unfinished))).collect();
         if open.len() < 2 {
@@ -193,9 +196,9 @@ impl Runner {
         Some(self.presets_child(&open, out, locks).map_err(|e| e.to_string()))
     }
 
-    /// Runs `coadapt presets` for `runs` to its exit, its output in their presets log; a line in
-    /// each run's log points there.
-    fn presets_child(&self, runs: &[&Run], out: &Path, mut run_logs: Vec<File>) -> Result<(), Box<dyn std::error::Error>> {
+    /// Runs `coadapt presets` for `runs` to its exit, its output in their presets log, and
+    /// returns its closing line; lines in each run's log point there and say how it ended.
+    fn presets_child(&self, runs: &[&Run], out: &Path, mut run_logs: Vec<File>) -> Result<String, Box<dyn std::error::Error>> {
         let mut args: Vec<std::ffi::OsString> = vec!["presets".into(), "--quiet".into()];
         for run in runs {
             write_config(run, out)?;
@@ -205,11 +208,20 @@ impl Runner {
         std::fs::create_dir_all(path.parent().expect("a folder")).map_err(io_at(&path))?;
         let names: Vec<&str> = runs.iter().map(|r| r.method.as_str()).collect();
         for log in &mut run_logs {
-            writeln!(log, "== coadapt sweep: presets trained once for {} (log: {})", names.join(", "), path.display())?;
+            writeln!(log, "== coadapt sweep: presets with {} (log: {})", names.join(", "), path.display())?;
         }
         let log = OpenOptions::new().create(true).append(true).open(&path).map_err(io_at(&path))?;
         let status = self.wait(self.command(&args, log)?.spawn()?)?;
-        if status.success() { Ok(()) } else { Err(format!("coadapt presets: {status}, see {}", path.display()).into()) }
+        if !status.success() {
+            return Err(format!("coadapt presets: {status}, see {}", path.display()).into());
+        }
+        // The child's closing line says whether the presets were shared: on a resume past them
+        // they were not, and the sweep must not say they were.
+        let said = last_line_starting(&path, "presets ").unwrap_or_else(|| "presets: the child said nothing".into());
+        for log in &mut run_logs {
+            writeln!(log, "== coadapt sweep: {said}")?;
+        }
+        Ok(said)
     }
 
     /// Waits for `child` to exit, passing on the stop signal when it comes.
@@ -312,6 +324,11 @@ fn write_config(run: &Run, out: &Path) -> Result<(), SweepError> {
 
 /// The child's last `error:` line (how `coadapt run` reports a failure), if any.
 fn last_error_line(log: &Path) -> Option<String> {
+    last_line_starting(log, "error:").map(|l| l.trim_start_matches("error:").trim().to_string())
+}
+
+/// The last line of the file at `log` that starts with `prefix`, if any.
+fn last_line_starting(log: &Path, prefix: &str) -> Option<String> {
     let text = std::fs::read_to_string(log).ok()?;
-    text.lines().rev().find(|l| l.starts_with("error:")).map(|l| l.trim_start_matches("error:").trim().to_string())
+    text.lines().rev().find(|l| l.starts_with(prefix)).map(str::to_string)
 }

@@ -237,6 +237,16 @@ impl Sweep {
         groups.into_iter().map(|(_, members)| members).filter(|m| m.len() >= 2).collect()
     }
 
+    /// `indices` in the order a local sweep runs them: seed by seed, in the file's order of seeds,
+    /// each seed's runs in task order. A sweep cut short then leaves whole seeds, each with every
+    /// method, which is what a paired comparison of methods needs; task indices do not change.
+    pub fn seed_major(&self, indices: &[usize]) -> Vec<usize> {
+        let seed_rank = |seed: u64| self.runs.iter().position(|r| r.seed == seed);
+        let mut order = indices.to_vec();
+        order.sort_by_key(|&i| (self.runs.get(i).and_then(|r| seed_rank(r.seed)), i));
+        order
+    }
+
     /// The task index of the run of `method` on `env` with `seed`, if the sweep has it.
     pub fn index_of(&self, method: &str, env: EnvKind, seed: u64) -> Option<usize> {
         self.runs.iter().position(|r| r.method == method && r.env == env && r.seed == seed)
