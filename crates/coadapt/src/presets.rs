@@ -103,7 +103,8 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
                 run::record_episode(&mut m.dir, &mut m.state, episode, eval_return, l, sps, instabilities)?;
             }
             obs.episode_finished(index, members[0].state.episode - 1, eval_return);
-            if obs.stop_requested() {
+            // A stop in the design's last episode waits for its end-of-design steps below.
+            if members[0].state.episode < episodes && obs.stop_requested() {
                 save_all(members)?;
                 return Err(RunError::Interrupted { dir: members[0].dir.root().to_path_buf() });
             }
@@ -119,6 +120,9 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
             m.dir.write_designs(&m.state.history)?;
         }
         save_all(members)?; // a design boundary
+        if members[0].state.history.len() < presets && obs.stop_requested() {
+            return Err(RunError::Interrupted { dir: members[0].dir.root().to_path_buf() });
+        }
     }
 }
 

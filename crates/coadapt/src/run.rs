@@ -21,8 +21,9 @@ pub trait Observer {
     fn design_started(&mut self, _record: &DesignRecord, _episodes: usize, _episode: usize) {}
     /// One training episode and its evaluation finished.
     fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {}
-    /// Asked after every episode: true makes the loop checkpoint and return
-    /// [`RunError::Interrupted`] (the CLI answers SIGINT/SIGTERM this way).
+    /// Asked after every episode (after the end-of-design steps when it is a design's last):
+    /// true makes the loop checkpoint and return [`RunError::Interrupted`] (the CLI answers
+    /// SIGINT/SIGTERM this way).
     fn stop_requested(&mut self) -> bool {
         false
     }
@@ -78,7 +79,8 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             (s.episode, s.global_episode) = (episode + 1, s.global_episode + 1);
             record_episode(dir, &mut s, episode, eval_return, losses, sps, env.instabilities() - unstable_before)?;
             obs.episode_finished(index, episode, eval_return);
-            if obs.stop_requested() {
+            // A stop in the design's last episode waits for its end-of-design steps below.
+            if s.episode < episodes && obs.stop_requested() {
                 checkpoint::save(dir, cfg, &mut s)?;
                 return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
             }
@@ -91,6 +93,9 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
         assess_trained_design(cfg, &mut s)?;
         dir.write_designs(&s.history)?;
         checkpoint::save(dir, cfg, &mut s)?; // a design boundary
+        if s.history.len() < cfg.designs().total && obs.stop_requested() {
+            return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
+        }
     }
     dir.finish()?;
     Ok(s)

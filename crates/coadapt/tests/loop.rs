@@ -143,25 +143,45 @@ impl coadapt::Observer for StopAfter {
     }
 }
 
+/// Runs `smoke(6)` in `cut`, stopped after `after` episodes; asserts it resumes at
+/// `(designs, episode)`, runs it to its end and asserts it equals the run from scratch in `full`.
+fn stop_and_resume(full: &std::path::Path, cut: &std::path::Path, after: usize, resumes_at: (usize, usize)) {
+    let s = session::start(smoke(6), cut).unwrap();
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    let err = coadapt::run(&cfg, &mut dir, state, &mut StopAfter { after, seen: 0 }).err().expect("stops");
+    assert!(matches!(err, coadapt::RunError::Interrupted { .. }), "{err}");
+    drop(dir);
+    let s = session::resume(cut, None, false).unwrap();
+    assert_eq!((s.state.history.len(), s.state.episode), resumes_at, "stopped after {after} episodes");
+    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
+
+    for name in ["designs.csv", "best/policy.safetensors", "best/design.json"] {
+        assert_eq!(common::read(full, name), common::read(cut, name), "{name} differs after resume");
+    }
+    assert_eq!(common::metrics_without_timing(full), common::metrics_without_timing(cut));
+}
+
 /// A stop in the middle of a design checkpoints there; resuming continues exactly, with the
 /// individual networks, the individual buffer and every random stream where they were.
 #[test]
 fn a_stop_inside_a_design_resumes_exactly() {
     let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     common::run_to_end(smoke(6), full.path());
+    stop_and_resume(full.path(), cut.path(), 4, (2, 1));
+}
 
-    let s = session::start(smoke(6), cut.path()).unwrap();
-    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
-    let err = coadapt::run(&cfg, &mut dir, state, &mut StopAfter { after: 4, seen: 0 }).err().expect("stops");
-    assert!(matches!(err, coadapt::RunError::Interrupted { .. }), "{err}");
-    drop(dir);
-    let s = session::resume(cut.path(), None, false).unwrap();
-    assert_eq!((s.state.history.len(), s.state.episode), (2, 1), "stopped in design 2 after its first episode");
-    let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
-    coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
-
-    for name in ["designs.csv", "best/policy.safetensors", "best/design.json"] {
-        assert_eq!(common::read(full.path(), name), common::read(cut.path(), name), "{name} differs after resume");
+/// Bug: a stop in a design's last episode checkpointed before the end-of-design steps (robust
+/// return, μ/σ after training, designs.csv) and the resumed run skipped them for good, leaving
+/// that design's `robust_return` empty. The stop now comes after them, at the boundary.
+#[test]
+fn a_stop_in_a_designs_last_episode_finishes_the_design_first() {
+    let full = tempfile::tempdir().unwrap();
+    common::run_to_end(smoke(6), full.path());
+    let (init, later) = (smoke(6).designs.episodes_init, smoke(6).designs.episodes);
+    // The preset's last episode, then the first chosen design's last one.
+    for (after, at) in [(init, (1, init)), (init + later, (2, later))] {
+        let cut = tempfile::tempdir().unwrap();
+        stop_and_resume(full.path(), cut.path(), after, at);
     }
-    assert_eq!(common::metrics_without_timing(full.path()), common::metrics_without_timing(cut.path()));
 }

@@ -43,18 +43,38 @@ impl Observer for StopAfter {
 /// scratch: designs (μ and σ included), every metric, the best policy and the last checkpoint.
 #[test]
 fn a_forked_run_ends_as_the_same_run_from_scratch() {
-    let (scratch, shared) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    fork_and_compare(from_scratch().path(), 4);
+}
+
+/// Bug: a stop in a preset's last episode checkpointed before the end-of-design steps, so the
+/// resumed members skipped that preset's robust return and μ/σ after training for good (and
+/// Q′'s assessment draws, shifting its later designs). The stop now comes after them.
+#[test]
+fn a_fork_stopped_in_a_presets_last_episode_ends_as_from_scratch() {
+    fork_and_compare(from_scratch().path(), member("baseline").designs.episodes_init);
+}
+
+/// Each of [`METHODS`] run alone from scratch, in a folder of its name.
+fn from_scratch() -> tempfile::TempDir {
+    let scratch = tempfile::tempdir().unwrap();
     for name in METHODS {
         common::run_to_end(member(name), &scratch.path().join(name));
     }
+    scratch
+}
+
+/// Trains the presets of [`METHODS`] shared, stopped after `after` episodes and resumed, then
+/// each run alone to its end, and asserts each equals its run from scratch in `scratch`.
+fn fork_and_compare(scratch: &Path, after: usize) {
+    let shared = tempfile::tempdir().unwrap();
     let mut members: Vec<session::Session> = METHODS.iter().map(|n| session::start(member(n), &shared.path().join(n)).unwrap()).collect();
-    let stopped = presets::run_shared(&mut members, &mut StopAfter { after: 4, seen: 0 });
+    let stopped = presets::run_shared(&mut members, &mut StopAfter { after, seen: 0 });
     assert!(matches!(stopped, Err(RunError::Interrupted { .. })), "{stopped:?}");
     drop(members);
 
     let mut members: Vec<session::Session> =
         METHODS.iter().map(|n| session::resume(&shared.path().join(n), None, false).unwrap()).collect();
-    assert_eq!(members[0].state.global_episode, 4, "resumed at the stop");
+    assert_eq!(members[0].state.global_episode, after as u64, "resumed at the stop");
     assert_eq!(presets::run_shared(&mut members, &mut ()).unwrap(), Shared::Done);
     assert!(members.iter().all(|m| m.state.history.len() == 2 && m.state.episode == 3), "stops after the last preset");
     drop(members);
@@ -63,7 +83,7 @@ fn a_forked_run_ends_as_the_same_run_from_scratch() {
         let s = session::resume(&shared.path().join(name), None, false).unwrap();
         let (cfg, mut dir) = (s.cfg, s.dir);
         coadapt::run(&cfg, &mut dir, s.state, &mut ()).unwrap();
-        let (a, b) = (scratch.path().join(name), shared.path().join(name));
+        let (a, b) = (scratch.join(name), shared.path().join(name));
         for file in ["designs.csv", "best/policy.safetensors", "best/design.json", "DONE"] {
             assert!(common::read(&a, file) == common::read(&b, file), "{name}: {file} differs");
         }
