@@ -92,7 +92,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Run(args) => run_cmd::run(args),
-        Command::Report(args) => report_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::Runtime),
+        Command::Report(args) => report_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::from_report),
         Command::Sweep(args) => sweep_cmd::run(args).map_err(run_cmd::CliError::from_sweep),
         Command::Env(args) => env_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::from_env),
         Command::Analyze(args) => analyze_cmd::run(args).map(|()| ExitCode::SUCCESS),

@@ -12,9 +12,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 /// Arguments of `coadapt run`.
 #[derive(clap::Args)]
 pub struct RunArgs {
-    /// Config file, or the name of a shipped preset (paper, cpu, smoke).
-    #[arg(long, default_value = "cpu")]
-    config: String,
+    /// Config file, or the name of a shipped preset (paper, cpu, smoke) [default: cpu; with
+    /// --resume: the run's own].
+    #[arg(long)]
+    config: Option<String>,
     /// Seed of the run; overrides the config's `seed`.
     #[arg(long)]
     seed: Option<u64>,
@@ -78,6 +79,14 @@ impl CliError {
     /// Classifies an `env` subcommand's error: a rejected design or argument is a usage error.
     pub fn from_env(e: anyhow::Error) -> Self {
         if e.downcast_ref::<coadapt_env::EnvError>().is_some() { Self::Usage(e) } else { Self::Runtime(e) }
+    }
+
+    /// Classifies a `report` error: an option that cannot be met is a usage error.
+    pub fn from_report(e: anyhow::Error) -> Self {
+        match e.downcast_ref::<coadapt_report::ReportError>() {
+            Some(r) if r.is_usage() => Self::Usage(e),
+            _ => Self::Runtime(e),
+        }
     }
 
     /// Classifies a `sweep` error: a bad sweep file or task index is a usage error.
@@ -170,17 +179,21 @@ fn write_report(run_dir: &std::path::Path) {
 }
 
 fn open_session(args: &RunArgs) -> Result<Session, CliError> {
-    let requested = if args.resume.is_some() && args.config == "cpu" && args.seed.is_none() {
-        None
-    } else {
-        let mut cfg = Config::load(&args.config).map_err(|e| CliError::Usage(e.into()))?;
-        if let Some(seed) = args.seed {
-            cfg.seed = seed;
-        }
-        Some(cfg)
+    let load = |name: &str| Config::load(name).map_err(|e| CliError::Usage(e.into()));
+    let with_seed = |mut cfg: Config| {
+        cfg.seed = args.seed.unwrap_or(cfg.seed);
+        cfg
     };
     Ok(match &args.resume {
-        Some(dir) => session::resume(dir, requested, args.force)?,
-        None => session::start(requested.expect("a config without --resume"), &args.out)?,
+        None => session::start(with_seed(load(args.config.as_deref().unwrap_or("cpu"))?), &args.out)?,
+        Some(dir) => {
+            // Bug: `--config cpu` was taken for no --config. Only what was given is compared.
+            let requested = match (&args.config, args.seed) {
+                (None, None) => None,
+                (Some(name), _) => Some(with_seed(load(name)?)),
+                (None, Some(_)) => Some(with_seed(session::saved_config(dir)?)),
+            };
+            session::resume(dir, requested, args.force)?
+        }
     })
 }

@@ -2,7 +2,8 @@
 
 use crate::run_cmd::{stop_flag, stop_signal, watch_signals};
 use anyhow::Context;
-use coadapt::sweep::{Calibration, Outcome, Run, RunStatus, Runner, SlurmOptions, Sweep, SweepObserver, SweepSummary};
+use coadapt::sweep::{Calibration, Outcome, Run, RunStatus, Runner, SlurmOptions, Sweep, SweepError, SweepObserver, SweepSummary};
+use coadapt_params::Invalid;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -18,7 +19,7 @@ pub struct SweepArgs {
     #[arg(long)]
     out: PathBuf,
     /// Runs at once (default: the number of cores).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one())]
     jobs: Option<usize>,
     /// Run only the run with this task index (default: $SLURM_ARRAY_TASK_ID when set).
     #[arg(long)]
@@ -45,14 +46,19 @@ pub struct SweepArgs {
     #[arg(long, requires = "emit")]
     time: Option<String>,
     /// With --emit slurm: CPUs per run (#SBATCH --cpus-per-task; also its thread count).
-    #[arg(long, requires = "emit", default_value_t = 1)]
+    #[arg(long, requires = "emit", default_value_t = 1, value_parser = at_least_one())]
     cpus_per_task: usize,
     /// With --emit slurm: at most this many runs at once (#SBATCH --array=…%N).
-    #[arg(long, requires = "emit")]
+    #[arg(long, requires = "emit", value_parser = at_least_one())]
     array_limit: Option<usize>,
     /// With --emit slurm: a further #SBATCH option as written, repeatable (--sbatch-arg=--mem=4G).
     #[arg(long = "sbatch-arg", requires = "emit", allow_hyphen_values = true)]
     sbatch_args: Vec<String>,
+}
+
+/// A count of at least 1; clap answers anything else as a usage error (exit code 2).
+fn at_least_one() -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::new().range(1..)
 }
 
 /// What `--emit` writes.
@@ -83,7 +89,6 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<ExitCode> {
     };
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = args.jobs.unwrap_or(cores);
-    anyhow::ensure!(jobs >= 1, "--jobs = 0: must be at least 1");
     let exe = std::env::current_exe().context("cannot find the coadapt executable")?;
     // SIGINT and SIGTERM reach the runs through the runner, which forwards them: a terminal's
     // Ctrl-C reaches them anyway, a `kill` of this process or a scheduler's SIGTERM would not.
@@ -109,7 +114,10 @@ fn task_index(args: &SweepArgs) -> anyhow::Result<Option<usize>> {
         return Ok(args.task_index);
     }
     match std::env::var("SLURM_ARRAY_TASK_ID") {
-        Ok(id) => Ok(Some(id.trim().parse().with_context(|| format!("SLURM_ARRAY_TASK_ID = {id:?} is not a task index"))?)),
+        Ok(id) => match id.trim().parse() {
+            Ok(index) => Ok(Some(index)),
+            Err(_) => Err(SweepError::from(Invalid::because("SLURM_ARRAY_TASK_ID", format!("{id:?}"), "a task index (0, 1, …)")).into()),
+        },
         Err(_) => Ok(None),
     }
 }
@@ -183,8 +191,6 @@ fn slurm_time(hours: f64) -> String {
 }
 
 fn emit_slurm(sweep: &Sweep, args: &SweepArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.cpus_per_task >= 1, "--cpus-per-task = 0: must be at least 1");
-    anyhow::ensure!(args.array_limit != Some(0), "--array-limit = 0: must be at least 1");
     let logs = args.out.join(".sweep/slurm");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     // The job starts wherever Slurm puts it: every path in the script is absolute.
@@ -201,7 +207,7 @@ fn emit_slurm(sweep: &Sweep, args: &SweepArgs) -> anyhow::Result<()> {
         extra: args.sbatch_args.clone(),
     };
     let script = out.join("sweep.sbatch");
-    std::fs::write(&script, sweep.slurm_script(&opts, &exe, &sweep_file, &out))
+    coadapt::fsio::write_atomic(&script, sweep.slurm_script(&opts, &exe, &sweep_file, &out).as_bytes())
         .with_context(|| format!("cannot write {}", script.display()))?;
     println!("wrote {} ({} array tasks); submit it with: sbatch {}", script.display(), sweep.runs().len(), script.display());
     Ok(())

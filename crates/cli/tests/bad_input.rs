@@ -92,3 +92,73 @@ fn an_io_error_names_the_path_and_the_os_error_once() {
     assert!(stderr.contains("out-is-a-file/run"), "{stderr}");
     assert_eq!(stderr.matches("os error 20").count(), 1, "{stderr}");
 }
+
+/// A folder holding only a smoke run's config.toml: enough for `run --resume` to compare.
+fn smoke_run_dir(name: &str) -> std::path::PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("config.toml"), coadapt::Config::load("smoke").unwrap().to_toml()).unwrap();
+    dir
+}
+
+/// Bug: a seed above 2^63 − 1 (TOML's largest integer) was accepted, and `run --resume DIR
+/// --seed …` panicked writing it as TOML for the config diff. It is now a usage error naming
+/// `seed`, on a fresh run and on a resume.
+#[test]
+fn a_seed_beyond_tomls_integers_exits_2() {
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("huge-seed");
+    let huge = (i64::MAX as u64 + 1).to_string();
+    let message = usage_error(&coadapt(&["run", "--config", "smoke", "--seed", &huge, "--out", out.to_str().unwrap()]));
+    assert!(message.contains(&format!("seed = {huge}")), "{message}");
+    assert!(!out.exists(), "nothing may run");
+    let dir = smoke_run_dir("huge-seed-resume");
+    let message = usage_error(&coadapt(&["run", "--resume", dir.to_str().unwrap(), "--seed", &huge]));
+    assert!(message.contains(&format!("seed = {huge}")), "{message}");
+}
+
+/// Bug: `run --resume DIR --config cpu` was taken for a resume without --config, so a run of
+/// another config resumed silently instead of refusing with the difference.
+#[test]
+fn resuming_with_an_explicit_other_config_is_refused() {
+    let dir = smoke_run_dir("resume-other-config");
+    let out = coadapt(&["run", "--resume", dir.to_str().unwrap(), "--config", "cpu"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("designs.total"), "names what differs: {stderr}");
+}
+
+/// Bug: `sweep --jobs 0`, `--cpus-per-task 0`, `--array-limit 0` and a malformed
+/// `$SLURM_ARRAY_TASK_ID` exited 1, as a failure while running; they are usage errors (2).
+#[test]
+fn bad_sweep_arguments_exit_2() {
+    let sweep = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/sweeps/smoke.toml");
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("bad-sweep-args");
+    let base = ["sweep", "--config", sweep.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    for extra in [&["--jobs", "0"][..], &["--emit", "slurm", "--cpus-per-task", "0"], &["--emit", "slurm", "--array-limit", "0"]] {
+        let result = coadapt(&[&base[..], extra].concat());
+        assert_eq!(result.status.code(), Some(2), "{extra:?}: {}", String::from_utf8_lossy(&result.stderr));
+    }
+    let result = Command::new(COADAPT).args(base).env("SLURM_ARRAY_TASK_ID", "seven").output().unwrap();
+    assert!(usage_error(&result).contains("SLURM_ARRAY_TASK_ID = \"seven\""));
+    assert!(!out.exists(), "nothing may run");
+}
+
+/// Bug: `report --baseline NAME` with no method of that name silently left out the paired
+/// table, and a `--markdown` file outside `--out`'s folder was refused (exit 1) only after the
+/// whole report was written. Both are now usage errors, before anything is written.
+#[test]
+fn report_options_that_cannot_be_met_exit_2_and_write_nothing() {
+    let tmp = Path::new(env!("CARGO_TARGET_TMPDIR")).join("bad-report-options");
+    let _ = std::fs::remove_dir_all(&tmp);
+    let runs = tmp.join("runs");
+    std::fs::create_dir_all(&runs).unwrap();
+    let out = tmp.join("docs/report");
+    let (runs_arg, out_arg) = (runs.to_str().unwrap(), out.to_str().unwrap());
+    let message = usage_error(&coadapt(&["report", runs_arg, "--out", out_arg, "--baseline", "nope"]));
+    assert!(message.contains("--baseline nope"), "{message}");
+    let elsewhere = tmp.join("other/summary.md");
+    let message = usage_error(&coadapt(&["report", runs_arg, "--out", out_arg, "--markdown", elsewhere.to_str().unwrap()]));
+    assert!(message.contains("is not inside the folder of the markdown file"), "{message}");
+    assert!(!out.exists() && !elsewhere.exists(), "nothing may be written");
+}

@@ -18,7 +18,7 @@ use crate::session::saved_config;
 use coadapt_design::sources::mean_and_std;
 use coadapt_design::{StartStateVariance, sample_rows};
 use coadapt_nn::Matrix;
-use coadapt_params::at_least;
+use coadapt_params::{at_least, at_most};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::fmt::Write as _;
@@ -28,10 +28,12 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Debug, PartialEq)]
 pub struct SsvParams {
     /// N: start states, drawn with replacement from the run's start-state buffer (seed: 500).
+    /// N × A is at most 10^7.
     pub states: usize,
     /// A: policy actions per state (seed: 50).
     pub actions: usize,
-    /// Unseen designs, uniform in the bounds (`None`: as many as the run has seen).
+    /// Unseen designs, uniform in the bounds (`None`: as many as the run has seen); at most
+    /// 100,000.
     pub unseen: Option<usize>,
     /// Seed of the states, the unseen designs and the actions.
     pub seed: u64,
@@ -39,6 +41,10 @@ pub struct SsvParams {
     /// first this many designs being the seen ones; `None`: the newest checkpoint.
     pub at_design: Option<usize>,
 }
+
+/// Bounds of [`SsvParams`]: N × A rows per design, and unseen designs.
+const MAX_STATE_ACTIONS: usize = 10_000_000;
+const MAX_UNSEEN: usize = 100_000;
 
 impl Default for SsvParams {
     fn default() -> Self {
@@ -91,6 +97,11 @@ pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, 
     {
         at_least(field, value, 1).map_err(ConfigError::from)?;
     }
+    // One design's N × A rows go through Q in one pass: bounded so that it fits in memory.
+    at_most("unseen", p.unseen.unwrap_or(1), MAX_UNSEEN, "a sane analysis").map_err(ConfigError::from)?;
+    at_most("states", p.states, MAX_STATE_ACTIONS, "a sane analysis").map_err(ConfigError::from)?;
+    at_most("actions", p.actions, MAX_STATE_ACTIONS / p.states, "states × actions ≤ 10^7, one pass of Q per design")
+        .map_err(ConfigError::from)?;
     let cfg = saved_config(run_dir)?.check()?;
     let networks = match p.at_design {
         Some(k) => checkpoint::read_snapshot(run_dir, &cfg, k)?,
@@ -108,23 +119,27 @@ pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, 
     let space = cfg.env().design_space();
     let unseen: Vec<Vec<f32>> = (0..p.unseen.unwrap_or(seen.len())).map(|_| space.sample(&mut rng)).collect();
     let mut source = StartStateVariance::new(&pop.policy, &pop.q1.net, p.actions)?;
-    let mut rows = |designs: &[Vec<f32>]| -> Vec<SsvRow> {
-        designs
-            .iter()
-            .map(|xi| {
-                let values = source.state_values(&Matrix::from_vec(1, xi.len(), xi.clone()), &states, &mut rng).to_vec();
-                let (mean, std) = mean_and_std(values.iter().copied());
-                SsvRow { xi: xi.clone(), mean, std, values }
-            })
-            .collect()
-    };
-    let (seen, unseen) = (rows(&seen), rows(&unseen));
+    let (seen, unseen) = (design_rows(&mut source, &seen, &states, &rng), design_rows(&mut source, &unseen, &states, &rng));
     let files = ["ssv_seen", "ssv_unseen", "ssv_states"].map(|stem| run_dir.join(ssv_file_name(stem, p.at_design)));
     let texts = [csv(&seen, space.dim()), csv(&unseen, space.dim()), states_csv(&seen, &unseen)];
     for (file, text) in files.iter().zip(texts) {
         write_atomic(file, text.as_bytes()).map_err(|e| RunError::io(file, e))?;
     }
     Ok(SsvReport { seen, unseen, global_episode, files })
+}
+
+/// Each design's row on `states`. Every design reads the same action noise, from a copy of
+/// `noise`: designs, the seen against the unseen above all, are compared on common random
+/// numbers, one design at a time (its N × A rows are one pass of Q).
+fn design_rows(source: &mut StartStateVariance<'_>, designs: &[Vec<f32>], states: &Matrix, noise: &ChaCha8Rng) -> Vec<SsvRow> {
+    designs
+        .iter()
+        .map(|xi| {
+            let values = source.state_values(&Matrix::from_vec(1, xi.len(), xi.clone()), states, &mut noise.clone()).to_vec();
+            let (mean, std) = mean_and_std(values.iter().copied());
+            SsvRow { xi: xi.clone(), mean, std, values }
+        })
+        .collect()
 }
 
 /// `design,xi_0,…,mean,std`, one line per design, numbered from 1 (seen ones as in `designs.csv`).
@@ -152,4 +167,26 @@ fn states_csv(seen: &[SsvRow], unseen: &[SsvRow]) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Config, RunState};
+
+    /// Bug: each design drew its own action noise from the advancing stream, so designs (seen
+    /// and unseen) were compared on different random numbers, against the promise of
+    /// `StartStateVariance`. Now a design's row does not depend on the designs before it.
+    #[test]
+    fn every_design_is_scored_on_the_same_action_noise() {
+        let cfg = Config::load("smoke").unwrap().check().unwrap();
+        let s = RunState::new(&cfg);
+        let mut source = StartStateVariance::new(&s.pop.policy, &s.pop.q1.net, 4).unwrap();
+        let dim = s.pop.policy.obs_dim();
+        let states = Matrix::from_vec(3, dim, (0..3 * dim).map(|i| (i as f32 * 0.7).sin()).collect());
+        let (a, b) = (vec![1.0; 6], vec![1.5; 6]);
+        let rows = design_rows(&mut source, &[a.clone(), b, a], &states, &ChaCha8Rng::seed_from_u64(0));
+        assert_eq!(rows[0], rows[2]);
+        assert_ne!(rows[0].values, rows[1].values);
+    }
 }

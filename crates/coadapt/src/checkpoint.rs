@@ -7,6 +7,7 @@
 //! checkpoints/ckpt-000123/ind.safetensors   individual networks with their Adam moments
 //! checkpoints/ckpt-000123/buffers.bin       individual, population and start-state buffers
 //! checkpoints/ckpt-000123/start_states.bin  the start states again, on their own
+//! checkpoints/ckpt-000123/best_policy.safetensors  best/policy.safetensors as it stood then
 //! checkpoints/ckpt-000123/manifest.json     size and CRC-32C of each file above
 //! snapshots/design-0003/snapshot.json       after the 3rd design: the designs trained on, episode
 //! snapshots/design-0003/pop.safetensors     population networks (+ Q′ / ensemble), no Adam moments
@@ -25,7 +26,7 @@
 use crate::RunError;
 use crate::config::ValidConfig;
 use crate::critics::PopCritics;
-use crate::fsio::{crc32c, sync_dir, write_atomic};
+use crate::fsio::{crc32c, replace_dir, sync_dir, write_atomic};
 use crate::guard::GuardState;
 use crate::rundir::{BestDesign, DesignRecord, LogLengths, RunDir};
 use crate::state::{RunState, Streams};
@@ -62,6 +63,11 @@ const FILES: [&str; 4] = ["state.json", "pop.safetensors", "ind.safetensors", "b
 /// existed lack it: their readers fall back to `buffers.bin`.
 const START_STATES: &str = "start_states.bin";
 
+/// `best/policy.safetensors` as it stood at the checkpoint, so that a resume or a rollback puts
+/// `best/` back with the state (a rollback's discarded stretch may have written a better one).
+/// Checkpoints written before it existed, or before the first evaluation, lack it.
+const BEST_POLICY: &str = "best_policy.safetensors";
+
 /// The files of a design-boundary snapshot, in the order [`decode_snapshot`] takes them.
 const SNAPSHOT_FILES: [&str; 3] = ["snapshot.json", "pop.safetensors", START_STATES];
 
@@ -78,7 +84,16 @@ pub fn save(dir: &mut RunDir, cfg: &ValidConfig, s: &mut RunState) -> Result<(),
     let logs = dir.sync_logs()?;
     let root = dir.path("checkpoints");
     let name = format!("ckpt-{:06}", s.global_episode);
-    let files = encode(s, logs)?;
+    let mut files = encode(s, logs)?;
+    if s.best.is_some() {
+        // Absent only where a run was forked from another's checkpoint or best/ was removed.
+        let best = dir.path("best/policy.safetensors");
+        match fs::read(&best) {
+            Ok(bytes) => files.push((BEST_POLICY, bytes)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(RunError::io(&best, e)),
+        }
+    }
     let snapshot = if at_design_boundary(cfg, s) { encode_snapshot(s)? } else { Vec::new() };
     fs::create_dir_all(&root).map_err(|e| RunError::io(&root, e))?;
     check_free_space(&root, files.iter().chain(&snapshot).map(|(_, bytes)| bytes.len() as u64).sum())?;
@@ -205,10 +220,8 @@ fn write_checkpoint_dir(root: &Path, name: &str, files: &[(&str, Vec<u8>)]) -> R
         let manifest = serde_json::to_vec_pretty(&manifest).expect("manifest always serializes");
         injected_fault()?;
         write_atomic(&tmp.join("manifest.json"), &manifest)?;
-        let target = root.join(name);
-        let _ = fs::remove_dir_all(&target);
         injected_fault()?;
-        fs::rename(&tmp, &target)
+        replace_dir(&tmp, &root.join(name))
     })();
     if let Err(e) = written {
         let _ = fs::remove_dir_all(&tmp);
@@ -256,8 +269,11 @@ fn checkpoint_names(root: &Path) -> Result<Vec<String>, RunError> {
 /// when the run has no checkpoint yet.
 pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
     let root = dir.path("checkpoints");
-    let Some(((state, logs), damaged)) = newest(&root, |path| load(path, cfg))? else { return Ok(None) };
+    let Some(((state, logs, best_policy), damaged)) = newest(&root, |path| load(path, cfg))? else { return Ok(None) };
     dir.verify_results(&state.history, &logs)?;
+    if let (Some(best), Some(policy)) = (&state.best, best_policy) {
+        restore_best(dir, best, &policy)?;
+    }
     for (bad, why) in &damaged {
         set_aside(&root, bad)?;
         eprintln!("warning: checkpoint {bad} skipped and kept as damaged-{bad}: {why}");
@@ -270,7 +286,7 @@ pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunStat
 /// fork from a finished run, as the fidelity protocol forks from its preset phase). `None`
 /// when the run has no checkpoint yet.
 pub fn read_state(run_dir: &Path, cfg: &ValidConfig) -> Result<Option<RunState>, RunError> {
-    Ok(newest(&run_dir.join("checkpoints"), |path| load(path, cfg))?.map(|((state, _), _)| state))
+    Ok(newest(&run_dir.join("checkpoints"), |path| load(path, cfg))?.map(|((state, ..), _)| state))
 }
 
 /// The population networks of a checkpoint or snapshot, with the start states and the designs
@@ -423,8 +439,15 @@ fn set_aside(root: &Path, name: &str) -> Result<(), RunError> {
     fs::rename(&from, to).map_err(|e| RunError::io(&from, e))
 }
 
-fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths), RunError> {
-    decode(path, &read_verified(path)?, cfg)
+/// The checkpoint's state, log lengths and best policy (when it holds one).
+fn load(path: &Path, cfg: &ValidConfig) -> Result<(RunState, LogLengths, Option<Vec<u8>>), RunError> {
+    let manifest = read_manifest(path)?;
+    let (state, logs) = decode(path, &read_listed(path, &manifest, &FILES)?, cfg)?;
+    let best = match manifest.contains_key(BEST_POLICY) {
+        true => Some(read_listed(path, &manifest, &[BEST_POLICY])?.remove(0)),
+        false => None,
+    };
+    Ok((state, logs, best))
 }
 
 /// The state held by the checkpoint files at `path`, read in [`FILES`] order; an error names
@@ -497,6 +520,7 @@ fn finite_tensors(bytes: &[u8]) -> Result<TensorMap, String> {
 }
 
 /// Reads the checkpoint's files, in [`FILES`] order, after checking them against the manifest.
+#[cfg(test)]
 fn read_verified(path: &Path) -> Result<Vec<Vec<u8>>, RunError> {
     read_listed(path, &read_manifest(path)?, &FILES)
 }
@@ -527,6 +551,16 @@ fn read_listed(path: &Path, manifest: &Manifest, names: &[&str]) -> Result<Vec<V
 pub fn save_best(dir: &RunDir, best: &BestDesign, ind: &Sac) -> Result<(), RunError> {
     refuse_non_finite("best/policy.safetensors", &ind.policy.named_tensors("policy"))?;
     ind.save_policy(&dir.path("best/policy.safetensors"), &best.xi)?;
+    write_best_design(dir, best)
+}
+
+/// Puts `best/` back as a checkpoint held it: its best design and that policy's file bytes.
+fn restore_best(dir: &RunDir, best: &BestDesign, policy: &[u8]) -> Result<(), RunError> {
+    dir.write("best/policy.safetensors", policy)?;
+    write_best_design(dir, best)
+}
+
+fn write_best_design(dir: &RunDir, best: &BestDesign) -> Result<(), RunError> {
     let json = serde_json::to_vec_pretty(best).expect("best design always serializes");
     dir.write("best/design.json", &json)?;
     Ok(())
@@ -585,6 +619,21 @@ mod tests {
             robust_return: None,
         }];
         (s.episode, s.global_episode) = (episodes, episodes as u64);
+    }
+
+    /// Bug: a rollback's checkpoint, which has the episode number of the one it restored,
+    /// replaced it by deleting it first, so a kill in between left no checkpoint at all with
+    /// `checkpoint.keep = 1`. Now it is swapped in whole: the name always holds a complete one.
+    #[test]
+    fn a_checkpoint_written_again_under_its_name_replaces_it_whole() {
+        let cfg = smoke();
+        let (tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[2]);
+        s.guard.rollbacks = 1;
+        save(&mut dir, &cfg, &mut s).unwrap();
+        let root = tmp.path().join("checkpoints");
+        let names: Vec<String> = fs::read_dir(&root).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        assert_eq!(names, ["ckpt-000002"], "the new one in place of the old, no temp folder left");
+        assert_eq!(load_latest(&mut dir, &cfg).unwrap().unwrap().guard.rollbacks, 1);
     }
 
     /// A fresh run directory and state of `cfg`, with checkpoints after the episodes `at`.

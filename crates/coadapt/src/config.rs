@@ -8,7 +8,7 @@ pub use crate::error::ConfigError;
 use crate::guard::GuardParams;
 use coadapt_design::{Selection, SelectionParams, SourceKind};
 use coadapt_env::EnvKind;
-use coadapt_params::{Check, Invalid, Valid, at_least, at_most};
+use coadapt_params::{Check, Invalid, Valid, at_least, at_most, require};
 use coadapt_sac::{CriticDropout, EnsembleParams, QPrimeParams, ReplayParams, SacParams};
 use serde::{Deserialize, Serialize};
 
@@ -22,6 +22,7 @@ pub struct Config {
     /// Name of the method in reports and sweeps (e.g. "baseline", "qprime-p0.2").
     pub name: String,
     /// Seed of every random stream of the run (env resets, exploration, batches, design search).
+    /// At most 2^63 − 1 (TOML's integers).
     pub seed: u64,
     /// The body whose morphology is co-adapted.
     pub env: EnvKind,
@@ -63,7 +64,8 @@ pub struct DesignBudget {
     pub episodes: usize,
     /// First episodes of every design that only collect data, with no updates (reference: 3).
     pub initial_episodes: usize,
-    /// Environment steps per episode (reference: 1000). At least 1.
+    /// Environment steps per episode (reference: 1000). At least 1, at most the body's episode
+    /// length (1000 for every body), where it truncates.
     pub steps_per_episode: usize,
     /// Individual SAC updates after each training episode (reference: 1000).
     pub ind_updates: usize,
@@ -287,7 +289,9 @@ impl Config {
 
     /// Validates every field; each section's errors carry the section in the field's path.
     pub fn check(self) -> Result<ValidConfig, ConfigError> {
-        self.designs.validate(self.env.presets().len())?;
+        // TOML integers are 64-bit signed: a larger seed could not be written to config.toml.
+        require(self.seed <= i64::MAX as u64, "seed", self.seed, format!("0 ..= {} (TOML's integers)", i64::MAX))?;
+        self.designs.validate(self.env.presets().len(), self.env.episode_steps())?;
         at_least("checkpoint.keep", self.checkpoint.keep, 1)?;
         self.guard.validate().map_err(|e| e.within("guard"))?;
         let replay = self.buffers.clone().check().map_err(|e| e.within("buffers"))?;
@@ -366,11 +370,12 @@ fn edit_distance(a: &str, b: &str) -> usize {
 /// 100–300 episodes of 1000 steps), low enough that episode and step totals cannot overflow.
 const MAX_DESIGNS: usize = 100_000;
 const MAX_EPISODES: usize = 1_000_000;
-const MAX_STEPS: usize = 1_000_000;
 const MAX_ROBUST_EVALS: usize = 1000;
 
 impl DesignBudget {
-    fn validate(&self, n_presets: usize) -> Result<(), Invalid> {
+    /// `n_presets`: the body's preset designs; `episode_steps`: the steps after which it ends
+    /// an episode.
+    fn validate(&self, n_presets: usize, episode_steps: usize) -> Result<(), Invalid> {
         at_least("designs.total", self.total, 1)?;
         at_most("designs.total", self.total, MAX_DESIGNS, "a sane budget")?;
         if self.presets == 0 {
@@ -389,7 +394,7 @@ impl DesignBudget {
         at_least("designs.episodes", self.episodes, 1)?;
         at_most("designs.episodes", self.episodes, MAX_EPISODES, "a sane budget")?;
         at_least("designs.steps_per_episode", self.steps_per_episode, 1)?;
-        at_most("designs.steps_per_episode", self.steps_per_episode, MAX_STEPS, "a sane budget")?;
+        at_most("designs.steps_per_episode", self.steps_per_episode, episode_steps, "the body's episode length")?;
         at_most("designs.initial_episodes", self.initial_episodes, self.episodes.min(self.episodes_init), "episodes per design")?;
         at_most("designs.robust_evals", self.robust_evals, MAX_ROBUST_EVALS, "a sane budget")
     }

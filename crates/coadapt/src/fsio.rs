@@ -23,6 +23,29 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     result
 }
 
+/// Renames the folder `tmp` to `target`. A folder already at `target` (a rollback's checkpoint
+/// has the episode number of the one it restored) is swapped with `tmp` in one atomic step and
+/// then removed, so that a kill at any moment leaves a complete folder under the name; where the
+/// file system cannot swap, it is removed first.
+pub fn replace_dir(tmp: &Path, target: &Path) -> io::Result<()> {
+    if !target.exists() {
+        return fs::rename(tmp, target);
+    }
+    let flags = rustix::fs::RenameFlags::EXCHANGE;
+    match rustix::fs::renameat_with(rustix::fs::CWD, tmp, rustix::fs::CWD, target, flags) {
+        // `tmp` now holds the old folder; a leftover is cleared by the next write anyway.
+        Ok(()) => {
+            let _ = fs::remove_dir_all(tmp);
+            Ok(())
+        }
+        Err(rustix::io::Errno::INVAL | rustix::io::Errno::NOSYS | rustix::io::Errno::OPNOTSUPP) => {
+            fs::remove_dir_all(target)?;
+            fs::rename(tmp, target)
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
 /// Makes a rename inside `dir` durable.
 pub fn sync_dir(dir: &Path) -> io::Result<()> {
     File::open(dir)?.sync_all()

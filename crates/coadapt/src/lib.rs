@@ -17,7 +17,7 @@ pub mod config;
 pub mod critics;
 mod error;
 pub mod fidelity;
-mod fsio;
+pub mod fsio;
 pub mod guard;
 pub mod losses;
 pub mod presets;

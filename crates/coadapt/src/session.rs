@@ -3,6 +3,7 @@
 use crate::RunError;
 use crate::checkpoint;
 use crate::config::{Config, ValidConfig};
+use crate::fsio::write_atomic;
 use crate::rundir::{LogLengths, RunDir};
 use crate::state::RunState;
 use std::path::Path;
@@ -31,16 +32,17 @@ pub fn start(cfg: Config, out: &Path) -> Result<Session, RunError> {
 /// equal the run's own unless `force`.
 pub fn resume(run_dir: &Path, requested: Option<Config>, force: bool) -> Result<Session, RunError> {
     let saved = saved_config(run_dir)?;
-    let path = run_dir.join("config.toml");
     let cfg = match requested {
-        Some(req) if req != saved && !force => {
-            return Err(RunError::ConfigChanged { dir: run_dir.to_path_buf(), diff: config_diff(&saved, &req) });
-        }
-        Some(req) => {
-            let cfg = req.check()?;
-            std::fs::write(&path, cfg.get().to_toml()).map_err(|e| RunError::io(&path, e))?;
-            cfg
-        }
+        // Checked first: an invalid request is a usage error, whether or not it differs.
+        Some(req) => match req.clone().check()? {
+            cfg if cfg.get() == &saved => cfg,
+            _ if !force => return Err(RunError::ConfigChanged { dir: run_dir.to_path_buf(), diff: config_diff(&saved, &req) }),
+            cfg => {
+                let path = run_dir.join("config.toml");
+                write_atomic(&path, cfg.get().to_toml().as_bytes()).map_err(|e| RunError::io(&path, e))?;
+                cfg
+            }
+        },
         None => saved.check()?,
     };
     let mut dir = RunDir::open(run_dir)?;

@@ -70,9 +70,15 @@ fn the_analysis_writes_seen_and_unseen_designs_and_is_reproducible() {
     assert_eq!(again.seen, report.seen);
     assert_eq!(again.unseen, report.unseen);
     assert_eq!(std::fs::read(tmp.path().join("metrics.jsonl")).unwrap(), metrics_before, "the run's logs are untouched");
-    for (field, bad) in
-        [("states", SsvParams { states: 0, ..params.clone() }), ("at_design", SsvParams { at_design: Some(0), ..params.clone() })]
-    {
+    // Bug: only lower bounds were checked, so a huge N × A or unseen count overflowed the
+    // matrix size or aborted on allocation.
+    for (field, bad) in [
+        ("states", SsvParams { states: 0, ..params.clone() }),
+        ("at_design", SsvParams { at_design: Some(0), ..params.clone() }),
+        ("actions = 10000000", SsvParams { states: 2, actions: 10_000_000, ..params.clone() }),
+        ("unseen = 1000000", SsvParams { unseen: Some(1_000_000), ..params.clone() }),
+        ("states = 100000000", SsvParams { states: 100_000_000, ..params.clone() }),
+    ] {
         assert!(start_state_variance(tmp.path(), &bad).unwrap_err().to_string().contains(field), "{field}");
     }
 }

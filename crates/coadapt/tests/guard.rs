@@ -136,6 +136,35 @@ fn a_nan_in_a_batch_is_rolled_back_and_the_run_finishes() {
     assert!(newest_checkpoint_is_finite(tmp.path()));
 }
 
+/// Bug: a rollback restored the state's best design but left `best/` as the discarded stretch
+/// had written it, so `best/design.json` and its policy named an evaluation the run no longer
+/// had. Checkpoints now hold best/'s policy, and loading one puts `best/` back with the state.
+#[test]
+fn a_rollback_puts_best_back_as_its_checkpoint_held_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = smoke();
+    cfg.checkpoint.every_episodes = 0;
+    let s = cut_after_two_designs(cfg, tmp.path());
+    let (cfg, mut dir, mut state) = (s.cfg, s.dir, s.state);
+    // A best at the checkpoint that no later episode beats (smoke learns nothing to speak of).
+    let mut best_at_checkpoint = state.best.clone().expect("two designs evaluated");
+    best_at_checkpoint.eval_return = 1e9;
+    state.best = Some(best_at_checkpoint.clone());
+    coadapt::checkpoint::save(&mut dir, &cfg, &mut state).unwrap();
+    let policy_at_checkpoint = std::fs::read(tmp.path().join("best/policy.safetensors")).unwrap();
+    // The third design's first episode only collects and evaluates: with no best known, it
+    // writes best/; its second, training on NaN, is rolled back to the boundary.
+    state.best = None;
+    poison(&mut state, 500);
+    let state = coadapt::run(&cfg, &mut dir, state, &mut ()).expect("the guard recovers the run");
+    assert_eq!(state.guard.rollbacks, 1);
+    assert_eq!(state.best.as_ref(), Some(&best_at_checkpoint));
+    let on_disk: coadapt::rundir::BestDesign =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("best/design.json")).unwrap()).unwrap();
+    assert_eq!(on_disk, best_at_checkpoint);
+    assert!(std::fs::read(tmp.path().join("best/policy.safetensors")).unwrap() == policy_at_checkpoint);
+}
+
 /// The same NaN rewards inside the newest checkpoint: each rollback restores them, so every
 /// retry diverges again and the run stops after `max_rollbacks` with an error naming the NaN
 /// loss, its networks never written non-finite.

@@ -127,6 +127,8 @@ fn invalid_sweeps_name_the_field() {
         (&format!("seeds = 0\n{method}"), "seeds = 0"),
         (&format!("seeds = []\n{method}"), "seeds"),
         (&format!("seeds = -1\n{method}"), "a number of seeds"),
+        // Bug: a count this large was expanded into a list of seeds and aborted the sweep.
+        (&format!("seeds = 9223372036854775807\n{method}"), "seeds = 9223372036854775807"),
         (&format!("seeds = [1, 2, 1]\n{method}"), "seeds = 1: appears twice"),
         (&format!("seeds = 1\nenvs = []\n{method}"), "envs"),
         (&format!("seeds = 1\nenvs = [\"walker2d\", \"walker2d\"]\n{method}"), "envs = walker2d"),

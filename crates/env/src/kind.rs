@@ -73,6 +73,11 @@ impl EnvKind {
         table.iter().map(|xi| xi.to_vec()).collect()
     }
 
+    /// Steps after which the body truncates an episode.
+    pub fn episode_steps(&self) -> usize {
+        crate::planar::EPISODE_STEPS
+    }
+
     /// Whether episodes can end in a real terminal state (bootstrapping must stop there).
     pub fn terminates(&self) -> bool {
         matches!(self, EnvKind::Walker2d)

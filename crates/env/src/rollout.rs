@@ -45,7 +45,7 @@ pub fn rollout(env: &mut dyn Env, seed: u64, max_steps: usize, mut policy: impl 
     let mut action = vec![0.0; env.action_dim()];
     let mut out = Rollout {
         frames: vec![env.frame()],
-        rewards: Vec::with_capacity(max_steps),
+        rewards: Vec::with_capacity(max_steps.min(env.max_episode_steps())),
         episode_return: 0.0,
         terminated: false,
         truncated: false,

@@ -31,6 +31,7 @@ pub mod stats;
 
 pub use load::{RewardPick, RunData};
 
+use coadapt::fsio::write_atomic;
 use figures::Ctx;
 use page::{Item, Section, Table, Writer};
 use std::path::{Path, PathBuf};
@@ -84,11 +85,19 @@ pub enum ReportError {
     /// The env's renderer failed.
     #[error("drawing: {0}")]
     Render(String),
+    /// An option cannot be met as given (checked before anything is written).
+    #[error("{0}")]
+    Invalid(String),
 }
 
 impl ReportError {
     fn io(path: &Path, source: std::io::Error) -> Self {
         Self::Io { path: path.to_path_buf(), source }
+    }
+
+    /// Whether the error is in what was asked (a usage error) rather than in writing it.
+    pub fn is_usage(&self) -> bool {
+        matches!(self, Self::Invalid(_))
     }
 }
 
@@ -118,23 +127,20 @@ pub fn generate_for_run(run_dir: &Path) -> Result<Report, ReportError> {
 /// Reads every run below `inputs` (run directories, or folders with run directories up to two
 /// levels down) and writes the report into `out`.
 pub fn generate(inputs: &[PathBuf], out: &Path, opts: &ReportOptions) -> Result<Report, ReportError> {
+    let links = opts.markdown.as_deref().map(|md| markdown_links(md, out)).transpose()?;
     let loaded = load::load(inputs);
+    let methods = group::methods(&loaded.runs);
+    check_baseline(opts, &methods)?;
     let writer = Writer::new(out)?;
-    let ctx = Ctx { runs: &loaded.runs, methods: group::methods(&loaded.runs), opts, out: &writer };
+    let ctx = Ctx { runs: &loaded.runs, methods, opts, out: &writer };
     let sections = sections(&ctx, &loaded.missing)?;
     let (title, intro) = ("coadapt report", intro(&ctx, inputs));
     let index = out.join("index.html");
     let summary = out.join("summary.md");
     writer.file("index.html", html::page(title, &intro, &sections).as_bytes())?;
     writer.file("summary.md", html::markdown(title, &intro, &sections, "").as_bytes())?;
-    if let Some(md) = &opts.markdown {
-        let folder = md.parent().unwrap_or(Path::new(""));
-        let prefix = out.strip_prefix(folder).map_err(|_| {
-            let why = format!("--out {} is not inside the markdown file's folder {}", out.display(), folder.display());
-            ReportError::io(md, std::io::Error::new(std::io::ErrorKind::InvalidInput, why))
-        })?;
-        let prefix = format!("{}/", prefix.display());
-        std::fs::write(md, html::markdown(title, &intro, &sections, &prefix)).map_err(|e| ReportError::io(md, e))?;
+    if let (Some(md), Some(prefix)) = (&opts.markdown, links) {
+        write_atomic(md, html::markdown(title, &intro, &sections, &prefix).as_bytes()).map_err(|e| ReportError::io(md, e))?;
     }
     Ok(Report {
         index,
@@ -144,6 +150,33 @@ pub fn generate(inputs: &[PathBuf], out: &Path, opts: &ReportOptions) -> Result<
         missing: loaded.missing.len(),
         figures: sections.iter().map(|s| s.figures().count()).sum(),
     })
+}
+
+/// The prefix of the Markdown file's links into `out` (`out` relative to the file's folder).
+fn markdown_links(md: &Path, out: &Path) -> Result<String, ReportError> {
+    let folder = md.parent().unwrap_or(Path::new(""));
+    match out.strip_prefix(folder) {
+        Ok(prefix) => Ok(format!("{}/", prefix.display())),
+        Err(_) => Err(ReportError::Invalid(format!(
+            "--out {} is not inside the folder of the markdown file {} (its links point into --out)",
+            out.display(),
+            md.display()
+        ))),
+    }
+}
+
+/// A baseline named in the options must be a method of the runs: else its paired table would
+/// silently be missing.
+fn check_baseline(opts: &ReportOptions, methods: &[group::Method<'_>]) -> Result<(), ReportError> {
+    match &opts.baseline {
+        Some(name) if !methods.iter().any(|m| &m.name == name) => {
+            let mut names: Vec<&str> = methods.iter().map(|m| m.name.as_str()).collect();
+            names.sort_unstable();
+            names.dedup();
+            Err(ReportError::Invalid(format!("--baseline {name}: no run of that method (methods: {})", names.join(", "))))
+        }
+        _ => Ok(()),
+    }
 }
 
 fn intro(ctx: &Ctx<'_>, inputs: &[PathBuf]) -> String {

@@ -97,7 +97,7 @@ impl Writer {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(|e| ReportError::io(dir, e))?;
         }
-        std::fs::write(&path, bytes).map_err(|e| ReportError::io(&path, e))?;
+        coadapt::fsio::write_atomic(&path, bytes).map_err(|e| ReportError::io(&path, e))?;
         Ok(name.to_string())
     }
 

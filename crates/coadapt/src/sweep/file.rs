@@ -39,11 +39,14 @@ pub struct MethodSpec {
     pub set: toml::Table,
 }
 
+/// The largest `seeds = n`: far above any sweep, low enough to expand.
+const MAX_SEEDS: u64 = 100_000;
+
 /// Which seeds every method runs with.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(untagged, expecting = "a number of seeds (`seeds = 5` for 0..5) or a list of seeds (`seeds = [0, 3]`)")]
 pub enum Seeds {
-    /// `seeds = n`: the seeds 0, 1, …, n−1. At least 1.
+    /// `seeds = n`: the seeds 0, 1, …, n−1. At least 1, at most 100,000.
     Count(u64),
     /// `seeds = [a, b, …]`: these seeds, in this order. Non-empty, unique.
     List(Vec<u64>),
@@ -74,6 +77,11 @@ impl SweepFile {
             check_name(&format!("methods[{i}].name"), &method.name)?;
         }
         unique("methods.name", self.methods.iter().map(|m| m.name.clone()))?;
+        if let Seeds::Count(n) = self.seeds
+            && n > MAX_SEEDS
+        {
+            return Err(range("seeds", n, &format!("at most {MAX_SEEDS} (a list of seeds is unbounded)")));
+        }
         let seeds = self.seeds.expand();
         if seeds.is_empty() {
             return Err(range("seeds", "0", "must be at least 1 (or a non-empty list)"));

@@ -317,9 +317,7 @@ fn open_locked_log(run: &Run, out: &Path) -> Result<File, SweepError> {
 
 fn write_config(run: &Run, out: &Path) -> Result<(), SweepError> {
     let path = run.config_path(out);
-    let parent = path.parent().expect("config path has a folder");
-    std::fs::create_dir_all(parent).map_err(io_at(parent))?;
-    std::fs::write(&path, run.config.to_toml()).map_err(io_at(&path))
+    crate::fsio::write_atomic(&path, run.config.to_toml().as_bytes()).map_err(io_at(&path))
 }
 
 /// The child's last `error:` line (how `coadapt run` reports a failure), if any.
