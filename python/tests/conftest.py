@@ -36,18 +36,7 @@ def cli():
     return call
 
 
-def env_exists(name: str) -> bool:
-    try:
-        coadapt.design_space(name)
-        return True
-    except ValueError:
-        return False
-
-
 def env_ids() -> list:
-    """Every registered id; the Gymnasium-range cheetah is skipped until this build has it."""
-    ids = []
-    for env_id, name in coadapt.ENV_IDS.items():
-        marks = [] if env_exists(name) else [pytest.mark.skip(reason=f"this build has no env kind {name!r} yet (the lead's joint-range change adds it)")]
-        ids.append(pytest.param(env_id, id=env_id, marks=marks))
-    return ids
+    """Every registered id. (Bug: an id whose env kind failed to build was skipped, a relic of
+    a build without the Gymnasium-range cheetah, so a broken env passed as skipped.)"""
+    return list(coadapt.ENV_IDS)

@@ -40,20 +40,39 @@ def test_random_search_of_a_linear_policy_improves_it():
     assert episode_return(env, weights, seed=0, steps=150) > start
 
 
-def test_random_design_search_with_the_batch_env():
-    """16 random designs evaluated at once with an open-loop gait for 200 steps (3200 body
-    steps): the design search finds designs that differ, and keeps the best."""
-    envs = coadapt.DesignBatchEnv("half-cheetah", num_envs=16)
-    rng = np.random.default_rng(1)
-    designs = rng.uniform(envs.design_space.low, envs.design_space.high, size=(16, 6)).astype(np.float32)
+GAIT_PHASE = np.array([0.0, 0.5, 1.0, np.pi, np.pi + 0.5, np.pi + 1.0])
+
+
+def gait(t: int) -> np.ndarray:
+    """An open-loop gait: every joint a sine, phase-shifted."""
+    return np.sin(0.35 * t + GAIT_PHASE).astype(np.float32)
+
+
+def batch_returns(designs: np.ndarray, steps: int) -> np.ndarray:
+    """Each body's return under the gait for ``steps`` steps, all reset with seed 0."""
+    envs = coadapt.DesignBatchEnv("half-cheetah", num_envs=len(designs))
     obs, _ = envs.reset(seed=0, options={"designs": designs})
-    phase = np.array([0.0, 0.5, 1.0, np.pi, np.pi + 0.5, np.pi + 1.0])
-    returns = np.zeros(16)
-    for t in range(200):
-        action = np.sin(0.35 * t + phase).astype(np.float32)
-        obs, rewards, terminated, truncated, _ = envs.step(np.tile(action, (16, 1)))
+    returns = np.zeros(len(designs))
+    for t in range(steps):
+        obs, rewards, terminated, truncated, _ = envs.step(np.tile(gait(t), (len(designs), 1)))
         assert np.isfinite(obs).all()
         returns += rewards
-    best = designs[np.argmax(returns)]
-    assert returns.std() > 0 and returns.max() > np.median(returns)
-    assert envs.design_space.contains(best)
+    return returns
+
+
+def test_random_design_search_with_the_batch_env():
+    """16 random designs evaluated at once with an open-loop gait for 200 steps (3200 body
+    steps): each body moves as a lone body of its design does, the designs change the
+    returns, and the search keeps the best. (Bug: it asserted only that returns differ, which
+    the bodies' different start states give without any design.)"""
+    space = coadapt.design_space("half-cheetah")
+    designs = np.random.default_rng(1).uniform(space.low, space.high, size=(16, 6)).astype(np.float32)
+    returns = batch_returns(designs, 200)
+    default = batch_returns(np.ones_like(designs), 200)
+    assert np.abs(returns - default).min() > 1e-3, "every body's design changes its return"
+    best = int(np.argmax(returns))
+    lone = coadapt.CoadaptEnv("half-cheetah", design=designs[best])
+    lone.reset(seed=best)  # body i of a batch reset with seed s starts from seed s + i
+    alone = sum(lone.step(gait(t))[1] for t in range(200))
+    assert np.isclose(alone, returns[best], rtol=1e-5), (alone, returns[best])
+    assert returns[best] > np.median(returns)
