@@ -92,8 +92,8 @@ def run(
 
     ``config`` is a TOML file or a preset (``paper``, ``cpu``, ``smoke``, the methods'
     names); ``seed`` overrides its seed; ``out`` defaults to ``runs/<config>-seed<seed>``.
-    The loop runs in Rust without the GIL. Ctrl-C stops it at the end of the episode after a
-    checkpoint and raises ``KeyboardInterrupt``; SIGTERM (a batch scheduler's stop) does the
+    The loop runs in Rust without the GIL. Ctrl-C stops it at the end of the episode (of the
+    design, in its last episode) after a checkpoint and raises ``KeyboardInterrupt``; SIGTERM (a batch scheduler's stop) does the
     same and raises ``SystemExit(143)``, so the interpreter exits as the CLI does. Continue
     with :func:`resume`. A finished run writes its HTML report to ``OUT/report/index.html``
     (``report=False`` skips it). A bad config raises ``ValueError`` with the CLI's message.

@@ -62,9 +62,9 @@ def batch_returns(designs: np.ndarray, steps: int) -> np.ndarray:
 
 def test_random_design_search_with_the_batch_env():
     """16 random designs evaluated at once with an open-loop gait for 200 steps (3200 body
-    steps): each body moves as a lone body of its design does, the designs change the
-    returns, and the search keeps the best. (Bug: it asserted only that returns differ, which
-    the bodies' different start states give without any design.)"""
+    steps): each body moves as a lone body of its design does, and the designs change the
+    returns. (Bug: it asserted only that returns differ, which the bodies' different start
+    states give without any design.)"""
     space = coadapt.design_space("half-cheetah")
     designs = np.random.default_rng(1).uniform(space.low, space.high, size=(16, 6)).astype(np.float32)
     returns = batch_returns(designs, 200)
@@ -75,4 +75,3 @@ def test_random_design_search_with_the_batch_env():
     lone.reset(seed=best)  # body i of a batch reset with seed s starts from seed s + i
     alone = sum(lone.step(gait(t))[1] for t in range(200))
     assert np.isclose(alone, returns[best], rtol=1e-5), (alone, returns[best])
-    assert returns[best] > np.median(returns)

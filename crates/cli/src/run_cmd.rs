@@ -13,7 +13,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 #[derive(clap::Args)]
 pub struct RunArgs {
     /// Config file, or the name of a shipped preset (paper, cpu, smoke) [default: cpu; with
-    /// --resume: the run's own].
+    /// --resume: the run's own]. With --resume it must equal the run's config (with --seed if
+    /// given, else its own seed) unless --force.
     #[arg(long)]
     config: Option<String>,
     /// Seed of the run; overrides the config's `seed`.
@@ -107,7 +108,8 @@ impl From<RunError> for CliError {
 /// The signal that asked the run to stop (0 = none), set by the handlers of [`watch_signals`].
 static STOP_SIGNAL: std::sync::OnceLock<Arc<AtomicUsize>> = std::sync::OnceLock::new();
 
-/// SIGINT and SIGTERM only set a flag: the loop finishes the episode and the write in flight,
+/// SIGINT and SIGTERM only set a flag: the loop finishes the episode (in a design's last
+/// episode, the design's end: robust return, μ/σ after training) and the write in flight,
 /// checkpoints, and returns. A second signal exits at once.
 pub(crate) fn watch_signals() -> Result<(), CliError> {
     let flag = stop_flag();
@@ -187,7 +189,7 @@ fn open_session(args: &RunArgs) -> Result<Session, CliError> {
     Ok(match &args.resume {
         None => session::start(with_seed(load(args.config.as_deref().unwrap_or("cpu"))?), &args.out)?,
         Some(dir) => {
-            // Bug: `--config cpu` was taken for no --config. Only what was given is compared.
+            // What was given is compared with the run's config; --seed alone changes its seed.
             let requested = match (&args.config, args.seed) {
                 (None, None) => None,
                 (Some(name), _) => Some(with_seed(load(name)?)),

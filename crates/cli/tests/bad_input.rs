@@ -108,6 +108,7 @@ fn smoke_run_dir(name: &str) -> std::path::PathBuf {
 #[test]
 fn a_seed_beyond_tomls_integers_exits_2() {
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("huge-seed");
+    let _ = std::fs::remove_dir_all(&out);
     let huge = (i64::MAX as u64 + 1).to_string();
     let message = usage_error(&coadapt(&["run", "--config", "smoke", "--seed", &huge, "--out", out.to_str().unwrap()]));
     assert!(message.contains(&format!("seed = {huge}")), "{message}");
@@ -134,6 +135,7 @@ fn resuming_with_an_explicit_other_config_is_refused() {
 fn bad_sweep_arguments_exit_2() {
     let sweep = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/sweeps/smoke.toml");
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("bad-sweep-args");
+    let _ = std::fs::remove_dir_all(&out);
     let base = ["sweep", "--config", sweep.to_str().unwrap(), "--out", out.to_str().unwrap()];
     for extra in [&["--jobs", "0"][..], &["--emit", "slurm", "--cpus-per-task", "0"], &["--emit", "slurm", "--array-limit", "0"]] {
         let result = coadapt(&[&base[..], extra].concat());

@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Debug, PartialEq)]
 pub struct SsvParams {
     /// N: start states, drawn with replacement from the run's start-state buffer (seed: 500).
-    /// N × A is at most 10^7.
+    /// N × A is at most 10^6.
     pub states: usize,
     /// A: policy actions per state (seed: 50).
     pub actions: usize,
@@ -42,9 +42,21 @@ pub struct SsvParams {
     pub at_design: Option<usize>,
 }
 
-/// Bounds of [`SsvParams`]: N × A rows per design, and unseen designs.
-const MAX_STATE_ACTIONS: usize = 10_000_000;
+/// Bounds of [`SsvParams`]: one design's N × A rows go through Q in one pass (10^6 rows of
+/// 256-wide layers are ~1 GB a layer), and the unseen designs.
+const MAX_STATE_ACTIONS: usize = 1_000_000;
 const MAX_UNSEEN: usize = 100_000;
+
+/// Every size at least 1 and within its bound.
+fn check_sizes(p: &SsvParams) -> Result<(), coadapt_params::Invalid> {
+    let unseen = p.unseen.unwrap_or(1);
+    for (field, value) in [("states", p.states), ("actions", p.actions), ("unseen", unseen), ("at_design", p.at_design.unwrap_or(1))] {
+        at_least(field, value, 1)?;
+    }
+    at_most("unseen", unseen, MAX_UNSEEN, "a sane analysis")?;
+    at_most("states", p.states, MAX_STATE_ACTIONS, "a sane analysis")?;
+    at_most("actions", p.actions, MAX_STATE_ACTIONS / p.states, "states × actions ≤ 10^6, one pass of Q per design")
+}
 
 impl Default for SsvParams {
     fn default() -> Self {
@@ -92,16 +104,7 @@ pub fn ssv_file_name(stem: &str, at_design: Option<usize>) -> String {
 /// snapshot after `p.at_design` designs (its logs are not touched), and writes the three CSV
 /// files there.
 pub fn start_state_variance(run_dir: &Path, p: &SsvParams) -> Result<SsvReport, RunError> {
-    for (field, value) in
-        [("states", p.states), ("actions", p.actions), ("unseen", p.unseen.unwrap_or(1)), ("at_design", p.at_design.unwrap_or(1))]
-    {
-        at_least(field, value, 1).map_err(ConfigError::from)?;
-    }
-    // One design's N × A rows go through Q in one pass: bounded so that it fits in memory.
-    at_most("unseen", p.unseen.unwrap_or(1), MAX_UNSEEN, "a sane analysis").map_err(ConfigError::from)?;
-    at_most("states", p.states, MAX_STATE_ACTIONS, "a sane analysis").map_err(ConfigError::from)?;
-    at_most("actions", p.actions, MAX_STATE_ACTIONS / p.states, "states × actions ≤ 10^7, one pass of Q per design")
-        .map_err(ConfigError::from)?;
+    check_sizes(p).map_err(ConfigError::from)?;
     let cfg = saved_config(run_dir)?.check()?;
     let networks = match p.at_design {
         Some(k) => checkpoint::read_snapshot(run_dir, &cfg, k)?,

@@ -207,7 +207,7 @@ const ADAM_PREFIX: &str = "adam.";
 /// folder is removed and the checkpoints already there are untouched.
 fn write_checkpoint_dir(root: &Path, name: &str, files: &[(&str, Vec<u8>)]) -> Result<(), RunError> {
     let tmp = root.join(format!(".{name}.tmp"));
-    let _ = fs::remove_dir_all(&tmp);
+    clear_leftovers(root);
     let written = (|| {
         injected_fault()?;
         fs::create_dir_all(&tmp)?;
@@ -228,6 +228,17 @@ fn write_checkpoint_dir(root: &Path, name: &str, files: &[(&str, Vec<u8>)]) -> R
         return Err(RunError::io(&tmp, e));
     }
     injected_fault().and_then(|()| sync_dir(root)).map_err(|e| RunError::io(root, e))
+}
+
+/// Removes the temp folders (`.NAME.tmp`) that a killed write or replacement left in `root`.
+fn clear_leftovers(root: &Path) {
+    let Ok(entries) = fs::read_dir(root) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') && name.ends_with(".tmp") {
+            let _ = fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 /// Keeps the `keep` newest checkpoints.
@@ -519,12 +530,6 @@ fn finite_tensors(bytes: &[u8]) -> Result<TensorMap, String> {
     }
 }
 
-/// Reads the checkpoint's files, in [`FILES`] order, after checking them against the manifest.
-#[cfg(test)]
-fn read_verified(path: &Path) -> Result<Vec<Vec<u8>>, RunError> {
-    read_listed(path, &read_manifest(path)?, &FILES)
-}
-
 /// The manifest of the checkpoint or snapshot at `path`.
 fn read_manifest(path: &Path) -> Result<Manifest, RunError> {
     let file = path.join("manifest.json");
@@ -621,19 +626,34 @@ mod tests {
         (s.episode, s.global_episode) = (episodes, episodes as u64);
     }
 
+    /// Reads the checkpoint's files, in [`FILES`] order, after checking them against the manifest.
+    pub(super) fn read_verified(path: &Path) -> Result<Vec<Vec<u8>>, RunError> {
+        read_listed(path, &read_manifest(path)?, &FILES)
+    }
+
     /// Bug: a rollback's checkpoint, which has the episode number of the one it restored,
-    /// replaced it by deleting it first, so a kill in between left no checkpoint at all with
-    /// `checkpoint.keep = 1`. Now it is swapped in whole: the name always holds a complete one.
+    /// replaced it by deleting it first, so a write failing or killed in between left no
+    /// checkpoint at all with `checkpoint.keep = 1`. Now it is swapped in whole: whatever step
+    /// fails, the name holds a complete checkpoint, the old one until the new one is in place.
     #[test]
-    fn a_checkpoint_written_again_under_its_name_replaces_it_whole() {
+    fn a_checkpoint_rewritten_under_its_name_stays_whole_whatever_step_fails() {
         let cfg = smoke();
-        let (tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[2]);
-        s.guard.rollbacks = 1;
-        save(&mut dir, &cfg, &mut s).unwrap();
-        let root = tmp.path().join("checkpoints");
-        let names: Vec<String> = fs::read_dir(&root).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
-        assert_eq!(names, ["ckpt-000002"], "the new one in place of the old, no temp folder left");
-        assert_eq!(load_latest(&mut dir, &cfg).unwrap().unwrap().guard.rollbacks, 1);
+        for step in 0.. {
+            let (tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[2]);
+            s.guard.rollbacks = 1;
+            fail_at_step(step);
+            let written = save(&mut dir, &cfg, &mut s).is_ok();
+            STEPS_BEFORE_FAULT.set(None);
+            let restored = load_latest(&mut dir, &cfg).unwrap().unwrap_or_else(|| panic!("failure at step {step}: no checkpoint"));
+            assert_eq!(restored.global_episode, 2);
+            if written {
+                assert_eq!(restored.guard.rollbacks, 1, "the new one in place");
+                let names: Vec<String> =
+                    fs::read_dir(tmp.path().join("checkpoints")).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+                assert_eq!(names, ["ckpt-000002"], "no temp folder left");
+                break;
+            }
+        }
     }
 
     /// A fresh run directory and state of `cfg`, with checkpoints after the episodes `at`.

@@ -290,7 +290,7 @@ impl Config {
     /// Validates every field; each section's errors carry the section in the field's path.
     pub fn check(self) -> Result<ValidConfig, ConfigError> {
         // TOML integers are 64-bit signed: a larger seed could not be written to config.toml.
-        require(self.seed <= i64::MAX as u64, "seed", self.seed, format!("0 ..= {} (TOML's integers)", i64::MAX))?;
+        require(self.seed <= i64::MAX as u64, "seed", self.seed, format!("at most {} (TOML's largest integer)", i64::MAX))?;
         self.designs.validate(self.env.presets().len(), self.env.episode_steps())?;
         at_least("checkpoint.keep", self.checkpoint.keep, 1)?;
         self.guard.validate().map_err(|e| e.within("guard"))?;
@@ -367,7 +367,8 @@ fn edit_distance(a: &str, b: &str) -> usize {
 }
 
 /// Upper bounds of the budget's counts: far beyond any real run (the paper's is 50 designs of
-/// 100–300 episodes of 1000 steps), low enough that episode and step totals cannot overflow.
+/// 100–300 episodes), low enough that episode totals cannot overflow. Steps per episode are
+/// bounded by the body's episode length.
 const MAX_DESIGNS: usize = 100_000;
 const MAX_EPISODES: usize = 1_000_000;
 const MAX_ROBUST_EVALS: usize = 1000;

@@ -33,7 +33,8 @@ pub fn replace_dir(tmp: &Path, target: &Path) -> io::Result<()> {
     }
     let flags = rustix::fs::RenameFlags::EXCHANGE;
     match rustix::fs::renameat_with(rustix::fs::CWD, tmp, rustix::fs::CWD, target, flags) {
-        // `tmp` now holds the old folder; a leftover is cleared by the next write anyway.
+        // `tmp` now holds the old folder; a kill before it is gone leaves it to the writer's
+        // next clean-up of leftovers.
         Ok(()) => {
             let _ = fs::remove_dir_all(tmp);
             Ok(())

@@ -120,7 +120,7 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
             m.dir.write_designs(&m.state.history)?;
         }
         save_all(members)?; // a design boundary
-        if members[0].state.history.len() < presets && obs.stop_requested() {
+        if obs.stop_requested() {
             return Err(RunError::Interrupted { dir: members[0].dir.root().to_path_buf() });
         }
     }

@@ -93,7 +93,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
         assess_trained_design(cfg, &mut s)?;
         dir.write_designs(&s.history)?;
         checkpoint::save(dir, cfg, &mut s)?; // a design boundary
-        if s.history.len() < cfg.designs().total && obs.stop_requested() {
+        if obs.stop_requested() {
             return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
         }
     }

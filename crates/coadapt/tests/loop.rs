@@ -179,8 +179,9 @@ fn a_stop_in_a_designs_last_episode_finishes_the_design_first() {
     let full = tempfile::tempdir().unwrap();
     common::run_to_end(smoke(6), full.path());
     let (init, later) = (smoke(6).designs.episodes_init, smoke(6).designs.episodes);
-    // The preset's last episode, then the first chosen design's last one.
-    for (after, at) in [(init, (1, init)), (init + later, (2, later))] {
+    // The preset's last episode, the first chosen design's last one, the run's last one
+    // (the resumed run then only finishes).
+    for (after, at) in [(init, (1, init)), (init + later, (2, later)), (init + 2 * later, (3, later))] {
         let cut = tempfile::tempdir().unwrap();
         stop_and_resume(full.path(), cut.path(), after, at);
     }

@@ -51,7 +51,12 @@ fn a_forked_run_ends_as_the_same_run_from_scratch() {
 /// Q′'s assessment draws, shifting its later designs). The stop now comes after them.
 #[test]
 fn a_fork_stopped_in_a_presets_last_episode_ends_as_from_scratch() {
-    fork_and_compare(from_scratch().path(), member("baseline").designs.episodes_init);
+    let scratch = from_scratch();
+    let episodes = member("baseline").designs.episodes_init;
+    // The first preset's last episode, and the last preset's (the phase's last).
+    for after in [episodes, 2 * episodes] {
+        fork_and_compare(scratch.path(), after);
+    }
 }
 
 /// Each of [`METHODS`] run alone from scratch, in a folder of its name.
@@ -75,7 +80,13 @@ fn fork_and_compare(scratch: &Path, after: usize) {
     let mut members: Vec<session::Session> =
         METHODS.iter().map(|n| session::resume(&shared.path().join(n), None, false).unwrap()).collect();
     assert_eq!(members[0].state.global_episode, after as u64, "resumed at the stop");
-    assert_eq!(presets::run_shared(&mut members, &mut ()).unwrap(), Shared::Done);
+    let budget = member("baseline").designs;
+    let rest = presets::run_shared(&mut members, &mut ()).unwrap();
+    if after < budget.presets * budget.episodes_init {
+        assert_eq!(rest, Shared::Done);
+    } else {
+        assert!(matches!(&rest, Shared::NotShareable(why) if why.contains("past its presets")), "{rest:?}");
+    }
     assert!(members.iter().all(|m| m.state.history.len() == 2 && m.state.episode == 3), "stops after the last preset");
     drop(members);
 

@@ -49,8 +49,8 @@ fn default_out(config: &str, seed: u64) -> PathBuf {
 /// Runs the session to its end without the GIL, then (with `report`) writes its HTML report
 /// to `RUN/report/`; a report that fails is a warning, since the run's results are complete.
 /// A signal that Python turns into an exception (Ctrl-C: `KeyboardInterrupt`; SIGTERM:
-/// `SystemExit`, see `coadapt.run`) stops the loop at the end of the episode, after a
-/// checkpoint, and is raised; the way to continue is in a `KeyboardInterrupt`'s message, and
+/// `SystemExit`, see `coadapt.run`) stops the loop at the end of the episode (of the design,
+/// when it is the design's last), after a checkpoint, and is raised; the way to continue is in a `KeyboardInterrupt`'s message, and
 /// printed to stderr for any other exception.
 fn drive(py: Python<'_>, session: Session, progress: bool, report: bool) -> PyResult<PathBuf> {
     let mut interrupt: Option<PyErr> = None;

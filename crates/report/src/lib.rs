@@ -173,7 +173,8 @@ fn check_baseline(opts: &ReportOptions, methods: &[group::Method<'_>]) -> Result
             let mut names: Vec<&str> = methods.iter().map(|m| m.name.as_str()).collect();
             names.sort_unstable();
             names.dedup();
-            Err(ReportError::Invalid(format!("--baseline {name}: no run of that method (methods: {})", names.join(", "))))
+            let found = if names.is_empty() { "no runs found".to_string() } else { format!("methods: {}", names.join(", ")) };
+            Err(ReportError::Invalid(format!("--baseline {name}: no run of that method ({found})")))
         }
         _ => Ok(()),
     }

@@ -2,6 +2,7 @@
 //! file of a real checkpoint, fed to the decoders (past the checksums) and to the whole
 //! reader (through them). No input may panic; a damaged checkpoint must never load as if whole.
 
+use super::tests::read_verified;
 use super::*;
 use crate::Config;
 use proptest::prelude::*;
