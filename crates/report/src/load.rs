@@ -169,7 +169,32 @@ pub fn load(inputs: &[PathBuf]) -> Loaded {
                 .push(Missing { dir: input.clone(), reason: format!("no run directory (config.toml) up to {MAX_DEPTH} levels down") });
         }
     }
+    make_labels_unique(&mut loaded.runs);
     loaded
+}
+
+/// Labels name the runs' figures and files. Runs given one by one are labelled by their folder's
+/// name, so `SWEEP/baseline/half-cheetah/seed-0` and `SWEEP/qprime/half-cheetah/seed-0` would
+/// both be `seed-0` and overwrite each other's figures: a label that several runs share takes
+/// as many of the folder's parents as make it unique (here the sweep's `method/env/seed-N`).
+fn make_labels_unique(runs: &mut [RunData]) {
+    for parents in 1..=MAX_DEPTH {
+        let mut count = std::collections::BTreeMap::<String, usize>::new();
+        runs.iter().for_each(|r| *count.entry(r.label.clone()).or_default() += 1);
+        let clashing: Vec<usize> = (0..runs.len()).filter(|&i| count[&runs[i].label] > 1).collect();
+        if clashing.is_empty() {
+            return;
+        }
+        for i in clashing {
+            runs[i].label = last_components(&runs[i].dir, parents + 1);
+        }
+    }
+}
+
+/// The last `n` components of `dir`, joined by `/`.
+fn last_components(dir: &Path, n: usize) -> String {
+    let parts: Vec<String> = dir.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect();
+    parts[parts.len().saturating_sub(n)..].join("/")
 }
 
 /// How deep below an input runs are looked for: `coadapt sweep` writes `method/env/seed-N`.
@@ -540,6 +565,23 @@ mod tests {
         assert_eq!(rows.iter().map(|r| r.index).collect::<Vec<_>>(), [0, 1]);
         let zero = CSV.replace("\n1,preset", "\n0,preset");
         assert!(parse_designs(&zero, &mut problems).len() == 1 && problems[0].contains("not a number from 1"), "{problems:?}");
+    }
+
+    /// Bug: runs given one by one were labelled by their folder's name alone, so the three
+    /// methods' `seed-0` of a sweep shared one label and overwrote each other's figures (maps,
+    /// gallery, start-state variance). A shared label now takes parents until it is unique.
+    #[test]
+    fn runs_given_one_by_one_get_labels_as_unique_as_their_paths() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dirs: Vec<PathBuf> = ["baseline", "qprime"].iter().map(|m| tmp.path().join(m).join("half-cheetah/seed-0")).collect();
+        let single = tmp.path().join("other/seed-1");
+        for dir in dirs.iter().chain([&single]) {
+            std::fs::create_dir_all(dir).unwrap();
+            std::fs::write(dir.join("config.toml"), "").unwrap();
+        }
+        let loaded = load(&[dirs[0].clone(), dirs[1].clone(), single]);
+        let labels: Vec<&str> = loaded.runs.iter().map(|r| r.label.as_str()).collect();
+        assert_eq!(labels, ["baseline/half-cheetah/seed-0", "qprime/half-cheetah/seed-0", "seed-1"]);
     }
 
     #[test]
