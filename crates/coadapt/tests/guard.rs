@@ -94,6 +94,14 @@ fn cut_after_two_designs(mut cfg: Config, out: &Path) -> session::Session {
     session::resume(out, Some(cfg), true).unwrap()
 }
 
+/// [`cut_after_two_designs`] of `smoke` without checkpoints inside designs: the newest one is
+/// the boundary's, clean of whatever is stored after it.
+fn cut_at_the_boundary_checkpoint(out: &Path) -> session::Session {
+    let mut cfg = smoke();
+    cfg.checkpoint.every_episodes = 0;
+    cut_after_two_designs(cfg, out)
+}
+
 /// Stores `n` transitions of the current design whose reward is NaN in the buffers, as a
 /// memory fault or a bug upstream of the buffers would (the envs never emit one).
 fn poison(state: &mut coadapt::RunState, n: usize) {
@@ -124,9 +132,7 @@ fn newest_checkpoint_is_finite(dir: &Path) -> bool {
 #[test]
 fn a_nan_in_a_batch_is_rolled_back_and_the_run_finishes() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut cfg = smoke();
-    cfg.checkpoint.every_episodes = 0;
-    let s = cut_after_two_designs(cfg, tmp.path());
+    let s = cut_at_the_boundary_checkpoint(tmp.path());
     let (cfg, mut dir, mut state) = (s.cfg, s.dir, s.state);
     poison(&mut state, 500);
     let state = coadapt::run(&cfg, &mut dir, state, &mut ()).expect("the guard recovers the run");
@@ -142,9 +148,7 @@ fn a_nan_in_a_batch_is_rolled_back_and_the_run_finishes() {
 #[test]
 fn a_rollback_puts_best_back_as_its_checkpoint_held_it() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut cfg = smoke();
-    cfg.checkpoint.every_episodes = 0;
-    let s = cut_after_two_designs(cfg, tmp.path());
+    let s = cut_at_the_boundary_checkpoint(tmp.path());
     let (cfg, mut dir, mut state) = (s.cfg, s.dir, s.state);
     // A best at the checkpoint that no later episode beats (smoke learns nothing to speak of).
     let mut best_at_checkpoint = state.best.clone().expect("two designs evaluated");
