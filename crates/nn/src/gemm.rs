@@ -6,13 +6,13 @@
 //!   CPU feature detection, so no `-C target-cpu` is needed). On the project's CPU it beat
 //!   `matrixmultiply` on every shape of the 3×200 nets: 136 vs 147 µs for 256×200·200×200
 //!   (~150 vs ~140 GFLOP/s), and 2.2 vs 19.5 µs for the 200→1 output layer of Q.
-//! - bf16 on AMX (`crate::amx`), for nets at [`Precision::Bf16`]: operands rounded to bf16 and
-//!   packed per product (a layer's weights once per pass, see [`Prepared`]), fp32 accumulation
-//!   and fp32 results.
+//! - bf16 on AMX or AVX512-BF16 (`crate::bf16`, see [`bf16_kernel`]), for nets at
+//!   [`Precision::Bf16`]: operands rounded to bf16 and packed per product (a layer's weights
+//!   once per pass, see [`Prepared`]), fp32 accumulation and fp32 results.
 
 use crate::Matrix;
-use crate::amx::{self, PackedB};
-use crate::precision::{Precision, amx_available};
+use crate::bf16::{self, PackedB};
+use crate::precision::{Precision, bf16_kernel};
 
 /// A read-only strided view: element `(r, c)` is `data[r * rs + c * cs]`.
 #[derive(Clone, Copy)]
@@ -93,13 +93,13 @@ const MIN_BF16_WIDTH: usize = 16;
 /// Whether a product of inner width `k` and output width `n` runs in bf16 at `precision`. It
 /// does not depend on the row count, so a row's result never depends on the batch around it.
 fn takes_bf16(precision: Precision, k: usize, n: usize) -> bool {
-    precision == Precision::Bf16 && k >= MIN_BF16_WIDTH && n >= MIN_BF16_WIDTH && amx_available()
+    precision == Precision::Bf16 && k >= MIN_BF16_WIDTH && n >= MIN_BF16_WIDTH && bf16_kernel().is_some()
 }
 
 /// [`matmul`] at `precision`: in bf16 where [`Precision::Bf16`] says so, else in fp32.
 pub(crate) fn matmul_at(precision: Precision, a: View<'_>, b: View<'_>, beta: f32, c: &mut [f32]) {
     if takes_bf16(precision, a.cols, b.cols) {
-        amx::matmul(a, b, beta, c);
+        bf16::matmul(a, b, beta, c);
     } else {
         matmul(a, b, beta, c);
     }
@@ -126,7 +126,7 @@ impl Prepared {
     /// `c = a · b + beta · c`, where `b` is the operand last given to [`Prepared::prepare`].
     pub(crate) fn matmul(&self, a: View<'_>, b: View<'_>, beta: f32, c: &mut [f32]) {
         match &self.packed {
-            Some(packed) => amx::matmul_packed(a, packed, beta, c),
+            Some(packed) => bf16::matmul_packed(a, packed, beta, c),
             None => matmul(a, b, beta, c),
         }
     }
@@ -135,6 +135,7 @@ impl Prepared {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::precision::Bf16Kernel;
 
     /// Round to nearest even at bf16 (the kernel's rounding; no denormals or NaN here).
     fn bf16(v: f32) -> f64 {
@@ -149,13 +150,26 @@ mod tests {
     /// Every packing path (plain and transposed operands, widths that are no multiple of a
     /// tile, rows that are no multiple of 16) and both `beta`s give the exact product of the
     /// bf16-rounded operands, up to fp32 summation: the kernel adds no error of its own.
+    /// Every kernel this CPU has.
+    fn kernels_here() -> Vec<Bf16Kernel> {
+        let mut kernels: Vec<_> = [Bf16Kernel::Amx, Bf16Kernel::Avx512].into_iter().filter_map(bf16::detect).collect();
+        kernels.dedup();
+        kernels
+    }
+
     #[test]
     fn bf16_products_equal_the_product_of_rounded_operands() {
-        if !amx_available() {
-            eprintln!("skipped: this CPU has no AMX, Precision::Bf16 runs fp32");
-            return;
+        let kernels = kernels_here();
+        if kernels.is_empty() {
+            eprintln!("skipped: this CPU has no bf16 kernel, Precision::Bf16 runs fp32");
         }
-        for (m, k, n) in [(37, 29, 45), (16, 16, 16), (256, 200, 200), (3, 70, 33)] {
+        for kernel in kernels {
+            check_kernel(kernel);
+        }
+    }
+
+    fn check_kernel(kernel: Bf16Kernel) {
+        for (m, k, n) in [(37, 29, 45), (16, 16, 16), (256, 200, 200), (3, 70, 33), (9, 40, 20)] {
             let (a, b) = (values(m * k, 1), values(k * n, 2));
             // a as itself and as the transpose of a k × m matrix; b likewise.
             let a_t: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
@@ -165,7 +179,7 @@ mod tests {
                 for beta in [0.0, 1.0] {
                     let old = values(m * n, 3);
                     let mut c = if beta == 0.0 { vec![f32::NAN; m * n] } else { old.clone() };
-                    matmul_at(Precision::Bf16, va, vb, beta, &mut c);
+                    bf16::matmul_on(kernel, va, vb, beta, &mut c);
                     for i in 0..m {
                         for j in 0..n {
                             let (mut exact, mut size) = (0.0, 0.0);
@@ -176,7 +190,10 @@ mod tests {
                             }
                             exact += f64::from(beta * old[i * n + j]);
                             let got = f64::from(c[i * n + j]);
-                            assert!((got - exact).abs() <= 1e-6 * (size + 1.0), "{m}x{k}x{n} beta {beta} ({i}, {j}): {got} vs {exact}");
+                            assert!(
+                                (got - exact).abs() <= 1e-6 * (size + 1.0),
+                                "{kernel:?} {m}x{k}x{n} beta {beta} ({i}, {j}): {got} vs {exact}"
+                            );
                         }
                     }
                 }

@@ -9,8 +9,8 @@
 //! All matrices are row-major `f32`, one sample per row. The matrix products go through one small
 //! internal module (`gemm`), so a GPU backend could replace it without touching callers. It uses
 //! the `gemm` crate with its AVX-512 kernels chosen at run time, or, for a net at
-//! [`Precision::Bf16`] on a CPU with AMX, a small C kernel that multiplies bf16 operands with fp32
-//! accumulation (weights, gradients and outputs stay fp32); bias, ReLU and the dropout mask
+//! [`Precision::Bf16`] on a CPU with AMX or AVX512-BF16, a small C kernel that multiplies bf16
+//! operands with fp32 accumulation (weights, gradients and outputs stay fp32); bias, ReLU and the dropout mask
 //! are applied in one pass over each product's output, and every buffer lives in a [`Tape`] or
 //! [`Grads`], so steady-state training allocates nothing.
 //!
@@ -37,7 +37,7 @@
 #![warn(missing_docs)]
 
 mod adam;
-mod amx;
+mod bf16;
 mod concrete;
 mod dropout;
 mod error;
@@ -54,4 +54,4 @@ pub use error::NnError;
 pub use io::{NamedTensor, TensorMap, from_safetensors_bytes, load_safetensors, save_safetensors, to_safetensors_bytes};
 pub use matrix::Matrix;
 pub use mlp::{Grads, Linear, Mlp, MlpSpec, PAR_MIN_ROWS, Tape};
-pub use precision::{NO_AMX_ENV, Precision, amx_available};
+pub use precision::{BF16_KERNEL_ENV, Bf16Kernel, Precision, bf16_kernel};

@@ -12,11 +12,13 @@ pub enum Precision {
     /// fp32 throughout: the reference arithmetic.
     #[default]
     F32,
-    /// bf16 operands with fp32 accumulation on AMX for every product whose inner and output
-    /// widths are both at least 16 (narrower ones, such as Q's 200 → 1 output layer, are faster
-    /// in fp32); fp32 for the rest, and for everything on a CPU without AMX.
+    /// bf16 operands with fp32 accumulation, on the process's [`bf16_kernel`], for every
+    /// product whose inner and output widths are both at least 16 (narrower ones, such as Q's
+    /// 200 → 1 output layer, are faster in fp32); fp32 for the rest, and for everything on a
+    /// CPU with neither kernel.
     Bf16,
-    /// [`Precision::Bf16`] where [`amx_available`], else [`Precision::F32`].
+    /// [`Precision::Bf16`] where the kernel is AMX, else [`Precision::F32`]: AVX512-BF16 is
+    /// run only when asked for (see [`Bf16Kernel::Avx512`]).
     Auto,
 }
 
@@ -24,20 +26,37 @@ impl Precision {
     /// The precision the engine runs: `Auto` decided for this process, the others as they are.
     pub fn resolve(self) -> Self {
         match self {
-            Self::Auto if amx_available() => Self::Bf16,
+            Self::Auto if bf16_kernel() == Some(Bf16Kernel::Amx) => Self::Bf16,
             Self::Auto => Self::F32,
             other => other,
         }
     }
 }
 
-/// Environment variable that, when set (to anything), keeps this process off AMX: every
-/// product runs in fp32, as on a CPU without AMX. Read once, before the first product.
-pub const NO_AMX_ENV: &str = "COADAPT_NN_NO_AMX";
+/// The kernel that multiplies a [`Precision::Bf16`] product's bf16 operands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Bf16Kernel {
+    /// Intel AMX tiles (TDPBF16PS): ~15× the fp32 path's rate on the product alone.
+    Amx,
+    /// AVX512-BF16 vectors (VDPBF16PS), on CPUs without AMX (AMD Zen 4 and later, Intel Cooper
+    /// Lake): two products per fp32 lane and instruction, so at most 2× the fp32 path.
+    Avx512,
+}
 
-/// Whether [`Precision::Bf16`] products run in bf16 in this process: the CPU has AMX-BF16 and
-/// AVX512-BF16, Linux granted the tile state, and [`NO_AMX_ENV`] is unset. Decided once.
-pub fn amx_available() -> bool {
-    static AVAILABLE: OnceLock<bool> = OnceLock::new();
-    *AVAILABLE.get_or_init(|| std::env::var_os(NO_AMX_ENV).is_none() && crate::amx::enable())
+/// Environment variable that caps the bf16 kernel of this process: `avx512` keeps it off AMX
+/// (to test the vector kernel on an AMX CPU), `none` off both (every product fp32, as on a CPU
+/// with neither). Unset or anything else: the fastest this CPU has. Read once, before the
+/// first product.
+pub const BF16_KERNEL_ENV: &str = "COADAPT_NN_BF16_KERNEL";
+
+/// The kernel that runs [`Precision::Bf16`] products in this process, `None` where they run in
+/// fp32: AMX where the CPU has AMX-BF16 and Linux granted the tile state, else AVX512-BF16
+/// where the CPU has it, both capped by [`BF16_KERNEL_ENV`]. Decided once.
+pub fn bf16_kernel() -> Option<Bf16Kernel> {
+    static KERNEL: OnceLock<Option<Bf16Kernel>> = OnceLock::new();
+    *KERNEL.get_or_init(|| match std::env::var(BF16_KERNEL_ENV).as_deref() {
+        Ok("none") => None,
+        Ok("avx512") => crate::bf16::detect(Bf16Kernel::Avx512),
+        _ => crate::bf16::detect(Bf16Kernel::Amx),
+    })
 }

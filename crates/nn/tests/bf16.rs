@@ -16,7 +16,7 @@
 
 mod common;
 
-use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape, amx_available};
+use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape, bf16_kernel};
 use common::*;
 
 /// Error bounds of a bf16 result, relative to the fp32 result's rms.
@@ -68,10 +68,10 @@ fn check_against_fp32(net: &Mlp, masks: Option<&DropoutMasks>, seed: u64) {
     for (i, ((what, got), (_, want))) in bf16.iter().zip(&reference).enumerate() {
         total += assert_bf16_close(what, got, want, if i == 0 { &OUTPUT } else { &GRADIENT });
     }
-    if amx_available() {
+    if bf16_kernel().is_some() {
         assert!(total > 0.0, "bf16 gave the fp32 results exactly: it did not run");
     } else {
-        assert_eq!(bf16, reference, "without AMX, Bf16 must be the fp32 path exactly");
+        assert_eq!(bf16, reference, "without a bf16 kernel, Bf16 must be the fp32 path exactly");
     }
 }
 
@@ -94,7 +94,7 @@ fn precision_is_an_engine_setting_kept_by_copies_and_out_of_the_parameters() {
     let bf16 = net.clone().with_precision(Precision::Bf16);
     assert_eq!(bf16.layers, net.layers);
     assert_eq!(net.precision(), Precision::F32);
-    let expected = if amx_available() { Precision::Bf16 } else { Precision::F32 };
+    let expected = if bf16_kernel() == Some(coadapt_nn::Bf16Kernel::Amx) { Precision::Bf16 } else { Precision::F32 };
     assert_eq!(net.clone().with_precision(Precision::Auto).precision(), expected);
     // copy_from takes the parameters only: the destination keeps its own precision.
     let mut dst = small_net(29, &[64, 64], 1, 7).with_precision(Precision::Bf16);

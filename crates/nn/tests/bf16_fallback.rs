@@ -1,17 +1,17 @@
-//! With AMX switched off (`COADAPT_NN_NO_AMX`, as on a CPU without it), `Precision::Bf16` and
-//! `Auto` are the fp32 path bit for bit. Its own test binary: the switch is read once per
-//! process.
+//! With the bf16 kernels switched off (`COADAPT_NN_BF16_KERNEL=none`, as on a CPU with neither
+//! AMX nor AVX512-BF16), `Precision::Bf16` and `Auto` are the fp32 path bit for bit. Its own
+//! test binary: the switch is read once per process.
 
 mod common;
 
-use coadapt_nn::{Grads, Matrix, NO_AMX_ENV, Precision, Tape, amx_available};
+use coadapt_nn::{BF16_KERNEL_ENV, Grads, Matrix, Precision, Tape, bf16_kernel};
 use common::*;
 
 #[test]
-fn without_amx_bf16_is_the_fp32_path_exactly() {
+fn without_a_bf16_kernel_bf16_is_the_fp32_path_exactly() {
     // SAFETY: the only test of this binary, run before any thread of ours reads the environment.
-    unsafe { std::env::set_var(NO_AMX_ENV, "1") };
-    assert!(!amx_available());
+    unsafe { std::env::set_var(BF16_KERNEL_ENV, "none") };
+    assert_eq!(bf16_kernel(), None);
     assert_eq!(Precision::Auto.resolve(), Precision::F32);
     let net = small_net(29, &[200, 200, 200], 1, 1);
     let bf16 = net.clone().with_precision(Precision::Bf16);

@@ -2,7 +2,7 @@
 
 mod common;
 
-use coadapt_nn::{Matrix, Precision, amx_available, from_safetensors_bytes, to_safetensors_bytes};
+use coadapt_nn::{Matrix, Precision, bf16_kernel, from_safetensors_bytes, to_safetensors_bytes};
 use coadapt_params::Check;
 use coadapt_sac::{Batch, Dims, Policy, PolicySample, ReplayBuffers, ReplayParams, Sac, SacError, SacParams, Transition};
 use rand::{Rng, SeedableRng};
@@ -94,7 +94,7 @@ fn same_seed_same_weights_whatever_the_thread_count() {
 #[test]
 fn same_seed_same_weights_whatever_the_thread_count_in_bf16() {
     let bf16 = same_weights_whatever_the_thread_count(Precision::Bf16);
-    if amx_available() {
+    if bf16_kernel().is_some() {
         let f32 = same_weights_whatever_the_thread_count(Precision::F32);
         assert_ne!(bf16, f32, "bf16 trained exactly as fp32: it did not run");
     }

@@ -16,8 +16,9 @@ pub struct SacParams {
     /// Hidden ReLU layer widths of the policy network.
     pub policy_hidden: Vec<usize>,
     /// Arithmetic of every network's matrix products: `"f32"`, `"bf16"` (bf16 operands with
-    /// fp32 accumulation on AMX, for the products at least 16 wide; fp32 on a CPU without AMX)
-    /// or `"auto"` (bf16 where the CPU has AMX, else f32). Weights, Adam state, targets and
+    /// fp32 accumulation on AMX, or on AVX512-BF16 where the CPU has no AMX, for the products
+    /// at least 16 wide; fp32 on a CPU with neither) or `"auto"` (bf16 where the CPU has AMX,
+    /// else f32). Weights, Adam state, targets and
     /// checkpoints stay fp32 at every precision, so a checkpoint loads under any of them.
     pub precision: Precision,
     /// Adam learning rate of the Q networks.

@@ -1,10 +1,12 @@
-//! bf16 products on Intel AMX (the kernel is C, `src/amx.c`, built by `build.rs` on x86-64
-//! Linux): fp32 operands are rounded to bf16 and packed into the tile layouts, products
-//! accumulate in fp32, and results are written as fp32. Padding and layout stay in here.
+//! bf16 products on Intel AMX tiles or AVX512-BF16 vectors (the kernels are C, `src/bf16.c`,
+//! built by `build.rs` on x86-64 Linux): fp32 operands are rounded to bf16 and packed into the
+//! tile layouts, which both kernels read; products accumulate in fp32, and results are written
+//! as fp32. Padding and layout stay in here.
 
 use std::cell::RefCell;
 
 use crate::gemm::View;
+use crate::precision::{Bf16Kernel, bf16_kernel};
 
 /// Widths are padded to this many columns of fp32 results (one tile row, 64 bytes).
 const TILE_COLS: usize = 16;
@@ -53,30 +55,45 @@ thread_local! {
 
 /// `c = a · b + beta · c` in bf16 with fp32 accumulation (`b` packed here).
 pub(crate) fn matmul(a: View<'_>, b: View<'_>, beta: f32, c: &mut [f32]) {
+    matmul_on(process_kernel(), a, b, beta, c);
+}
+
+/// [`matmul`] on `kernel`, which [`detect`] must have found.
+pub(crate) fn matmul_on(kernel: Bf16Kernel, a: View<'_>, b: View<'_>, beta: f32, c: &mut [f32]) {
     SCRATCH.with_borrow_mut(|s| {
         s.b.pack(b);
-        multiply(&mut s.a, a, &s.b, beta, c);
+        multiply(kernel, &mut s.a, a, &s.b, beta, c);
     });
 }
 
 /// `c = a · b + beta · c` with `b` packed beforehand (once for many row blocks).
 pub(crate) fn matmul_packed(a: View<'_>, b: &PackedB, beta: f32, c: &mut [f32]) {
     assert_eq!(c.len(), a.rows * b.n, "gemm: output has the wrong size");
-    SCRATCH.with_borrow_mut(|s| multiply(&mut s.a, a, b, beta, c));
+    SCRATCH.with_borrow_mut(|s| multiply(process_kernel(), &mut s.a, a, b, beta, c));
 }
 
-/// Packs `a` into `a_lines` and runs the kernel: `c = a · b + beta · c`.
-fn multiply(a_lines: &mut Vec<Line>, a: View<'_>, b: &PackedB, beta: f32, c: &mut [f32]) {
+/// The process's kernel: gemm sends a product here only when [`bf16_kernel`] found one.
+fn process_kernel() -> Bf16Kernel {
+    bf16_kernel().expect("a bf16 product without a bf16 kernel (gemm checks bf16_kernel)")
+}
+
+/// Packs `a` into `a_lines` and runs `kernel`: `c = a · b + beta · c`.
+fn multiply(kernel: Bf16Kernel, a_lines: &mut Vec<Line>, a: View<'_>, b: &PackedB, beta: f32, c: &mut [f32]) {
     assert_eq!(a.cols, b.k, "gemm: inner dimensions differ");
     assert_eq!(c.len(), a.rows * b.n, "gemm: output has the wrong size");
     let (mp, kp, np) = (a.rows.next_multiple_of(TILE_COLS), padded_k(a.cols), b.n.next_multiple_of(TILE_COLS));
     resize_lines(a_lines, mp * kp * 2);
+    let kernel = match kernel {
+        Bf16Kernel::Amx => ffi::coadapt_amx_matmul,
+        Bf16Kernel::Avx512 => ffi::coadapt_avx512_matmul,
+    };
     // SAFETY: `a` lies inside its slice; `a_lines` holds `mp × kp` bf16 and `b` its packed
     // `kp/2 × np` words (same `kp`: the inner widths agree); `c` holds `a.rows × b.n` values,
-    // written with row stride `b.n`; `enable` succeeded before any `Bf16` product got here.
+    // written with row stride `b.n`; `detect` found the kernel's instructions (and, for AMX,
+    // Linux granted the tile state) before any product got here.
     unsafe {
         ffi::coadapt_amx_pack_a(a.data.as_ptr(), a.rs as isize, a.cs as isize, a.rows, a.cols, a_lines.as_mut_ptr().cast(), mp, kp);
-        ffi::coadapt_amx_matmul(a_lines.as_ptr().cast(), b.lines.as_ptr().cast(), a.rows, b.n, kp, np, c.as_mut_ptr(), b.n, beta);
+        kernel(a_lines.as_ptr().cast(), b.lines.as_ptr().cast(), a.rows, b.n, kp, np, c.as_mut_ptr(), b.n, beta);
     }
 }
 
@@ -90,37 +107,48 @@ fn resize_lines(lines: &mut Vec<Line>, bytes: usize) {
     lines.resize(bytes / size_of::<Line>(), Line([0; 64]));
 }
 
-/// Whether this CPU and OS can run the kernel; asks Linux for the tile state (once per process).
-pub(crate) fn enable() -> bool {
+/// The fastest kernel this CPU and OS can run, up to `cap` (AMX before AVX512-BF16); asks
+/// Linux for the tile state before choosing AMX (once per process).
+pub(crate) fn detect(cap: Bf16Kernel) -> Option<Bf16Kernel> {
     // SAFETY: a system call that changes no memory of ours.
-    cpu_has_amx() && unsafe { ffi::coadapt_amx_enable() } == 0
+    let amx = || cpu_has_amx() && unsafe { ffi::coadapt_amx_enable() } == 0;
+    if cap == Bf16Kernel::Amx && amx() { Some(Bf16Kernel::Amx) } else { cpu_has_avx512_bf16().then_some(Bf16Kernel::Avx512) }
 }
 
-/// AMX-TILE and AMX-BF16 (CPUID leaf 7, EDX bits 24 and 22) plus the AVX-512 subsets the
-/// packing uses.
-#[cfg(amx_kernel)]
-fn cpu_has_amx() -> bool {
-    let avx512 = is_x86_feature_detected!("avx512f")
+/// AVX512-BF16 plus the AVX-512 subsets the packing and the vector kernel use.
+#[cfg(bf16_kernels)]
+fn cpu_has_avx512_bf16() -> bool {
+    is_x86_feature_detected!("avx512f")
         && is_x86_feature_detected!("avx512bw")
         && is_x86_feature_detected!("avx512vl")
-        && is_x86_feature_detected!("avx512bf16");
-    avx512 && {
+        && is_x86_feature_detected!("avx512bf16")
+}
+
+/// AMX-TILE and AMX-BF16 (CPUID leaf 7, EDX bits 24 and 22) beside [`cpu_has_avx512_bf16`].
+#[cfg(bf16_kernels)]
+fn cpu_has_amx() -> bool {
+    cpu_has_avx512_bf16() && {
         // CPUID leaf 7 exists on every CPU with AVX-512, checked first.
         let edx = std::arch::x86_64::__cpuid_count(7, 0).edx;
         edx & (1 << 22) != 0 && edx & (1 << 24) != 0
     }
 }
 
-#[cfg(not(amx_kernel))]
+#[cfg(not(bf16_kernels))]
+fn cpu_has_avx512_bf16() -> bool {
+    false
+}
+
+#[cfg(not(bf16_kernels))]
 fn cpu_has_amx() -> bool {
     false
 }
 
-/// Built without the kernel: `enable` is false, so no product ever calls these.
-#[cfg(not(amx_kernel))]
+/// Built without the kernels: `detect` finds none, so no product ever calls these.
+#[cfg(not(bf16_kernels))]
 #[allow(clippy::too_many_arguments)]
 mod ffi {
-    const ABSENT: &str = "the AMX kernel was not built";
+    const ABSENT: &str = "the bf16 kernels were not built";
     pub unsafe fn coadapt_amx_enable() -> i32 {
         -1
     }
@@ -130,18 +158,53 @@ mod ffi {
     pub unsafe fn coadapt_amx_pack_b(_: *const f32, _: isize, _: isize, _: usize, _: usize, _: *mut u32, _: usize, _: usize) {
         unreachable!("{ABSENT}")
     }
-    pub unsafe fn coadapt_amx_matmul(_: *const u16, _: *const u32, _: usize, _: usize, _: usize, _: usize, _: *mut f32, _: usize, _: f32) {
+    pub unsafe extern "C" fn coadapt_amx_matmul(
+        _: *const u16,
+        _: *const u32,
+        _: usize,
+        _: usize,
+        _: usize,
+        _: usize,
+        _: *mut f32,
+        _: usize,
+        _: f32,
+    ) {
+        unreachable!("{ABSENT}")
+    }
+    pub unsafe extern "C" fn coadapt_avx512_matmul(
+        _: *const u16,
+        _: *const u32,
+        _: usize,
+        _: usize,
+        _: usize,
+        _: usize,
+        _: *mut f32,
+        _: usize,
+        _: f32,
+    ) {
         unreachable!("{ABSENT}")
     }
 }
 
-#[cfg(amx_kernel)]
+#[cfg(bf16_kernels)]
 mod ffi {
     unsafe extern "C" {
         pub fn coadapt_amx_enable() -> i32;
         pub fn coadapt_amx_pack_a(src: *const f32, rs: isize, cs: isize, m: usize, k: usize, dst: *mut u16, mp: usize, kp: usize);
         pub fn coadapt_amx_pack_b(src: *const f32, rs: isize, cs: isize, k: usize, n: usize, dst: *mut u32, kp: usize, np: usize);
         pub fn coadapt_amx_matmul(
+            a: *const u16,
+            b: *const u32,
+            m: usize,
+            n: usize,
+            kp: usize,
+            np: usize,
+            c: *mut f32,
+            ldc: usize,
+            beta: f32,
+        );
+        /// The same product on AVX512-BF16, from the same packed operands.
+        pub fn coadapt_avx512_matmul(
             a: *const u16,
             b: *const u32,
             m: usize,
