@@ -115,6 +115,37 @@ fn resume_from_a_design_boundary_is_exact_at(precision: coadapt_nn::Precision) -
     cut
 }
 
+/// Checkpoints hold fp32 whatever the precision: a run cut at a design boundary at one
+/// precision resumes at the other, and goes on at the new one. Its first designs are the cut
+/// run's; where a bf16 kernel runs, what follows differs from a run that stayed at fp32.
+#[test]
+fn a_checkpoint_resumes_under_either_precision() {
+    use coadapt_nn::Precision;
+    for (before, after) in [(Precision::F32, Precision::Bf16), (Precision::Bf16, Precision::F32)] {
+        let (cut, stayed_dir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let mut cfg = smoke_at(5, before);
+        let total = cfg.designs.total;
+        cfg.designs.total = 2;
+        let first = common::run_to_end(cfg, cut.path()).history;
+        std::fs::remove_file(cut.path().join("DONE")).unwrap();
+        let mut resumed = smoke_at(5, after);
+        resumed.designs.total = total;
+        let s = session::resume(cut.path(), Some(resumed), true).unwrap();
+        let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
+        let end = coadapt::run(&cfg, &mut dir, state, &mut ()).unwrap();
+        assert_eq!(end.history[..2], first[..], "{before:?} -> {after:?}: the designs before the cut changed");
+        assert_eq!(end.history.len(), total);
+        let config = String::from_utf8(common::read(cut.path(), "config.toml")).unwrap();
+        assert!(config.contains(&format!("precision = \"{}\"", format!("{after:?}").to_lowercase())), "{config}");
+        let mut same = smoke_at(5, before);
+        same.designs.total = total;
+        let stayed = common::run_to_end(same, stayed_dir.path());
+        if coadapt_nn::bf16_kernel().is_some() {
+            assert_ne!(end.history, stayed.history, "{before:?} -> {after:?}: the new precision did not run");
+        }
+    }
+}
+
 #[test]
 fn resuming_with_a_changed_config_is_refused_with_a_diff() {
     let tmp = tempfile::tempdir().unwrap();

@@ -1,16 +1,18 @@
 //! A whole run does not depend on the number of threads: the same config in a 1-thread and a
-//! 2-thread rayon pool writes the same designs and the same networks.
+//! 2-thread rayon pool writes the same designs and the same networks, at fp32 and at bf16.
 
 use coadapt::{Config, session};
 use coadapt_design::{Objective, SourceKind};
+use coadapt_nn::Precision;
 use coadapt_sac::QPrimeParams;
 use std::path::Path;
 
 /// The smoke budget with design searches big enough to be split across threads: 128
 /// particles × 36 start states = 4608 rows, two parts on two threads, neither a whole number
 /// of 512-row blocks when split in halves.
-fn config(source: SourceKind) -> Config {
+fn config(source: SourceKind, precision: Precision) -> Config {
     let mut cfg = Config::load("smoke").unwrap();
+    cfg.sac.precision = precision;
     cfg.method.pso.particles = 128;
     cfg.method.start_states = 36;
     if source == SourceKind::QPrime {
@@ -56,13 +58,15 @@ fn results(run: &Path) -> Vec<(String, Vec<u8>)> {
 /// updates and the files, on 1 and on 2 threads.
 #[test]
 fn a_run_on_one_thread_equals_the_run_on_two() {
-    for source in [SourceKind::DeterministicQ, SourceKind::QPrime] {
-        let tmp = tempfile::tempdir().unwrap();
-        let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
-        run_with_threads(config(source), &one, 1);
-        run_with_threads(config(source), &two, 2);
-        for ((name, a), (_, b)) in results(&one).iter().zip(results(&two)) {
-            assert!(*a == b, "{source:?}: {name} differs between 1 and 2 threads");
+    for precision in [Precision::F32, Precision::Bf16] {
+        for source in [SourceKind::DeterministicQ, SourceKind::QPrime] {
+            let tmp = tempfile::tempdir().unwrap();
+            let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
+            run_with_threads(config(source, precision), &one, 1);
+            run_with_threads(config(source, precision), &two, 2);
+            for ((name, a), (_, b)) in results(&one).iter().zip(results(&two)) {
+                assert!(*a == b, "{source:?} at {precision:?}: {name} differs between 1 and 2 threads");
+            }
         }
     }
 }
