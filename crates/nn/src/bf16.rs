@@ -158,32 +158,12 @@ mod ffi {
     pub unsafe fn coadapt_amx_pack_b(_: *const f32, _: isize, _: isize, _: usize, _: usize, _: *mut u32, _: usize, _: usize) {
         unreachable!("{ABSENT}")
     }
-    pub unsafe extern "C" fn coadapt_amx_matmul(
-        _: *const u16,
-        _: *const u32,
-        _: usize,
-        _: usize,
-        _: usize,
-        _: usize,
-        _: *mut f32,
-        _: usize,
-        _: f32,
-    ) {
+    /// Both kernels' signature.
+    pub unsafe extern "C" fn matmul(_: *const u16, _: *const u32, _: usize, _: usize, _: usize, _: usize, _: *mut f32, _: usize, _: f32) {
         unreachable!("{ABSENT}")
     }
-    pub unsafe extern "C" fn coadapt_avx512_matmul(
-        _: *const u16,
-        _: *const u32,
-        _: usize,
-        _: usize,
-        _: usize,
-        _: usize,
-        _: *mut f32,
-        _: usize,
-        _: f32,
-    ) {
-        unreachable!("{ABSENT}")
-    }
+    pub use matmul as coadapt_amx_matmul;
+    pub use matmul as coadapt_avx512_matmul;
 }
 
 #[cfg(bf16_kernels)]
