@@ -147,9 +147,6 @@ mod tests {
         (0..n as u32).map(|i| ((i.wrapping_mul(2_654_435_761) ^ seed) % 2001) as f32 / 1000.0 - 1.0).collect()
     }
 
-    /// Every packing path (plain and transposed operands, widths that are no multiple of a
-    /// tile, rows that are no multiple of 16) and both `beta`s give the exact product of the
-    /// bf16-rounded operands, up to fp32 summation: the kernel adds no error of its own.
     /// Every kernel this CPU has.
     fn kernels_here() -> Vec<Bf16Kernel> {
         let mut kernels: Vec<_> = [Bf16Kernel::Amx, Bf16Kernel::Avx512].into_iter().filter_map(bf16::detect).collect();
@@ -157,6 +154,10 @@ mod tests {
         kernels
     }
 
+    /// Every packing path (plain operands, and transposed ones, which pack by columns; widths
+    /// that are no multiple of a tile, rows that are no multiple of 16) and both `beta`s give
+    /// the exact product of the bf16-rounded operands, up to fp32 summation: no kernel adds an
+    /// error of its own.
     #[test]
     fn bf16_products_equal_the_product_of_rounded_operands() {
         let kernels = kernels_here();
