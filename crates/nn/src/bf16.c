@@ -194,7 +194,7 @@ static inline void store_tile(const float *tile, float *c, size_t ldc, size_t m,
 }
 
 // C (m x n, row stride ldc) = A · B + beta · C, both operands packed (see the top of the file).
-void coadapt_amx_matmul(const uint16_t *a, const uint32_t *b, size_t m, size_t n, size_t kp,
+static void amx_matmul(const uint16_t *a, const uint32_t *b, size_t m, size_t n, size_t kp,
                         size_t np, float *c, size_t ldc, float beta) {
     _Alignas(64) float tile[4][256];
     const size_t a_stride = 2 * kp, b_stride = 4 * np;
@@ -283,8 +283,8 @@ static inline __attribute__((always_inline)) void avx512_block(
 // C (m x n, row stride ldc) = A · B + beta · C on AVX512-BF16, operands packed as for AMX.
 // Column panels of 32 outer, row blocks inner: a panel of B (kp/2 x 32 words, 13 KB for
 // kp = 208) stays in L1 while every row block of A streams past it.
-void coadapt_avx512_matmul(const uint16_t *a, const uint32_t *b, size_t m, size_t n, size_t kp,
-                           size_t np, float *c, size_t ldc, float beta) {
+static void avx512_matmul(const uint16_t *a, const uint32_t *b, size_t m, size_t n, size_t kp,
+                          size_t np, float *c, size_t ldc, float beta) {
     size_t j = 0;
     for (; j + 16 < n; j += 32)
         for (size_t i = 0; i < m; i += AVX_ROWS)
@@ -292,4 +292,13 @@ void coadapt_avx512_matmul(const uint16_t *a, const uint32_t *b, size_t m, size_
     if (j < n)
         for (size_t i = 0; i < m; i += AVX_ROWS)
             avx512_block(a, b, i, j, 1, m, n, kp, np, c, ldc, beta);
+}
+
+// C (m x n, row stride ldc) = A · B + beta · C on kernel 0 (AMX) or 1 (AVX512-BF16).
+void coadapt_bf16_matmul(int kernel, const uint16_t *a, const uint32_t *b, size_t m, size_t n,
+                         size_t kp, size_t np, float *c, size_t ldc, float beta) {
+    if (kernel == 0)
+        amx_matmul(a, b, m, n, kp, np, c, ldc, beta);
+    else
+        avx512_matmul(a, b, m, n, kp, np, c, ldc, beta);
 }

@@ -84,8 +84,8 @@ fn multiply(kernel: Bf16Kernel, a_lines: &mut Vec<Line>, a: View<'_>, b: &Packed
     let (mp, kp, np) = (a.rows.next_multiple_of(TILE_COLS), padded_k(a.cols), b.n.next_multiple_of(TILE_COLS));
     resize_lines(a_lines, mp * kp * 2);
     let kernel = match kernel {
-        Bf16Kernel::Amx => ffi::coadapt_amx_matmul,
-        Bf16Kernel::Avx512 => ffi::coadapt_avx512_matmul,
+        Bf16Kernel::Amx => 0,
+        Bf16Kernel::Avx512 => 1,
     };
     // SAFETY: `a` lies inside its slice; `a_lines` holds `mp × kp` bf16 and `b` its packed
     // `kp/2 × np` words (same `kp`: the inner widths agree); `c` holds `a.rows × b.n` values,
@@ -93,7 +93,7 @@ fn multiply(kernel: Bf16Kernel, a_lines: &mut Vec<Line>, a: View<'_>, b: &Packed
     // Linux granted the tile state) before any product got here.
     unsafe {
         ffi::coadapt_amx_pack_a(a.data.as_ptr(), a.rs as isize, a.cs as isize, a.rows, a.cols, a_lines.as_mut_ptr().cast(), mp, kp);
-        kernel(a_lines.as_ptr().cast(), b.lines.as_ptr().cast(), a.rows, b.n, kp, np, c.as_mut_ptr(), b.n, beta);
+        ffi::coadapt_bf16_matmul(kernel, a_lines.as_ptr().cast(), b.lines.as_ptr().cast(), a.rows, b.n, kp, np, c.as_mut_ptr(), b.n, beta);
     }
 }
 
@@ -158,12 +158,20 @@ mod ffi {
     pub unsafe fn coadapt_amx_pack_b(_: *const f32, _: isize, _: isize, _: usize, _: usize, _: *mut u32, _: usize, _: usize) {
         unreachable!("{ABSENT}")
     }
-    /// Both kernels' signature.
-    pub unsafe extern "C" fn matmul(_: *const u16, _: *const u32, _: usize, _: usize, _: usize, _: usize, _: *mut f32, _: usize, _: f32) {
+    pub unsafe fn coadapt_bf16_matmul(
+        _: i32,
+        _: *const u16,
+        _: *const u32,
+        _: usize,
+        _: usize,
+        _: usize,
+        _: usize,
+        _: *mut f32,
+        _: usize,
+        _: f32,
+    ) {
         unreachable!("{ABSENT}")
     }
-    pub use matmul as coadapt_amx_matmul;
-    pub use matmul as coadapt_avx512_matmul;
 }
 
 #[cfg(bf16_kernels)]
@@ -172,19 +180,9 @@ mod ffi {
         pub fn coadapt_amx_enable() -> i32;
         pub fn coadapt_amx_pack_a(src: *const f32, rs: isize, cs: isize, m: usize, k: usize, dst: *mut u16, mp: usize, kp: usize);
         pub fn coadapt_amx_pack_b(src: *const f32, rs: isize, cs: isize, k: usize, n: usize, dst: *mut u32, kp: usize, np: usize);
-        pub fn coadapt_amx_matmul(
-            a: *const u16,
-            b: *const u32,
-            m: usize,
-            n: usize,
-            kp: usize,
-            np: usize,
-            c: *mut f32,
-            ldc: usize,
-            beta: f32,
-        );
-        /// The same product on AVX512-BF16, from the same packed operands.
-        pub fn coadapt_avx512_matmul(
+        /// `kernel` 0 is AMX, 1 AVX512-BF16.
+        pub fn coadapt_bf16_matmul(
+            kernel: i32,
             a: *const u16,
             b: *const u32,
             m: usize,
