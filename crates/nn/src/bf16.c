@@ -21,10 +21,9 @@ int coadapt_amx_enable(void) {
     return syscall(SYS_arch_prctl, ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA) == 0 ? 0 : -1;
 }
 
-// Up to 16 values v[i * stride] (i < count), the rest zero.
-static inline __m512 load16(const float *v, ptrdiff_t stride, int count) {
-    __mmask16 mask = (__mmask16)((1u << count) - 1u);
-    if (count >= 16) mask = 0xffff;
+// Up to 16 values v[i * stride] (i < count; count may be <= 0 or > 16), the rest zero.
+static inline __m512 load16(const float *v, ptrdiff_t stride, ptrdiff_t count) {
+    __mmask16 mask = count >= 16 ? 0xffff : count <= 0 ? 0 : (__mmask16)((1u << count) - 1u);
     if (stride == 1) return _mm512_maskz_loadu_ps(mask, v);
     const __m512i idx = _mm512_mullo_epi32(
         _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
@@ -32,11 +31,9 @@ static inline __m512 load16(const float *v, ptrdiff_t stride, int count) {
     return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), mask, idx, v, 4);
 }
 
-// Up to 16 values v[0..count) (count may be <= 0), the rest zero, rounded to bf16 and widened
-// into the low halves of 16 words.
+// load16 of contiguous values, rounded to bf16 and widened into the low halves of 16 words.
 static inline __m512i load16_words(const float *v, ptrdiff_t count) {
-    __m256bh b = _mm512_cvtneps_pbh(load16(v, 1, count <= 0 ? 0 : count > 16 ? 16 : (int)count));
-    return _mm512_cvtepu16_epi32((__m256i)b);
+    return _mm512_cvtepu16_epi32((__m256i)_mm512_cvtneps_pbh(load16(v, 1, count)));
 }
 
 // Transposes 16 x 16 words in place: word b of r[a] becomes word a of r[b]. Within each
@@ -99,8 +96,7 @@ void coadapt_amx_pack_a(const float *src, ptrdiff_t rs, ptrdiff_t cs, size_t m, 
         for (size_t c = 0; c < kp; c += 16) {
             __m256bh v;
             if (i < m && c < k) {
-                int count = (int)(k - c < 16 ? k - c : 16);
-                v = _mm512_cvtneps_pbh(load16(src + i * rs + c * cs, cs, count));
+                v = _mm512_cvtneps_pbh(load16(src + i * rs + c * cs, cs, (ptrdiff_t)(k - c)));
             } else {
                 v = (__m256bh)_mm256_setzero_si256();
             }
@@ -118,12 +114,10 @@ static void pack_b_columns(const float *src, ptrdiff_t cs, size_t k, size_t n, u
     for (size_t j = 0; j < np; j += 16) {
         for (size_t r = 0; r < kp; r += 32) {
             ptrdiff_t left = (ptrdiff_t)k - (ptrdiff_t)r;
-            int lo = left <= 0 ? 0 : left > 16 ? 16 : (int)left;
-            int hi = left <= 16 ? 0 : left > 32 ? 16 : (int)(left - 16);
             __m512i w[16];
             for (int q = 0; q < 16; q++) {
                 const float *col = src + (j + q) * cs + r;
-                w[q] = j + q < n ? (__m512i)_mm512_cvtne2ps_pbh(load16(col + 16, 1, hi), load16(col, 1, lo))
+                w[q] = j + q < n ? (__m512i)_mm512_cvtne2ps_pbh(load16(col + 16, 1, left - 16), load16(col, 1, left))
                                  : _mm512_setzero_si512();
             }
             transpose16(w);
@@ -144,7 +138,7 @@ void coadapt_amx_pack_b(const float *src, ptrdiff_t rs, ptrdiff_t cs, size_t k, 
         for (size_t j = 0; j < np; j += 16) {
             __m512i lo = _mm512_setzero_si512(), hi = _mm512_setzero_si512();
             if (j < n) {
-                int count = (int)(n - j < 16 ? n - j : 16);
+                ptrdiff_t count = (ptrdiff_t)(n - j);
                 if (2 * p < k) {
                     __m256bh b = _mm512_cvtneps_pbh(load16(src + 2 * p * rs + j * cs, cs, count));
                     lo = _mm512_cvtepu16_epi32((__m256i)b);
@@ -178,19 +172,20 @@ static void configure_tiles(void) {
     _tile_loadconfig(&cfg);
 }
 
+// One row of accumulated results into C: c = acc + beta * c, the columns in mask.
+static inline void store_row(__m512 acc, float *dst, __mmask16 mask, float beta) {
+    if (beta != 0.0f)
+        acc = _mm512_fmadd_ps(_mm512_set1_ps(beta), _mm512_maskz_loadu_ps(mask, dst), acc);
+    _mm512_mask_storeu_ps(dst, mask, acc);
+}
+
 // One 16x16 result tile from its aligned buffer into C (rows < m, cols < n of the block),
 // c = tile + beta * c, where beta == 0 ignores the old c (even NaN).
 static inline void store_tile(const float *tile, float *c, size_t ldc, size_t m, size_t n,
                               float beta) {
     __mmask16 mask = n >= 16 ? 0xffff : (__mmask16)((1u << n) - 1u);
     size_t rows = m < 16 ? m : 16;
-    for (size_t i = 0; i < rows; i++) {
-        __m512 t = _mm512_load_ps(tile + 16 * i);
-        float *dst = c + i * ldc;
-        if (beta != 0.0f)
-            t = _mm512_fmadd_ps(_mm512_set1_ps(beta), _mm512_maskz_loadu_ps(mask, dst), t);
-        _mm512_mask_storeu_ps(dst, mask, t);
-    }
+    for (size_t i = 0; i < rows; i++) store_row(_mm512_load_ps(tile + 16 * i), c + i * ldc, mask, beta);
 }
 
 // C (m x n, row stride ldc) = A · B + beta · C, both operands packed (see the top of the file).
@@ -245,13 +240,6 @@ static void amx_matmul(const uint16_t *a, const uint32_t *b, size_t m, size_t n,
 
 // Rows of C per register block; packed A has a multiple of 16 rows, so blocks never run out.
 #define AVX_ROWS 8
-
-// One row of accumulated results into C: c = acc + beta * c, the first n of 16 columns.
-static inline void store_row(__m512 acc, float *dst, __mmask16 mask, float beta) {
-    if (beta != 0.0f)
-        acc = _mm512_fmadd_ps(_mm512_set1_ps(beta), _mm512_maskz_loadu_ps(mask, dst), acc);
-    _mm512_mask_storeu_ps(dst, mask, acc);
-}
 
 // C rows i..i+AVX_ROWS (those < m) and columns j..j+16*vecs (those < n) over the whole inner
 // width; vecs is 1 or 2, a constant at each call, so the accumulators stay in registers.
