@@ -2,7 +2,7 @@
 //! of each does? (see [`coadapt::fidelity`]).
 
 use crate::run_cmd::{CliError, stop_signal, watch_signals};
-use coadapt::fidelity::{self, DesignFidelity, FidelityParams};
+use coadapt::fidelity::{self, DesignFidelity, DesignStore, FidelityParams};
 use coadapt::progress::{RunProgress, View};
 use coadapt::{Config, RunError, RunState, checkpoint, session};
 use coadapt_params::Check;
@@ -32,8 +32,9 @@ pub struct FidelityArgs {
     #[arg(long, default_value_t = FidelityParams::default().factor)]
     factor: usize,
     /// Output folder: `presets/` (the preset phase, a run directory; a stopped one resumes,
-    /// a finished one is reused), then `protocol.toml` (the resolved config measured),
-    /// `fidelity.csv` and `fidelity.json`.
+    /// a finished one is reused), `designs/<short>-<long>/` (each design as it finishes; a
+    /// stopped measurement keeps them and the next call trains only the rest), then
+    /// `protocol.toml` (the resolved config measured), `fidelity.csv` and `fidelity.json`.
     #[arg(long)]
     out: PathBuf,
     /// No progress bar in the preset phase (one line per design instead).
@@ -56,8 +57,11 @@ pub fn run(args: &FidelityArgs) -> Result<ExitCode, CliError> {
     let (short, long) = (protocol.designs().episodes, params.factor * protocol.designs().episodes);
     println!("training {} designs for {long} episodes each (measured after {short} and {long}), two at a time", designs.len());
     let total = designs.len();
-    let done = |i: usize, d: &DesignFidelity| println!("{}", design_line(i, total, d));
-    let Some(measured) = fidelity::measure(&protocol, &base, &designs, params.factor, &done, &|| stop_signal() != 0)? else {
+    let store = DesignStore::new(&args.out, &protocol, params.factor);
+    let done = |i: usize, d: &DesignFidelity, kept: bool| {
+        println!("{}{}", design_line(i, total, d), if kept { " (kept from an earlier call)" } else { "" });
+    };
+    let Some(measured) = fidelity::measure(&protocol, &base, &designs, params.factor, &store, &done, &|| stop_signal() != 0)? else {
         return Ok(stopped(&args.out));
     };
     let rho = fidelity::write(&args.out, &protocol, &params, &measured)?;
@@ -136,8 +140,9 @@ fn preset_phase(cfg: &Config, dir: &Path, quiet: bool) -> Result<Option<RunState
 /// A signal stopped the command: what is kept, and the exit code of that signal.
 fn stopped(out: &Path) -> ExitCode {
     eprintln!(
-        "stopped; the preset phase in {} is kept (checkpointed): the same command resumes it, or measures again from it",
-        out.join("presets").display()
+        "stopped; the preset phase in {} (checkpointed) and the finished designs in {} are kept: the same command goes on from them",
+        out.join("presets").display(),
+        out.join("designs").display()
     );
     ExitCode::from(128 + stop_signal() as u8)
 }

@@ -1,5 +1,6 @@
 //! `coadapt fidelity` end to end on the `smoke` budget: what it writes, that a second call
-//! reuses the finished preset phase and measures the same, and its usage errors.
+//! reuses the finished preset phase and the finished designs and measures the same, and its
+//! usage errors.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -35,6 +36,9 @@ fn a_second_call_reuses_the_preset_phase_and_measures_the_same() {
     let second = fidelity(tmp.path(), "2", &[]);
     assert!(second.status.success(), "{}", String::from_utf8_lossy(&second.stderr));
     assert_eq!(read(&tmp.path().join("presets/metrics.jsonl")), presets_log, "the preset phase is not trained again");
+    let kept = |out: &Output| String::from_utf8_lossy(&out.stdout).matches("(kept from an earlier call)").count();
+    assert_eq!((kept(&first), kept(&second)), (0, 4), "the designs are not trained again");
+    assert!(tmp.path().join("designs/2-4/design-004.json").exists());
     assert_eq!(read(&tmp.path().join("fidelity.csv")), csv);
     // A protocol with a longer budget per chosen design shares the preset phase.
     let longer = tmp.path().join("longer.toml");
@@ -44,6 +48,7 @@ fn a_second_call_reuses_the_preset_phase_and_measures_the_same() {
     assert!(third.status.success(), "{}", String::from_utf8_lossy(&third.stderr));
     assert_eq!(read(&tmp.path().join("presets/metrics.jsonl")), presets_log, "the same preset phase");
     assert!(String::from_utf8_lossy(&third.stdout).contains("3 vs 6 episodes per design, over 2 designs"));
+    assert_eq!(kept(&third), 0, "another budget trains its designs anew");
 }
 
 #[test]

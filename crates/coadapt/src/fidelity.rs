@@ -12,6 +12,9 @@
 //! training gives both the short and the long returns. The population networks are not
 //! updated: nothing a design's returns depend on reads them after the copy. Every design starts
 //! from the same state and streams (common random numbers), so designs differ only by design.
+//!
+//! Each design is saved as it finishes ([`DesignStore`]), so a measurement that is stopped
+//! keeps its finished designs and the next call trains only the rest.
 
 use crate::RunError;
 use crate::config::ValidConfig;
@@ -24,7 +27,7 @@ use coadapt_sac::Batch;
 use rand::{Rng, RngCore};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// What the fidelity protocol measures beyond the run's own config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -51,7 +54,8 @@ impl Check for FidelityParams {
 }
 
 /// Where a measured design comes from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Origin {
     /// One of the run's presets (the designs its preset phase trained on).
     Preset,
@@ -70,7 +74,7 @@ impl Origin {
 }
 
 /// The two measures of one design after one length of training.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Returns {
     /// The best evaluation return during the training (the seed's measure).
     pub best: f32,
@@ -79,7 +83,7 @@ pub struct Returns {
 }
 
 /// One design of the fixed set, trained for the protocol's budget and `factor` times it.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DesignFidelity {
     /// Where it comes from.
     pub origin: Origin,
@@ -105,28 +109,78 @@ pub fn designs(cfg: &ValidConfig, params: &FidelityParams) -> Vec<(Origin, Vec<f
 }
 
 /// Trains every design of `designs` from `base` (the end of the preset phase), two at a time
-/// on the machine's cores; `done` hears of each design as it finishes. `None` when `stop`
-/// answered true (checked after every episode): nothing is kept.
+/// on the machine's cores, except those `store` holds from an earlier call; each trained one is
+/// saved to `store` as it finishes. `done` hears of each design as it finishes, with `true`
+/// when it was kept from the store. `None` when `stop` answered true (checked after every
+/// episode): the designs that had finished stay in `store`.
 pub fn measure(
     cfg: &ValidConfig,
     base: &RunState,
     designs: &[(Origin, Vec<f32>)],
     factor: usize,
-    done: &(dyn Fn(usize, &DesignFidelity) + Sync),
+    store: &DesignStore,
+    done: &(dyn Fn(usize, &DesignFidelity, bool) + Sync),
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<Option<Vec<DesignFidelity>>, RunError> {
     let measured: Result<Vec<Option<DesignFidelity>>, RunError> = designs
         .par_iter()
         .enumerate()
         .map(|(i, (origin, xi))| {
+            if let Some(kept) = store.load(i, *origin, xi)? {
+                done(i, &kept, true);
+                return Ok(Some(kept));
+            }
             let design = train_design(cfg, base, *origin, xi, factor, stop)?;
             if let Some(d) = &design {
-                done(i, d);
+                store.save(i, d)?;
+                done(i, d, false);
             }
             Ok(design)
         })
         .collect();
     Ok(measured?.into_iter().collect())
+}
+
+/// The finished designs of one measurement, one JSON file each (`design-001.json`, …), in a
+/// folder named after its short and long budget: measurements of other budgets from the same
+/// preset phase keep theirs apart.
+#[derive(Clone, Debug)]
+pub struct DesignStore {
+    dir: PathBuf,
+}
+
+impl DesignStore {
+    /// The store of the measurement of `cfg`'s budget, `factor` times longer, under `out`
+    /// (`out/designs/<short>-<long>/`). The preset phase pins everything else a design's
+    /// training reads, and the design vector is checked on load.
+    pub fn new(out: &Path, cfg: &ValidConfig, factor: usize) -> Self {
+        let short = cfg.designs().episodes;
+        Self { dir: out.join("designs").join(format!("{short}-{}", factor * short)) }
+    }
+
+    fn path(&self, i: usize) -> PathBuf {
+        self.dir.join(format!("design-{:03}.json", i + 1))
+    }
+
+    /// Design `i` as an earlier call saved it; `None` when none was saved, or for another
+    /// design (it is trained again, and the file replaced).
+    pub fn load(&self, i: usize, origin: Origin, xi: &[f32]) -> Result<Option<DesignFidelity>, RunError> {
+        let path = self.path(i);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(text) => text,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(RunError::io(&path, e)),
+        };
+        let saved: DesignFidelity = serde_json::from_str(&text).map_err(|e| RunError::corrupt(&path, e))?;
+        Ok((saved.origin == origin && saved.xi == xi).then_some(saved))
+    }
+
+    /// Saves design `i` atomically.
+    pub fn save(&self, i: usize, design: &DesignFidelity) -> Result<(), RunError> {
+        let path = self.path(i);
+        let json = serde_json::to_string(design).map_err(|e| RunError::corrupt(&path, e))?;
+        write_atomic(&path, json.as_bytes()).map_err(|e| RunError::io(&path, e))
+    }
 }
 
 /// The loop's training of one chosen design (individual side), `factor` × `designs.episodes`

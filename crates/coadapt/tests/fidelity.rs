@@ -1,10 +1,12 @@
 //! The fidelity protocol on the `smoke` budget: its short training of a design is the loop's
-//! training of that design, bit for bit, and it is reproducible.
+//! training of that design, bit for bit, it is reproducible, and a stopped measurement keeps
+//! the designs that had finished.
 
 mod common;
 
-use coadapt::fidelity::{self, Origin};
+use coadapt::fidelity::{self, DesignFidelity, DesignStore, Origin};
 use coadapt::{Config, RunState};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 fn smoke() -> Config {
     let mut cfg = Config::load("smoke").unwrap();
@@ -20,6 +22,11 @@ fn preset_phase(out: &std::path::Path) -> RunState {
     common::run_to_end(presets, out)
 }
 
+/// `fidelity::measure` with no design stopping it, saving to a store under `out`.
+fn measure_all(cfg: &coadapt::ValidConfig, base: &RunState, designs: &[(Origin, Vec<f32>)], out: &std::path::Path) -> Vec<DesignFidelity> {
+    fidelity::measure(cfg, base, designs, 2, &DesignStore::new(out, cfg, 2), &|_, _, _| (), &|| false).unwrap().unwrap()
+}
+
 /// The claim the protocol rests on: from the end of the preset phase, its first
 /// `designs.episodes` on a design are the loop's own training of the first chosen design
 /// (same returns, same robust return), so the short budget measures what a run would see and
@@ -32,7 +39,11 @@ fn the_short_training_is_the_loops_training_of_that_design() {
     let chosen = &run.history[cfg.designs().presets];
     let base = preset_phase(phase.path());
     let designs = [(Origin::Random, chosen.xi.clone())];
-    let measure = || fidelity::measure(&cfg, &base, &designs, 3, &|_, _| (), &|| false).unwrap().unwrap();
+    // A new store for each call, so that the second one trains again.
+    let measure = || {
+        let out = tempfile::tempdir().unwrap();
+        fidelity::measure(&cfg, &base, &designs, 3, &DesignStore::new(out.path(), &cfg, 3), &|_, _, _| (), &|| false).unwrap().unwrap()
+    };
     let measured = measure();
     let d = &measured[0];
     let episodes = cfg.designs().episodes;
@@ -45,7 +56,8 @@ fn the_short_training_is_the_loops_training_of_that_design() {
 }
 
 /// The fixed set is the run's presets, then random designs inside the bounds, the same for
-/// the same seed; a stop request ends the measurement with nothing kept.
+/// the same seed; a stop request before any design has finished ends the measurement with
+/// nothing kept.
 #[test]
 fn the_design_set_is_fixed_by_the_seed_and_a_stop_keeps_nothing() {
     let cfg = smoke().check().unwrap();
@@ -59,5 +71,36 @@ fn the_design_set_is_fixed_by_the_seed_and_a_stop_keeps_nothing() {
     assert_ne!(set[1], set[2]);
     let phase = tempfile::tempdir().unwrap();
     let base = preset_phase(phase.path());
-    assert_eq!(fidelity::measure(&cfg, &base, &set[..1], 2, &|_, _| (), &|| true).unwrap(), None);
+    let out = tempfile::tempdir().unwrap();
+    let store = DesignStore::new(out.path(), &cfg, 2);
+    assert_eq!(fidelity::measure(&cfg, &base, &set[..1], 2, &store, &|_, _, _| (), &|| true).unwrap(), None);
+    assert_eq!(store.load(0, set[0].0, &set[0].1).unwrap(), None);
+}
+
+/// A measurement stopped once its first design has finished keeps the designs that finished;
+/// the next call trains only the others and ends with what an unstopped measurement gives,
+/// bit for bit (the saved returns read back exactly).
+#[test]
+fn a_stopped_measurement_keeps_its_finished_designs() {
+    let cfg = smoke().check().unwrap();
+    let set = fidelity::designs(&cfg, &fidelity::FidelityParams { random: 3, factor: 2 });
+    let (phase, whole, parts) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let base = preset_phase(phase.path());
+    let expected = measure_all(&cfg, &base, &set, whole.path());
+    let store = DesignStore::new(parts.path(), &cfg, 2);
+    let finished = AtomicUsize::new(0);
+    let count = |_: usize, _: &DesignFidelity, _: bool| {
+        finished.fetch_add(1, Ordering::SeqCst);
+    };
+    let stopped = fidelity::measure(&cfg, &base, &set, 2, &store, &count, &|| finished.load(Ordering::SeqCst) > 0).unwrap();
+    assert_eq!(stopped, None);
+    let kept = finished.load(Ordering::SeqCst);
+    assert!((1..set.len()).contains(&kept), "{kept} of {} designs finished", set.len());
+    let trained = AtomicUsize::new(0);
+    let count_trained = |_: usize, _: &DesignFidelity, was_kept: bool| {
+        trained.fetch_add(usize::from(!was_kept), Ordering::SeqCst);
+    };
+    let resumed = fidelity::measure(&cfg, &base, &set, 2, &store, &count_trained, &|| false).unwrap().unwrap();
+    assert_eq!(resumed, expected);
+    assert_eq!(trained.load(Ordering::SeqCst), set.len() - kept, "the kept designs are not trained again");
 }
