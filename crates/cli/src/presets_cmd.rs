@@ -42,6 +42,7 @@ pub fn run(args: &PresetsArgs) -> Result<ExitCode, CliError> {
     match presets::run_shared(&mut members, &mut progress) {
         Ok(Shared::Done) => println!("presets trained once for {names}; each continues alone"),
         Ok(Shared::NotShareable(why)) => println!("presets not shared ({why}): each run goes on alone"),
+        Ok(Shared::Past(lead)) => println!("presets already trained ({lead} is past them): each run goes on from its checkpoint"),
         Ok(Shared::Parted(why)) => println!("presets shared up to the last checkpoint, then parted ({why}): each run goes on alone"),
         Err(e @ RunError::Interrupted { .. }) => {
             progress.finish();

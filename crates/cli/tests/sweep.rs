@@ -196,7 +196,9 @@ fn a_sweep_with_shared_presets_ends_as_one_without() {
 }
 
 /// Runs resumed past their presets are not said to train them once: the sweep printed "trained
-/// once" whenever `coadapt presets` exited 0, also when it had found nothing to share.
+/// once" whenever `coadapt presets` exited 0, also when it had found nothing to share. Nor are
+/// they said to be unshared ("presets not shared … each run trains its own" read as if nothing
+/// had been shared): they are past them.
 fn presets_past_their_phase_are_not_said_to_be_shared(sweep: &Path, out: &Path) {
     for run in ["baseline/half-cheetah/seed-3", "qprime/half-cheetah/seed-3"] {
         std::fs::remove_file(out.join(run).join("DONE")).unwrap();
@@ -204,10 +206,11 @@ fn presets_past_their_phase_are_not_said_to_be_shared(sweep: &Path, out: &Path) 
     let again = coadapt_sweep(sweep, out, &["--jobs", "2"]);
     let said = text(&again);
     assert!(again.status.success(), "{said}");
-    assert!(said.contains("seed 3 of half-cheetah, tasks 0,2: presets not shared (baseline is past its presets)"), "{said}");
-    assert!(!said.contains("trained once"), "{said}");
+    let past = "presets already trained (baseline is past them): each run goes on from its checkpoint";
+    assert!(said.contains(&format!("seed 3 of half-cheetah, tasks 0,2: {past}")), "{said}");
+    assert!(!said.contains("trained once") && !said.contains("not shared"), "{said}");
     let log = std::fs::read_to_string(out.join("qprime/half-cheetah/seed-3/run.log")).unwrap();
-    assert!(log.contains("== coadapt sweep: presets not shared (baseline is past its presets)"), "{log}");
+    assert!(log.contains(&format!("== coadapt sweep: {past}")), "{log}");
 }
 
 /// Regression: a SIGTERM to `coadapt sweep` (a `kill`, or a scheduler ending the job) reached

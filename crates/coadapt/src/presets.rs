@@ -46,9 +46,11 @@ pub enum Shared {
     /// Every member finished its presets together; each continues alone.
     Done,
     /// The members cannot train together from where they stand: configs whose preset phases
-    /// differ, runs at different points, or a run past its presets. Each continues alone from
-    /// its own checkpoint.
+    /// differ, or runs at different points. Each continues alone from its own checkpoint.
     NotShareable(String),
+    /// The lead (named) is past its presets: an earlier call trained them, together or not, so
+    /// nothing is left to share. Each continues from its own checkpoint.
+    Past(String),
     /// A member's divergence guard fired. Its answer (a rollback, a log line, a stop) is its
     /// own, so the members part at their last checkpoint and each meets it alone.
     Parted(String),
@@ -57,8 +59,8 @@ pub enum Shared {
 /// Trains the preset phase of `members` once (the first one leads), writing each member's run
 /// directory as its own run would, and checkpointing them all together.
 pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Shared, RunError> {
-    if let Err(why) = check_shareable(members) {
-        return Ok(Shared::NotShareable(why));
+    if let Err(outcome) = check_shareable(members) {
+        return Ok(outcome);
     }
     let cfg = members[0].cfg.clone();
     let presets = cfg.designs().presets;
@@ -136,29 +138,31 @@ fn train_members(cfg: &ValidConfig, members: &mut [Session], batches: &mut Batch
     Ok(std::iter::once(own.clone()).chain(each).collect())
 }
 
-/// Why `members` cannot share their presets from where they stand, if they cannot.
-fn check_shareable(members: &[Session]) -> Result<(), String> {
-    let [lead, rest @ ..] = members else { return Err("no members".into()) };
+/// Why `members` cannot share their presets from where they stand, if they cannot, as the
+/// outcome to report ([`Shared::NotShareable`] or [`Shared::Past`]).
+fn check_shareable(members: &[Session]) -> Result<(), Shared> {
+    let not = |why: String| Shared::NotShareable(why);
+    let [lead, rest @ ..] = members else { return Err(not("no members".into())) };
     if rest.is_empty() {
-        return Err("a single member".into());
+        return Err(not("a single member".into()));
     }
-    let phase = |cfg: &ValidConfig| preset_phase(cfg.get()).ok_or_else(|| format!("{} has an ensemble", cfg.get().name));
+    let phase = |cfg: &ValidConfig| preset_phase(cfg.get()).ok_or_else(|| not(format!("{} has an ensemble", cfg.get().name)));
     let lead_phase = phase(&lead.cfg)?;
     let s = &lead.state;
     if s.history.len() > lead.cfg.designs().presets || (s.history.len() == lead.cfg.designs().presets && s.design_finished(&lead.cfg)) {
-        return Err(format!("{} is past its presets", lead.cfg.get().name));
+        return Err(Shared::Past(lead.cfg.get().name.clone()));
     }
     for m in rest {
         let name = &m.cfg.get().name;
         if phase(&m.cfg)? != lead_phase {
-            return Err(format!("{name} trains other presets than {}", lead.cfg.get().name));
+            return Err(not(format!("{name} trains other presets than {}", lead.cfg.get().name)));
         }
         let (a, b) = (&m.state, &lead.state);
         let same_point = (a.history.len(), a.episode, a.global_episode) == (b.history.len(), b.episode, b.global_episode);
         let same_streams = [&a.streams.env, &a.streams.explore, &a.streams.ind, &a.streams.pop]
             == [&b.streams.env, &b.streams.explore, &b.streams.ind, &b.streams.pop];
         if !same_point || !same_streams {
-            return Err(format!("{name} stands at another point of its presets than {}", lead.cfg.get().name));
+            return Err(not(format!("{name} stands at another point of its presets than {}", lead.cfg.get().name)));
         }
     }
     Ok(())

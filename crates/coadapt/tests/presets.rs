@@ -85,7 +85,7 @@ fn fork_and_compare(scratch: &Path, after: usize) {
     if after < budget.presets * budget.episodes_init {
         assert_eq!(rest, Shared::Done);
     } else {
-        assert!(matches!(&rest, Shared::NotShareable(why) if why.contains("past its presets")), "{rest:?}");
+        assert_eq!(rest, Shared::Past("baseline".into()));
     }
     assert!(members.iter().all(|m| m.state.history.len() == 2 && m.state.episode == 3), "stops after the last preset");
     drop(members);

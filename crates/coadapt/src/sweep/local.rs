@@ -43,7 +43,7 @@ pub trait SweepObserver {
     /// The run reached its outcome (every selected run reaches exactly one).
     fn finished(&mut self, _run: &Run, _outcome: &Outcome) {}
     /// The shared preset phase of `runs` (one seed) ended: `Ok` holds what `coadapt presets`
-    /// said of it (trained once, not shared and why, or parted), `Err` why it failed. Each run
+    /// said of it (trained once, not shared and why, already past, or parted), `Err` why it failed. Each run
     /// goes on alone either way.
     fn presets_finished(&mut self, _runs: &[&Run], _result: &Result<String, String>) {}
 }
