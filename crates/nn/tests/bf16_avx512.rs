@@ -10,10 +10,10 @@ use coadapt_nn::{BF16_KERNEL_ENV, Bf16Kernel, Precision, bf16_kernel};
 fn the_avx512_cap_chooses_the_vector_kernel_where_the_cpu_has_it() {
     // SAFETY: the only test of this binary, run before any thread of ours reads the environment.
     unsafe { std::env::set_var(BF16_KERNEL_ENV, "avx512") };
-    let kernel = bf16_kernel();
-    // A build without the kernels (a C compiler without the AVX-512 flags) has none at all.
-    let expected = if cfg!(target_os = "linux") && cpu_has_avx512_bf16() { [None, Some(Bf16Kernel::Avx512)] } else { [None; 2] };
-    assert!(expected.contains(&kernel), "{kernel:?} under the avx512 cap");
+    // build.rs sets `bf16_kernels` for every target of the crate, this test included: a build
+    // without the kernels (a C compiler without the AVX-512 flags) has none at all.
+    let has_it = cfg!(bf16_kernels) && cpu_has_avx512_bf16();
+    assert_eq!(bf16_kernel(), has_it.then_some(Bf16Kernel::Avx512), "under the avx512 cap");
     assert_eq!(Precision::Auto.resolve(), Precision::F32, "Auto runs bf16 on AMX only");
 }
 
