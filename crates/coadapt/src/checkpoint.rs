@@ -683,7 +683,7 @@ mod tests {
         let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[1]);
         set_episodes(&mut s, &cfg, 2);
         let good_policy = s.ind.policy.net.clone();
-        s.ind.policy.net.layers[0].weight.data[3] = f32::NAN;
+        s.ind.policy.net.layers_mut()[0].weight.data[3] = f32::NAN;
         let err = save(&mut dir, &cfg, &mut s).unwrap_err();
         assert!(
             matches!(&err, RunError::NonFinite { file: "ind.safetensors", tensor, index: 3, .. } if tensor == "policy.fc0.weight"),

@@ -33,7 +33,7 @@ pub struct Adam {
 impl Adam {
     /// Adam for `net` with torch's defaults and learning rate `lr`.
     pub fn new(net: &Mlp, lr: f32) -> Self {
-        let zeros: Vec<Linear> = net.layers.iter().map(|l| Linear::zeros(l.input_dim(), l.output_dim())).collect();
+        let zeros: Vec<Linear> = net.layers().iter().map(|l| Linear::zeros(l.input_dim(), l.output_dim())).collect();
         Self { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, exp_avg: zeros.clone(), exp_avg_sq: zeros, step: [0.0; 2] }
     }
 
@@ -49,11 +49,11 @@ impl Adam {
     /// # Panics
     /// When `net` or `grads` are shaped unlike the net this optimiser was made for.
     pub fn step(&mut self, net: &mut Mlp, grads: &Grads) {
-        assert_eq!(net.layers.len(), self.exp_avg.len(), "Adam: net differs from the optimiser's");
+        assert_eq!(net.layers().len(), self.exp_avg.len(), "Adam: net differs from the optimiser's");
         let t = self.step_count() + 1;
         self.step = step_words(t);
         let rule = StepRule::new(self.lr, self.beta1, self.beta2, self.eps, t);
-        let params = net.layers.iter_mut().flat_map(Linear::params_mut);
+        let params = net.layers_mut().iter_mut().flat_map(Linear::params_mut);
         let m = self.exp_avg.iter_mut().flat_map(Linear::params_mut);
         let v = self.exp_avg_sq.iter_mut().flat_map(Linear::params_mut);
         for (((p, g), m), v) in params.zip(grads.values()).zip(m).zip(v) {

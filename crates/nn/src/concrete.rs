@@ -10,7 +10,7 @@
 //!   `u ~ U(0, 1)` per row and unit and the temperature `t`. `log p − log(1 − p)` is θ itself,
 //!   so `z = σ((θ + L) / t)` with the logistic noise `L = log u − log(1 − u)`.
 //! - The dropped units `h_l` are the input of the next layer, so dropout `l` is regularised with
-//!   that layer's weights `W = net.layers[l + 1].weight` and `K` = its input width (the width of
+//!   that layer's weights `W = net.layers()[l + 1].weight` and `K` = its input width (the width of
 //!   `h_l`, what the reference calls `input_dim`):
 //!   `R_l = wr · ‖W‖² / (1 − p_l) + dr · K · (p_l log p_l + (1 − p_l) log(1 − p_l))`.
 //!   Biases are not regularised (the authors' Keras code regularises the kernel only). Layers
@@ -113,7 +113,7 @@ impl ConcreteDropout {
     pub fn new(spec: ConcreteSpec, net: &Mlp, init_p: f32, last_hidden: bool) -> Result<Self, NnError> {
         spec.validate()?;
         require(init_p > 0.0 && init_p < 1.0, "concrete.init_p", init_p, "in (0, 1)")?;
-        let n_hidden = net.layers.len() - 1;
+        let n_hidden = net.layers().len() - 1;
         let layers: Vec<usize> = (0..n_hidden).filter(|&l| l + 1 < n_hidden || last_hidden).collect();
         let p = f64::from(init_p);
         let logit = (p.ln() - (1.0 - p).ln()) as f32;
@@ -168,7 +168,7 @@ impl ConcreteDropout {
     /// for.
     pub fn sample(&self, net: &Mlp, rows: usize, rng: &mut impl Rng, out: &mut RelaxedMasks) {
         assert!(rows > 0, "ConcreteDropout: masks for at least one row");
-        assert_eq!(net.layers.len(), self.n_hidden + 1, "ConcreteDropout: net differs from the one it was made for");
+        assert_eq!(net.layers().len(), self.n_hidden + 1, "ConcreteDropout: net differs from the one it was made for");
         let masks = &mut out.masks;
         masks.groups = rows;
         masks.relaxed = true;
@@ -184,7 +184,7 @@ impl ConcreteDropout {
                 slots.into_iter().for_each(|s| *s = None);
                 continue;
             };
-            let units = net.layers[l].output_dim();
+            let units = net.layers()[l].output_dim();
             let [mask, dlog, noise] = slots.map(|s| resized(s.get_or_insert_with(Matrix::default), rows, units));
             fill_logistic(&mut noise.data, rng);
             relax(theta, self.spec.temperature, &noise.data, &mut mask.data, &mut dlog.data);
@@ -230,7 +230,7 @@ impl ConcreteDropout {
         let mut total = 0.0;
         for ((&l, &theta), grad_logit) in self.layers.iter().zip(&self.logits).zip(grad_logits) {
             // The dropped units of hidden layer l are the input of layer l + 1.
-            let w = &net.layers[l + 1].weight;
+            let w = &net.layers()[l + 1].weight;
             let grad_w = &mut grads.layers[l + 1].weight;
             assert_eq!(grad_w.shape(), w.shape(), "regularizer: grads belong to another net");
             let theta = f64::from(theta);

@@ -52,7 +52,7 @@ impl DropoutRates {
     pub fn fits(&self, net: &Mlp) -> bool {
         match self {
             Self::Uniform(_) => true,
-            Self::PerLayer(rates) => rates.len() + 1 == net.layers.len(),
+            Self::PerLayer(rates) => rates.len() + 1 == net.layers().len(),
         }
     }
 
@@ -127,7 +127,7 @@ impl DropoutMasks {
         }
         assert!(rates.fits(net), "DropoutMasks: rates are for another net");
         assert!(groups > 0, "DropoutMasks: groups must be >= 1");
-        let hidden = &net.layers[..net.layers.len() - 1];
+        let hidden = &net.layers()[..net.layers().len() - 1];
         self.groups = groups;
         self.relaxed = false;
         self.scales.resize(hidden.len(), 1.0);

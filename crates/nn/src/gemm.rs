@@ -8,7 +8,7 @@
 //!   (~150 vs ~140 GFLOP/s), and 2.2 vs 19.5 µs for the 200→1 output layer of Q.
 //! - bf16 on AMX or AVX512-BF16 (`crate::bf16`, see [`bf16_kernel`]), for nets at
 //!   [`Precision::Bf16`]: operands rounded to bf16 and packed per product (a layer's weights
-//!   once per pass, see [`Prepared`]), fp32 accumulation and fp32 results.
+//!   once per weight change, see [`Prepared`]), fp32 accumulation and fp32 results.
 
 use crate::Matrix;
 use crate::bf16::{self, PackedB};
@@ -106,7 +106,7 @@ pub(crate) fn matmul_at(precision: Precision, a: View<'_>, b: View<'_>, beta: f3
 }
 
 /// The right operand of many products `a · b` with the same `b` (a layer's weights over the
-/// row blocks of a forward pass or an inference batch), packed once when they run in bf16.
+/// row blocks and the passes between two weight changes), packed once when they run in bf16.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Prepared {
     /// `b` packed for the bf16 kernel; `None` when the products run in fp32.

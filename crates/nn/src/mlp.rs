@@ -9,6 +9,7 @@
 
 use std::mem;
 use std::ops::Range;
+use std::sync::{PoisonError, RwLock, RwLockReadGuard};
 
 use rand::Rng;
 use rayon::prelude::*;
@@ -111,9 +112,9 @@ impl Linear {
         View::of(&self.weight).t()
     }
 
-    /// Readies `rhs` for [`Linear::apply`] at `precision` (packs `Wᵀ` once for all row blocks).
-    fn prepare(&self, precision: Precision, rhs: &mut Prepared) {
-        rhs.prepare(precision, self.forward_rhs());
+    /// `W`, the right operand of backprop's `dz · W`.
+    fn backward_rhs(&self) -> View<'_> {
+        View::of(&self.weight)
     }
 }
 
@@ -230,8 +231,6 @@ pub struct Tape {
     blocks: [Matrix; 2],
     /// One pair of blocks per extra worker of [`Mlp::predict_par`].
     workers: Vec<[Matrix; 2]>,
-    /// Each layer's forward operand as the last pass prepared it (bf16-packed weights).
-    prepared: Vec<Prepared>,
 }
 
 /// The activations of one forward pass.
@@ -303,14 +302,63 @@ impl Grads {
 }
 
 /// A multilayer perceptron: ReLU hidden layers, linear output (rlkit's `Mlp`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Mlp {
-    /// Hidden layers, then the output layer (`hidden.len() + 1` in all).
-    pub layers: Vec<Linear>,
+    /// Hidden layers, then the output layer (`hidden.len() + 1` in all); read with
+    /// [`Mlp::layers`], changed only through [`Mlp::layers_mut`] and the other `&mut` methods,
+    /// which drop `operands`.
+    layers: Vec<Linear>,
     /// Arithmetic of the matrix products, resolved (never `Auto`); an engine setting, so
     /// neither serialised nor in checkpoints, and kept by [`Mlp::copy_from`].
     #[serde(skip)]
     precision: Precision,
+    /// The layers' weights as the products take them, made on first use after a change.
+    #[serde(skip)]
+    operands: Operands,
+}
+
+/// Each layer's weights prepared for the products (bf16-packed at [`Precision::Bf16`]), so a
+/// weight matrix is packed once per weight change, however many passes use it in between
+/// (SAC runs 2 forward and 2 backward passes through Q between two of its updates).
+#[derive(Debug, Default)]
+struct Operands {
+    /// `Wᵀ` of each layer, the forward product's right operand.
+    forward: RwLock<Operand>,
+    /// `W` of each layer, the right operand of backprop's `dz · W`.
+    backward: RwLock<Operand>,
+}
+
+/// One operand of every layer. A lock, not a `OnceLock`, so that a change keeps the buffers
+/// and steady-state training allocates nothing.
+#[derive(Debug, Default)]
+struct Operand {
+    /// Whether `layers` were prepared from the current weights and precision.
+    fresh: bool,
+    /// One per layer.
+    layers: Vec<Prepared>,
+}
+
+/// A copy prepares its own operands on first use.
+impl Clone for Operands {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl Operands {
+    /// Marks both operands stale (the weights or the precision changed).
+    fn stale(&mut self) {
+        for slot in [&mut self.forward, &mut self.backward] {
+            slot.get_mut().unwrap_or_else(PoisonError::into_inner).fresh = false;
+        }
+    }
+}
+
+/// Equal parameters and precision; the prepared operands follow from those.
+impl PartialEq for Mlp {
+    fn eq(&self, other: &Self) -> bool {
+        self.layers == other.layers && self.precision == other.precision
+    }
 }
 
 impl Mlp {
@@ -340,7 +388,7 @@ impl Mlp {
 
     /// A net of the given layers (hidden ones, then the output layer), at fp32.
     pub fn from_layers(layers: Vec<Linear>) -> Self {
-        Self { layers, precision: Precision::F32 }
+        Self { layers, precision: Precision::F32, operands: Operands::default() }
     }
 
     /// The same net with its products at `precision` ([`Mlp::set_precision`]).
@@ -353,6 +401,7 @@ impl Mlp {
     /// parameters are untouched: they stay fp32 at every precision.
     pub fn set_precision(&mut self, precision: Precision) {
         self.precision = precision.resolve();
+        self.operands.stale();
     }
 
     /// The precision of this net's products (resolved: `F32` or `Bf16`).
@@ -360,12 +409,47 @@ impl Mlp {
         self.precision
     }
 
-    /// Prepares every layer's forward operand in `prepared` (one per layer).
-    fn prepare(&self, prepared: &mut Vec<Prepared>) {
-        prepared.resize_with(self.layers.len(), Prepared::default);
-        for (layer, rhs) in self.layers.iter().zip(prepared) {
-            layer.prepare(self.precision, rhs);
+    /// Hidden layers, then the output layer.
+    pub fn layers(&self) -> &[Linear] {
+        &self.layers
+    }
+
+    /// The layers, to change their parameters in place.
+    pub fn layers_mut(&mut self) -> &mut [Linear] {
+        self.operands.stale();
+        &mut self.layers
+    }
+
+    /// Every layer's forward operand `Wᵀ`, prepared on first use since the last change.
+    fn forward_operands(&self) -> RwLockReadGuard<'_, Operand> {
+        self.operand(&self.operands.forward, Linear::forward_rhs)
+    }
+
+    /// Every layer's backprop operand `W`, prepared on first use since the last change.
+    fn backward_operands(&self) -> RwLockReadGuard<'_, Operand> {
+        self.operand(&self.operands.backward, Linear::backward_rhs)
+    }
+
+    /// The operand `rhs` of every layer in `slot`, prepared first if it is stale. Passes through
+    /// one net on several threads share it; only a stale one waits for the one that prepares.
+    fn operand<'a>(&'a self, slot: &'a RwLock<Operand>, rhs: fn(&Linear) -> View<'_>) -> RwLockReadGuard<'a, Operand> {
+        let read = || slot.read().unwrap_or_else(PoisonError::into_inner);
+        let current = read();
+        if current.fresh {
+            return current;
         }
+        drop(current);
+        let mut write = slot.write().unwrap_or_else(PoisonError::into_inner);
+        if !write.fresh {
+            write.layers.resize_with(self.layers.len(), Prepared::default);
+            for (layer, prepared) in self.layers.iter().zip(&mut write.layers) {
+                prepared.prepare(self.precision, rhs(layer));
+            }
+            write.fresh = true;
+        }
+        drop(write);
+        // Only `&mut self` makes it stale again, and that cannot happen while `self` is lent.
+        read()
     }
 
     /// Input width.
@@ -399,8 +483,9 @@ impl Mlp {
     pub fn forward<'t>(&self, x: &Matrix, dropout: Option<&DropoutMasks>, tape: &'t mut Tape) -> &'t Matrix {
         self.check_input(x, dropout);
         let n_hidden = self.layers.len() - 1;
-        let Tape { record: tape, prepared, .. } = tape;
-        self.prepare(prepared);
+        let Tape { record: tape, .. } = tape;
+        let forward = self.forward_operands();
+        let prepared = &forward.layers;
         tape.input.resize(x.rows, x.cols);
         tape.input.data.copy_from_slice(&x.data);
         tape.hidden.resize_with(n_hidden, Matrix::default);
@@ -480,6 +565,7 @@ impl Mlp {
     ) {
         let n_layers = self.layers.len();
         let rows = tape.input.rows;
+        let operands = &self.backward_operands().layers;
         assert_eq!(tape.hidden.len() + 1, n_layers, "backward: tape was recorded by another net");
         assert_eq!(tape.input.cols, self.input_dim(), "backward: tape was recorded by another net");
         assert_eq!(grad_out.shape(), tape.output.shape(), "backward: grad_out must match the output's shape");
@@ -498,7 +584,7 @@ impl Mlp {
             }
             if l > 0 {
                 dh.resize(rows, weight.cols);
-                matmul_at(self.precision, dz_view, View::of(weight), 0.0, &mut dh.data);
+                operands[l].matmul(dz_view, View::of(weight), 0.0, &mut dh.data);
                 let bias_grad = params.as_deref_mut().map(|p| p[l - 1].bias.as_mut_slice());
                 // A relaxed layer (mask and dlog = (d mask / d logit) / mask) also yields its
                 // logit's gradient; every other layer scaled its kept units by one value.
@@ -515,7 +601,7 @@ impl Mlp {
                 mem::swap(dz, dh);
             } else if let Some(gi) = grad_input.as_deref_mut() {
                 gi.resize(rows, weight.cols);
-                matmul_at(self.precision, dz_view, View::of(weight), 0.0, &mut gi.data);
+                operands[l].matmul(dz_view, View::of(weight), 0.0, &mut gi.data);
             }
         }
     }
@@ -530,9 +616,7 @@ impl Mlp {
     pub fn predict(&self, x: &Matrix, dropout: Option<&DropoutMasks>, out: &mut Matrix, scratch: &mut Tape) {
         self.check_input(x, dropout);
         out.resize(x.rows, self.output_dim());
-        self.prepare(&mut scratch.prepared);
-        let Tape { blocks, prepared, .. } = scratch;
-        self.predict_rows(x, 0..x.rows, dropout, prepared, &mut out.data, blocks);
+        self.predict_rows(x, 0..x.rows, dropout, &self.forward_operands().layers, &mut out.data, &mut scratch.blocks);
     }
 
     /// [`Mlp::predict`] with the rows split into contiguous parts run on rayon's threads (at
@@ -545,8 +629,9 @@ impl Mlp {
         self.check_input(x, dropout);
         out.resize(x.rows, self.output_dim());
         let parts = rayon::current_num_threads().min(x.rows / PAR_MIN_ROWS).max(1);
-        self.prepare(&mut scratch.prepared);
-        let Tape { blocks, workers, prepared, .. } = scratch;
+        let forward = self.forward_operands();
+        let prepared = &forward.layers;
+        let Tape { blocks, workers, .. } = scratch;
         if parts == 1 {
             return self.predict_rows(x, 0..x.rows, dropout, prepared, &mut out.data, blocks);
         }
@@ -554,7 +639,6 @@ impl Mlp {
         // and the results are bit-identical.
         let part_rows = x.rows.div_ceil(parts).next_multiple_of(PREDICT_CHUNK);
         workers.resize_with(parts, Default::default);
-        let prepared = &*prepared;
         out.data.par_chunks_mut(part_rows * self.output_dim()).zip(workers.par_iter_mut()).enumerate().for_each(
             |(i, (out_part, blocks))| {
                 let rows = i * part_rows..((i + 1) * part_rows).min(x.rows);
@@ -598,6 +682,7 @@ impl Mlp {
 
     /// Exact copy of `src`'s parameters into `self`, reusing `self`'s allocations.
     pub fn copy_from(&mut self, src: &Mlp) {
+        self.operands.stale();
         self.layers.clone_from(&src.layers);
     }
 
@@ -607,7 +692,7 @@ impl Mlp {
     /// When the two nets have different shapes.
     pub fn soft_update_from(&mut self, src: &Mlp, tau: f32) {
         let keep = (1.0 - f64::from(tau)) as f32;
-        for (dst, src) in self.layers.iter_mut().zip(&src.layers) {
+        for (dst, src) in self.layers_mut().iter_mut().zip(&src.layers) {
             assert_eq!(dst.weight.shape(), src.weight.shape(), "soft_update_from: nets differ in shape");
             for (d, s) in dst.params_mut().into_iter().zip(src.params()) {
                 d.iter_mut().zip(s).for_each(|(d, s)| *d = *d * keep + s * tau);
@@ -624,7 +709,7 @@ impl Mlp {
     /// Loads parameters named as by [`Mlp::named_tensors`]; every shape is checked before any
     /// value is written, so on error the net is unchanged.
     pub fn load_named(&mut self, prefix: &str, tensors: &TensorMap) -> Result<(), NnError> {
-        load_linears(&mut self.layers, prefix, tensors)
+        load_linears(self.layers_mut(), prefix, tensors)
     }
 
     fn check_input(&self, x: &Matrix, dropout: Option<&DropoutMasks>) {

@@ -32,7 +32,7 @@ fn set_grads(grads: &mut Grads, step: usize) {
 }
 
 fn values(net: &Mlp) -> Vec<f32> {
-    net.layers.iter().flat_map(|l| l.weight.data.iter().chain(&l.bias).copied()).collect()
+    net.layers().iter().flat_map(|l| l.weight.data.iter().chain(&l.bias).copied()).collect()
 }
 
 #[test]

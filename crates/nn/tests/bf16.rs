@@ -16,7 +16,10 @@
 
 mod common;
 
-use coadapt_nn::{DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape, bf16_kernel};
+use coadapt_nn::{
+    Adam, DropoutMasks, DropoutSpec, Grads, Matrix, Mlp, MlpSpec, Precision, Tape, bf16_kernel, from_safetensors_bytes,
+    to_safetensors_bytes,
+};
 use common::*;
 
 /// Error bounds of a bf16 result, relative to the fp32 result's rms.
@@ -92,7 +95,7 @@ fn policy_with_per_sample_dropout_stays_within_bf16_tolerance_of_fp32() {
 fn precision_is_an_engine_setting_kept_by_copies_and_out_of_the_parameters() {
     let net = small_net(29, &[64, 64], 1, 6);
     let bf16 = net.clone().with_precision(Precision::Bf16);
-    assert_eq!(bf16.layers, net.layers);
+    assert_eq!(bf16.layers(), net.layers());
     assert_eq!(net.precision(), Precision::F32);
     let expected = if bf16_kernel() == Some(coadapt_nn::Bf16Kernel::Amx) { Precision::Bf16 } else { Precision::F32 };
     assert_eq!(net.clone().with_precision(Precision::Auto).precision(), expected);
@@ -124,5 +127,40 @@ fn bf16_inference_matches_forward_and_is_bit_identical_on_any_thread_count() {
             pool.install(|| net.predict_par(&x, Some(&masks), &mut par, &mut Tape::new()));
             assert!(par == out, "predict_par, {rows} rows, {threads} threads");
         }
+    }
+}
+
+/// A net keeps its weights packed between weight changes, so every way of changing them must
+/// drop the packing: after each change, one forward and backward give the bits of a net built
+/// from the same parameters that never packed anything. A change that kept stale packed
+/// weights would give the results of the old weights (far outside any rounding).
+#[test]
+fn every_weight_change_reaches_the_next_pass_at_bf16() {
+    let mut net = small_net(29, &[64, 64], 3, 10).with_precision(Precision::Bf16);
+    let other = small_net(29, &[64, 64], 3, 11);
+    let mut r = rng(12);
+    let (x, g) = (random_matrix(32, 29, 1.0, &mut r), random_matrix(32, 3, 1.0, &mut r));
+    let unpacked = |net: &Mlp| Mlp::from_layers(net.layers().to_vec()).with_precision(net.precision());
+    let check = |net: &mut Mlp, change: &str, f: &dyn Fn(&mut Mlp)| {
+        let before = pass(net, &x, &g, None);
+        f(net);
+        let after = pass(net, &x, &g, None);
+        assert!(after == pass(&unpacked(net), &x, &g, None), "{change}: the next pass used stale operands");
+        assert!(after != before, "{change}: the check would be vacuous, nothing changed");
+    };
+    check(&mut net, "layers_mut", &|n| n.layers_mut()[1].weight.data[5] += 0.5);
+    check(&mut net, "copy_from", &|n| n.copy_from(&other));
+    check(&mut net, "soft_update_from", &|n| n.soft_update_from(&small_net(29, &[64, 64], 3, 13), 0.5));
+    let bytes = to_safetensors_bytes(&small_net(29, &[64, 64], 3, 14).named_tensors("q")).unwrap();
+    check(&mut net, "load_named", &|n| n.load_named("q", &from_safetensors_bytes(&bytes).unwrap()).unwrap());
+    check(&mut net, "Adam::step", &|n| {
+        let mut grads = Grads::zeros_like(n);
+        let mut tape = Tape::new();
+        n.forward(&x, None, &mut tape);
+        n.backward(&tape, &g, &mut grads, None);
+        Adam::new(n, 1e-2).step(n, &grads);
+    });
+    if bf16_kernel().is_some() {
+        check(&mut net, "set_precision", &|n| n.set_precision(Precision::F32));
     }
 }

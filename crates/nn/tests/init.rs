@@ -23,14 +23,14 @@ fn assert_uniform(what: &str, values: &[f32], bound: f32) {
 #[test]
 fn q_net_initialises_as_rlkit() {
     let net = Mlp::new(&MlpSpec::rlkit(29, vec![200; 3], 1), &mut rng(1));
-    assert_eq!(net.layers.len(), 4);
+    assert_eq!(net.layers().len(), 4);
     assert_eq!((net.input_dim(), net.output_dim(), net.hidden_dims()), (29, 1, vec![200; 3]));
     for l in 0..3 {
         // rlkit's fanin_init takes fan = weight.size(0) = the layer's output width.
-        assert_uniform(&format!("fc{l}.weight"), &net.layers[l].weight.data, 1.0 / 200f32.sqrt());
-        assert!(net.layers[l].bias.iter().all(|&b| b == 0.1), "fc{l}.bias must be 0.1");
+        assert_uniform(&format!("fc{l}.weight"), &net.layers()[l].weight.data, 1.0 / 200f32.sqrt());
+        assert!(net.layers()[l].bias.iter().all(|&b| b == 0.1), "fc{l}.bias must be 0.1");
     }
-    let last = &net.layers[3];
+    let last = &net.layers()[3];
     assert_eq!(last.weight.shape(), [1, 200]);
     assert_uniform("last_fc.weight", &last.weight.data, 3e-3);
     assert!(last.bias[0].abs() <= 3e-3 && last.bias[0] != 0.0, "last_fc.bias uniform in ±3e-3");
@@ -40,7 +40,7 @@ fn q_net_initialises_as_rlkit() {
 fn policy_net_last_layer_uses_its_own_bound() {
     let spec = MlpSpec { last_init: 1e-3, ..MlpSpec::rlkit(23, vec![200; 3], 12) };
     let net = Mlp::new(&spec, &mut rng(2));
-    let last = &net.layers[3];
+    let last = &net.layers()[3];
     let all: Vec<f32> = last.weight.data.iter().chain(&last.bias).copied().collect();
     assert_uniform("policy last layer", &all, 1e-3);
 }

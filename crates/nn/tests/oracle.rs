@@ -44,7 +44,7 @@ fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, se
 
     let xv = Var::from_tensor(&tensor(&x)).unwrap();
     let params: Vec<(Var, Var)> = net
-        .layers
+        .layers()
         .iter()
         .map(|l| {
             let w = Var::from_tensor(&tensor(&l.weight)).unwrap();

@@ -25,7 +25,7 @@ fn soft_update_follows_polyak_formula() {
     let before = target.clone();
     let tau = 0.005f32;
     target.soft_update_from(&src, tau);
-    for ((t, b), s) in target.layers.iter().zip(&before.layers).zip(&src.layers) {
+    for ((t, b), s) in target.layers().iter().zip(before.layers()).zip(src.layers()) {
         let vals = |l: &coadapt_nn::Linear| l.weight.data.iter().chain(&l.bias).copied().collect::<Vec<f32>>();
         for ((t, b), s) in vals(t).into_iter().zip(vals(b)).zip(vals(s)) {
             let (from_src, kept) = (f64::from(tau) * f64::from(s), (1.0 - f64::from(tau)) * f64::from(b));
@@ -76,7 +76,7 @@ fn safetensors_file_round_trip_is_bit_exact() {
     let (mut q2, mut pi2) = (q_net(6), Mlp::new(&MlpSpec::rlkit(23, vec![200; 3], 12), &mut rng(7)));
     q2.load_named("qf1", &map).unwrap();
     pi2.load_named("policy", &map).unwrap();
-    let bits = |n: &Mlp| n.layers.iter().flat_map(|l| l.weight.data.iter().chain(&l.bias).map(|v| v.to_bits())).collect::<Vec<u32>>();
+    let bits = |n: &Mlp| n.layers().iter().flat_map(|l| l.weight.data.iter().chain(&l.bias).map(|v| v.to_bits())).collect::<Vec<u32>>();
     assert_eq!(bits(&q2), bits(&q));
     assert_eq!(bits(&pi2), bits(&pi));
 }

@@ -237,7 +237,7 @@ fn the_ensembles_role_says_who_reads_it() {
     let (net, target) = replace.individual_critic().expect("a replacing ensemble seeds Q_ind");
     assert_eq!(net, replace.nets().nth(2).unwrap(), "from the member π_pop reads");
     assert_eq!(replace.policy_critic(), Some(net));
-    assert_eq!(tensor(replace.named_tensors(), "ensemble.2_target.fc0.weight"), target.layers[0].weight.data);
+    assert_eq!(tensor(replace.named_tensors(), "ensemble.2_target.fc0.weight"), target.layers()[0].weight.data);
     let beside =
         build(EnsembleParams { role: EnsembleRole::Beside, policy_critic: PolicyCritic::TwinQ, ..EnsembleParams::default() }, &mut rng);
     assert!(beside.individual_critic().is_none() && beside.policy_critic().is_none(), "nothing reads it but σ");

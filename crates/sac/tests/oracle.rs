@@ -50,7 +50,7 @@ struct Net {
 impl Net {
     fn from(prefix: &str, mlp: &Mlp) -> Res<Self> {
         let layers = mlp
-            .layers
+            .layers()
             .iter()
             .map(|l| {
                 let w = tensor(&l.weight.data, (l.weight.rows, l.weight.cols))?;
@@ -332,7 +332,7 @@ fn three_updates_match_candle_autograd() -> Res<()> {
 #[test]
 fn policy_sample_and_backward_match_candle() -> Res<()> {
     let mut sac = sac_under_test();
-    let last = sac.policy.net.layers.last_mut().unwrap();
+    let last = sac.policy.net.layers_mut().last_mut().unwrap();
     last.bias[ACT] = 2.5;
     last.bias[ACT + 1] = -20.5;
     let oracle = Oracle::new(&sac)?;

@@ -44,7 +44,7 @@ impl<'a> QPrime<'a> {
             return Err(PolicyQError::DropoutP(p));
         }
         if !dropout.fits(q) {
-            return Err(PolicyQError::DropoutLayers { hidden: q.layers.len() - 1 });
+            return Err(PolicyQError::DropoutLayers { hidden: q.layers().len() - 1 });
         }
         if passes == 0 {
             return Err(PolicyQError::NoPasses);

@@ -26,7 +26,7 @@ pub type Params64 = Vec<(Vec<Vec<f64>>, Vec<f64>)>;
 
 /// The net's parameters widened to f64.
 pub fn params64(net: &Mlp) -> Params64 {
-    net.layers
+    net.layers()
         .iter()
         .map(|l| {
             let w = (0..l.weight.rows).map(|r| l.weight.row(r).iter().map(|&v| f64::from(v)).collect()).collect();

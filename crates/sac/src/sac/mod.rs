@@ -168,7 +168,7 @@ impl Sac {
     /// When the two were built with other network shapes.
     pub fn copy_from(&mut self, pop: &Sac) {
         assert!(
-            self.q1.net.layers.len() == pop.q1.net.layers.len() && self.policy.net.layers.len() == pop.policy.net.layers.len(),
+            self.q1.net.layers().len() == pop.q1.net.layers().len() && self.policy.net.layers().len() == pop.policy.net.layers().len(),
             "Sac::copy_from: networks of other shapes"
         );
         for (mine, theirs) in [(&mut self.q1, &pop.q1), (&mut self.q2, &pop.q2)] {
