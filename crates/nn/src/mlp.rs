@@ -306,7 +306,7 @@ impl Grads {
 pub struct Mlp {
     /// Hidden layers, then the output layer (`hidden.len() + 1` in all); read with
     /// [`Mlp::layers`], changed only through [`Mlp::layers_mut`] and the other `&mut` methods,
-    /// which drop `operands`.
+    /// which mark `operands` stale.
     layers: Vec<Linear>,
     /// Arithmetic of the matrix products, resolved (never `Auto`); an engine setting, so
     /// neither serialised nor in checkpoints, and kept by [`Mlp::copy_from`].

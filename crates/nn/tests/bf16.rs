@@ -131,8 +131,8 @@ fn bf16_inference_matches_forward_and_is_bit_identical_on_any_thread_count() {
 }
 
 /// A net keeps its weights packed between weight changes, so every way of changing them must
-/// drop the packing: after each change, one forward and backward give the bits of a net built
-/// from the same parameters that never packed anything. A change that kept stale packed
+/// mark the packing stale: after each change, one forward and backward give the bits of a net
+/// built from the same parameters that never packed anything. A change that kept stale packed
 /// weights would give the results of the old weights (far outside any rounding).
 #[test]
 fn every_weight_change_reaches_the_next_pass_at_bf16() {
