@@ -40,11 +40,18 @@ RUST_STEPS = 10  # steps per call when stepping in Rust only
 Stepper = tuple[Callable[[int], object], int]
 
 
+WARM_UP = 0.05  # seconds each figure steps before it is timed, in every round
+
+
 def rate(stepper: Stepper, seconds: float) -> float:
-    """Env steps per second of ``stepper``, over at least ``seconds`` (after a warm-up)."""
+    """Env steps per second of ``stepper``, over at least ``seconds``, after ``WARM_UP``
+    seconds of stepping: the same time for every figure (a batch's worker threads, asleep
+    while the other figures ran, are awake again by then)."""
     step, per_call = stepper
-    for i in range(20):
+    warm_up, i = time.perf_counter() + WARM_UP, 0
+    while time.perf_counter() < warm_up:
         step(i)
+        i += 1
     calls, start = 0, time.perf_counter()
     while (elapsed := time.perf_counter() - start) < seconds:
         for _ in range(20):

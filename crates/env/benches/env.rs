@@ -36,7 +36,7 @@ fn single_env(c: &mut Criterion) {
 
 fn vec_env(c: &mut Criterion) {
     let mut group = c.benchmark_group("vec_env_step");
-    // 1 and 2 step in place; 16 and 64 split into runs of MIN_ENVS_PER_TASK across threads.
+    // 1 and 2 step in place; 16 and 64 are shared out between the threads (MIN_ENVS_PER_TASK).
     for n in [1usize, 2, 16, 64] {
         let presets = EnvKind::HalfCheetah.presets();
         let designs: Vec<Vec<f32>> = (0..n).map(|i| presets[i % presets.len()].clone()).collect();

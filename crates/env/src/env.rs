@@ -15,6 +15,9 @@ pub struct Transition {
 }
 
 impl Transition {
+    /// The transition of an env that was just reset: no reward, not done.
+    pub const IDLE: Transition = Transition { reward: 0.0, terminated: false, truncated: false };
+
     /// True when the episode is over and the env needs a `reset`.
     pub fn done(&self) -> bool {
         self.terminated || self.truncated

@@ -1,14 +1,46 @@
 //! N envs stepped together, in parallel across cores.
 
+use crate::team::Team;
 use crate::{Env, EnvError, EnvKind, Transition};
-use rayon::prelude::*;
 
-/// Fewest envs one parallel task steps (and half the fewest a step splits across threads):
-/// 2 envs on 2 threads, one task each, stepped at 0.45× the rate of one env stepped in place.
+/// Fewest envs per thread: a vector of fewer than twice as many is stepped in place.
 pub const MIN_ENVS_PER_TASK: usize = 8;
 
-/// One env's share of a vector step: (env, its transition), (its action, its observation).
-type Item<'a> = ((&'a mut Box<dyn Env>, &'a mut Transition), (&'a [f32], &'a mut [f32]));
+/// Parts a step is cut into per thread, claimed by whichever thread is free: balances bodies
+/// of different cost, and threads the machine holds back.
+const PARTS_PER_THREAD: usize = 4;
+
+/// What [`VecEnv::apply`] does to each env.
+#[derive(Clone, Copy)]
+enum Op<'a> {
+    /// Step env `i` with its row of the actions.
+    Step(&'a [f32]),
+    /// Reset env `i` with `seeds[i]`.
+    Reset(&'a [u64]),
+    /// Reset env `i` with `seeds[i]` if its last transition ended the episode, else step it.
+    StepAutoreset(&'a [f32], &'a [u64]),
+}
+
+impl<'a> Op<'a> {
+    /// What this op does to env `i` (of `action_dim` actions), whose last transition is `last`.
+    fn at(self, i: usize, action_dim: usize, last: &Transition) -> EnvOp<'a> {
+        match self {
+            Op::Reset(seeds) => EnvOp::Reset(seeds[i]),
+            Op::StepAutoreset(_, seeds) if last.done() => EnvOp::Reset(seeds[i]),
+            Op::Step(actions) | Op::StepAutoreset(actions, _) => EnvOp::Step(&actions[i * action_dim..(i + 1) * action_dim]),
+        }
+    }
+}
+
+/// What one env of a vector op does.
+enum EnvOp<'a> {
+    Reset(u64),
+    Step(&'a [f32]),
+}
+
+/// One thread's share of a vector step: the index of its first env, then its envs, their
+/// transitions and their observations.
+type Part<'a> = (usize, &'a mut [Box<dyn Env>], &'a mut [Transition], &'a mut [f32]);
 
 /// A vector of envs (same or different designs) with flat observation/action buffers:
 /// env `i` owns `obs[i * obs_dim..(i + 1) * obs_dim]` and likewise for actions.
@@ -17,6 +49,9 @@ pub struct VecEnv {
     obs_dim: usize,
     action_dim: usize,
     transitions: Vec<Transition>,
+    /// The threads a step is split between: one per [`MIN_ENVS_PER_TASK`] envs, at most one
+    /// per core.
+    team: Team,
 }
 
 impl VecEnv {
@@ -30,8 +65,9 @@ impl VecEnv {
                 return Err(EnvError::VecEnvMismatch { index, expected, got });
             }
         }
-        let idle = Transition { reward: 0.0, terminated: false, truncated: false };
-        Ok(Self { transitions: vec![idle; envs.len()], obs_dim: expected.0, action_dim: expected.1, envs })
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        let team = Team::new(cores.min(envs.len() / MIN_ENVS_PER_TASK).max(1));
+        Ok(Self { transitions: vec![Transition::IDLE; envs.len()], obs_dim: expected.0, action_dim: expected.1, envs, team })
     }
 
     /// One env of `kind` per design.
@@ -64,44 +100,62 @@ impl VecEnv {
         &mut self.envs
     }
 
-    /// Resets env `i` with `seeds[i]`, writing all observations into `obs`.
+    /// Resets env `i` with `seeds[i]`, writing all observations into `obs`; every transition
+    /// reads [`Transition::IDLE`].
     pub fn reset(&mut self, seeds: &[u64], obs: &mut [f32]) -> Result<(), EnvError> {
         self.check_len(seeds.len(), "seeds")?;
-        self.check_obs(obs)?;
-        let od = self.obs_dim;
-        self.envs
-            .par_iter_mut()
-            .zip(obs.par_chunks_mut(od))
-            .zip(seeds)
-            .with_min_len(MIN_ENVS_PER_TASK)
-            .for_each(|((env, o), &seed)| o.copy_from_slice(&env.reset(seed)));
-        Ok(())
+        self.apply(Op::Reset(seeds), obs)
     }
 
-    /// Steps every env with its action: in place for fewer than 2 × [`MIN_ENVS_PER_TASK`] envs,
-    /// else in parallel runs of at least that many.
-    /// Finished envs are not reset: reset them through [`VecEnv::envs_mut`].
+    /// Steps every env with its action. Finished envs are not reset: reset them through
+    /// [`VecEnv::envs_mut`], or step with [`VecEnv::step_autoreset`].
     pub fn step(&mut self, actions: &[f32], obs: &mut [f32]) -> Result<&[Transition], EnvError> {
-        if actions.len() != self.len() * self.action_dim {
-            return Err(EnvError::ActionLength { expected: self.len() * self.action_dim, got: actions.len() });
-        }
+        self.check_actions(actions)?;
+        self.apply(Op::Step(actions), obs)?;
+        Ok(&self.transitions)
+    }
+
+    /// Gymnasium's next-step autoreset: env `i` is reset with `seeds[i]` instead of stepped
+    /// when its last transition ended the episode (its action is ignored and its transition
+    /// reads [`Transition::IDLE`]); every other env is stepped. "Last" is what this vector
+    /// recorded: an env reset alone through [`VecEnv::envs_mut`] is reset again.
+    pub fn step_autoreset(&mut self, actions: &[f32], seeds: &[u64], obs: &mut [f32]) -> Result<&[Transition], EnvError> {
+        self.check_actions(actions)?;
+        self.check_len(seeds.len(), "seeds")?;
+        self.apply(Op::StepAutoreset(actions, seeds), obs)?;
+        Ok(&self.transitions)
+    }
+
+    /// Does `op` to every env, in contiguous parts shared out between the team's threads.
+    fn apply(&mut self, op: Op<'_>, obs: &mut [f32]) -> Result<(), EnvError> {
         self.check_obs(obs)?;
         let (od, ad) = (self.obs_dim, self.action_dim);
-        let step = |((env, t), (a, o)): Item<'_>| -> Result<(), EnvError> {
-            *t = env.step_into(a, o)?;
+        let per = self.envs.len().div_ceil(self.team.threads() * PARTS_PER_THREAD);
+        let mut parts: Vec<Part<'_>> = self
+            .envs
+            .chunks_mut(per)
+            .zip(self.transitions.chunks_mut(per))
+            .zip(obs.chunks_mut(per * od))
+            .enumerate()
+            .map(|(k, ((envs, transitions), obs))| (k * per, envs, transitions, obs))
+            .collect();
+        self.team.run(&mut parts, |(first, envs, transitions, obs)| {
+            for (j, ((env, t), o)) in envs.iter_mut().zip(transitions.iter_mut()).zip(obs.chunks_mut(od)).enumerate() {
+                *t = match op.at(*first + j, ad, t) {
+                    EnvOp::Reset(seed) => {
+                        o.copy_from_slice(&env.reset(seed));
+                        Transition::IDLE
+                    }
+                    EnvOp::Step(action) => env.step_into(action, o)?,
+                };
+            }
             Ok(())
-        };
-        // Few envs are stepped in place: one MuJoCo step (~20 µs) is not worth a dispatch to
-        // the pool. More are split into contiguous runs of at least `MIN_ENVS_PER_TASK`, one
-        // task each, so a dispatch pays for many steps.
-        if self.envs.len() < 2 * MIN_ENVS_PER_TASK {
-            let items = self.envs.iter_mut().zip(self.transitions.iter_mut());
-            items.zip(actions.chunks(ad).zip(obs.chunks_mut(od))).try_for_each(step)?;
-        } else {
-            let items = self.envs.par_iter_mut().zip(self.transitions.par_iter_mut());
-            items.zip(actions.par_chunks(ad).zip(obs.par_chunks_mut(od))).with_min_len(MIN_ENVS_PER_TASK).try_for_each(step)?;
-        }
-        Ok(&self.transitions)
+        })
+    }
+
+    fn check_actions(&self, actions: &[f32]) -> Result<(), EnvError> {
+        let expected = self.len() * self.action_dim;
+        if actions.len() == expected { Ok(()) } else { Err(EnvError::ActionLength { expected, got: actions.len() }) }
     }
 
     fn check_len(&self, got: usize, what: &'static str) -> Result<(), EnvError> {

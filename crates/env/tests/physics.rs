@@ -266,3 +266,45 @@ fn vec_env_equals_independent_envs() {
         }
     }
 }
+
+/// A vector large enough to be split between threads ([`coadapt_env::MIN_ENVS_PER_TASK`] per
+/// thread) steps, resets and autoresets each env exactly as that env alone, bit for bit: the
+/// split must not mix up rows. The walker falls under random actions, so episodes end and
+/// are autoreset at different steps.
+#[test]
+fn a_split_vec_env_with_autoreset_equals_independent_envs() {
+    let kind = EnvKind::Walker2d;
+    let n = 4 * coadapt_env::MIN_ENVS_PER_TASK + 3;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let designs: Vec<Vec<f32>> = (0..n).map(|_| kind.design_space().sample(&mut rng)).collect();
+    let mut vec_env = VecEnv::with_designs(kind, &designs).unwrap();
+    let mut singles: Vec<Box<dyn Env>> = designs.iter().map(|xi| kind.build_with(xi).unwrap()).collect();
+    let (od, ad) = (vec_env.obs_dim(), vec_env.action_dim());
+    let mut obs = vec![0.0; n * od];
+    let seeds: Vec<u64> = (0..n as u64).map(|i| 100 + i).collect();
+    vec_env.reset(&seeds, &mut obs).unwrap();
+    let mut expected: Vec<Vec<f32>> = singles.iter_mut().zip(&seeds).map(|(env, &s)| env.reset(s)).collect();
+    let mut ended = vec![false; n];
+    let (mut policy, mut resets) = (random_policy(3), 0);
+    let mut actions = vec![0.0; n * ad];
+    for step in 0..300u64 {
+        policy(&[], &mut actions);
+        let seeds: Vec<u64> = (0..n as u64).map(|i| step * 1000 + i).collect();
+        let transitions = vec_env.step_autoreset(&actions, &seeds, &mut obs).unwrap().to_vec();
+        for (i, env) in singles.iter_mut().enumerate() {
+            let t = if ended[i] {
+                resets += 1;
+                expected[i] = env.reset(seeds[i]);
+                coadapt_env::Transition::IDLE
+            } else {
+                let s = env.step(&actions[i * ad..(i + 1) * ad]).unwrap();
+                expected[i] = s.obs;
+                coadapt_env::Transition { reward: s.reward, terminated: s.terminated, truncated: s.truncated }
+            };
+            ended[i] = t.done();
+            assert_eq!(transitions[i], t, "env {i} at step {step}");
+            assert_eq!(obs[i * od..(i + 1) * od], expected[i], "env {i} at step {step}");
+        }
+    }
+    assert!(resets > n, "episodes ended and were autoreset ({resets} resets)");
+}

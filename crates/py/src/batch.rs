@@ -3,62 +3,19 @@
 
 use crate::env::{env_kind, lock};
 use crate::errors::{env_error, not_contiguous};
-use coadapt_env::{Env, EnvError, EnvKind, Transition, VecEnv};
+use coadapt_env::{EnvError, EnvKind, VecEnv};
 use numpy::{PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use std::sync::Mutex;
 
-/// Where env `i` of the batch stands between steps.
-#[derive(Clone, Copy)]
-struct Slot {
-    /// Its last step ended the episode: the next step resets it instead (Gymnasium's
-    /// next-step autoreset).
-    ended: bool,
-    /// Its last transition (an autoreset one reads reward 0, not done).
-    last: Transition,
-}
-
-impl Slot {
-    const FRESH: Slot = Slot { ended: false, last: Transition { reward: 0.0, terminated: false, truncated: false } };
-
-    /// Steps `env` with `action`, or resets it with `seed` when its episode ended last step.
-    fn advance(&mut self, env: &mut dyn Env, action: &[f32], obs: &mut [f32], seed: u64) -> Result<(), EnvError> {
-        self.last = if self.ended {
-            obs.copy_from_slice(&env.reset(seed));
-            Slot::FRESH.last
-        } else {
-            env.step_into(action, obs)?
-        };
-        self.ended = self.last.done();
-        Ok(())
-    }
-}
-
-/// The batch and its per-env state.
+/// The batch and whether it may step.
 struct Batch {
     envs: VecEnv,
-    slots: Vec<Slot>,
     /// A design changed (or nothing was reset yet): `reset` must come before `step`.
     needs_reset: bool,
-}
-
-impl Batch {
-    /// One step of every env (in parallel); returns how many episodes ended.
-    fn step(&mut self, actions: &[f32], seeds: &[u64], obs: &mut [f32]) -> Result<usize, EnvError> {
-        let (od, ad) = (self.envs.obs_dim(), self.envs.action_dim());
-        self.envs
-            .envs_mut()
-            .par_iter_mut()
-            .zip(self.slots.par_iter_mut())
-            .zip(actions.par_chunks(ad).zip(obs.par_chunks_mut(od)))
-            .zip(seeds.par_iter())
-            .try_for_each(|(((env, slot), (a, o)), &seed)| slot.advance(env.as_mut(), a, o, seed))?;
-        Ok(self.slots.iter().filter(|s| s.ended).count())
-    }
 }
 
 /// N bodies of one kind with N (possibly different) designs, stepped in parallel with the
@@ -77,8 +34,7 @@ impl BatchEnv {
     fn new(env: &str, designs: PyReadonlyArray2<'_, f32>) -> PyResult<Self> {
         let kind = env_kind(env).map_err(env_error)?;
         let envs = VecEnv::with_designs(kind, &rows(&designs)?).map_err(env_error)?;
-        let slots = vec![Slot::FRESH; envs.len()];
-        Ok(Self { kind, batch: Mutex::new(Batch { envs, slots, needs_reset: true }) })
+        Ok(Self { kind, batch: Mutex::new(Batch { envs, needs_reset: true }) })
     }
 
     /// The env's serialised name.
@@ -141,7 +97,6 @@ impl BatchEnv {
         py.detach(|| {
             let mut batch = lock(&self.batch);
             batch.envs.reset(&seeds, obs)?;
-            batch.slots.fill(Slot::FRESH);
             batch.needs_reset = false;
             Ok(())
         })
@@ -187,13 +142,13 @@ impl BatchEnv {
             ] {
                 check_count(n, len, what)?;
             }
-            let ended = batch.step(&actions, &seeds, obs).map_err(env_error)?;
-            for (i, slot) in batch.slots.iter().enumerate() {
-                rewards[i] = f64::from(slot.last.reward);
-                terminated[i] = slot.last.terminated;
-                truncated[i] = slot.last.truncated;
+            let transitions = batch.envs.step_autoreset(&actions, &seeds, obs).map_err(env_error)?;
+            for (i, t) in transitions.iter().enumerate() {
+                rewards[i] = f64::from(t.reward);
+                terminated[i] = t.terminated;
+                truncated[i] = t.truncated;
             }
-            Ok(ended)
+            Ok(transitions.iter().filter(|t| t.done()).count())
         })
     }
 
@@ -211,7 +166,7 @@ impl BatchEnv {
             let seeds: Vec<u64> = (0..n as u64).collect();
             for _ in 0..steps {
                 actions.iter_mut().for_each(|a| *a = rng.random_range(-1.0..=1.0));
-                batch.step(&actions, &seeds, &mut obs)?;
+                batch.envs.step_autoreset(&actions, &seeds, &mut obs)?;
             }
             Ok(())
         })
