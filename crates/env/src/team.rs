@@ -76,12 +76,13 @@ impl Team {
     /// Runs `f` on every one of `parts`. Thread t (the caller is 0) runs the t-th contiguous
     /// share of them, so the same bodies stay in the same core's cache from step to step,
     /// then claims what is left of the others': a thread the machine holds back delays the
-    /// job by one part, not by its share. Returns the error of the first part (in order) that failed; a panic
-    /// in any part is re-raised here, after every part has ended.
+    /// job by one part, not by its share. Returns the error of the first part (in order)
+    /// that failed; a panic in any part is re-raised here, after every part has ended.
+    /// `&mut`: the team runs one job at a time.
     ///
     /// # Panics
     /// When a part panicked.
-    pub fn run<P: Send, E: Send>(&self, parts: &mut [P], f: impl Fn(&mut P) -> Result<(), E> + Sync) -> Result<(), E> {
+    pub fn run<P: Send, E: Send>(&mut self, parts: &mut [P], f: impl Fn(&mut P) -> Result<(), E> + Sync) -> Result<(), E> {
         let first_error: Mutex<Option<(usize, E)>> = Mutex::new(None);
         let (base, len, threads) = (PartsPtr(parts.as_mut_ptr()), parts.len(), self.threads());
         // Thread t's own parts are the t-th contiguous share; `next[t]` is the next unclaimed
@@ -274,7 +275,7 @@ mod tests {
     /// than threads, fewer, and none.
     #[test]
     fn every_part_runs_once_per_job() {
-        let team = Team::new(3);
+        let mut team = Team::new(3);
         for n in [0, 1, 2, 3, 17] {
             let mut parts = vec![0usize; n];
             for _ in 0..300 {
@@ -301,7 +302,7 @@ mod tests {
     /// The threads run parts at the same time.
     #[test]
     fn the_threads_run_parts_at_once() {
-        let team = Team::new(3);
+        let mut team = Team::new(3);
         let begun = AtomicUsize::new(0);
         team.run(&mut [(); 3], |_| wait_for_all(&begun, 3)).unwrap();
     }
@@ -309,7 +310,7 @@ mod tests {
     /// The error of the lowest failing part is returned, whichever thread finishes first.
     #[test]
     fn first_error_in_part_order() {
-        let team = Team::new(3);
+        let mut team = Team::new(3);
         let mut parts: Vec<usize> = (0..9).collect();
         let got = team.run(&mut parts, |k| if *k < 4 { Ok(()) } else { Err(*k) });
         assert_eq!(got, Err(4));
@@ -318,7 +319,7 @@ mod tests {
     /// Workers that parked after [`SPIN`] wake for the next job.
     #[test]
     fn parked_workers_wake() {
-        let team = Team::new(2);
+        let mut team = Team::new(2);
         let begun = AtomicUsize::new(0);
         for round in 1..=3 {
             std::thread::sleep(SPIN * 5);
@@ -330,7 +331,7 @@ mod tests {
     /// A worker's panic reaches the caller after the job ended, and the team still works.
     #[test]
     fn a_part_panic_reaches_the_caller() {
-        let team = Team::new(2);
+        let mut team = Team::new(2);
         let mut parts: Vec<usize> = (0..8).collect();
         let caught = catch_unwind(AssertUnwindSafe(|| {
             team.run(&mut parts, |k| {
