@@ -36,7 +36,7 @@ fn single_env(c: &mut Criterion) {
 
 fn vec_env(c: &mut Criterion) {
     let mut group = c.benchmark_group("vec_env_step");
-    // 1 and 2 step in place; 16 and 64 are shared out between the threads (MIN_ENVS_PER_TASK).
+    // 1 steps in place; 2 and more are shared out between the threads, one per core.
     for n in [1usize, 2, 16, 64] {
         let presets = EnvKind::HalfCheetah.presets();
         let designs: Vec<Vec<f32>> = (0..n).map(|i| presets[i % presets.len()].clone()).collect();

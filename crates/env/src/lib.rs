@@ -40,7 +40,7 @@ pub use half_cheetah::{HalfCheetah, HalfCheetahGym};
 pub use kind::EnvKind;
 pub use planar::PlanarEnv;
 pub use rollout::{Rollout, random_policy, rollout};
-pub use vec_env::{MIN_ENVS_PER_TASK, VecEnv};
+pub use vec_env::VecEnv;
 pub use walker2d::Walker2d;
 
 /// Routes MuJoCo's own messages (such as "Nan, Inf or huge value in QACC") to the [`log`]

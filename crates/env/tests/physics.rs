@@ -267,14 +267,14 @@ fn vec_env_equals_independent_envs() {
     }
 }
 
-/// A vector large enough to be split between threads ([`coadapt_env::MIN_ENVS_PER_TASK`] per
-/// thread) steps, resets and autoresets each env exactly as that env alone, bit for bit: the
-/// split must not mix up rows. The walker falls under random actions, so episodes end and
+/// A vector split between threads (and its threads' shares into parts) steps, resets and
+/// autoresets each env exactly as that env alone, bit for bit: the split must not mix up
+/// rows. The walker falls under random actions, so episodes end and
 /// are autoreset at different steps.
 #[test]
 fn a_split_vec_env_with_autoreset_equals_independent_envs() {
     let kind = EnvKind::Walker2d;
-    let n = 4 * coadapt_env::MIN_ENVS_PER_TASK + 3;
+    let n = 35;
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let designs: Vec<Vec<f32>> = (0..n).map(|_| kind.design_space().sample(&mut rng)).collect();
     let mut vec_env = VecEnv::with_designs(kind, &designs).unwrap();
