@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import select
+import signal
+import warnings
+
 import gymnasium
 import numpy as np
 import pytest
@@ -92,3 +97,55 @@ def test_without_copies_a_step_creates_no_arrays():
     second = envs.step(np.ones((3, 6), np.float32))
     for x, y in zip(first[:4], second[:4]):
         assert x is y
+
+
+def _read_until_closed(fd: int, timeout: float) -> bytes:
+    """Everything written to pipe ``fd`` until its writer closes it; fails after ``timeout``
+    seconds without data (a hung writer)."""
+    data = b""
+    while True:
+        ready, _, _ = select.select([fd], [], [], timeout)
+        assert ready, f"nothing from the child in {timeout} s"
+        chunk = os.read(fd, 1 << 16)
+        if not chunk:
+            return data
+        data += chunk
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_a_forked_batch_steps_in_both_processes():
+    """A batch forked after stepping (multiprocessing's default on Linux) keeps stepping in
+    the child, which has none of the parent's threads, exactly as in the parent."""
+    envs = coadapt.DesignBatchEnv("half-cheetah", DESIGNS["half-cheetah"] * 8)
+    envs.reset(seed=3)
+    actions = np.random.default_rng(0).uniform(-1, 1, (60, envs.num_envs, 6)).astype(np.float32)
+    for a in actions[:10]:
+        envs.step(a)
+    read, write = os.pipe()
+    with warnings.catch_warnings():
+        # Python 3.12+ warns when a process with threads forks.
+        warnings.simplefilter("ignore", DeprecationWarning)
+        pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            os.close(read)
+            for a in actions[10:]:
+                obs = envs.step(a)[0]
+            os.write(write, obs.tobytes())
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(write)
+    for a in actions[10:]:
+        obs = envs.step(a)[0]
+    try:
+        child = _read_until_closed(read, timeout=60)
+    except AssertionError:
+        os.kill(pid, signal.SIGKILL)
+        raise
+    finally:
+        os.close(read)
+        _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0
+    np.testing.assert_array_equal(np.frombuffer(child, np.float32).reshape(obs.shape), obs)
