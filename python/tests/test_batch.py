@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import select
 import signal
+import sys
 import warnings
 
 import gymnasium
@@ -115,7 +117,8 @@ def _read_until_closed(fd: int, timeout: float) -> bytes:
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 def test_a_forked_batch_steps_in_both_processes():
     """A batch forked after stepping (multiprocessing's default on Linux) keeps stepping in
-    the child, which has none of the parent's threads, exactly as in the parent."""
+    the child, which has none of the parent's threads, exactly as in the parent, and the
+    child can drop it (joining the parent's threads there panicked)."""
     envs = coadapt.DesignBatchEnv("half-cheetah", DESIGNS["half-cheetah"] * 8)
     envs.reset(seed=3)
     actions = np.random.default_rng(0).uniform(-1, 1, (60, envs.num_envs, 6)).astype(np.float32)
@@ -132,6 +135,13 @@ def test_a_forked_batch_steps_in_both_processes():
             os.close(read)
             for a in actions[10:]:
                 obs = envs.step(a)[0]
+            # Dropping the batch must not touch the threads the child lacks (a panic there is
+            # "unraisable": Python reports it to this hook and goes on).
+            unraisable: list = []
+            sys.unraisablehook = unraisable.append
+            del envs
+            gc.collect()
+            assert not unraisable, unraisable
             os.write(write, obs.tobytes())
             code = 0
         finally:

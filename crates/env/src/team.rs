@@ -31,6 +31,9 @@ type Job<'a> = &'a (dyn Fn(usize) + Sync);
 pub struct Team {
     shared: Arc<Shared>,
     workers: Vec<JoinHandle<()>>,
+    /// The process the workers run in. A child forked from it (multiprocessing's default on
+    /// Linux) has none of them: there the caller runs every part and nothing is joined.
+    process: u32,
 }
 
 #[derive(Default)]
@@ -65,7 +68,12 @@ impl Team {
                     .expect("spawning a vector-env thread")
             })
             .collect();
-        Self { shared, workers }
+        Self { shared, workers, process: std::process::id() }
+    }
+
+    /// The workers run in this process (it is not a forked child).
+    fn workers_here(&self) -> bool {
+        !self.workers.is_empty() && std::process::id() == self.process
     }
 
     /// Threads that share a job, the caller's included.
@@ -109,7 +117,7 @@ impl Team {
             }
         };
         let job: Job<'_> = &job;
-        if self.workers.is_empty() {
+        if !self.workers_here() {
             job(0);
         } else {
             let _closed = self.publish(&job);
@@ -147,6 +155,11 @@ impl Team {
 
 impl Drop for Team {
     fn drop(&mut self) {
+        if !self.workers_here() {
+            // A forked child's handles name threads it does not have: joining them panics.
+            std::mem::forget(std::mem::take(&mut self.workers));
+            return;
+        }
         self.shared.stop.store(true, SeqCst);
         {
             let _lock = self.shared.lock.lock().unwrap_or_else(PoisonError::into_inner);
