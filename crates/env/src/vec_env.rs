@@ -35,8 +35,8 @@ enum EnvOp<'a> {
     Step(&'a [f32]),
 }
 
-/// One thread's share of a vector step: the index of its first env, then its envs, their
-/// transitions and their observations.
+/// One part of a vector op (a thread runs several): the index of its first env, then its
+/// envs, their transitions and their observations.
 type Part<'a> = (usize, &'a mut [Box<dyn Env>], &'a mut [Transition], &'a mut [f32]);
 
 /// A vector of envs (same or different designs) with flat observation/action buffers:

@@ -577,6 +577,8 @@ impl Mlp {
             let dz_view = if l == n_layers - 1 { View::of(grad_out) } else { View::of(dz) };
             let a_prev = if l == 0 { &tape.input } else { &tape.hidden[l - 1] };
             let weight = &self.layers[l].weight;
+            // The view `operands[l]` was prepared from (the fp32 path multiplies it directly).
+            let rhs = self.layers[l].backward_rhs();
             if let Some(p) = params.as_deref_mut() {
                 assert_eq!(p[l].weight.shape(), weight.shape(), "backward: grads belong to another net");
                 let dw = &mut p[l].weight.data;
@@ -584,7 +586,7 @@ impl Mlp {
             }
             if l > 0 {
                 dh.resize(rows, weight.cols);
-                operands[l].matmul(dz_view, View::of(weight), 0.0, &mut dh.data);
+                operands[l].matmul(dz_view, rhs, 0.0, &mut dh.data);
                 let bias_grad = params.as_deref_mut().map(|p| p[l - 1].bias.as_mut_slice());
                 // A relaxed layer (mask and dlog = (d mask / d logit) / mask) also yields its
                 // logit's gradient; every other layer scaled its kept units by one value.
@@ -601,7 +603,7 @@ impl Mlp {
                 mem::swap(dz, dh);
             } else if let Some(gi) = grad_input.as_deref_mut() {
                 gi.resize(rows, weight.cols);
-                operands[l].matmul(dz_view, View::of(weight), 0.0, &mut gi.data);
+                operands[l].matmul(dz_view, rhs, 0.0, &mut gi.data);
             }
         }
     }
