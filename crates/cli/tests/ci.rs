@@ -1,0 +1,35 @@
+//! `.ci/run` runs the README's test command, and a failure in it fails CI.
+
+use std::path::Path;
+
+fn workspace_file(name: &str) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(name);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The README's test command: the line of its `sh` blocks that runs `cargo test`.
+fn readme_test_command() -> String {
+    let readme = workspace_file("README.md");
+    let mut in_sh = false;
+    for line in readme.lines() {
+        match line.trim() {
+            "```sh" => in_sh = true,
+            "```" => in_sh = false,
+            l if in_sh && l.contains("cargo test") => return l.to_string(),
+            _ => {}
+        }
+    }
+    panic!("README.md has no sh block that runs cargo test");
+}
+
+/// Bug: `.ci/run` ran the README's `scripts/setup.sh && cargo test … && pytest …` as a bare
+/// `&&` list. Under `set -e`, bash stops only when the last command of such a list fails, so a
+/// failing `cargo test` skipped pytest, and CI went on to clippy and Slurm and could pass. The
+/// command now runs in a subshell, whose failure stops the script.
+#[test]
+fn ci_runs_the_readme_test_command_in_a_subshell() {
+    let command = readme_test_command();
+    let ci = workspace_file(".ci/run");
+    let subshell = format!("({command})");
+    assert!(ci.lines().any(|l| l.trim() == subshell), ".ci/run has no line `{subshell}`");
+}
