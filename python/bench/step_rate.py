@@ -35,12 +35,10 @@ import coadapt
 
 ACTIONS = 1024  # pre-drawn actions, cycled, so that sampling costs nothing on either side
 RUST_STEPS = 10  # steps per call when stepping in Rust only
+WARM_UP = 0.05  # seconds each figure steps before it is timed, in every round
 
 #: A way to advance an env: ``step(i)`` makes ``per_call`` env steps.
 Stepper = tuple[Callable[[int], object], int]
-
-
-WARM_UP = 0.05  # seconds each figure steps before it is timed, in every round
 
 
 def rate(stepper: Stepper, seconds: float) -> float:

@@ -1,7 +1,7 @@
 //! Real physics: limits, stability at the design bounds, determinism, reward and observation
 //! checked against MuJoCo's own quantities, resting pose, falling walker.
 
-use coadapt_env::{Env, EnvKind, HalfCheetah, PlanarEnv, VecEnv, Walker2d, planar::Body, random_policy, rollout, walker2d};
+use coadapt_env::{Env, EnvKind, HalfCheetah, PlanarEnv, Transition, VecEnv, Walker2d, planar::Body, random_policy, rollout, walker2d};
 use mujoco_rs::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -295,11 +295,9 @@ fn a_split_vec_env_with_autoreset_equals_independent_envs() {
             let t = if ended[i] {
                 resets += 1;
                 expected[i] = env.reset(seeds[i]);
-                coadapt_env::Transition::IDLE
+                Transition::IDLE
             } else {
-                let s = env.step(&actions[i * ad..(i + 1) * ad]).unwrap();
-                expected[i] = s.obs;
-                coadapt_env::Transition { reward: s.reward, terminated: s.terminated, truncated: s.truncated }
+                env.step_into(&actions[i * ad..(i + 1) * ad], &mut expected[i]).unwrap()
             };
             ended[i] = t.done();
             assert_eq!(transitions[i], t, "env {i} at step {step}");
