@@ -6,7 +6,9 @@
 use coadapt_design::{Ensemble, PolicyQError, QPrime, Uncertainty};
 use coadapt_nn::{ConcreteSpec, DropoutMasks, DropoutRates, DropoutSpec, Matrix, Mlp, MlpSpec, Tape};
 use coadapt_params::Check;
-use coadapt_sac::{Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacParams};
+use coadapt_sac::{
+    Batch, EnsembleCritics, EnsembleParams, EnsembleRole, MemberData, Policy, PolicyCritic, QPrimeCritic, QPrimeParams, SacParams,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -57,15 +59,39 @@ fn trained_q_prime(params: QPrimeParams, xs: &[f32], updates: usize, seed: u64) 
     (policy, q)
 }
 
-fn ensemble(xs: &[f32], updates: usize, seed: u64) -> (Policy, EnsembleCritics) {
+fn ensemble(xs: &[f32], updates: usize, seed: u64) -> (Policy, EnsembleCritics, ChaCha8Rng) {
+    trained_ensemble(EnsembleParams { members: 3, ..Default::default() }, xs, updates, seed)
+}
+
+fn trained_ensemble(params: EnsembleParams, xs: &[f32], updates: usize, seed: u64) -> (Policy, EnsembleCritics, ChaCha8Rng) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let policy = zero_policy(&mut rng);
-    let params = EnsembleParams { members: 3, ..Default::default() }.check().unwrap();
+    let params = params.check().unwrap();
     let mut e = EnsembleCritics::new(&params, &sac_params(), 1, 1, &mut rng);
+    train_more(&mut e, &policy, xs, updates, &mut rng);
+    (policy, e, rng)
+}
+
+fn train_more(e: &mut EnsembleCritics, policy: &Policy, xs: &[f32], updates: usize, rng: &mut ChaCha8Rng) {
     for _ in 0..updates {
-        e.update(&batch(xs, &mut rng), &policy, &mut rng);
+        e.update(&batch(xs, rng), policy, rng);
     }
-    (policy, e)
+}
+
+/// The randomised-prior ensemble of the comparison (`configs/ensemble-prior.toml`): K = 5,
+/// β = 3, bootstrap p = 0.5, beside SAC's twin Q.
+fn prior_params() -> EnsembleParams {
+    EnsembleParams {
+        members: 5,
+        role: EnsembleRole::Beside,
+        policy_critic: PolicyCritic::TwinQ,
+        prior_scale: 3.0,
+        data: MemberData::Bootstrap { p: 0.5 },
+    }
+}
+
+fn ensemble_sigma(e: &EnsembleCritics, policy: &Policy, xs: &[f32]) -> Vec<f32> {
+    sigma_at(&mut Ensemble::new(&policy.net, e.members().collect(), 1).unwrap(), xs)
 }
 
 /// σ of the source at each x (one start state: the observation is replaced by x anyway).
@@ -126,19 +152,71 @@ fn p_zero_gives_sigma_exactly_zero() {
 
 #[test]
 fn ensemble_sigma_is_larger_in_the_gap_than_on_the_data() {
-    let (policy, e) = ensemble(&data(false), 3000, 4);
-    let mut source = Ensemble::new(&policy.net, e.nets().collect(), 1).unwrap();
+    let (policy, e, _) = ensemble(&data(false), 3000, 4);
+    let mut source = Ensemble::new(&policy.net, e.members().collect(), 1).unwrap();
     let (gap, on) = (mean(&sigma_at(&mut source, &GAP)), mean(&sigma_at(&mut source, &ON_DATA)));
     assert!(gap > 1.5 * on, "σ in the gap {gap} vs on the data {on}");
 }
 
 #[test]
 fn identical_ensemble_members_give_sigma_exactly_zero() {
-    let (policy, e) = ensemble(&data(false), 100, 5);
-    let first = e.nets().next().unwrap();
+    let (policy, e, _) = ensemble(&data(false), 100, 5);
+    let first = e.members().next().unwrap();
     let mut source = Ensemble::new(&policy.net, vec![first; 3], 1).unwrap();
     let sigma = sigma_at(&mut source, &[-1.5, -0.3, 0.0, 0.7, 1.9]);
     assert!(sigma.iter().all(|&s| s == 0.0), "{sigma:?}");
+}
+
+/// Osband et al.'s claim, the reason the randomised-prior ensemble exists: its σ is an
+/// uncertainty that data removes. The same members, trained on with the gap filled, lose most
+/// of their spread there, while it stays where it was on the data.
+#[test]
+fn prior_ensemble_sigma_falls_where_data_is_added() {
+    let (policy, mut e, mut rng) = trained_ensemble(prior_params(), &data(false), 2000, 6);
+    let before = mean(&ensemble_sigma(&e, &policy, &GAP));
+    let on_before = mean(&ensemble_sigma(&e, &policy, &ON_DATA));
+    train_more(&mut e, &policy, &data(true), 2000, &mut rng);
+    let after = mean(&ensemble_sigma(&e, &policy, &GAP));
+    assert!(after < 0.5 * before, "σ in the gap: {before} before data there, {after} after");
+    assert!(before > 2.0 * on_before, "σ in the gap {before} vs on the data {on_before}");
+}
+
+/// Away from the data the members keep their own priors, so σ grows with the distance to the
+/// nearest training input (data on [-2, -0.75] ∪ [0.75, 2]; points 0.5, 1.5 and 3 beyond 2).
+#[test]
+fn prior_ensemble_sigma_grows_with_distance_from_the_data() {
+    let (policy, e, _) = trained_ensemble(prior_params(), &data(false), 2000, 7);
+    let sigma = ensemble_sigma(&e, &policy, &[1.5, 2.5, 3.5, 5.0]);
+    assert!(sigma.windows(2).all(|w| w[0] < w[1]), "σ at distance 0, 0.5, 1.5, 3 from the data: {sigma:?}");
+    assert!(sigma[3] > 4.0 * sigma[0], "{sigma:?}");
+}
+
+/// A prior is drawn once and never trained: updates leave it bit for bit as drawn, and a
+/// member's value is its net plus β times its prior.
+#[test]
+fn priors_are_fixed_and_added_with_their_scale() {
+    let (policy, e0, _) = trained_ensemble(prior_params(), &data(false), 0, 8);
+    let (_, e, _) = trained_ensemble(prior_params(), &data(false), 50, 8);
+    for (m0, m) in e0.members().zip(e.members()) {
+        let ((p0, b0), (p, b)) = (m0.prior.unwrap(), m.prior.unwrap());
+        assert_eq!((p0, b0), (p, b));
+        assert_ne!(m0.net, m.net, "the nets train");
+    }
+    let x = Matrix::from_vec(2, 2, vec![0.3, 0.0, -1.0, 0.0]);
+    let (mut out, mut tape) = (Matrix::default(), Tape::new());
+    let member = e.members().next().unwrap();
+    let (prior, beta) = member.prior.unwrap();
+    member.net.predict(&x, None, &mut out, &mut tape);
+    let f = out.data.clone();
+    prior.predict(&x, None, &mut out, &mut tape);
+    let q: Vec<f32> = f.iter().zip(&out.data).map(|(f, p)| f + beta * p).collect();
+    let single = Ensemble::new(&policy.net, vec![member], 1).unwrap();
+    let mut single = single;
+    let (mut mu, mut sigma) = (Vec::new(), Vec::new());
+    single.estimate(&Matrix::from_vec(2, 1, vec![0.3, -1.0]), &Matrix::zeros(1, 1), &mut ChaCha8Rng::seed_from_u64(0), &mut mu, &mut sigma);
+    for (a, b) in mu.iter().zip(&q) {
+        assert!((a - b).abs() <= 1e-5 * b.abs().max(1.0), "μ {mu:?} vs f + βp {q:?}");
+    }
 }
 
 /// Eq. 3.4/3.5 on a net with a 3-D design: each pass draws ONE mask for every candidate and

@@ -25,7 +25,7 @@ pub mod sac;
 pub use buffer::{Batch, DesignId, Dims, IndividualBuffer, PopulationBuffer, ReplayBuffers, ReplayParams, StartStates, Transition};
 pub use critic::{Critic, TargetUpdate};
 pub use dropout::{CriticDropout, CriticMasks, Passes, PolicyReduce, UMode};
-pub use ensemble::{EnsembleCritics, EnsembleParams, EnsembleRole, PolicyCritic};
+pub use ensemble::{EnsembleCritics, EnsembleMember, EnsembleParams, EnsembleRole, MemberData, PolicyCritic};
 pub use error::SacError;
 pub use policy::{Policy, PolicySample};
 pub use qprime::{QPrimeCritic, QPrimeParams};

@@ -5,7 +5,10 @@ mod common;
 
 use coadapt_nn::{ConcreteSpec, DropoutRates, from_safetensors_bytes, to_safetensors_bytes};
 use coadapt_params::Check;
-use coadapt_sac::{Batch, EnsembleCritics, EnsembleParams, Policy, QPrimeCritic, QPrimeParams, SacParams, TargetUpdate};
+use coadapt_sac::{
+    Batch, EnsembleCritics, EnsembleParams, EnsembleRole, MemberData, Policy, PolicyCritic, QPrimeCritic, QPrimeParams, SacParams,
+    TargetUpdate,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -94,7 +97,7 @@ fn ensemble_training_reduces_its_loss_on_a_fixed_batch() {
     let losses: Vec<f32> = (0..400).map(|_| e.update(&batch, &pi, &mut rng)).collect();
     let (first, last) = (mean(&losses[..10]), mean(&losses[390..]));
     assert!(last < 0.2 * first, "loss {first} -> {last}");
-    assert_eq!(e.nets().len(), 3);
+    assert_eq!(e.members().len(), 3);
 }
 
 #[test]
@@ -197,9 +200,53 @@ fn invalid_settings_name_the_field() {
     let field = |p: EnsembleParams| p.check().expect_err("an invalid field").field;
     assert_eq!(field(EnsembleParams { members: 0, ..EnsembleParams::default() }), "members");
     assert_eq!(
-        field(EnsembleParams { members: 3, policy_critic: coadapt_sac::PolicyCritic::Member(3), ..EnsembleParams::default() }),
+        field(EnsembleParams { members: 3, policy_critic: PolicyCritic::Member(3), ..EnsembleParams::default() }),
         "policy_critic.member"
     );
+    let prior = |prior_scale, data| EnsembleParams {
+        role: EnsembleRole::Beside,
+        policy_critic: PolicyCritic::TwinQ,
+        prior_scale,
+        data,
+        ..EnsembleParams::default()
+    };
+    assert_eq!(field(prior(-1.0, MemberData::Shares)), "prior_scale");
+    assert_eq!(field(prior(f32::NAN, MemberData::Shares)), "prior_scale");
+    assert_eq!(field(prior(3.0, MemberData::Bootstrap { p: 0.0 })), "data.bootstrap.p");
+    assert_eq!(field(prior(3.0, MemberData::Bootstrap { p: 1.5 })), "data.bootstrap.p");
+    assert!(prior(3.0, MemberData::Bootstrap { p: 1.0 }).check().is_ok());
+    let replacing = EnsembleParams { prior_scale: 3.0, ..EnsembleParams::default() };
+    assert_eq!(field(replacing), "prior_scale", "a member with a prior must not stand in for Q_pop");
+}
+
+/// A randomised-prior ensemble's checkpoint holds its priors (drawn once, never trained), and
+/// a run resumed from it continues bit for bit, bootstrap masks included.
+#[test]
+fn prior_ensemble_checkpoints_round_trip_exactly() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (batch, pi) = (fixed_batch(&mut rng), policy(&mut rng));
+    let params = EnsembleParams {
+        members: 3,
+        role: EnsembleRole::Beside,
+        policy_critic: PolicyCritic::TwinQ,
+        prior_scale: 3.0,
+        data: MemberData::Bootstrap { p: 0.5 },
+    };
+    let params = params.check().unwrap();
+    let mut e = EnsembleCritics::new(&params, &sac(), OBS, ACT, &mut rng);
+    for _ in 0..5 {
+        e.update(&batch, &pi, &mut rng);
+    }
+    let tensors = e.named_tensors();
+    assert!(tensors.iter().any(|t| t.name == "ensemble.2_prior.fc0.weight"), "the priors are saved");
+    let map = from_safetensors_bytes(&to_safetensors_bytes(&tensors).unwrap()).unwrap();
+    let mut e2 = EnsembleCritics::new(&params, &sac(), OBS, ACT, &mut ChaCha8Rng::seed_from_u64(99));
+    e2.load_named(&map).unwrap();
+    let (mut r1, mut r2) = (ChaCha8Rng::seed_from_u64(4), ChaCha8Rng::seed_from_u64(4));
+    assert_eq!(e.update(&batch, &pi, &mut r1).to_bits(), e2.update(&batch, &pi, &mut r2).to_bits());
+    for (a, b) in e.members().zip(e2.members()) {
+        assert_eq!(a.prior, b.prior);
+    }
 }
 
 /// The tensor `name` of a critic's checkpoint.
@@ -230,12 +277,11 @@ fn ensemble_members_follow_sacs_hard_target_copies() {
 /// needs a member for π_pop; `"beside"` leaves Q_ind to Q_pop and may leave π_pop to SAC's twin.
 #[test]
 fn the_ensembles_role_says_who_reads_it() {
-    use coadapt_sac::{EnsembleRole, PolicyCritic};
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let build = |p: EnsembleParams, rng: &mut ChaCha8Rng| EnsembleCritics::new(&p.check().unwrap(), &sac(), OBS, ACT, rng);
     let replace = build(EnsembleParams { policy_critic: PolicyCritic::Member(2), ..EnsembleParams::default() }, &mut rng);
     let (net, target) = replace.individual_critic().expect("a replacing ensemble seeds Q_ind");
-    assert_eq!(net, replace.nets().nth(2).unwrap(), "from the member π_pop reads");
+    assert_eq!(net, replace.members().nth(2).unwrap().net, "from the member π_pop reads");
     assert_eq!(replace.policy_critic(), Some(net));
     assert_eq!(tensor(replace.named_tensors(), "ensemble.2_target.fc0.weight"), target.layers()[0].weight.data);
     let beside =

@@ -40,7 +40,7 @@ impl ExtraCritic for EnsembleCritics {
     }
 
     fn source<'a>(&'a self, policy: &'a Mlp, action_dim: usize, _passes: usize) -> Result<Box<dyn Uncertainty + 'a>, PolicyQError> {
-        Ok(Box::new(Ensemble::new(policy, self.nets().collect(), action_dim)?))
+        Ok(Box::new(Ensemble::new(policy, self.members().collect(), action_dim)?))
     }
 
     fn policy_critic(&self) -> Option<&Mlp> {
