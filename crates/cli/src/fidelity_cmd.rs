@@ -2,15 +2,12 @@
 //! of each does? (see [`coadapt::fidelity`]).
 
 use crate::run_cmd::{CliError, stop_signal, watch_signals};
-use coadapt::fidelity::{self, DesignFidelity, DesignStore, FidelityParams};
+use coadapt::fidelity::{self, DesignFidelity, DesignStore, FIT, FidelityParams, RANKED_BY};
 use coadapt::progress::{RunProgress, View};
 use coadapt::{Config, RunError, RunState, checkpoint, session};
 use coadapt_params::Check;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-
-/// The rank correlation at which a protocol is fit to compare design-selection methods.
-const FIT: f64 = 0.8;
 
 /// Arguments of `coadapt fidelity`.
 #[derive(clap::Args)]
@@ -67,12 +64,15 @@ pub fn run(args: &FidelityArgs) -> Result<ExitCode, CliError> {
     let rho = fidelity::write(&args.out, &protocol, &params, &measured)?;
     let show = |r: Option<f64>| r.map_or("– (too few distinct returns)".into(), |r| format!("{r:.3}"));
     println!("Spearman rank correlation, {short} vs {long} episodes per design, over {total} designs:");
-    println!("  best evaluation return during training: {}", show(rho.best));
-    println!("  robust return (mean of {} evaluations after training): {}", protocol.designs().robust_evals, show(rho.robust));
-    let fit = [rho.best, rho.robust].into_iter().flatten().any(|r| r >= FIT);
+    println!("  {RANKED_BY} during training (the comparison ranks by it): {}", show(rho.best));
     println!(
-        "{} (a protocol is fit to compare methods at ρ >= {FIT}); results in {}",
-        if fit { "fit" } else { "not fit" },
+        "  beside it, the robust return (mean of {} evaluations after training): {}",
+        protocol.designs().robust_evals,
+        show(rho.robust)
+    );
+    println!(
+        "{} on the {RANKED_BY} (fit at ρ >= {FIT} on it; the robust return's ρ does not decide); results in {}",
+        if rho.fit() { "fit" } else { "not fit" },
         args.out.join("fidelity.csv").display()
     );
     Ok(ExitCode::SUCCESS)

@@ -58,7 +58,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             let (mut rescored, mut iterations) = (Vec::new(), 0);
             for r in 0..searches {
                 let mut source = uncertainty_source(&cfg, &s.pop, &s.critics)?;
-                let choice = selection.select_design(0, source.as_mut(), &bounds, &pool, &mut ChaCha8Rng::seed_from_u64(r))?;
+                let choice = selection.select_design(0, source.as_mut(), &bounds, &pool, &[], &mut ChaCha8Rng::seed_from_u64(r))?;
                 iterations += choice.search.as_ref().map_or(0, |x| x.iterations);
                 let (mu, sigma) =
                     estimate_at(rescorer.as_mut(), &choice.xi, &choice.start_states, &mut ChaCha8Rng::seed_from_u64(1_000_000 + r));

@@ -218,6 +218,14 @@ fn train_design(
     Ok(Some(DesignFidelity { origin, xi: xi.to_vec(), returns, short, long }))
 }
 
+/// The rank correlation at which a protocol is fit to compare design-selection methods.
+pub const FIT: f64 = 0.8;
+
+/// The measure a comparison ranks methods by, and so the one a protocol's fitness is judged
+/// on: the best evaluation return during a design's training (the seed's measure and the
+/// comparison's headline). The robust return's ρ is reported beside it, never instead of it.
+pub const RANKED_BY: &str = "best evaluation return";
+
 /// The rank correlations of one measured set: short against long training, per measure.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Fidelity {
@@ -235,6 +243,13 @@ impl Fidelity {
         };
         let rho = |f: fn(&Returns) -> Option<f32>| spearman(&column(f, false), &column(f, true));
         Self { best: rho(|r| Some(r.best)), robust: rho(|r| r.robust) }
+    }
+
+    /// Whether the protocol is fit to compare methods: ρ ≥ [`FIT`] on the measure the
+    /// comparison ranks by ([`RANKED_BY`], the best return). A high robust ρ alone does not
+    /// make it fit: that is not the measure the comparison's verdict reads.
+    pub fn fit(&self) -> bool {
+        self.best.is_some_and(|rho| rho >= FIT)
     }
 }
 
@@ -270,6 +285,9 @@ pub fn write(out: &Path, cfg: &ValidConfig, params: &FidelityParams, designs: &[
     let summary = serde_json::json!({
         "spearman_best": fidelity.best,
         "spearman_robust": fidelity.robust,
+        "ranked_by": RANKED_BY,
+        "fit_at": FIT,
+        "fit": fidelity.fit(),
         "designs": designs.len(),
         "short_episodes": cfg.designs().episodes,
         "long_episodes": params.factor * cfg.designs().episodes,
@@ -341,5 +359,17 @@ mod tests {
         assert!((rho - 4.5 / (4.5f64 * 5.0).sqrt()).abs() < 1e-12, "{rho}");
         assert_eq!(spearman(&[1.0, 2.0], &[2.0, 1.0]), None);
         assert_eq!(spearman(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]), None);
+    }
+
+    /// Bug: `coadapt fidelity` called a protocol fit when either ρ was ≥ 0.8, so a protocol
+    /// whose robust return ranked well but whose best return (the measure the comparison ranks
+    /// by) did not was called fit. Now only the best return's ρ decides.
+    #[test]
+    fn fit_is_judged_on_the_best_return_alone() {
+        let fit = |best, robust| Fidelity { best, robust }.fit();
+        assert!(fit(Some(0.96), Some(0.70)));
+        assert!(fit(Some(FIT), None));
+        assert!(!fit(Some(0.79), Some(0.99)), "a robust ρ alone must not make a protocol fit");
+        assert!(!fit(None, Some(0.95)));
     }
 }

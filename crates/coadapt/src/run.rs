@@ -8,7 +8,7 @@ use crate::guard::{self, GuardAction, GuardState};
 use crate::losses::{CriticLosses, EpisodeLosses};
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
 use crate::state::{RunState, Streams, robust_eval_seeds};
-use coadapt_design::{DesignChoice, Objective, Phase, estimate_at, sample_rows};
+use coadapt_design::{DesignChoice, Observed, Phase, estimate_at, sample_rows};
 use coadapt_env::Env;
 use coadapt_nn::Matrix;
 use coadapt_sac::{Batch, Losses, PolicySample, ReplayBuffers, Sac, Transition};
@@ -171,13 +171,14 @@ pub(crate) fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<
     let space = cfg.env().design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
     let step = index - cfg.designs().presets;
-    let choice: DesignChoice = cfg.selection().select_design(step, source.as_mut(), &bounds, &pool, &mut s.streams.design)?;
+    let history: Vec<Observed> = s.history.iter().map(observed).collect();
+    let choice: DesignChoice = cfg.selection().select_design(step, source.as_mut(), &bounds, &pool, &history, &mut s.streams.design)?;
     Ok(DesignChoiceRecord {
         kind: match choice.phase {
             Phase::Explore => DesignKind::Explore,
             Phase::Exploit => DesignKind::Exploit,
         },
-        objective: objective_name(choice.objective),
+        objective: choice.objective.name(),
         mu: Some(choice.mu),
         sigma: Some(choice.sigma),
         xi: choice.xi,
@@ -212,14 +213,11 @@ pub(crate) fn assess_trained_design(cfg: &ValidConfig, s: &mut RunState) -> Resu
     Ok(())
 }
 
-/// The objective as `designs.csv` names it.
-fn objective_name(objective: Objective) -> String {
-    match objective {
-        Objective::Mean => "mean".into(),
-        Objective::Ucb { lambda } => format!("ucb({lambda})"),
-        Objective::Lcb { lambda } => format!("lcb({lambda})"),
-        Objective::Random => "random".into(),
-    }
+/// A trained design as the rules that read the history see it: ξ and its robust return (the
+/// policy a user takes away), or its best evaluation return where the run measures no robust
+/// return (`designs.robust_evals = 0`).
+fn observed(record: &DesignRecord) -> Observed {
+    Observed { xi: record.xi.clone(), value: record.robust_return.unwrap_or_else(|| record.best()) }
 }
 
 /// A chosen design with what the run directory logs about its choice.

@@ -39,6 +39,11 @@ fn every_shipped_method_config_runs_at_smoke_size() {
         "probcritic",
         "start-state-variance",
         "concrete",
+        "ensemble-prior",
+        "trust-region",
+        "trust-region-alternate",
+        "bo",
+        "bo-hybrid",
     ];
     for name in shipped {
         let tmp = tempfile::tempdir().unwrap();
@@ -56,7 +61,10 @@ fn every_shipped_method_config_runs_at_smoke_size() {
         let sigma = sigmas(&state);
         assert!(!sigma.is_empty(), "{name}");
         match name {
-            "baseline" | "qprime-p0" => assert!(sigma.iter().all(|&s| s == 0.0), "{name}: σ must be exactly 0: {sigma:?}"),
+            // The trust region and BO read the baseline's deterministic Q_pop (σ logged for it).
+            "baseline" | "qprime-p0" | "trust-region" | "trust-region-alternate" | "bo" | "bo-hybrid" => {
+                assert!(sigma.iter().all(|&s| s == 0.0), "{name}: σ must be exactly 0: {sigma:?}")
+            }
             // Q′'s dropout stays on after every pop→ind copy, and ensemble members disagree.
             _ => assert!(sigma.iter().all(|&s| s > 0.0), "{name}: σ {sigma:?}"),
         }

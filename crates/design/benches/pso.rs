@@ -125,7 +125,7 @@ fn search_once(selection: &Selection, policy: &Mlp, q: &Mlp, pool: &Matrix, seed
     let mut source = DeterministicQ::new(PolicyQ::new(policy, q, ACTION).expect("matching nets"));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let start = Instant::now();
-    let choice = selection.select_design(0, &mut source, &BOUNDS, pool, &mut rng).expect("valid search");
+    let choice = selection.select_design(0, &mut source, &BOUNDS, pool, &[], &mut rng).expect("valid search");
     let search = choice.search.expect("exploitation searches");
     (choice.mu, search.iterations, start.elapsed().as_secs_f64())
 }
@@ -180,7 +180,7 @@ fn q_prime_search_once(selection: &Selection, policy: &Mlp, q: &Mlp, pool: &Matr
     let mut source = QPrime::new(policy, q, ACTION, Q_PRIME_DROPOUT, 10).expect("matching nets");
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let start = Instant::now();
-    let choice = selection.select_design(0, &mut source, &BOUNDS, pool, &mut rng).expect("valid search");
+    let choice = selection.select_design(0, &mut source, &BOUNDS, pool, &[], &mut rng).expect("valid search");
     let iterations = choice.search.expect("exploitation searches").iterations;
     (choice.mu, choice.sigma, iterations, start.elapsed().as_secs_f64())
 }

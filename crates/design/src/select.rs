@@ -1,8 +1,10 @@
 //! Design selection: a schedule picks the phase, the phase picks an objective, and the PSO
-//! maximises that objective over a source's (μ, σ), or a uniform draw stands in for the search.
+//! maximises that objective's rule ([`crate::rules`]) over a source's (μ, σ) and the designs
+//! evaluated so far, or a uniform draw stands in for the search.
 
 use crate::objective::{Objective, Phase, Schedule};
 use crate::pso::{BoundsError, Pso, PsoParams, PsoResult, check_bounds, uniform};
+use crate::rules::{Acquisition, Inputs, Observed, Plan, rule};
 use crate::sources::Uncertainty;
 use coadapt_nn::Matrix;
 use coadapt_params::{Invalid, at_least, at_most, require};
@@ -100,10 +102,8 @@ pub const MAX_START_STATES: usize = 1 << 20;
 impl SelectionParams {
     /// Validates every field (linfa style): the only way to get a [`Selection`].
     pub fn check(self) -> Result<Selection, Invalid> {
-        for (field, objective) in [("explore.lambda", self.explore), ("exploit.lambda", self.exploit)] {
-            if let Some(lambda) = objective.lambda() {
-                require(lambda.is_finite() && lambda >= 0.0, field, lambda, "finite and >= 0")?;
-            }
+        for (field, objective) in [("explore", self.explore), ("exploit", self.exploit)] {
+            check_objective(field, objective)?;
         }
         if let Schedule::Ratio { explore } = self.schedule {
             at_least("schedule.ratio.explore", explore, 1)?;
@@ -114,6 +114,24 @@ impl SelectionParams {
         at_least("actions", self.actions, 1)?;
         Ok(Selection { pso: self.pso.clone().check()?, params: self })
     }
+}
+
+/// Checks the settings of the objective in field `field` (`explore` or `exploit`).
+fn check_objective(field: &str, objective: Objective) -> Result<(), Invalid> {
+    if let Some(lambda) = objective.lambda() {
+        let name = match objective {
+            Objective::TrustRegion { .. } => format!("{field}.trust-region.lambda"),
+            _ => format!("{field}.lambda"),
+        };
+        require(lambda.is_finite() && lambda >= 0.0, &name, lambda, "finite and >= 0")?;
+    }
+    if let Objective::TrustRegion { initial, min, max, .. } = objective {
+        let name = |side: &str| format!("{field}.trust-region.{side}");
+        require(min.is_finite() && min > 0.0 && min <= initial, name("min"), min, "in (0, initial]")?;
+        require(initial.is_finite() && initial <= max, name("initial"), initial, "finite, in [min, max]")?;
+        require(max.is_finite() && max <= 100.0, name("max"), max, "finite, in [initial, 100]")?;
+    }
+    Ok(())
 }
 
 /// Inputs a selection cannot work with.
@@ -136,6 +154,12 @@ pub enum SelectError {
     /// Every candidate scored NaN or −∞: the source has diverged.
     #[error("every candidate design scored NaN or -inf: the uncertainty source has diverged")]
     NoScore,
+    /// A rule that starts from the presets was handed a history without them.
+    #[error("the trust region starts from the presets, and the {history} designs evaluated so far hold none")]
+    NoPresets {
+        /// Designs in the history.
+        history: usize,
+    },
 }
 
 /// One design decision, everything the run directory logs about it.
@@ -191,6 +215,8 @@ impl Selection {
     /// - `bounds`: `(lower, upper)` per design dimension.
     /// - `start_state_pool`: every start state seen (full observations ending with ξ);
     ///   `start_states` of them are drawn with replacement, as rlkit's `random_batch`.
+    /// - `history`: every design evaluated so far with its return, the presets first (the
+    ///   trust region and Bayesian optimisation read it; the other rules take `&[]` too).
     /// - `rng`: the only randomness (the source gets a stream forked from it).
     pub fn select_design(
         &self,
@@ -198,6 +224,7 @@ impl Selection {
         source: &mut dyn Uncertainty,
         bounds: &[(f32, f32)],
         start_state_pool: &Matrix,
+        history: &[Observed],
         rng: &mut ChaCha8Rng,
     ) -> Result<DesignChoice, SelectError> {
         check_bounds(bounds)?;
@@ -211,11 +238,18 @@ impl Selection {
         let objective = self.objective(phase);
         let start_states = sample_rows(start_state_pool, self.params.start_states, rng);
         let mut source_rng = ChaCha8Rng::from_rng(rng);
-        let (xi, search) = if objective == Objective::Random {
-            (random_design(bounds, rng), None)
-        } else {
-            let search = self.search(objective, source, bounds, &start_states, &mut source_rng, rng)?;
-            (search.best.clone(), Some(search))
+        // The search's common draws (masks: per-search), forked only where the objective
+        // searches: a uniform draw reads none, and its μ, σ below then come from the same
+        // draws of `source_rng` as before rules existed (old runs resume exactly).
+        let common = if objective.searches() { ChaCha8Rng::from_rng(&mut source_rng) } else { source_rng.clone() };
+        let presets = history.len().saturating_sub(step);
+        let inputs = Inputs { bounds, history, presets, source: &mut *source, states: &start_states, draws: &common };
+        let (xi, search) = match rule(objective).plan(inputs)? {
+            None => (random_design(bounds, rng), None),
+            Some(plan) => {
+                let search = self.search(plan, source, &start_states, &common, &mut source_rng, rng)?;
+                (search.best.clone(), Some(search))
+            }
         };
         // Unbiased μ, σ of the choice: draws the search never saw (for a source that draws
         // nothing, the search's value up to rounding), on the start states the estimate after
@@ -224,31 +258,39 @@ impl Selection {
         Ok(DesignChoice { xi, phase, objective, mu, sigma, start_states, search })
     }
 
-    /// PSO over `objective(source.estimate(·))`. With [`Masks::PerSearch`] every evaluation
-    /// replays one stream forked from `source_rng` (the same masks for every candidate and
-    /// iteration); with [`Masks::PerEvaluation`] each evaluation draws on from `source_rng`.
+    /// PSO over the plan's acquisition of `source.estimate(·)` in the plan's box. With
+    /// [`Masks::PerSearch`] every evaluation replays `common` (the same masks for every
+    /// candidate and iteration); with [`Masks::PerEvaluation`] each evaluation draws on from
+    /// `source_rng`.
     fn search(
         &self,
-        objective: Objective,
+        plan: Plan,
         source: &mut dyn Uncertainty,
-        bounds: &[(f32, f32)],
         states: &Matrix,
+        common: &ChaCha8Rng,
         source_rng: &mut ChaCha8Rng,
         rng: &mut ChaCha8Rng,
     ) -> Result<PsoResult, SelectError> {
         let (mut mu, mut sigma) = (Vec::new(), Vec::new());
-        let common = ChaCha8Rng::from_rng(source_rng);
         let masks = self.params.masks;
+        let acquisition: &dyn Acquisition = plan.acquisition.as_ref();
         let mut score_swarm = |particles: &Matrix, scores: &mut Vec<f32>| {
-            let draws = match masks {
-                Masks::PerSearch => &mut common.clone(),
-                Masks::PerEvaluation => &mut *source_rng,
-            };
-            source.estimate(particles, states, draws, &mut mu, &mut sigma);
-            // `objective` is not Random here, so every candidate gets a score.
-            scores.extend(mu.iter().zip(&sigma).filter_map(|(&m, &s)| objective.score(m, s)));
+            if acquisition.reads_source() {
+                let draws = match masks {
+                    Masks::PerSearch => &mut common.clone(),
+                    Masks::PerEvaluation => &mut *source_rng,
+                };
+                source.estimate(particles, states, draws, &mut mu, &mut sigma);
+            } else {
+                // Unread by the acquisition: zeros, without running the source.
+                for values in [&mut mu, &mut sigma] {
+                    values.clear();
+                    values.resize(particles.rows, 0.0);
+                }
+            }
+            acquisition.scores(particles, &mu, &sigma, scores);
         };
-        let search = self.pso.maximize(bounds, &mut score_swarm, rng)?;
+        let search = self.pso.maximize(&plan.bounds, &mut score_swarm, rng)?;
         if search.best_score == f32::NEG_INFINITY {
             return Err(SelectError::NoScore);
         }

@@ -49,7 +49,7 @@ fn selection(explore: Objective, exploit: Objective, schedule: Schedule) -> Sele
 /// Chooses with `objective` in the exploitation phase (step 0 of `alternate`).
 fn choose(objective: Objective, source: &mut dyn Uncertainty, seed: u64) -> DesignChoice {
     let s = selection(Objective::Random, objective, Schedule::Alternate);
-    s.select_design(0, source, &[(0.0, 1.0)], &pool(10, 3, 0), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap()
+    s.select_design(0, source, &[(0.0, 1.0)], &pool(10, 3, 0), &[], &mut ChaCha8Rng::seed_from_u64(seed)).unwrap()
 }
 
 #[test]
@@ -104,7 +104,7 @@ fn choose_with_masks(masks: Masks, seed: u64) -> (DesignChoice, Vec<f32>) {
     let pso = PsoParams { particles: 20, iterations: 15, ..PsoParams::default() };
     let s = SelectionParams { exploit: Objective::Mean, masks, pso, ..SelectionParams::default() }.check().unwrap();
     let mut source = OnePhasePerDraw::default();
-    let choice = s.select_design(0, &mut source, &[(0.0, 1.0)], &pool(10, 3, 0), &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
+    let choice = s.select_design(0, &mut source, &[(0.0, 1.0)], &pool(10, 3, 0), &[], &mut ChaCha8Rng::seed_from_u64(seed)).unwrap();
     (choice, source.phases)
 }
 
@@ -179,7 +179,7 @@ fn random_designs_are_uniform_within_bounds_and_deterministic() {
     let s = selection(Objective::Random, Objective::Mean, Schedule::ExploreOnly);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let states = pool(5, 4, 1);
-    let draws: Vec<DesignChoice> = (0..4000).map(|i| s.select_design(i, &mut TwoBumps, &bounds, &states, &mut rng).unwrap()).collect();
+    let draws: Vec<DesignChoice> = (0..4000).map(|i| s.select_design(i, &mut TwoBumps, &bounds, &states, &[], &mut rng).unwrap()).collect();
     for (j, &(lo, hi)) in bounds.iter().enumerate() {
         let mut bins = [0usize; 10];
         for d in &draws {
@@ -189,7 +189,7 @@ fn random_designs_are_uniform_within_bounds_and_deterministic() {
         // 400 expected per bin, binomial sd ≈ 19: five sd either side.
         assert!(bins.iter().all(|&n| (305..=495).contains(&n)), "dimension {j} bins {bins:?}");
     }
-    let again = s.select_design(0, &mut TwoBumps, &bounds, &states, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    let again = s.select_design(0, &mut TwoBumps, &bounds, &states, &[], &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
     assert_eq!(again, draws[0]);
     let first = &draws[0];
     assert!(first.search.is_none() && first.phase == Phase::Explore && first.objective == Objective::Random);
@@ -278,8 +278,8 @@ fn exploitation_with_real_nets_finds_a_design_no_worse_than_random_ones() {
     let s = selection(Objective::Random, Objective::Mean, Schedule::Alternate);
     let mut source = DeterministicQ::new(PolicyQ::new(&policy, &q, ACTION).unwrap());
     let mut rng = ChaCha8Rng::seed_from_u64(8);
-    let exploit = s.select_design(0, &mut source, &bounds, &states, &mut rng).unwrap();
-    let random = s.select_design(1, &mut source, &bounds, &states, &mut rng).unwrap();
+    let exploit = s.select_design(0, &mut source, &bounds, &states, &[], &mut rng).unwrap();
+    let random = s.select_design(1, &mut source, &bounds, &states, &[], &mut rng).unwrap();
     let mu_on_exploit_states = coadapt_design::estimate_at(&mut source, &random.xi, &exploit.start_states, &mut rng).0;
     assert!(exploit.mu >= mu_on_exploit_states, "{} < {}", exploit.mu, mu_on_exploit_states);
     assert!(exploit.xi.iter().all(|x| (0.5..=2.0).contains(x)));
@@ -303,14 +303,14 @@ fn unusable_inputs_are_errors_not_panics() {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let bounds = [(0.5, 2.0); 3];
     let empty = Matrix::zeros(0, 5);
-    assert_eq!(s.select_design(0, &mut TwoBumps, &bounds, &empty, &mut rng), Err(SelectError::NoStartStates));
+    assert_eq!(s.select_design(0, &mut TwoBumps, &bounds, &empty, &[], &mut rng), Err(SelectError::NoStartStates));
     let narrow = pool(4, 2, 0);
     assert_eq!(
-        s.select_design(0, &mut TwoBumps, &bounds, &narrow, &mut rng),
+        s.select_design(0, &mut TwoBumps, &bounds, &narrow, &[], &mut rng),
         Err(SelectError::StateWidth { state_cols: 2, design_dim: 3 })
     );
     let mut diverged = DeterministicQ::new(|obs: &Matrix, q: &mut Vec<f32>| q.resize(obs.rows, f32::NAN));
-    assert_eq!(s.select_design(0, &mut diverged, &bounds, &pool(4, 5, 0), &mut rng), Err(SelectError::NoScore));
+    assert_eq!(s.select_design(0, &mut diverged, &bounds, &pool(4, 5, 0), &[], &mut rng), Err(SelectError::NoScore));
 }
 
 #[test]

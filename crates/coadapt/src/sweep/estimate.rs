@@ -12,7 +12,7 @@
 use crate::config::Config;
 use crate::rundir::DesignRecord;
 use crate::{Observer, RunError, session};
-use coadapt_design::{Objective, Phase};
+use coadapt_design::Phase;
 use std::path::Path;
 use std::time::Instant;
 
@@ -82,7 +82,7 @@ fn searches(cfg: &Config) -> usize {
                 Phase::Explore => m.explore,
                 Phase::Exploit => m.exploit,
             };
-            objective != Objective::Random
+            objective.searches()
         })
         .count()
 }
@@ -99,7 +99,7 @@ fn calibration_config(cfg: &Config) -> Config {
     cal.method.pso.iterations = cfg.method.pso.iterations.min(CALIBRATION_ITERATIONS);
     cal.method.pso.early_stop = None;
     // The first chosen design must be searched: both phases use the searching objective.
-    let searching = if cfg.method.exploit == Objective::Random { cfg.method.explore } else { cfg.method.exploit };
+    let searching = if cfg.method.exploit.searches() { cfg.method.exploit } else { cfg.method.explore };
     (cal.method.explore, cal.method.exploit) = (searching, searching);
     cal
 }
