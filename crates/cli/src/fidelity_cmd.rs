@@ -127,7 +127,7 @@ fn preset_phase(cfg: &Config, dir: &Path, quiet: bool) -> Result<Option<RunState
     }
     let session =
         if dir.join("config.toml").exists() { session::resume(dir, Some(presets), false)? } else { session::start(presets, dir)? };
-    let mut progress = RunProgress::new(&session, if quiet { View::Lines } else { View::Bar }, || stop_signal() != 0);
+    let mut progress = RunProgress::new(&session, View::auto(quiet), || stop_signal() != 0);
     let session::Session { cfg, mut dir, state } = session;
     let result = coadapt::run(&cfg, &mut dir, state, &mut progress);
     progress.finish();

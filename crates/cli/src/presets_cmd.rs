@@ -36,7 +36,7 @@ pub fn run(args: &PresetsArgs) -> Result<ExitCode, CliError> {
     }
     let mut members = args.configs.iter().zip(&args.outs).map(|(c, out)| open_member(c, out)).collect::<Result<Vec<_>, _>>()?;
     watch_signals()?;
-    let view = if args.quiet { View::Lines } else { View::Bar };
+    let view = View::auto(args.quiet);
     let mut progress = RunProgress::new(&members[0], view, || stop_signal() != 0);
     let names = members.iter().map(|m| m.cfg.get().name.as_str()).collect::<Vec<_>>().join(", ");
     match presets::run_shared(&mut members, &mut progress) {

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
 
 /// Arguments of `coadapt run`.
 #[derive(clap::Args)]
@@ -29,9 +30,13 @@ pub struct RunArgs {
     /// With --resume: continue even if --config/--seed differ from the run's own config.
     #[arg(long, requires = "resume")]
     force: bool,
-    /// No progress bar (logs one line per design instead).
+    /// No progress bar: lines instead (each design's as it starts and finishes, and the episode
+    /// count with the ETA every --progress-every seconds), as where stderr is no terminal.
     #[arg(long)]
     quiet: bool,
+    /// Seconds between the line view's episode-count lines (0: after every episode).
+    #[arg(long, default_value_t = coadapt::progress::DEFAULT_EVERY.as_secs())]
+    progress_every: u64,
     /// Do not write the HTML report (DIR/report/index.html) when the run finishes.
     #[arg(long)]
     no_report: bool,
@@ -140,8 +145,8 @@ pub(crate) fn stop_flag() -> Arc<AtomicUsize> {
 pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
     let session = open_session(args)?;
     watch_signals()?;
-    let view = if args.quiet { View::Lines } else { View::Bar };
-    let mut progress = RunProgress::new(&session, view, || stop_signal() != 0);
+    let every = Duration::from_secs(args.progress_every);
+    let mut progress = RunProgress::new(&session, View::auto(args.quiet), || stop_signal() != 0).every(every);
     let Session { cfg, mut dir, state } = session;
     let final_state = match coadapt::run(&cfg, &mut dir, state, &mut progress) {
         Err(e @ RunError::Interrupted { .. }) => {

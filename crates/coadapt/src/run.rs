@@ -21,6 +21,9 @@ pub trait Observer {
     fn design_started(&mut self, _record: &DesignRecord, _episodes: usize, _episode: usize) {}
     /// One training episode and its evaluation finished.
     fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {}
+    /// A design's training and its robust evaluation finished, and the design boundary's
+    /// checkpoint is written.
+    fn design_finished(&mut self, _record: &DesignRecord) {}
     /// Asked after every episode (after the end-of-design steps when it is a design's last):
     /// true makes the loop checkpoint and return [`RunError::Interrupted`] (the CLI answers
     /// SIGINT/SIGTERM this way).
@@ -93,6 +96,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
         assess_trained_design(cfg, &mut s)?;
         dir.write_designs(&s.history)?;
         checkpoint::save(dir, cfg, &mut s)?; // a design boundary
+        obs.design_finished(&s.history[index]);
         if obs.stop_requested() {
             return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
         }

@@ -54,7 +54,7 @@ fn default_out(config: &str, seed: u64) -> PathBuf {
 /// printed to stderr for any other exception.
 fn drive(py: Python<'_>, session: Session, progress: bool, report: bool) -> PyResult<PathBuf> {
     let mut interrupt: Option<PyErr> = None;
-    let view = if progress { View::Bar } else { View::Hidden };
+    let view = if progress { View::auto(false) } else { View::Hidden };
     let mut observer = RunProgress::new(&session, view, || {
         if let Err(err) = Python::attach(|py| py.check_signals()) {
             interrupt = Some(err);
