@@ -8,10 +8,12 @@
 //! - [`rundir`]: the files a run writes;
 //! - [`presets`]: the preset phase of several methods of a seed, trained once;
 //! - [`fidelity`]: does a protocol's per-design budget rank designs as a longer training does?
-//! - [`progress`]: the progress bar and design lines a run shows, in the CLI and from Python.
+//! - [`progress`]: the progress bar and design lines a run shows, in the CLI and from Python;
+//! - [`arithmetic`]: which kernels a run's products ran on, recorded at every start and resume.
 #![warn(missing_docs)]
 
 pub mod analysis;
+pub mod arithmetic;
 pub mod checkpoint;
 pub mod config;
 pub mod critics;

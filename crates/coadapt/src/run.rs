@@ -37,6 +37,7 @@ impl Observer for () {}
 /// Runs (or continues) the experiment described by `cfg` in `dir` until every design has been
 /// trained, checkpointing at each design boundary. Returns the final state.
 pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn Observer) -> Result<RunState, RunError> {
+    crate::arithmetic::record(dir, cfg, s.global_episode)?;
     let mut env = cfg.env().build();
     let mut batches = Batches::default();
     let mut acting = Acting::default();

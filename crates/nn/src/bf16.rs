@@ -58,7 +58,7 @@ pub(crate) fn matmul(a: View<'_>, b: View<'_>, beta: f32, c: &mut [f32]) {
     matmul_on(process_kernel(), a, b, beta, c);
 }
 
-/// [`matmul`] on `kernel`, which [`detect`] must have found.
+/// [`matmul`] on `kernel`, which [`offered`] must have offered.
 pub(crate) fn matmul_on(kernel: Bf16Kernel, a: View<'_>, b: View<'_>, beta: f32, c: &mut [f32]) {
     SCRATCH.with_borrow_mut(|s| {
         s.b.pack(b);
@@ -89,7 +89,7 @@ fn multiply(kernel: Bf16Kernel, a_lines: &mut Vec<Line>, a: View<'_>, b: &Packed
     };
     // SAFETY: `a` lies inside its slice; `a_lines` holds `mp × kp` bf16 and `b` its packed
     // `kp/2 × np` words (same `kp`: the inner widths agree); `c` holds `a.rows × b.n` values,
-    // written with row stride `b.n`; `detect` found the kernel's instructions (and, for AMX,
+    // written with row stride `b.n`; `offered` found the kernel's instructions (and, for AMX,
     // Linux granted the tile state) before any product got here.
     unsafe {
         ffi::coadapt_amx_pack_a(a.data.as_ptr(), a.rs as isize, a.cs as isize, a.rows, a.cols, a_lines.as_mut_ptr().cast(), mp, kp);
@@ -107,12 +107,14 @@ fn resize_lines(lines: &mut Vec<Line>, bytes: usize) {
     lines.resize(bytes / size_of::<Line>(), Line([0; 64]));
 }
 
-/// The fastest kernel this CPU and OS can run, up to `cap` (AMX before AVX512-BF16); asks
-/// Linux for the tile state before choosing AMX (once per process).
-pub(crate) fn detect(cap: Bf16Kernel) -> Option<Bf16Kernel> {
+/// The kernels this CPU and OS can run, up to `cap`, fastest first (AMX, then AVX512-BF16);
+/// asks Linux for the tile state before offering AMX. Each still has to pass its check
+/// ([`crate::kernel_check`]) before a product runs on it.
+pub(crate) fn offered(cap: Bf16Kernel) -> Vec<Bf16Kernel> {
     // SAFETY: a system call that changes no memory of ours.
-    let amx = || cpu_has_amx() && unsafe { ffi::coadapt_amx_enable() } == 0;
-    if cap == Bf16Kernel::Amx && amx() { Some(Bf16Kernel::Amx) } else { cpu_has_avx512_bf16().then_some(Bf16Kernel::Avx512) }
+    let amx = cap == Bf16Kernel::Amx && cpu_has_amx() && unsafe { ffi::coadapt_amx_enable() } == 0;
+    let amx = amx.then_some(Bf16Kernel::Amx);
+    amx.into_iter().chain(cpu_has_avx512_bf16().then_some(Bf16Kernel::Avx512)).collect()
 }
 
 /// AVX512-BF16 plus the AVX-512 subsets the packing and the vector kernel use.
@@ -144,7 +146,7 @@ fn cpu_has_amx() -> bool {
     false
 }
 
-/// Built without the kernels: `detect` finds none, so no product ever calls these.
+/// Built without the kernels: `offered` offers none, so no product ever calls these.
 #[cfg(not(bf16_kernels))]
 #[allow(clippy::too_many_arguments)]
 mod ffi {

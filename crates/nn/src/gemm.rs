@@ -40,6 +40,12 @@ impl<'a> View<'a> {
     pub(crate) fn t(self) -> Self {
         Self { data: self.data, rows: self.cols, cols: self.rows, rs: self.cs, cs: self.rs }
     }
+
+    /// Element `(r, c)`.
+    #[cfg(test)]
+    pub(crate) fn at(&self, r: usize, c: usize) -> f32 {
+        self.data[r * self.rs + c * self.cs]
+    }
 }
 
 /// `c = a · b + beta · c`, where `c` is a contiguous row-major `a.rows × b.cols` slice.
@@ -147,26 +153,35 @@ mod tests {
         (0..n as u32).map(|i| ((i.wrapping_mul(2_654_435_761) ^ seed) % 2001) as f32 / 1000.0 - 1.0).collect()
     }
 
-    /// Every kernel this CPU has.
-    fn kernels_here() -> Vec<Bf16Kernel> {
-        let mut kernels: Vec<_> = [Bf16Kernel::Amx, Bf16Kernel::Avx512].into_iter().filter_map(bf16::detect).collect();
-        kernels.dedup();
-        kernels
+    /// Whether this CPU has `kernel` (the check on first use aside: this test checks it itself).
+    fn here(kernel: Bf16Kernel) -> bool {
+        bf16::offered(Bf16Kernel::Amx).contains(&kernel)
+    }
+
+    /// Says, where CI's log shows it (a write to the stderr handle is not captured by the test
+    /// harness, as `eprintln!` is), that a kernel's accuracy test did not run on this CPU.
+    fn not_run(kernel: Bf16Kernel) {
+        use std::io::Write;
+        let line = format!("NOT RUN: the {} bf16 kernel's accuracy test: this CPU lacks the kernel\n", kernel.name());
+        let _ = std::io::stderr().write_all(line.as_bytes());
     }
 
     /// Every packing path (plain operands, and transposed ones, which pack by columns; widths
     /// that are no multiple of a tile, rows that are no multiple of 16) and both `beta`s give
     /// the exact product of the bf16-rounded operands, up to fp32 summation: no kernel adds an
     /// error of its own.
+    /// On AMX, where the CPU has it; said in CI's log where it does not.
     #[test]
-    fn bf16_products_equal_the_product_of_rounded_operands() {
-        let kernels = kernels_here();
-        if kernels.is_empty() {
-            eprintln!("skipped: this CPU has no bf16 kernel, Precision::Bf16 runs fp32");
-        }
-        for kernel in kernels {
-            check_kernel(kernel);
-        }
+    #[cfg_attr(not(bf16_kernels), ignore = "built without the bf16 kernels (no x86-64 Linux C compiler with their flags)")]
+    fn amx_products_equal_the_product_of_rounded_operands() {
+        if here(Bf16Kernel::Amx) { check_kernel(Bf16Kernel::Amx) } else { not_run(Bf16Kernel::Amx) }
+    }
+
+    /// On AVX512-BF16, where the CPU has it (AMX CPUs have it too); said where it does not.
+    #[test]
+    #[cfg_attr(not(bf16_kernels), ignore = "built without the bf16 kernels (no x86-64 Linux C compiler with their flags)")]
+    fn avx512_bf16_products_equal_the_product_of_rounded_operands() {
+        if here(Bf16Kernel::Avx512) { check_kernel(Bf16Kernel::Avx512) } else { not_run(Bf16Kernel::Avx512) }
     }
 
     fn check_kernel(kernel: Bf16Kernel) {

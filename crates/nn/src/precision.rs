@@ -3,6 +3,8 @@
 
 use std::sync::OnceLock;
 
+use crate::kernel_check::{self, KernelChoice};
+
 use serde::{Deserialize, Serialize};
 
 /// Precision of the matrix products (an engine setting, never part of a checkpoint).
@@ -49,14 +51,56 @@ pub enum Bf16Kernel {
 /// first product.
 pub const BF16_KERNEL_ENV: &str = "COADAPT_NN_BF16_KERNEL";
 
+impl Bf16Kernel {
+    /// Its name in logs and run records: `AMX`, `AVX512-BF16`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Amx => "AMX",
+            Self::Avx512 => "AVX512-BF16",
+        }
+    }
+}
+
 /// The kernel that runs [`Precision::Bf16`] products in this process, `None` where they run in
-/// fp32: AMX where the CPU has AMX-BF16 and Linux granted the tile state, else AVX512-BF16
-/// where the CPU has it, both capped by [`BF16_KERNEL_ENV`]. Decided once.
+/// fp32: the fastest that this CPU offers (AMX where the CPU has AMX-BF16 and Linux granted the
+/// tile state, else AVX512-BF16), capped by [`BF16_KERNEL_ENV`], that passed its check on
+/// first use ([`bf16_choice`]). Decided once.
 pub fn bf16_kernel() -> Option<Bf16Kernel> {
-    static KERNEL: OnceLock<Option<Bf16Kernel>> = OnceLock::new();
-    *KERNEL.get_or_init(|| match std::env::var(BF16_KERNEL_ENV).as_deref() {
-        Ok("none") => None,
-        Ok("avx512") => crate::bf16::detect(Bf16Kernel::Avx512),
-        _ => crate::bf16::detect(Bf16Kernel::Amx),
+    bf16_choice().chosen
+}
+
+/// The process's bf16 kernel choice with what was offered and what failed its check; decided
+/// once, before the first product. A kernel that fails is said once on stderr.
+pub fn bf16_choice() -> &'static KernelChoice {
+    static CHOICE: OnceLock<KernelChoice> = OnceLock::new();
+    CHOICE.get_or_init(|| {
+        let offered = match std::env::var(BF16_KERNEL_ENV).as_deref() {
+            Ok("none") => Vec::new(),
+            Ok("avx512") => crate::bf16::offered(Bf16Kernel::Avx512),
+            _ => crate::bf16::offered(Bf16Kernel::Amx),
+        };
+        let choice = kernel_check::choose(&offered, &crate::bf16::matmul_on);
+        for (kernel, why) in &choice.rejected {
+            let next = choice.chosen.map_or("fp32", Bf16Kernel::name);
+            eprintln!("coadapt-nn: the {} bf16 kernel failed its check on first use ({why}); bf16 products run on {next}", kernel.name());
+        }
+        choice
     })
+}
+
+/// The fp32 kernel the `gemm` crate runs on this CPU: AVX-512F where the CPU has it (this crate
+/// enables gemm's `x86-v4`), else FMA (AVX2), else scalar — gemm 0.19's own order
+/// (`init_gemm_fn`). Their sums are ordered differently, so fp32 results are bit-exact only
+/// between runs on the same one.
+pub fn fp32_kernel() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "avx512f";
+        }
+        if std::arch::is_x86_feature_detected!("fma") {
+            return "fma";
+        }
+    }
+    "scalar"
 }

@@ -17,7 +17,9 @@ pub fn read(dir: &Path, name: &str) -> Vec<u8> {
     std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{}: {e}", dir.join(name).display()))
 }
 
-/// metrics.jsonl without `charts/sps`, the one wall-clock figure.
+/// metrics.jsonl without what describes the machine rather than the run: `charts/sps` (the
+/// wall clock) and the `arithmetic/*` line each start and resume writes (a resumed run has one
+/// more start than the same run uninterrupted).
 pub fn metrics_without_timing(dir: &Path) -> Vec<serde_json::Value> {
     String::from_utf8(read(dir, "metrics.jsonl"))
         .unwrap()
@@ -27,6 +29,7 @@ pub fn metrics_without_timing(dir: &Path) -> Vec<serde_json::Value> {
             v.as_object_mut().unwrap().remove("charts/sps");
             v
         })
+        .filter(|v| !v.as_object().unwrap().keys().any(|k| k.starts_with("arithmetic/")))
         .collect()
 }
 
