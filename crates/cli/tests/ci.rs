@@ -33,3 +33,32 @@ fn ci_runs_the_readme_test_command_in_a_subshell() {
     let subshell = format!("({command})");
     assert!(ci.lines().any(|l| l.trim() == subshell), ".ci/run has no line `{subshell}`");
 }
+
+/// `.ci/run`'s own `set` line and its test line, run by bash with the test command failing
+/// (`cargo test --workspace` replaced by `false`, the set-up and pytest by `true`), then a
+/// marker: the script must stop with the failure and never reach the marker. The same line
+/// without its subshell (the bug above) does reach it, which shows the check can fail.
+#[test]
+fn a_failing_test_command_stops_ci() {
+    let ci = workspace_file(".ci/run");
+    let set = ci.lines().find(|l| l.trim_start().starts_with("set -")).expect(".ci/run has a `set` line");
+    let command = readme_test_command();
+    let failing = command
+        .replace("scripts/setup.sh", "true")
+        .replace("cargo test --workspace", "false")
+        .replace(".venv/bin/pytest python/tests", "true");
+    assert!(failing.contains("false") && !failing.contains("cargo"), "the test command changed: {command}");
+    let run = |line: &str| {
+        let script = format!("{set}\n{line}\necho REACHED\n");
+        std::process::Command::new("bash").arg("-c").arg(script).output().unwrap()
+    };
+    let line = ci.lines().find(|l| l.trim() == format!("({command})")).expect("the test line").replace(&command, &failing);
+    let out = run(&line);
+    assert!(!out.status.success(), "a failing test command did not fail the script");
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("REACHED"), "the script went on after a failing test command");
+    let bare = run(&failing);
+    assert!(
+        String::from_utf8_lossy(&bare.stdout).contains("REACHED"),
+        "without the subshell set -e would not stop: the check proves something"
+    );
+}

@@ -171,7 +171,7 @@ pub(crate) fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<
             let (mu, sigma) = estimate_at(source.as_mut(), &xi, &states, &mut s.streams.design);
             (states, Some(mu), Some(sigma))
         };
-        return Ok(DesignChoiceRecord { kind: DesignKind::Preset, objective: "preset".into(), xi, mu, sigma, states });
+        return Ok(DesignChoiceRecord { kind: DesignKind::Preset, objective: "preset".into(), xi, mu, sigma, states, search_best: None });
     }
     let space = cfg.env().design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
@@ -186,19 +186,23 @@ pub(crate) fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<
         objective: choice.objective.name(),
         mu: Some(choice.mu),
         sigma: Some(choice.sigma),
+        search_best: choice.search.as_ref().map(|search| search.best_score),
         xi: choice.xi,
         states: choice.start_states,
     })
 }
 
 /// `design/mu` and `design/sigma` of a design decision, at the episode count it was made at
-/// (none for a preset chosen before any start state was seen), with Q′'s learned dropout rates.
+/// (none for a preset chosen before any start state was seen), `design/search_best` (the
+/// swarm's best score, on the draws it searched with: above the fresh μ ± σ by the winner's
+/// curse) where a search chose it, and Q′'s learned dropout rates.
 pub(crate) fn log_design_choice(dir: &mut RunDir, s: &RunState, choice: &DesignChoiceRecord) -> Result<(), RunError> {
     let rates = s.critics.rate_metrics();
     let mut metrics: Vec<(&str, f32)> = rates.iter().map(|(name, p)| (name.as_str(), *p)).collect();
     if let (Some(mu), Some(sigma)) = (choice.mu, choice.sigma) {
         metrics.extend([("design/mu", mu), ("design/sigma", sigma)]);
     }
+    metrics.extend(choice.search_best.map(|best| ("design/search_best", best)));
     if !metrics.is_empty() {
         dir.log_metrics(s.global_episode, &metrics)?;
     }
@@ -234,6 +238,8 @@ pub(crate) struct DesignChoiceRecord {
     sigma: Option<f32>,
     /// The start states μ and σ were computed on (none before the first episode).
     states: Matrix,
+    /// The swarm's best score, where a search chose the design.
+    search_best: Option<f32>,
 }
 
 /// Alg. 4 lines 5–8: the individual networks start as copies of the population ones (with

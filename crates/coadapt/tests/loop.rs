@@ -85,9 +85,16 @@ fn resume_from_a_design_boundary_is_exact() {
 /// The same at bf16, whose setting the run's config.toml records.
 #[test]
 fn resume_from_a_design_boundary_is_exact_in_bf16() {
+    let Some(kernel) = coadapt_nn::bf16_kernel() else {
+        use std::io::Write;
+        let _ = std::io::stderr().write_all(b"NOT RUN: resume_from_a_design_boundary_is_exact_in_bf16: this CPU has no bf16 kernel\n");
+        return;
+    };
     let dir = resume_from_a_design_boundary_is_exact_at(coadapt_nn::Precision::Bf16);
     let config = String::from_utf8(common::read(dir.path(), "config.toml")).unwrap();
     assert!(config.contains("precision = \"bf16\""), "{config}");
+    let records = coadapt::arithmetic::read(dir.path()).unwrap();
+    assert!(records.len() == 2 && records.iter().all(|r| r.products == format!("bf16 ({})", kernel.name())), "{records:?}");
 }
 
 /// Runs `smoke` whole and cut after design 2 then resumed, at `precision`; returns the latter.

@@ -2,22 +2,25 @@
 //! 2-thread rayon pool writes the same designs and the same networks, at fp32 and at bf16.
 
 use coadapt::{Config, session};
-use coadapt_design::{Objective, SourceKind};
+use coadapt_design::{Objective, Schedule, SourceKind};
 use coadapt_nn::Precision;
 use coadapt_sac::QPrimeParams;
 use std::path::Path;
 
 /// The smoke budget with design searches big enough to be split across threads: 128
-/// particles × 36 start states = 4608 rows, two parts on two threads, neither a whole number
-/// of 512-row blocks when split in halves.
+/// particles × 12 start states = 1536 rows, whose halves (768) are no whole number of 512-row
+/// blocks, so that without whole-block parts a third of the rows (those of the two cut blocks)
+/// would come from a GEMM of another row count, with other last bits.
 fn config(source: SourceKind, precision: Precision) -> Config {
     let mut cfg = Config::load("smoke").unwrap();
     cfg.sac.precision = precision;
     cfg.method.pso.particles = 128;
-    cfg.method.start_states = 36;
+    cfg.method.start_states = 12;
+    // Every design after the preset searched: five searches, whose best scores are logged.
+    (cfg.designs.total, cfg.method.schedule) = (6, Schedule::ExploitOnly);
     if source == SourceKind::QPrime {
         cfg.method.source = source;
-        cfg.method.explore = Objective::Ucb { lambda: 1.0 };
+        cfg.method.exploit = Objective::Ucb { lambda: 1.0 };
         cfg.q_prime = Some(QPrimeParams::default());
     }
     cfg
@@ -50,15 +53,32 @@ fn results(run: &Path) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
-/// Determinism across thread counts was tested per component only. The baseline's search
-/// did depend on it (its rows were split in halves that cut the 512-row blocks; shown in
-/// `coadapt-design`'s `tests/threads.rs`), though not visibly in this smoke run: with its
-/// 32-wide nets the last bits happened to agree, and this test passed before that fix too.
-/// It checks the whole run: every source's search (deterministic Q_pop and Q′ here), the
-/// updates and the files, on 1 and on 2 threads.
+/// metrics.jsonl without `charts/sps` (the wall clock).
+fn metrics(run: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let mut lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    lines.iter_mut().for_each(|v| drop(v.as_object_mut().unwrap().remove("charts/sps")));
+    assert!(lines.iter().any(|v| v.get("design/search_best").is_some()), "the search's best score is logged");
+    lines
+}
+
+/// Bug: the baseline's search depended on the thread count: `Mlp::predict_par` split its rows
+/// in halves that cut the 512-row blocks (shown per component in `coadapt-design`'s
+/// `tests/threads.rs`). This whole-run test fails on that bug
+/// (checked by reverting the fix, `PolicyQ`'s `next_multiple_of(BLOCK_ROWS)` of the part
+/// size: the swarm's best score, `design/search_best` in metrics.jsonl, then differs between 1
+/// and 2 threads); with nothing of the search logged and one search, it had passed before the
+/// fix too. It checks every source's search (deterministic Q_pop and Q′ here), the
+/// updates, the metrics and the files, on 1 and on 2 threads, and says where its bf16 case did
+/// not run.
 #[test]
 fn a_run_on_one_thread_equals_the_run_on_two() {
-    for precision in [Precision::F32, Precision::Bf16] {
+    if coadapt_nn::bf16_kernel().is_none() {
+        use std::io::Write;
+        let _ = std::io::stderr().write_all(b"NOT RUN: a_run_on_one_thread_equals_the_run_on_two at bf16: this CPU has no bf16 kernel\n");
+    }
+    let precisions = if coadapt_nn::bf16_kernel().is_some() { vec![Precision::F32, Precision::Bf16] } else { vec![Precision::F32] };
+    for precision in precisions {
         for source in [SourceKind::DeterministicQ, SourceKind::QPrime] {
             let tmp = tempfile::tempdir().unwrap();
             let (one, two) = (tmp.path().join("one"), tmp.path().join("two"));
@@ -67,6 +87,14 @@ fn a_run_on_one_thread_equals_the_run_on_two() {
             for ((name, a), (_, b)) in results(&one).iter().zip(results(&two)) {
                 assert!(*a == b, "{source:?} at {precision:?}: {name} differs between 1 and 2 threads");
             }
+            let (a, b) = (metrics(&one), metrics(&two));
+            let first = a.iter().zip(&b).position(|(x, y)| x != y);
+            assert!(
+                first.is_none() && a.len() == b.len(),
+                "{source:?} at {precision:?}: metrics.jsonl differs between 1 and 2 threads, first at line {first:?}: {:?} vs {:?}",
+                first.map(|i| &a[i]),
+                first.map(|i| &b[i])
+            );
         }
     }
 }

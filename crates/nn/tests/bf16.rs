@@ -2,7 +2,7 @@
 //! (tests/oracle.rs checks the same against candle), inference is bit-identical to training's
 //! forward and independent of the thread count, and fp32 nets are untouched.
 //!
-//! The tolerances, relative to the fp32 result's rms. bf16 keeps 8 significant bits, so rounding
+//! The tolerances ([`OUTPUT`], [`GRADIENT`] in tests/common), relative to the fp32 result's rms. bf16 keeps 8 significant bits, so rounding
 //! an operand moves it by at most 2⁻⁹ ≈ 2e-3 relative (rms ≈ 1.1e-3); the products accumulate
 //! in fp32, which adds nothing visible (src/gemm.rs checks that to 1e-6). Both operands of each
 //! of the 3 bf16 layers are rounded, so the output errs by ≈ 2e-3 rms on average and ≈ 1e-2 at
@@ -22,19 +22,6 @@ use coadapt_nn::{
 };
 use common::*;
 
-/// Error bounds of a bf16 result, relative to the fp32 result's rms.
-struct Tolerance {
-    /// Root mean square error (the error's norm over the reference's).
-    rms: f64,
-    /// Largest error of one element.
-    max: f64,
-}
-
-/// The forward output (see the top of the file).
-const OUTPUT: Tolerance = Tolerance { rms: 5e-3, max: 2e-2 };
-/// Every gradient: ReLU flips make them uneven (see the top of the file).
-const GRADIENT: Tolerance = Tolerance { rms: 1e-1, max: 1.0 };
-
 /// Output, every parameter gradient and the input gradient of one forward and backward.
 fn pass(net: &Mlp, x: &Matrix, g: &Matrix, masks: Option<&DropoutMasks>) -> Vec<(String, Vec<f32>)> {
     let (mut tape, mut grads, mut grad_x) = (Tape::new(), Grads::zeros_like(net), Matrix::default());
@@ -46,19 +33,6 @@ fn pass(net: &Mlp, x: &Matrix, g: &Matrix, masks: Option<&DropoutMasks>) -> Vec<
         all.push((format!("layer {l} bias grad"), layer.bias.clone()));
     }
     all
-}
-
-/// Asserts `got` is within `tol` of `want`; returns the rms error over the reference's rms.
-fn assert_bf16_close(what: &str, got: &[f32], want: &[f32], tol: &Tolerance) -> f64 {
-    let n = want.len() as f64;
-    let ms = |v: &mut dyn Iterator<Item = f64>| v.map(|e| e * e).sum::<f64>() / n;
-    let scale = ms(&mut want.iter().map(|&v| f64::from(v))).sqrt();
-    assert!(scale > 0.0, "{what}: the reference is all zeros; the check would be vacuous");
-    let errs: Vec<f64> = got.iter().zip(want).map(|(a, b)| f64::from(a - b).abs() / scale).collect();
-    let rms = ms(&mut errs.iter().copied()).sqrt();
-    let max = errs.iter().fold(0.0f64, |m, &e| m.max(e));
-    assert!(rms <= tol.rms && max <= tol.max, "{what}: rms error {rms:e}, max {max:e} of rms");
-    rms
 }
 
 fn check_against_fp32(net: &Mlp, masks: Option<&DropoutMasks>, seed: u64) {

@@ -1,12 +1,12 @@
 //! Oracle: the same MLP forward and backward computed by candle's autograd must agree with the
 //! engine to ~1e-5 relative, at the hot shape of coadapt (3×200 ReLU, batch 256), with and
-//! without per-sample dropout masks; and to [`BF16_TOL`] at `Precision::Bf16` (tests/bf16.rs
-//! holds bf16 to tighter, per-result bounds against the fp32 path).
+//! without per-sample dropout masks; and at `Precision::Bf16` within bf16's error bounds for
+//! these shapes ([`OUTPUT`], [`GRADIENT`]: the ones tests/bf16.rs derives against the fp32 path).
 
 mod common;
 
 use candle_core::{Device, Tensor, Var};
-use coadapt_nn::{DropoutMasks, DropoutSpec, Matrix, Mlp, MlpSpec, Precision};
+use coadapt_nn::{DropoutMasks, DropoutSpec, Matrix, Mlp, MlpSpec, Precision, bf16_kernel};
 use common::*;
 
 fn tensor(m: &Matrix) -> Tensor {
@@ -34,12 +34,26 @@ fn assert_close(what: &str, a: &[f32], b: &[f32], tol: f32) {
     assert!(err <= tol * scale, "{what}: max error {err:e} vs scale {scale:e}");
 }
 
-/// Largest error allowed at bf16, relative to the largest value of each result. tests/bf16.rs
-/// derives the bounds: ≤ 2e-2 of the rms for the output, but up to 1 rms for one gradient
-/// element where a ReLU flips; the largest value of a result is ≥ 2 rms at these sizes.
-const BF16_TOL: f32 = 0.5;
+/// How a result is compared with candle's: to a relative tolerance (fp32), or within bf16's
+/// bounds of the rms, the output's and the gradients' own.
+#[derive(Clone, Copy)]
+enum Bound {
+    Relative(f32),
+    Bf16,
+}
 
-fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64, tol: f32) {
+impl Bound {
+    fn check(self, what: &str, got: &[f32], want: &[f32], gradient: bool) {
+        match self {
+            Self::Relative(tol) => assert_close(what, got, want, tol),
+            Self::Bf16 => {
+                assert_bf16_close(what, got, want, if gradient { &GRADIENT } else { &OUTPUT });
+            }
+        }
+    }
+}
+
+fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u64, bound: Bound) {
     let EnginePass { x, g, tape, grads, grad_x } = engine_pass(net, rows, masks, seed);
 
     let xv = Var::from_tensor(&tensor(&x)).unwrap();
@@ -65,12 +79,12 @@ fn check_against_candle(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, se
     let loss = (&h * tensor(&g)).unwrap().sum_all().unwrap();
     let store = loss.backward().unwrap();
 
-    assert_close("output", &tape.output().data, &flat(&h), tol);
+    bound.check("output", &tape.output().data, &flat(&h), false);
     for (l, (w, b)) in params.iter().enumerate() {
-        assert_close(&format!("layer {l} weight grad"), &grads.layers[l].weight.data, &flat(store.get(w).unwrap()), tol);
-        assert_close(&format!("layer {l} bias grad"), &grads.layers[l].bias, &flat(store.get(b).unwrap()), tol);
+        bound.check(&format!("layer {l} weight grad"), &grads.layers[l].weight.data, &flat(store.get(w).unwrap()), true);
+        bound.check(&format!("layer {l} bias grad"), &grads.layers[l].bias, &flat(store.get(b).unwrap()), true);
     }
-    assert_close("input grad", &grad_x.data, &flat(store.get(&xv).unwrap()), tol);
+    bound.check("input grad", &grad_x.data, &flat(store.get(&xv).unwrap()), true);
 }
 
 fn q_net(seed: u64) -> Mlp {
@@ -79,25 +93,28 @@ fn q_net(seed: u64) -> Mlp {
 
 #[test]
 fn mlp_forward_and_backward_agree_with_candle() {
-    check_against_candle(&q_net(1), 256, None, 2, 1e-5);
+    check_against_candle(&q_net(1), 256, None, 2, Bound::Relative(1e-5));
 }
 
 #[test]
 fn bf16_forward_and_backward_agree_with_candle_within_bf16_tolerance() {
+    if bf16_kernel().is_none() {
+        return not_run("the bf16 oracle against candle");
+    }
     let net = q_net(1).with_precision(Precision::Bf16);
-    check_against_candle(&net, 256, None, 2, BF16_TOL);
+    check_against_candle(&net, 256, None, 2, Bound::Bf16);
 }
 
 #[test]
 fn mlp_with_per_sample_dropout_agrees_with_candle() {
     let net = Mlp::new(&MlpSpec { last_init: 1e-3, ..MlpSpec::rlkit(23, vec![200; 3], 12) }, &mut rng(3));
     let masks = DropoutMasks::sample(&DropoutSpec { p: 0.1, last_hidden: true }, &net, 256, &mut rng(4));
-    check_against_candle(&net, 256, Some(&masks), 5, 1e-5);
+    check_against_candle(&net, 256, Some(&masks), 5, Bound::Relative(1e-5));
 }
 
 #[test]
 fn mlp_with_grouped_dropout_agrees_with_candle() {
     let net = q_net(6);
     let masks = DropoutMasks::sample(&DropoutSpec { p: 0.3, last_hidden: false }, &net, 8, &mut rng(7));
-    check_against_candle(&net, 256, Some(&masks), 8, 1e-5);
+    check_against_candle(&net, 256, Some(&masks), 8, Bound::Relative(1e-5));
 }

@@ -190,6 +190,40 @@ pub fn seeds_for_half_width(sd: f64, half_width: f64) -> Option<usize> {
 mod tests {
     use super::*;
 
+    /// 40 spread-out paired differences (mean 12.69, sd 21.31; 27 positive, 13 negative), not a
+    /// constant shift, whose bootstrap interval would collapse to a point. Against values that
+    /// scipy 1.17.1 computes from the same numbers (the expression below, evaluated in float64
+    /// by numpy): `d.mean()`, `d.std(ddof=1)`, `stats.binomtest(27, 40, 0.5).pvalue` and
+    /// `stats.t.ppf(0.975, 39)` with the interval mean ± t·sd/√40. The percentile bootstrap of
+    /// the mean is a z interval of the plug-in sd, √(39/40)·1.96/2.02 ≈ 0.96 of the t interval's
+    /// width, plus its resampling noise: each end within 10 % of the t half-width of scipy's.
+    #[test]
+    fn paired_statistics_on_spread_out_differences_match_scipy() {
+        let d: Vec<f64> = (0..40i64).map(|i| ((i * 37) % 41 - 17) as f64 * 1.7 + (i % 7) as f64 * 3.1 - 2.0).collect();
+        let (mean, sd) = mean_std(&d).unwrap();
+        assert!((mean - 12.6925).abs() < 1e-12 && (sd - 21.305_944_608_043_68).abs() < 1e-9, "{mean} {sd}");
+        let sign = sign_test(&d).unwrap();
+        assert_eq!((sign.wins, sign.losses), (27, 13));
+        assert!((sign.p - 0.038_477_308_284_200_26).abs() < 1e-12, "{sign:?}");
+        assert!((t_975(39) - 2.022_690_920_036_761).abs() < 1e-3, "{}", t_975(39));
+        let half = t_975(39) * sd / 40f64.sqrt();
+        let (scipy_lo, scipy_hi) = (5.878_528_342_115_684, 19.506_471_657_884_32);
+        assert!(
+            (mean - half - scipy_lo).abs() < 1e-2 && (mean + half - scipy_hi).abs() < 1e-2,
+            "t interval {} .. {}",
+            mean - half,
+            mean + half
+        );
+        let boot = bootstrap_mean_ci(&d, 0.95, RESAMPLES, BOOTSTRAP_SEED).unwrap();
+        let scipy_half = (scipy_hi - scipy_lo) / 2.0;
+        assert!(
+            (boot.lo - scipy_lo).abs() < 0.1 * scipy_half && (boot.hi - scipy_hi).abs() < 0.1 * scipy_half,
+            "bootstrap {:.3} .. {:.3} against t {scipy_lo:.3} .. {scipy_hi:.3}",
+            boot.lo,
+            boot.hi
+        );
+    }
+
     /// Binomial(5, 1/2): P(X <= 1) = 6/32, so a 4–1 split has two-sided p = 12/32; 5–0 has
     /// 2/32; ties and NaN are left out.
     #[test]

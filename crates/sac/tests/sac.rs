@@ -93,11 +93,19 @@ fn same_seed_same_weights_whatever_the_thread_count() {
 
 #[test]
 fn same_seed_same_weights_whatever_the_thread_count_in_bf16() {
-    let bf16 = same_weights_whatever_the_thread_count(Precision::Bf16);
-    if bf16_kernel().is_some() {
-        let f32 = same_weights_whatever_the_thread_count(Precision::F32);
-        assert_ne!(bf16, f32, "bf16 trained exactly as fp32: it did not run");
+    if bf16_kernel().is_none() {
+        return not_run("same_seed_same_weights_whatever_the_thread_count_in_bf16");
     }
+    let bf16 = same_weights_whatever_the_thread_count(Precision::Bf16);
+    let f32 = same_weights_whatever_the_thread_count(Precision::F32);
+    assert_ne!(bf16, f32, "bf16 trained exactly as fp32: it did not run");
+}
+
+/// Says where CI's log shows it (the stderr handle, uncaptured by the test harness) that a
+/// bf16 case did not run: on a CPU without a bf16 kernel it would only repeat the fp32 case.
+fn not_run(what: &str) {
+    use std::io::Write;
+    let _ = std::io::stderr().write_all(format!("NOT RUN: {what}: this CPU has no bf16 kernel\n").as_bytes());
 }
 
 /// At `precision`, 1 and 2 threads give the same bits, and another seed other weights;
@@ -129,6 +137,9 @@ fn checkpoint_round_trip_continues_exactly() {
 /// (checkpoints hold no precision).
 #[test]
 fn checkpoint_round_trip_continues_exactly_in_bf16() {
+    if bf16_kernel().is_none() {
+        return not_run("checkpoint_round_trip_continues_exactly_in_bf16");
+    }
     round_trip_continues_exactly(Precision::Bf16);
     let mut sac = new_sac_at(4, Precision::F32);
     train(&mut sac, &mut ChaCha8Rng::seed_from_u64(4), 2);

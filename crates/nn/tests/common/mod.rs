@@ -138,3 +138,36 @@ pub fn engine_pass(net: &Mlp, rows: usize, masks: Option<&DropoutMasks>, seed: u
     net.backward(&tape, &g, &mut grads, Some(&mut grad_x));
     EnginePass { x, g, tape, grads, grad_x }
 }
+
+/// Error bounds of a bf16 result, relative to the fp32 result's rms (tests/bf16.rs derives them).
+pub struct Tolerance {
+    /// Root mean square error (the error's norm over the reference's).
+    pub rms: f64,
+    /// Largest error of one element.
+    pub max: f64,
+}
+
+/// The forward output at bf16: each of the 3 bf16 layers rounds both operands by ≤ 2⁻⁹.
+pub const OUTPUT: Tolerance = Tolerance { rms: 5e-3, max: 2e-2 };
+/// Every gradient at bf16: ReLU flips make them uneven (see tests/bf16.rs).
+pub const GRADIENT: Tolerance = Tolerance { rms: 1e-1, max: 1.0 };
+
+/// Asserts `got` is within `tol` of `want`; returns the rms error over the reference's rms.
+pub fn assert_bf16_close(what: &str, got: &[f32], want: &[f32], tol: &Tolerance) -> f64 {
+    let n = want.len() as f64;
+    let ms = |v: &mut dyn Iterator<Item = f64>| v.map(|e| e * e).sum::<f64>() / n;
+    let scale = ms(&mut want.iter().map(|&v| f64::from(v))).sqrt();
+    assert!(scale > 0.0, "{what}: the reference is all zeros; the check would be vacuous");
+    let errs: Vec<f64> = got.iter().zip(want).map(|(a, b)| f64::from(a - b).abs() / scale).collect();
+    let rms = ms(&mut errs.iter().copied()).sqrt();
+    let max = errs.iter().fold(0.0f64, |m, &e| m.max(e));
+    assert!(rms <= tol.rms && max <= tol.max, "{what}: rms error {rms:e}, max {max:e} of rms");
+    rms
+}
+
+/// Says where CI's log shows it (the stderr handle, which the test harness does not capture as
+/// it captures `eprintln!`) that a test's bf16 case did not run on this CPU.
+pub fn not_run(what: &str) {
+    use std::io::Write;
+    let _ = std::io::stderr().write_all(format!("NOT RUN: {what}: this CPU has no bf16 kernel\n").as_bytes());
+}
