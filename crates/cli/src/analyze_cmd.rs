@@ -1,10 +1,13 @@
 //! `coadapt analyze`: analyses of a run directory that the report then draws.
 
+use coadapt::DesignKind;
 use coadapt::RunError;
+use coadapt::analysis::surrogate::{self, SurrogateParams, SurrogateReport};
 use coadapt::analysis::{SsvParams, start_state_variance};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
-use crate::run_cmd::CliError;
+use crate::run_cmd::{CliError, stop_signal, watch_signals};
 
 /// Arguments of `coadapt analyze`.
 #[derive(clap::Args)]
@@ -39,13 +42,51 @@ enum AnalyzeCommand {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// How well the learned Q predicts a design's value. Chosen designs: μ at selection against
+    /// the robust return reached (RUN/surrogate_chosen.csv). A held-out panel of 32 uniform
+    /// designs and 8 corners of the design box (fixed by the run's seed): at each snapshot,
+    /// every surrogate's μ (and σ) against π_pop's zero-shot value, deterministic rollouts from
+    /// R fixed reset seeds whose first states are the start states μ averages over
+    /// (RUN/surrogate_panel.csv, RUN/surrogate_summary.csv: Spearman ρ, error, error against
+    /// the distance to the nearest seen design, corners against interior). With --train N, N
+    /// panel designs trained for `designs.episodes` from the newest checkpoint
+    /// (RUN/surrogate_trained.csv). Cost: 40 × R episodes of physics per analysed snapshot
+    /// (one batched policy pass per step); the defaults (R = 4, every snapshot) give up the
+    /// start-state spread beyond 4 seeds, so a ρ between close designs is noisy.
+    Surrogate {
+        /// The run directory (its snapshots and newest checkpoint are read; nothing of the run
+        /// is changed).
+        run: PathBuf,
+        /// R: deterministic rollouts (and start states of μ) per panel design.
+        #[arg(long, default_value_t = 4)]
+        rollouts: usize,
+        /// Analyse the snapshots after every k-th design, and the last one.
+        #[arg(long, default_value_t = 1, value_name = "K")]
+        every: usize,
+        /// Train N panel designs (spread over the last snapshot's zero-shot ranking) for the
+        /// run's `designs.episodes` each, two at a time; 0: none. A stopped call keeps the
+        /// finished ones in RUN/surrogate_trained/ and the next trains only the rest.
+        #[arg(long, default_value_t = 0, value_name = "N")]
+        train: usize,
+    },
 }
 
 /// Runs the analysis and prints what it wrote.
-pub fn run(args: &AnalyzeArgs) -> Result<(), CliError> {
-    let AnalyzeCommand::StartStateVariance { run, at_design, states, actions, unseen, seed } = &args.command;
-    let params = SsvParams { states: *states, actions: *actions, unseen: *unseen, seed: *seed, at_design: *at_design };
-    let report = start_state_variance(run, &params).map_err(|e| match e {
+pub fn run(args: &AnalyzeArgs) -> Result<ExitCode, CliError> {
+    match &args.command {
+        AnalyzeCommand::StartStateVariance { run, at_design, states, actions, unseen, seed } => {
+            let params = SsvParams { states: *states, actions: *actions, unseen: *unseen, seed: *seed, at_design: *at_design };
+            start_state_variance_cmd(run, &params).map(|()| ExitCode::SUCCESS)
+        }
+        AnalyzeCommand::Surrogate { run, rollouts, every, train } => {
+            surrogate_cmd(run, &SurrogateParams { rollouts: *rollouts, every: *every, train: *train })
+        }
+    }
+}
+
+/// `coadapt analyze start-state-variance`.
+fn start_state_variance_cmd(run: &Path, params: &SsvParams) -> Result<(), CliError> {
+    let report = start_state_variance(run, params).map_err(|e| match e {
         RunError::Config(_) => CliError::Usage(e.into()),
         other => CliError::Runtime(other.into()),
     })?;
@@ -62,4 +103,66 @@ pub fn run(args: &AnalyzeArgs) -> Result<(), CliError> {
         println!("wrote {}", file.display());
     }
     Ok(())
+}
+
+/// `coadapt analyze surrogate`: a stop signal during `--train` keeps the trained designs and
+/// exits with 128 + the signal.
+fn surrogate_cmd(run: &Path, params: &SurrogateParams) -> Result<ExitCode, CliError> {
+    watch_signals()?;
+    let report = match surrogate::surrogate(run, params, &|| stop_signal() != 0) {
+        Err(RunError::Interrupted { .. }) => {
+            println!(
+                "stopped; the trained panel designs are kept in {}: the same command goes on from them",
+                run.join("surrogate_trained").display()
+            );
+            return Ok(ExitCode::from(128 + stop_signal() as u8));
+        }
+        other => other?,
+    };
+    print_surrogate(&report);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A ρ for the summary lines.
+fn rho(r: Option<f64>) -> String {
+    r.map_or("–".into(), |r| format!("{r:+.2}"))
+}
+
+/// The human summary: ρ of the chosen designs, then ρ per snapshot and surrogate.
+fn print_surrogate(report: &SurrogateReport) {
+    let kinds = [("chosen", None), ("explore", Some(DesignKind::Explore)), ("exploit", Some(DesignKind::Exploit))];
+    let chosen: Vec<String> = kinds
+        .iter()
+        .map(|&(name, kind)| {
+            let pairs = surrogate::chosen_pairs(&report.history, kind);
+            format!("{name} {} (n = {})", rho(surrogate::chosen_rho(&pairs)), pairs.len())
+        })
+        .collect();
+    println!("Spearman ρ of μ at selection against the robust return: {}", chosen.join(", "));
+    println!("Spearman ρ of μ against π_pop's zero-shot discounted value on the panel ({} designs):", report.panel.designs.len());
+    for s in &report.snapshots {
+        let parts: Vec<String> = s
+            .predictions
+            .iter()
+            .map(|p| {
+                let all = &surrogate::group_stats(&report.panel, s, p)[0];
+                format!("{} {} (|error| {:.3})", p.source, rho(all.rho_discounted), all.mean_abs_error)
+            })
+            .collect();
+        println!("  after design {:>3}: {}", s.designs_seen, parts.join(", "));
+    }
+    if let Some(t) = &report.trained {
+        let at = report.snapshots.iter().find(|s| s.designs_seen == t.snapshot).expect("trained from an analysed snapshot");
+        let r = t.rho(at);
+        println!(
+            "{} panel designs trained from design {}: ρ of the zero-shot value against the trained robust return {}, best return {}",
+            t.designs.len(),
+            t.snapshot,
+            rho(r.discounted_robust),
+            rho(r.discounted_best)
+        );
+    }
+    for file in &report.files {
+        println!("wrote {}", file.display());
+    }
 }

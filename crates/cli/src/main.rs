@@ -95,7 +95,7 @@ fn main() -> ExitCode {
         Command::Report(args) => report_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::from_report),
         Command::Sweep(args) => sweep_cmd::run(args).map_err(run_cmd::CliError::from_sweep),
         Command::Env(args) => env_cmd::run(args).map(|()| ExitCode::SUCCESS).map_err(run_cmd::CliError::from_env),
-        Command::Analyze(args) => analyze_cmd::run(args).map(|()| ExitCode::SUCCESS),
+        Command::Analyze(args) => analyze_cmd::run(args),
         Command::Fidelity(args) => fidelity_cmd::run(args),
         Command::Presets(args) => presets_cmd::run(args),
     };

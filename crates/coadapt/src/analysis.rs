@@ -9,6 +9,10 @@
 //! [`SsvParams::at_design`] the networks as they were after that many designs (the seed trains
 //! Q on 10 designs, then compares seen and unseen ones), whose files then carry the count in
 //! their name (`ssv_seen-at-design-10.csv`).
+//!
+//! [`surrogate`]: how well the learned Q predicts a design's value (issue 28).
+
+pub mod surrogate;
 
 use crate::ConfigError;
 use crate::RunError;

@@ -300,6 +300,19 @@ pub fn read_state(run_dir: &Path, cfg: &ValidConfig) -> Result<Option<RunState>,
     Ok(newest(&run_dir.join("checkpoints"), |path| load(path, cfg))?.map(|((state, ..), _)| state))
 }
 
+/// The designs of the newest usable checkpoint of the run in `run_dir`, as `designs.csv` lists
+/// them (kind, ξ, μ at selection, returns, robust return), read only from its state.json (the
+/// surrogate analysis reads them without decoding any network). `None` when the run has no
+/// checkpoint yet.
+pub fn read_history(run_dir: &Path) -> Result<Option<Vec<DesignRecord>>, RunError> {
+    let history = newest(&run_dir.join("checkpoints"), |path| {
+        let files = read_listed(path, &read_manifest(path)?, &FILES[..1])?;
+        let progress: Progress = serde_json::from_slice(&files[0]).map_err(|e| RunError::corrupt(&path.join(FILES[0]), e))?;
+        Ok(progress.history)
+    })?;
+    Ok(history.map(|(history, _)| history))
+}
+
 /// The population networks of a checkpoint or snapshot, with the start states and the designs
 /// they had seen: all that the analyses and the report's maps read.
 pub struct Networks {

@@ -213,8 +213,13 @@ fn train_design(
             return Ok(None);
         }
     }
-    let long = Returns { best: best_return(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? };
     let short = short.expect("factor >= 1 reaches the short budget");
+    // At factor 1 (the surrogate analysis's `--train`) the long training is the short one:
+    // its robust episodes are not played twice.
+    let long = match factor {
+        1 => short,
+        _ => Returns { best: best_return(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? },
+    };
     Ok(Some(DesignFidelity { origin, xi: xi.to_vec(), returns, short, long }))
 }
 

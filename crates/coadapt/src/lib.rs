@@ -8,6 +8,7 @@
 //! - [`rundir`]: the files a run writes;
 //! - [`presets`]: the preset phase of several methods of a seed, trained once;
 //! - [`fidelity`]: does a protocol's per-design budget rank designs as a longer training does?
+//! - [`analysis`]: analyses of a run directory (start-state variance, the surrogate's quality);
 //! - [`progress`]: the progress bar and design lines a run shows, in the CLI and from Python;
 //! - [`arithmetic`]: which kernels a run's products ran on, recorded at every start and resume.
 #![warn(missing_docs)]

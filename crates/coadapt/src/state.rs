@@ -34,7 +34,7 @@ pub struct Streams {
 }
 
 /// One stream of the run's seed (ids 0–6 are the run's, 7 the robust evaluations', 8 the
-/// fidelity protocol's random designs).
+/// fidelity protocol's random designs, 20 the surrogate analysis's panel).
 pub(crate) fn stream(seed: u64, id: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(id);
