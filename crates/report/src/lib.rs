@@ -216,6 +216,9 @@ fn sections(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Result<Vec<Section>, Re
         Section::new("8. Start-state variance, seen vs unseen designs (Fig. 4.3, 4.4, 6.1)", figures::ssv::figures(ctx)?, || {
             "no run has ssv_seen.csv / ssv_unseen.csv (written by the start-state-variance analysis)".into()
         }),
+        Section::new("9. Surrogate quality: predicted against realised design value (issue 28)", figures::surrogate::items(ctx)?, || {
+            "no chosen design with μ and a robust return, and no surrogate_summary.csv: run `coadapt analyze surrogate RUN`".into()
+        }),
     ])
 }
 

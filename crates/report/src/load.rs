@@ -2,6 +2,7 @@
 //! recorded in [`RunData::problems`] (and shown in the report), never a panic, never dropped.
 
 use coadapt::analysis::ssv_file_name;
+use coadapt::analysis::surrogate::{PANEL_FILE, SUMMARY_FILE, TRAINED_FILE};
 use coadapt::rundir::BestDesign;
 use coadapt::{Config, DesignKind, DesignRecord};
 use std::collections::BTreeMap;
@@ -54,6 +55,71 @@ pub struct SsvAnalysis {
     pub states: Vec<StateValues>,
 }
 
+/// One row of `surrogate_summary.csv`: how one surrogate predicted one group of the panel at
+/// one snapshot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurrogateSummaryRow {
+    /// The snapshot's design count.
+    pub snapshot: usize,
+    /// The surrogate (`deterministic-q`, `q-prime`, …).
+    pub source: String,
+    /// `all`, `corner` or `interior`.
+    pub group: String,
+    /// Designs in the group.
+    pub n: usize,
+    /// Spearman ρ of μ against the zero-shot discounted value.
+    pub rho_discounted: Option<f64>,
+    /// Spearman ρ of μ against the zero-shot undiscounted return.
+    pub rho_return: Option<f64>,
+    /// Mean of μ − the zero-shot discounted value.
+    pub mean_error: f64,
+    /// Mean of |μ − the zero-shot discounted value|.
+    pub mean_abs_error: f64,
+}
+
+/// One row of `surrogate_panel.csv`: one surrogate on one panel design at one snapshot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurrogatePanelRow {
+    /// The snapshot's design count.
+    pub snapshot: usize,
+    /// A corner of the design box.
+    pub corner: bool,
+    /// Distance to the nearest design the snapshot had seen (unit box).
+    pub nearest_seen: f64,
+    /// π_pop's zero-shot discounted value.
+    pub zero_shot: f64,
+    /// The surrogate.
+    pub source: String,
+    /// Its μ.
+    pub mu: f64,
+}
+
+/// One row of `surrogate_trained.csv`: a panel design trained for the protocol's budget.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurrogateTrainedRow {
+    /// The snapshot it was trained from.
+    pub snapshot: usize,
+    /// π_pop's zero-shot discounted value there.
+    pub zero_shot: f64,
+    /// π_pop's zero-shot undiscounted return there.
+    pub zero_shot_return: f64,
+    /// The best evaluation return of its training.
+    pub best: f64,
+    /// Its robust return (NaN without one).
+    pub robust: f64,
+}
+
+/// The surrogate analysis of a run (`coadapt analyze surrogate`): what its files hold.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SurrogateAnalysis {
+    /// `surrogate_summary.csv`.
+    pub summary: Vec<SurrogateSummaryRow>,
+    /// `surrogate_panel.csv`.
+    pub panel: Vec<SurrogatePanelRow>,
+    /// `surrogate_trained.csv`, empty when the analysis trained none.
+    pub trained: Vec<SurrogateTrainedRow>,
+}
+
 /// A run directory as far as it could be read.
 #[derive(Clone, Debug)]
 pub struct RunData {
@@ -75,6 +141,8 @@ pub struct RunData {
     pub problems: Vec<String>,
     /// The start-state-variance analyses found, by design count, the newest checkpoint's last.
     pub ssv: Vec<SsvAnalysis>,
+    /// The surrogate analysis, when the run has its `surrogate_summary.csv`.
+    pub surrogate: Option<SurrogateAnalysis>,
 }
 
 impl RunData {
@@ -263,7 +331,8 @@ pub fn read_run(dir: &Path, label: &str) -> RunData {
         check_budget(cfg, &designs, done, &mut problems);
     }
     let ssv = read_ssv_analyses(dir, &mut problems);
-    RunData { dir: dir.to_path_buf(), label: label.to_string(), config, designs, metrics, best, done, problems, ssv }
+    let surrogate = read_surrogate(dir, &mut problems);
+    RunData { dir: dir.to_path_buf(), label: label.to_string(), config, designs, metrics, best, done, problems, ssv, surrogate }
 }
 
 fn read_config(dir: &Path, problems: &mut Vec<String>) -> Option<Config> {
@@ -540,6 +609,113 @@ pub fn parse_ssv(text: &str) -> Result<Vec<SsvRow>, String> {
             let value = |col: usize| fields.get(col).and_then(|v| v.parse::<f64>().ok());
             let std = value(std_col).ok_or_else(|| format!("line {}: no std value", n + 2))?;
             Ok(SsvRow { mu: mu_col.and_then(value), std })
+        })
+        .collect()
+}
+
+/// The surrogate analysis's files, when `surrogate_summary.csv` exists (older runs have none);
+/// a damaged file is a problem and reads as empty.
+fn read_surrogate(dir: &Path, problems: &mut Vec<String>) -> Option<SurrogateAnalysis> {
+    if !dir.join(SUMMARY_FILE).is_file() {
+        return None;
+    }
+    Some(SurrogateAnalysis {
+        summary: read_rows(dir, SUMMARY_FILE, parse_surrogate_summary, problems),
+        panel: read_rows(dir, PANEL_FILE, parse_surrogate_panel, problems),
+        trained: read_rows(dir, TRAINED_FILE, parse_surrogate_trained, problems),
+    })
+}
+
+/// The rows of file `name` by `parse`: none when it is absent, none and a problem when it does
+/// not parse.
+fn read_rows<T>(dir: &Path, name: &str, parse: fn(&str) -> Result<Vec<T>, String>, problems: &mut Vec<String>) -> Vec<T> {
+    let Ok(text) = std::fs::read_to_string(dir.join(name)) else { return Vec::new() };
+    parse(&text).unwrap_or_else(|why| {
+        problems.push(format!("{name}: {why}"));
+        Vec::new()
+    })
+}
+
+/// The fields of `columns` (found by name in the header) of every line of a CSV `text`, in
+/// that order; a line with another number of fields than the header is an error.
+fn csv_columns<'a>(text: &'a str, columns: &[&str]) -> Result<Vec<Vec<&'a str>>, String> {
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<&str> = lines.next().ok_or("empty")?.split(',').collect();
+    let at = columns.iter().map(|c| header.iter().position(|h| h == c).ok_or_else(|| format!("no column `{c}`")));
+    let at: Vec<usize> = at.collect::<Result<_, _>>()?;
+    lines
+        .enumerate()
+        .map(|(n, line)| {
+            let fields: Vec<&str> = line.split(',').collect();
+            if fields.len() != header.len() {
+                return Err(format!("line {}: {} of {} fields", n + 2, fields.len(), header.len()));
+            }
+            Ok(at.iter().map(|&i| fields[i]).collect())
+        })
+        .collect()
+}
+
+/// A field's value, or an error naming the column.
+fn field<T: std::str::FromStr>(text: &str, what: &str) -> Result<T, String> {
+    text.parse().map_err(|_| format!("{what} value `{text}` is not a number"))
+}
+
+/// An optional field's value (empty: none).
+fn optional_field(text: &str, what: &str) -> Result<Option<f64>, String> {
+    if text.is_empty() { Ok(None) } else { field(text, what).map(Some) }
+}
+
+/// Parses `surrogate_summary.csv`.
+pub fn parse_surrogate_summary(text: &str) -> Result<Vec<SurrogateSummaryRow>, String> {
+    let columns = ["snapshot", "source", "group", "n", "rho_discounted", "rho_return", "mean_error", "mean_abs_error"];
+    csv_columns(text, &columns)?
+        .into_iter()
+        .map(|f| {
+            Ok(SurrogateSummaryRow {
+                snapshot: field(f[0], columns[0])?,
+                source: f[1].to_string(),
+                group: f[2].to_string(),
+                n: field(f[3], columns[3])?,
+                rho_discounted: optional_field(f[4], columns[4])?,
+                rho_return: optional_field(f[5], columns[5])?,
+                mean_error: field(f[6], columns[6])?,
+                mean_abs_error: field(f[7], columns[7])?,
+            })
+        })
+        .collect()
+}
+
+/// Parses `surrogate_panel.csv`.
+pub fn parse_surrogate_panel(text: &str) -> Result<Vec<SurrogatePanelRow>, String> {
+    let columns = ["snapshot", "corner", "nearest_seen", "zero_shot_discounted", "source", "mu"];
+    csv_columns(text, &columns)?
+        .into_iter()
+        .map(|f| {
+            Ok(SurrogatePanelRow {
+                snapshot: field(f[0], columns[0])?,
+                corner: field(f[1], columns[1])?,
+                nearest_seen: field(f[2], columns[2])?,
+                zero_shot: field(f[3], columns[3])?,
+                source: f[4].to_string(),
+                mu: field(f[5], columns[5])?,
+            })
+        })
+        .collect()
+}
+
+/// Parses `surrogate_trained.csv`.
+pub fn parse_surrogate_trained(text: &str) -> Result<Vec<SurrogateTrainedRow>, String> {
+    let columns = ["snapshot", "zero_shot_discounted", "zero_shot_return", "best_return", "robust_return"];
+    csv_columns(text, &columns)?
+        .into_iter()
+        .map(|f| {
+            Ok(SurrogateTrainedRow {
+                snapshot: field(f[0], columns[0])?,
+                zero_shot: field(f[1], columns[1])?,
+                zero_shot_return: field(f[2], columns[2])?,
+                best: field(f[3], columns[3])?,
+                robust: optional_field(f[4], columns[4])?.unwrap_or(f64::NAN),
+            })
         })
         .collect()
 }

@@ -3,6 +3,7 @@
 //! figure must be written and readable, the damaged runs must be listed as such, and the page
 //! must load every image in headless Chromium.
 
+use coadapt::analysis::surrogate::{SurrogateParams, surrogate};
 use coadapt::analysis::{SsvParams, start_state_variance};
 use coadapt::{Config, session};
 use coadapt_report::page::num;
@@ -53,6 +54,9 @@ fn fixture() -> &'static Fixture {
         let ssv = SsvParams { states: 40, actions: 5, unseen: Some(12), seed: 0, at_design: None };
         start_state_variance(&sweep.join("baseline/half-cheetah/seed-0"), &ssv).unwrap();
         start_state_variance(&sweep.join("baseline/half-cheetah/seed-0"), &SsvParams { at_design: Some(1), ..ssv }).unwrap();
+        // The surrogate analysis, as `coadapt analyze surrogate --rollouts 2 --train 3` runs it.
+        let params = SurrogateParams { rollouts: 2, every: 1, train: 3 };
+        surrogate(&sweep.join("baseline/half-cheetah/seed-0"), &params, &|| false).unwrap();
         // The report reads the checkpoints' networks and start states, never their buffers.
         for seed in 0..3 {
             let root = sweep.join(format!("baseline/half-cheetah/seed-{seed}/checkpoints"));
@@ -95,6 +99,9 @@ fn every_figure_is_written_and_readable() {
         "ssv-mean-baseline_half-cheetah_seed-0-at-design-1.svg",
         "ssv-states-baseline_half-cheetah_seed-0-at-design-1.svg",
         "gallery/baseline_half-cheetah_seed-0/design-003.svg",
+        "surrogate-calibration-baseline.svg",
+        "surrogate-rho-baseline_half-cheetah_seed-0.svg",
+        "surrogate-error-baseline_half-cheetah_seed-0.svg",
     ] {
         assert!(sources.iter().any(|s| s == name), "{name} not shown; shown: {sources:?}");
     }
@@ -215,6 +222,46 @@ fn sections_without_data_say_not_available() {
     // Seed 0 has the start-state-variance analysis; the others are named, not dropped.
     let ssv = &html[html.find("8. Start-state variance").unwrap()..];
     assert!(ssv.contains("not analysed") && ssv.contains("baseline/half-cheetah/seed-1"), "{ssv}");
+}
+
+/// Section 9 shows the surrogate analysis's numbers, recomputed here from its files and from
+/// designs.csv: the pooled ρ of μ at selection against the robust return over the chosen
+/// designs of all three runs, ρ after the last design of the panel, corners and interior, the
+/// trained designs; the runs without the analysis are named.
+#[test]
+fn the_surrogate_section_holds_the_analysis_numbers() {
+    let f = fixture();
+    let (html, summary) = (read(&f.report.index), read(&f.report.summary));
+    let section = &summary[summary.find("## 9. Surrogate quality").unwrap_or_else(|| panic!("no section 9: {summary}"))..];
+    let (mut mu, mut robust) = (Vec::new(), Vec::new());
+    for seed in 0..3 {
+        let dir = f.sweep.join(format!("baseline/half-cheetah/seed-{seed}"));
+        for d in coadapt_report::load::read_run(&dir, "run").designs.iter().filter(|d| d.kind != coadapt::DesignKind::Preset) {
+            mu.push(f64::from(d.mu.unwrap()));
+            robust.push(f64::from(d.robust_return.unwrap()));
+        }
+    }
+    assert!(mu.len() >= 4, "two chosen designs in each whole run: {mu:?}");
+    let rho = coadapt::fidelity::spearman(&mu, &robust).map_or("–".into(), |r| format!("{r:+.2}"));
+    let pooled = format!("| baseline | chosen | {} | {rho} |", mu.len());
+    assert!(section.contains(&pooled), "{pooled} not in {section}");
+
+    let run = f.sweep.join("baseline/half-cheetah/seed-0");
+    let csv = read(&run.join("surrogate_summary.csv"));
+    let at = |row: &str, name: &str| {
+        row.split(',').nth(csv.lines().next().unwrap().split(',').position(|c| c == name).unwrap()).unwrap().to_string()
+    };
+    let last = csv.lines().find(|l| l.starts_with("3,") && l.contains(",deterministic-q,all,")).unwrap();
+    let rho: f64 = at(last, "rho_discounted").parse().unwrap();
+    let caption = caption(&html, "Surrogate against zero-shot value on the held-out panel — baseline/half-cheetah/seed-0");
+    assert!(caption.contains(&format!("deterministic-q after design 3: ρ {rho:+.2}")), "{caption}");
+    let corner = csv.lines().find(|l| l.starts_with("3,") && l.contains(",deterministic-q,corner,")).unwrap();
+    let mean_error = num(at(corner, "mean_error").parse().unwrap());
+    assert!(section.lines().any(|l| l.starts_with("| deterministic-q | corner | 8 |") && l.contains(&mean_error)), "{section}");
+    let trained = read(&run.join("surrogate_trained.csv"));
+    assert_eq!(trained.lines().count(), 4, "3 trained designs: {trained}");
+    assert!(section.contains("| baseline/half-cheetah/seed-0 | 3 | 3 |"), "{section}");
+    assert!(section.contains("no held-out panel for baseline/half-cheetah/seed-1, baseline/half-cheetah/seed-2"), "{section}");
 }
 
 /// The caption of the figure titled `title`.

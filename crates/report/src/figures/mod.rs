@@ -9,6 +9,7 @@ pub mod paired;
 pub mod rewards;
 pub mod sigma;
 pub mod ssv;
+pub mod surrogate;
 pub mod sweeps;
 
 use crate::ReportOptions;
@@ -79,5 +80,6 @@ pub(crate) fn with_rewards(label: &str, edit: impl FnOnce(&mut coadapt::Config),
         done: true,
         problems: Vec::new(),
         ssv: Vec::new(),
+        surrogate: None,
     }
 }
