@@ -50,9 +50,12 @@ enum AnalyzeCommand {
     /// (RUN/surrogate_panel.csv, RUN/surrogate_summary.csv: Spearman ρ, error, error against
     /// the distance to the nearest seen design, corners against interior). With --train N, N
     /// panel designs trained for `designs.episodes` from the newest checkpoint
-    /// (RUN/surrogate_trained.csv). Cost: 40 × R episodes of physics per analysed snapshot
-    /// (one batched policy pass per step); the defaults (R = 4, every snapshot) give up the
-    /// start-state spread beyond 4 seeds, so a ρ between close designs is noisy.
+    /// (RUN/surrogate_trained.csv). Cost: 40 × R episodes of physics per analysed snapshot,
+    /// every body stepped together with one batched policy pass per step: with the defaults
+    /// (R = 4, every snapshot) ~4 s a snapshot at the `cpu` protocol's size, ~1 min for its 15
+    /// designs on 2 busy cores. What the defaults give up: μ and the zero-shot value average
+    /// over 4 start states only, so designs whose values are close rank noisily; --every K
+    /// saves time in proportion.
     Surrogate {
         /// The run directory (its snapshots and newest checkpoint are read; nothing of the run
         /// is changed).

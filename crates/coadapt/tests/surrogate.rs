@@ -237,6 +237,30 @@ fn train_trains_panel_designs_and_keeps_them() {
     assert!(trained.rho(last).discounted_robust.is_some_and(|r| (-1.0..=1.0).contains(&r)));
 }
 
+/// A run with Q′ and an ensemble has three surrogates, each with its own μ, the two
+/// stochastic ones with σ > 0, on the same zero-shot values.
+#[test]
+fn every_surrogate_of_the_run_is_measured() {
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("surrogate-critics");
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let config = root.join("critics.toml");
+    let toml = "base = \"smoke\"\nname = \"critics\"\n[method]\nsource = \"q-prime\"\n[q_prime]\np = 0.2\n[ensemble]\nmembers = 3\n";
+    std::fs::write(&config, toml).unwrap();
+    let dir = root.join("run");
+    common::run_to_end(Config::load(config.to_str().unwrap()).unwrap(), &dir);
+    let report = surrogate(&dir, &SurrogateParams { rollouts: 1, every: 3, train: 0 }, &never).unwrap();
+    let last = report.snapshots.last().unwrap();
+    let names: Vec<&str> = last.predictions.iter().map(|p| p.source).collect();
+    assert_eq!(names, ["deterministic-q", "q-prime", "ensemble"]);
+    for p in &last.predictions[1..] {
+        assert!(p.sigma.iter().all(|&s| s > 0.0), "{}: σ {:?}", p.source, p.sigma);
+        assert_ne!(p.mu, last.predictions[0].mu, "{}", p.source);
+    }
+    let (_, summary) = rows(&dir, surrogate::SUMMARY_FILE);
+    assert_eq!(summary.len(), 3 * 3, "one snapshot × 3 surrogates × 3 groups");
+}
+
 #[test]
 fn bad_settings_are_usage_errors_naming_the_field() {
     let dir = smoke_run();

@@ -457,18 +457,15 @@ fn analyse_snapshot(
     })
 }
 
+/// A surrogate by name ([`source_name`]).
+type Surrogate<'a> = (&'static str, Box<dyn Uncertainty + 'a>);
+
 /// Every surrogate the run has: Q_pop's deterministic μ, the extra critics' sources (Q′, the
 /// ensemble), and the method's own source where it is another one (the probabilistic critic,
 /// start-state variance), built as the loop builds them.
-#[allow(clippy::type_complexity)]
-fn surrogates<'a>(
-    cfg: &ValidConfig,
-    pop: &'a Sac,
-    critics: &'a PopCritics,
-) -> Result<Vec<(&'static str, Box<dyn Uncertainty + 'a>)>, RunError> {
+fn surrogates<'a>(cfg: &ValidConfig, pop: &'a Sac, critics: &'a PopCritics) -> Result<Vec<Surrogate<'a>>, RunError> {
     let deterministic = DeterministicQ::new(PolicyQ::new(&pop.policy.net, &pop.q1.net, pop.act_dim())?);
-    let mut sources: Vec<(&'static str, Box<dyn Uncertainty + 'a>)> =
-        vec![(source_name(SourceKind::DeterministicQ), Box::new(deterministic))];
+    let mut sources: Vec<Surrogate<'a>> = vec![(source_name(SourceKind::DeterministicQ), Box::new(deterministic))];
     for kind in [SourceKind::QPrime, SourceKind::Ensemble] {
         if let Some(source) = critics.source(kind, pop, cfg.method().passes) {
             sources.push((source_name(kind), source?));
@@ -643,6 +640,41 @@ mod tests {
         assert_eq!(spread_by_rank(&values, 7), [1, 5, 3, 0, 4, 6, 2]);
         let picks = spread_by_rank(&(0..40).map(|i| i as f32).collect::<Vec<_>>(), 6);
         assert_eq!(picks, [0, 8, 16, 23, 31, 39]);
+    }
+
+    /// By hand: μ = (1, 2, 4, 3) against the discounted values (1, 2, 3, 4) differ in rank by
+    /// (0, 0, 1, −1), so ρ = 1 − 6 · 2 / (4 · 15) = 0.8, and −0.8 against the reversed
+    /// undiscounted ones; the errors (0, 0, 1, −1) have mean 0 and mean |·| 0.5, and their
+    /// sizes rank against the distances as (1.5, 1.5, 3.5, 3.5) against (1, 2, 3, 4): 4 / √20.
+    /// The two corners hold the errors ±1, the interior none; 2 designs have no ρ.
+    #[test]
+    fn group_statistics_on_a_hand_made_panel() {
+        let panel = Panel {
+            designs: vec![vec![1.0]; 4],
+            corner: vec![false, false, true, true],
+            reset_seeds: vec![0],
+            noise: stream(0, PANEL_STREAM),
+        };
+        let zero_shot =
+            [(1.0, 4.0), (2.0, 3.0), (3.0, 2.0), (4.0, 1.0)].map(|(discounted, undiscounted)| ZeroShot { discounted, undiscounted });
+        let snapshot = SnapshotResult {
+            designs_seen: 1,
+            global_episode: 0,
+            nearest_seen: vec![0.1, 0.2, 0.3, 0.4],
+            zero_shot: zero_shot.to_vec(),
+            predictions: Vec::new(),
+        };
+        let p = Predictions { source: "deterministic-q", mu: vec![1.0, 2.0, 4.0, 3.0], sigma: vec![0.0; 4] };
+        let [all, corner, interior] = group_stats(&panel, &snapshot, &p)[..] else { panic!("three groups") };
+        let close = |a: Option<f64>, b: f64| a.is_some_and(|a| (a - b).abs() < 1e-12);
+        assert!(close(all.rho_discounted, 0.8) && close(all.rho_undiscounted, -0.8), "{all:?}");
+        assert!(close(all.rho_error_distance, 4.0 / 20f64.sqrt()), "{all:?}");
+        assert_eq!((all.n, all.mean_error, all.mean_abs_error), (4, 0.0, 0.5));
+        assert_eq!(
+            (corner.group, corner.n, corner.mean_error, corner.mean_abs_error, corner.rho_discounted),
+            (Group::Corner, 2, 0.0, 1.0, None)
+        );
+        assert_eq!((interior.n, interior.mean_abs_error), (2, 0.0));
     }
 
     #[test]
