@@ -829,6 +829,33 @@ mod tests {
         assert!(parse_ssv_states("design,q\n").is_err());
     }
 
+    /// The surrogate files read by column name; an undefined ρ (an empty cell) reads as none,
+    /// a missing column or a cut line is an error naming it.
+    #[test]
+    fn surrogate_files_read_by_column_name() {
+        let text = "snapshot,global_episode,source,group,n,rho_discounted,rho_return,mean_error,mean_abs_error,rho_error_distance\n\
+                    3,7,q-prime,corner,8,,0.25,-0.5,0.5,\n";
+        let rows = parse_surrogate_summary(text).unwrap();
+        assert_eq!(
+            rows,
+            [SurrogateSummaryRow {
+                snapshot: 3,
+                source: "q-prime".into(),
+                group: "corner".into(),
+                n: 8,
+                rho_discounted: None,
+                rho_return: Some(0.25),
+                mean_error: -0.5,
+                mean_abs_error: 0.5,
+            }]
+        );
+        assert!(parse_surrogate_summary("snapshot,source\n1,x\n").unwrap_err().contains("no column `group`"));
+        assert!(parse_surrogate_summary(&text[..text.len() - 5]).unwrap_err().contains("line 2"));
+        let trained = "snapshot,panel,corner,zero_shot_discounted,zero_shot_return,best_return,robust_return\n15,7,false,0.5,1.5,2,\n";
+        let row = &parse_surrogate_trained(trained).unwrap()[0];
+        assert!((row.snapshot, row.zero_shot, row.zero_shot_return, row.best) == (15, 0.5, 1.5, 2.0) && row.robust.is_nan(), "{row:?}");
+    }
+
     #[test]
     fn analyses_at_a_design_count_are_told_apart_from_the_newest() {
         assert_eq!(ssv_design_count("ssv_seen.csv"), Some(None));

@@ -299,18 +299,25 @@ pub struct TrainedRho {
     pub undiscounted_robust: Option<f64>,
 }
 
+impl TrainedRho {
+    /// The correlations over trained designs given as columns: their zero-shot discounted
+    /// values and undiscounted returns, and their trained best and robust returns (NaN: none).
+    pub fn of(discounted: &[f64], undiscounted: &[f64], best: &[f64], robust: &[f64]) -> Self {
+        Self {
+            discounted_robust: spearman(discounted, robust),
+            discounted_best: spearman(discounted, best),
+            undiscounted_robust: spearman(undiscounted, robust),
+        }
+    }
+}
+
 impl Trained {
     /// Its correlations with the zero-shot values of `at` (the snapshot it was trained from).
     pub fn rho(&self, at: &SnapshotResult) -> TrainedRho {
         let zero_shot = |f: fn(&ZeroShot) -> f32| self.designs.iter().map(|d| f64::from(f(&at.zero_shot[d.panel]))).collect::<Vec<_>>();
         let robust: Vec<f64> = self.designs.iter().map(|d| d.robust.map_or(f64::NAN, f64::from)).collect();
         let best: Vec<f64> = self.designs.iter().map(|d| f64::from(d.best)).collect();
-        let (discounted, undiscounted) = (zero_shot(|z| z.discounted), zero_shot(|z| z.undiscounted));
-        TrainedRho {
-            discounted_robust: spearman(&discounted, &robust),
-            discounted_best: spearman(&discounted, &best),
-            undiscounted_robust: spearman(&undiscounted, &robust),
-        }
+        TrainedRho::of(&zero_shot(|z| z.discounted), &zero_shot(|z| z.undiscounted), &best, &robust)
     }
 }
 

@@ -9,11 +9,11 @@ use super::Ctx;
 use crate::ReportError;
 use crate::chart::{Chart, Dash, EXPLOIT, EXPLORE, PALETTE, Shape};
 use crate::group::Method;
-use crate::load::{RunData, SurrogateAnalysis, SurrogateSummaryRow};
+use crate::load::{RunData, SurrogateAnalysis, SurrogateSummaryRow, SurrogateTrainedRow};
 use crate::page::{Figure, Item, Table, num, slug};
+use crate::stats::mean_std;
 use coadapt::DesignKind;
-use coadapt::analysis::surrogate::{chosen_pairs, chosen_rho};
-use coadapt::fidelity::spearman;
+use coadapt::analysis::surrogate::{TrainedRho, chosen_pairs, chosen_rho};
 
 /// The kinds of choice the chosen designs are split by (`None`: both).
 const KINDS: [(&str, Option<DesignKind>); 3] =
@@ -64,7 +64,7 @@ fn pooled_table(ctx: &Ctx<'_>) -> Option<Table> {
                 continue;
             }
             let rhos: Vec<f64> = per_run.iter().filter_map(|p| chosen_rho(p)).collect();
-            let mean = (!rhos.is_empty()).then(|| rhos.iter().sum::<f64>() / rhos.len() as f64);
+            let mean = mean_std(&rhos).map(|(mean, _)| mean);
             rows.push(vec![
                 m.label.clone(),
                 name.to_string(),
@@ -196,7 +196,7 @@ fn groups_table(run: &RunData, a: &SurrogateAnalysis) -> Table {
             let of: Vec<&SurrogateSummaryRow> = group_rows(a, group).filter(|r| r.source == source).collect();
             let Some(at_last) = of.iter().find(|r| r.snapshot == last) else { continue };
             let rhos: Vec<f64> = of.iter().filter_map(|r| r.rho_discounted).collect();
-            let mean = (!rhos.is_empty()).then(|| rhos.iter().sum::<f64>() / rhos.len() as f64);
+            let mean = mean_std(&rhos).map(|(mean, _)| mean);
             rows.push(vec![
                 source.to_string(),
                 group.to_string(),
@@ -232,16 +232,15 @@ fn trained_table(ctx: &Ctx<'_>) -> Option<Table> {
         .filter_map(|run| {
             let trained = &run.surrogate.as_ref()?.trained;
             let first = trained.first()?;
-            let column = |f: fn(&crate::load::SurrogateTrainedRow) -> f64| trained.iter().map(f).collect::<Vec<f64>>();
-            let (zero_shot, zero_shot_return) = (column(|t| t.zero_shot), column(|t| t.zero_shot_return));
-            let (robust, best) = (column(|t| t.robust), column(|t| t.best));
+            let column = |f: fn(&SurrogateTrainedRow) -> f64| trained.iter().map(f).collect::<Vec<f64>>();
+            let rho = TrainedRho::of(&column(|t| t.zero_shot), &column(|t| t.zero_shot_return), &column(|t| t.best), &column(|t| t.robust));
             Some(vec![
                 run.label.clone(),
                 first.snapshot.to_string(),
                 trained.len().to_string(),
-                rho_cell(spearman(&zero_shot, &robust)),
-                rho_cell(spearman(&zero_shot, &best)),
-                rho_cell(spearman(&zero_shot_return, &robust)),
+                rho_cell(rho.discounted_robust),
+                rho_cell(rho.discounted_best),
+                rho_cell(rho.undiscounted_robust),
             ])
         })
         .collect();
