@@ -52,10 +52,10 @@ enum AnalyzeCommand {
     /// panel designs trained for `designs.episodes` from the newest checkpoint
     /// (RUN/surrogate_trained.csv). Cost: 40 × R episodes of physics per analysed snapshot,
     /// every body stepped together with one batched policy pass per step: with the defaults
-    /// (R = 4, every snapshot) ~4 s a snapshot at the `cpu` protocol's size, ~1 min for its 15
-    /// designs on 2 busy cores. What the defaults give up: μ and the zero-shot value average
-    /// over 4 start states only, so designs whose values are close rank noisily; --every K
-    /// saves time in proportion.
+    /// (R = 4, every snapshot) ~3 s a snapshot at the `cpu` protocol's size, 50 s for its 15
+    /// designs on 2 busy cores (`--train 6`: 3 min more). What the defaults give up: μ and
+    /// the zero-shot value average over 4 start states only, so designs whose values are close
+    /// rank noisily; --every K saves time in proportion.
     Surrogate {
         /// The run directory (its snapshots and newest checkpoint are read; nothing of the run
         /// is changed).
@@ -109,9 +109,12 @@ fn start_state_variance_cmd(run: &Path, params: &SsvParams) -> Result<(), CliErr
 }
 
 /// `coadapt analyze surrogate`: a stop signal during `--train` keeps the trained designs and
-/// exits with 128 + the signal.
+/// exits with 128 + the signal. Without `--train` a signal ends it at once, as it writes
+/// nothing before its end.
 fn surrogate_cmd(run: &Path, params: &SurrogateParams) -> Result<ExitCode, CliError> {
-    watch_signals()?;
+    if params.train > 0 {
+        watch_signals()?;
+    }
     let report = match surrogate::surrogate(run, params, &|| stop_signal() != 0) {
         Err(RunError::Interrupted { .. }) => {
             println!(

@@ -140,9 +140,12 @@ pub fn nearest_seen(space: &DesignSpace, xi: &[f32], seen: &[Vec<f32>]) -> f32 {
 pub struct ZeroShot {
     /// `sac.reward_scale` · Σ_t γ^t r_t (γ = `sac.discount`) over the episode's
     /// `designs.steps_per_episode` steps: what Q estimates, less two terms. Q is a soft value,
-    /// which also adds −α log π of every later action (small at the configs' α), and it
+    /// which also adds −α log π of every later action (small at the configs' α = 0.01), and it
     /// bootstraps past the episode's end, which this sum cuts off (γ^T of the value:
-    /// negligible at T = 1000 and γ = 0.99, not at the smoke preset's 50 steps).
+    /// negligible at T = 1000 and γ = 0.99, not at the smoke preset's 50 steps). And Q values
+    /// acting with the stochastic π_pop after the first action, while these episodes act with
+    /// its mean, which runs faster: μ sits below this value (in a `cpu`-protocol run, by ~13 of
+    /// ~21 after the last design). A design search reads only the ranks, which ρ compares.
     pub discounted: f32,
     /// The undiscounted return, the measure of `designs.csv`'s evaluations.
     pub undiscounted: f32,
