@@ -182,14 +182,36 @@ fn check_baseline(opts: &ReportOptions, methods: &[group::Method<'_>]) -> Result
 
 fn intro(ctx: &Ctx<'_>, inputs: &[PathBuf]) -> String {
     let partial = ctx.runs.iter().filter(|r| !r.is_complete()).count();
-    format!(
+    let mut text = format!(
         "{} run(s) of {} method(s) read from {}; {partial} of them partial (see section 0). Rewards are each design's {} \
          evaluation return. Every figure is read from the run directories alone.",
         ctx.runs.len(),
         ctx.methods.len(),
         inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
         ctx.opts.reward.word()
-    )
+    );
+    if let Some(warning) = mixed_arithmetic(ctx) {
+        text.push(' ');
+        text.push_str(&warning);
+    }
+    text
+}
+
+/// A warning where the runs compared did not all multiply on the same kernels (section 0 says
+/// which ran where): their results are not bit-comparable, and paired differences then mix a
+/// method's effect with the arithmetic's. `None` where every run that recorded its arithmetic
+/// used the same.
+fn mixed_arithmetic(ctx: &Ctx<'_>) -> Option<String> {
+    let mut kinds: Vec<String> = ctx.runs.iter().filter_map(|r| r.arithmetic_kinds()).map(|k| k.join(" then ")).collect();
+    kinds.sort();
+    kinds.dedup();
+    (kinds.len() > 1).then(|| {
+        format!(
+            "WARNING: these runs used different arithmetic ({}); their results are not bit-comparable, and a paired \
+             comparison mixes the methods with the kernels (section 0 lists each run's).",
+            kinds.join("; ")
+        )
+    })
 }
 
 fn sections(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Result<Vec<Section>, ReportError> {
@@ -236,6 +258,7 @@ fn runs_items(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Vec<Item> {
                 cfg.map_or("?".into(), |c| c.seed.to_string()),
                 if r.is_complete() { "complete" } else { "partial" }.to_string(),
                 format!("{}/{}", r.designs.len(), cfg.map_or("?".into(), |c| c.designs.total.to_string())),
+                r.arithmetic_kinds().map_or("not recorded".into(), |k| k.join(" then ")),
                 if r.problems.is_empty() { "–".into() } else { r.problems.join("; ") },
                 r.dir.display().to_string(),
             ]
@@ -248,7 +271,7 @@ fn runs_items(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Vec<Item> {
             "?".into(),
             "?".into(),
         ];
-        row.extend(["partial".into(), "0/?".into(), format!("missing: {}", m.reason), m.dir.display().to_string()]);
+        row.extend(["partial".into(), "0/?".into(), "?".into(), format!("missing: {}", m.reason), m.dir.display().to_string()]);
         row
     }));
     if rows.is_empty() {
@@ -258,9 +281,11 @@ fn runs_items(ctx: &Ctx<'_>, missing: &[load::Missing]) -> Vec<Item> {
         title: "Runs read".into(),
         caption: "Every run directory found (a folder with config.toml, up to three levels below each folder given) and every \
                   folder that should hold a run but does not. Partial: the run did not finish (no DONE) or a file is missing \
-                  or damaged; the figures use what it has, and its problems are listed here."
+                  or damaged; the figures use what it has, and its problems are listed here. Arithmetic: what the \
+                  networks' products ran on (arithmetic.jsonl: bf16 kernel and fp32 kernel, each kind its starts and \
+                  resumes used); results are bit-exact only between runs on the same kernels."
             .into(),
-        header: ["run", "method", "env", "seed", "status", "designs", "problems", "directory"].map(String::from).to_vec(),
+        header: ["run", "method", "env", "seed", "status", "designs", "arithmetic", "problems", "directory"].map(String::from).to_vec(),
         rows,
     })]
 }

@@ -143,12 +143,31 @@ pub struct RunData {
     pub ssv: Vec<SsvAnalysis>,
     /// The surrogate analysis, when the run has its `surrogate_summary.csv`.
     pub surrogate: Option<SurrogateAnalysis>,
+    /// What its products ran on, one record per start and resume (none for a run from before
+    /// `arithmetic.jsonl` existed).
+    pub arithmetic: Vec<coadapt::arithmetic::Arithmetic>,
 }
 
 impl RunData {
     /// Finished with every file whole.
     pub fn is_complete(&self) -> bool {
         self.done && self.problems.is_empty()
+    }
+
+    /// The arithmetic of every start and resume, each kind once in order of first use:
+    /// `fp32 (avx512f)`, `bf16 (AVX512-BF16) + fp32 (fma)`; `None` where the run recorded none.
+    pub fn arithmetic_kinds(&self) -> Option<Vec<String>> {
+        let mut kinds: Vec<String> = Vec::new();
+        for a in &self.arithmetic {
+            let kind = match a.products.as_str() {
+                "fp32" => format!("fp32 ({})", a.fp32_kernel),
+                bf16 => format!("{bf16} + fp32 ({})", a.fp32_kernel),
+            };
+            if !kinds.contains(&kind) {
+                kinds.push(kind);
+            }
+        }
+        (!kinds.is_empty()).then_some(kinds)
     }
 
     /// Method name (`config.name`), "?" without a config.
@@ -332,7 +351,11 @@ pub fn read_run(dir: &Path, label: &str) -> RunData {
     }
     let ssv = read_ssv_analyses(dir, &mut problems);
     let surrogate = read_surrogate(dir, &mut problems);
-    RunData { dir: dir.to_path_buf(), label: label.to_string(), config, designs, metrics, best, done, problems, ssv, surrogate }
+    let arithmetic = coadapt::arithmetic::read(dir).unwrap_or_else(|e| {
+        problems.push(e.to_string());
+        Vec::new()
+    });
+    RunData { dir: dir.to_path_buf(), label: label.to_string(), config, designs, metrics, best, done, problems, ssv, surrogate, arithmetic }
 }
 
 fn read_config(dir: &Path, problems: &mut Vec<String>) -> Option<Config> {

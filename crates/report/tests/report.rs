@@ -168,7 +168,7 @@ fn the_summary_table_holds_the_runs_numbers() {
 /// A copy of a run as another method whose every evaluation return is `shift` higher.
 fn shifted_copy(from: &Path, to: &Path, method: &str, shift: f64) {
     std::fs::create_dir_all(to).unwrap();
-    for name in ["config.toml", "DONE", "metrics.jsonl"] {
+    for name in ["config.toml", "DONE", "metrics.jsonl", "arithmetic.jsonl"] {
         std::fs::copy(from.join(name), to.join(name)).unwrap();
     }
     let config = read(&from.join("config.toml")).replace("name = \"baseline\"", &format!("name = \"{method}\""));
@@ -211,6 +211,39 @@ fn the_paired_table_gives_each_seeds_difference_to_the_baseline() {
     assert_eq!(cells[2], ten, "Δ best so far @last: {row}");
     assert!(cells[3].starts_with(&format!("{} [", num(30.0))), "Δ area over 3 designs: {row}");
     assert!(cells[5].starts_with("2 (sd of Δ 0.00"), "{row}");
+}
+
+/// Issue 29: section 0 says what each run's products ran on, and the report warns where the
+/// runs compared did not all use the same kernels (here one method's runs rewritten as if run
+/// on gemm's FMA kernel), but not where they did.
+#[test]
+fn a_comparison_of_runs_on_different_arithmetic_is_flagged() {
+    let f = fixture();
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-arithmetic");
+    let _ = std::fs::remove_dir_all(&root);
+    let sweep = root.join("sweep");
+    for seed in 0..2 {
+        let run = format!("half-cheetah/seed-{seed}");
+        let base = f.sweep.join("baseline").join(&run);
+        shifted_copy(&base, &sweep.join("baseline").join(&run), "baseline", 0.0);
+        shifted_copy(&base, &sweep.join("other").join(&run), "other", 0.0);
+    }
+    let warning = "WARNING: these runs used different arithmetic";
+    let same = generate(std::slice::from_ref(&sweep), &root.join("same"), &ReportOptions::default()).unwrap();
+    let kernel = coadapt::arithmetic::read(&f.sweep.join("baseline/half-cheetah/seed-0")).unwrap()[0].fp32_kernel.clone();
+    let html = read(&same.index);
+    assert!(!html.contains(warning), "one arithmetic: no warning");
+    assert!(html.contains(&format!("<td>fp32 ({kernel})</td>")), "section 0 names each run's arithmetic");
+    let other = if kernel == "fma" { "avx512f" } else { "fma" };
+    for seed in 0..2 {
+        let file = sweep.join(format!("other/half-cheetah/seed-{seed}/arithmetic.jsonl"));
+        std::fs::write(&file, read(&file).replace(&format!("\"fp32_kernel\":\"{kernel}\""), &format!("\"fp32_kernel\":\"{other}\"")))
+            .unwrap();
+    }
+    let mixed = generate(std::slice::from_ref(&sweep), &root.join("mixed"), &ReportOptions::default()).unwrap();
+    let summary = read(&mixed.summary);
+    assert!(summary.contains(warning), "{summary}");
+    assert!(summary.contains(&format!("fp32 ({kernel})")) && summary.contains(&format!("fp32 ({other})")), "{summary}");
 }
 
 #[test]
