@@ -81,5 +81,6 @@ pub(crate) fn with_rewards(label: &str, edit: impl FnOnce(&mut coadapt::Config),
         problems: Vec::new(),
         ssv: Vec::new(),
         surrogate: None,
+        arithmetic: Vec::new(),
     }
 }
