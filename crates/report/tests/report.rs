@@ -186,21 +186,28 @@ fn shifted_copy(from: &Path, to: &Path, method: &str, shift: f64) {
     std::fs::write(to.join("designs.csv"), text.join("\n") + "\n").unwrap();
 }
 
-/// The paired table leads section 2: a method whose every return is the baseline's + 10 on
-/// the same seeds differs by exactly +10 at every best-so-far column, wins on every seed
-/// (sign test: 2 of 2, p = 0.5) and needs the fewest seeds (its differences do not vary).
-#[test]
-fn the_paired_table_gives_each_seeds_difference_to_the_baseline() {
+/// A sweep in a fresh folder `name` of the fixture's two finished seeds as `baseline` and as
+/// `method`, whose every return is `shift` higher; returns the folder and the sweep in it.
+fn two_methods(name: &str, method: &str, shift: f64) -> (PathBuf, PathBuf) {
     let f = fixture();
-    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-paired");
+    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&root);
     let sweep = root.join("sweep");
     for seed in 0..2 {
         let run = format!("half-cheetah/seed-{seed}");
         let base = f.sweep.join("baseline").join(&run);
         shifted_copy(&base, &sweep.join("baseline").join(&run), "baseline", 0.0);
-        shifted_copy(&base, &sweep.join("shifted").join(&run), "shifted", 10.0);
+        shifted_copy(&base, &sweep.join(method).join(&run), method, shift);
     }
+    (root, sweep)
+}
+
+/// The paired table leads section 2: a method whose every return is the baseline's + 10 on
+/// the same seeds differs by exactly +10 at every best-so-far column, wins on every seed
+/// (sign test: 2 of 2, p = 0.5) and needs the fewest seeds (its differences do not vary).
+#[test]
+fn the_paired_table_gives_each_seeds_difference_to_the_baseline() {
+    let (root, sweep) = two_methods("report-paired", "shifted", 10.0);
     let report = generate(std::slice::from_ref(&sweep), &root.join("report"), &ReportOptions::default()).unwrap();
     let summary = read(&report.summary);
     let paired = summary.find("Paired differences to baseline").unwrap_or_else(|| panic!("{summary}"));
@@ -219,15 +226,7 @@ fn the_paired_table_gives_each_seeds_difference_to_the_baseline() {
 #[test]
 fn a_comparison_of_runs_on_different_arithmetic_is_flagged() {
     let f = fixture();
-    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-arithmetic");
-    let _ = std::fs::remove_dir_all(&root);
-    let sweep = root.join("sweep");
-    for seed in 0..2 {
-        let run = format!("half-cheetah/seed-{seed}");
-        let base = f.sweep.join("baseline").join(&run);
-        shifted_copy(&base, &sweep.join("baseline").join(&run), "baseline", 0.0);
-        shifted_copy(&base, &sweep.join("other").join(&run), "other", 0.0);
-    }
+    let (root, sweep) = two_methods("report-arithmetic", "other", 0.0);
     let warning = "WARNING: these runs used different arithmetic";
     let same = generate(std::slice::from_ref(&sweep), &root.join("same"), &ReportOptions::default()).unwrap();
     let kernel = coadapt::arithmetic::read(&f.sweep.join("baseline/half-cheetah/seed-0")).unwrap()[0].fp32_kernel.clone();
