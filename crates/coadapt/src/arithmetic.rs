@@ -93,11 +93,7 @@ pub(crate) fn record(dir: &mut RunDir, cfg: &ValidConfig, global_episode: u64) -
         log::warn!("sac.precision = \"bf16\", but its products run in fp32 here: {why}");
     }
     let path = dir.path(FILE);
-    let mut text = match std::fs::read_to_string(&path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(RunError::io(&path, e)),
-    };
+    let mut text = existing_text(&path)?;
     text.push_str(&serde_json::to_string(&arithmetic).expect("a record serializes"));
     text.push('\n');
     write_atomic(&path, text.as_bytes()).map_err(|e| RunError::io(&path, e))?;
@@ -108,13 +104,19 @@ pub(crate) fn record(dir: &mut RunDir, cfg: &ValidConfig, global_episode: u64) -
 /// The records of the run in `run_dir`, oldest first (none for a run from before they existed).
 pub fn read(run_dir: &std::path::Path) -> Result<Vec<Arithmetic>, RunError> {
     let path = run_dir.join(FILE);
-    let text = match std::fs::read_to_string(&path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(RunError::io(&path, e)),
-    };
-    text.lines()
+    existing_text(&path)?
+        .lines()
         .enumerate()
         .map(|(i, line)| serde_json::from_str(line).map_err(|e| RunError::corrupt(&path, format!("line {}: {e}", i + 1))))
         .collect()
+}
+
+/// The records file's text; empty where it does not exist yet (a new run, or one from before
+/// the records).
+fn existing_text(path: &std::path::Path) -> Result<String, RunError> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok(text),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(String::new()),
+        Err(e) => Err(RunError::io(path, e)),
+    }
 }

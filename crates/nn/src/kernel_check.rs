@@ -77,8 +77,12 @@ fn compare(
     b: &[f32],
     transposed: bool,
 ) -> Result<(), String> {
-    let a_t: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
-    let b_t: Vec<f32> = (0..n * k).map(|i| b[(i % k) * n + i / k]).collect();
+    // The transposed copies only where they are read.
+    let (a_t, b_t): (Vec<f32>, Vec<f32>) = if transposed {
+        ((0..k * m).map(|i| a[(i % m) * k + i / m]).collect(), (0..n * k).map(|i| b[(i % k) * n + i / k]).collect())
+    } else {
+        (Vec::new(), Vec::new())
+    };
     let (va, vb) =
         if transposed { (View::new(&a_t, k, m).t(), View::new(&b_t, n, k).t()) } else { (View::new(a, m, k), View::new(b, k, n)) };
     for beta in [0.0, 1.0] {
