@@ -5,9 +5,12 @@
       import gymnasium, coadapt
       env = gymnasium.make("coadapt/HalfCheetah-v0", design=[1.2] * 6)
 
-  (also ``coadapt/Walker2d-v0`` and ``coadapt/HalfCheetahGym-v0``, the cheetah with
-  Gymnasium's joint ranges); ``env.unwrapped.design_space``, ``set_design``, the design in
-  ``info``. :class:`DesignBatchEnv` steps N bodies with N designs at once.
+  (also ``coadapt/HalfCheetahGym-v0``, the cheetah with Gymnasium's joint ranges,
+  ``coadapt/Walker2d-v0``, ``coadapt/Walker2dLuck-v0``, ``coadapt/Hopper-v0``,
+  ``coadapt/Ant-v0``, and ``coadapt/Body-v0`` for a body spec of one's own:
+  ``gymnasium.make("coadapt/Body-v0", body="my-robot.toml")``); ``env.unwrapped.design_space``,
+  ``set_design``, the design in ``info``. :class:`DesignBatchEnv` steps N bodies with N
+  designs at once. :func:`mjcf` gives the MJCF model of a design.
 - The co-adaptation loop of the CLI: :func:`run`, :func:`resume`; its results:
   :func:`load_run` (pandas DataFrames) and :func:`load_policy` (a deterministic callable).
 """
@@ -33,6 +36,7 @@ from .envs import CoadaptEnv, DesignBatchEnv, design_names, design_space
 __all__ = [
     "CoadaptEnv",
     "DesignBatchEnv",
+    "BODY_ID",
     "ENV_IDS",
     "Policy",
     "Run",
@@ -40,6 +44,7 @@ __all__ = [
     "design_space",
     "load_policy",
     "load_run",
+    "mjcf",
     "random_rollout",
     "resume",
     "run",
@@ -52,7 +57,13 @@ ENV_IDS = {
     "coadapt/HalfCheetah-v0": "half-cheetah",
     "coadapt/HalfCheetahGym-v0": "half-cheetah-gym",
     "coadapt/Walker2d-v0": "walker2d",
+    "coadapt/Walker2dLuck-v0": "walker2d-luck",
+    "coadapt/Hopper-v0": "hopper",
+    "coadapt/Ant-v0": "ant",
 }
+
+#: The Gymnasium id of a body spec a user brings: ``make(BODY_ID, body="my-robot.toml")``.
+BODY_ID = "coadapt/Body-v0"
 
 
 def _register() -> None:
@@ -63,11 +74,25 @@ def _register() -> None:
                 entry_point="coadapt.envs:CoadaptEnv",
                 vector_entry_point="coadapt.envs:DesignBatchEnv",
                 kwargs={"env": name},
-                max_episode_steps=1000,
+                max_episode_steps=core.Env(name, None, True).max_episode_steps,
             )
+    if BODY_ID not in gymnasium.registry:
+        # No time limit here: the spec's own episode length truncates its episodes.
+        gymnasium.register(
+            BODY_ID,
+            entry_point="coadapt.envs:CoadaptEnv",
+            vector_entry_point="coadapt.envs:DesignBatchEnv",
+            kwargs={"env": ""},
+        )
 
 
 _register()
+
+
+def mjcf(env: str, design: Any) -> str:
+    """The MJCF model of body ``env`` (a name or a body spec path) at ``design``: the file a
+    run writes as ``best/body.xml``, loadable by ``mujoco.MjModel.from_xml_string``."""
+    return core.mjcf(env, [float(x) for x in np.asarray(design, np.float64).ravel()])
 
 
 def random_rollout(

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any, Optional, Sequence, Union
 
 import gymnasium
@@ -14,9 +15,6 @@ from gymnasium.vector.utils import batch_space
 
 from ._native import core
 
-#: Robot values at the start of every observation (6 joint angles, 6 joint speeds, torso
-#: x/z velocity, pitch rate, pitch, height); the design ξ follows when it is appended.
-ROBOT_OBS = 17
 #: Seeds drawn for episodes that :meth:`CoadaptEnv.reset` starts without one.
 _SEED_BOUND = 2**63
 
@@ -24,8 +22,9 @@ DesignLike = Union[Sequence[float], np.ndarray]
 
 
 def design_space(env: str) -> spaces.Box:
-    """The design space of body ``env`` (``"half-cheetah"``, ``"walker2d"``, …) as a
-    ``float32`` Box; its limb names are in the :func:`design_names` of the same env."""
+    """The design space of body ``env`` (``"half-cheetah"``, ``"walker2d"``, …, or a path to a
+    body spec) as a ``float32`` Box; its limb names are in the :func:`design_names` of the
+    same env."""
     _, lower, upper, _ = core.design_space(env)
     return spaces.Box(np.array(lower, np.float32), np.array(upper, np.float32), dtype=np.float32)
 
@@ -35,13 +34,22 @@ def design_names(env: str) -> list[str]:
     return list(core.design_space(env)[0])
 
 
-def _observation_space(env: str, with_design: bool) -> spaces.Box:
-    """Unbounded robot values, then (with ``with_design``) ξ within its bounds."""
-    robot = np.full(ROBOT_OBS, np.inf, np.float32)
+def _observation_space(env: str, robot_dim: int, with_design: bool) -> spaces.Box:
+    """``robot_dim`` unbounded robot values, then (with ``with_design``) ξ within its bounds."""
+    robot = np.full(robot_dim, np.inf, np.float32)
     if not with_design:
         return spaces.Box(-robot, robot, dtype=np.float32)
     xi = design_space(env)
     return spaces.Box(np.concatenate([-robot, xi.low]), np.concatenate([robot, xi.high]), dtype=np.float32)
+
+
+def _body(env: str, body: Optional[Union[str, "os.PathLike[str]"]]) -> str:
+    """The body to build: a spec file given as ``body`` (``coadapt/Body-v0``), else ``env``."""
+    if body is not None:
+        return os.fspath(body)
+    if not env:
+        raise ValueError("coadapt/Body-v0 needs body=\"path/to/body.toml\", a body spec file")
+    return env
 
 
 def _action_space(action_dim: int) -> spaces.Box:
@@ -56,19 +64,23 @@ def _draw_seed(rng: np.random.Generator) -> int:
 class CoadaptEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     """One coadapt body with a design ξ (limb-length scale factors), stepped in Rust.
 
-    Made by ``gymnasium.make("coadapt/HalfCheetah-v0", design=[1.2] * 6)``. Physics: MuJoCo
-    3.17, one step = 4 substeps of 0.004125 s, episodes truncated at 1000 steps; reward
-    max(torso x-velocity / 10, 0) (the walker: only while healthy; it terminates when it
-    falls). Actions outside [-1, 1] are clipped; non-finite ones raise ``ValueError``, as do
-    designs outside :attr:`design_space` (the CLI's messages). No NaN leaves :meth:`step`: an
-    unstable simulation truncates the episode (counted in ``info["instabilities"]``).
+    Made by ``gymnasium.make("coadapt/HalfCheetah-v0", design=[1.2] * 6)``, or for a body
+    spec of one's own ``gymnasium.make("coadapt/Body-v0", body="my-robot.toml", design=…)``.
+    Physics: MuJoCo 3.17; the step, episode length, reward and termination are the body
+    spec's (``bodies/*.toml``: the cheetah's reward is max(x-velocity / 10, 0), the walker's
+    Gymnasium's Walker2d-v5 reward). Actions outside [-1, 1] are clipped; non-finite ones
+    raise ``ValueError``, as do designs outside :attr:`design_space` and bad spec fields (the
+    CLI's messages). No NaN leaves :meth:`step`: an unstable simulation truncates the episode
+    (counted in ``info["instabilities"]``).
 
     Args:
-        env: the body's name (``"half-cheetah"``, ``"walker2d"``, ``"half-cheetah-gym"``).
+        env: the body's name (``"half-cheetah"``, ``"walker2d"``, ``"hopper"``, ``"ant"``, …)
+            or a path to a body spec.
         design: ξ, or ``None`` for the unscaled body.
         design_in_obs: append ξ to the observation, as the co-adaptation loop does (its
             policies and critics take it).
         render_mode: ``None`` or ``"rgb_array"`` (the env's own rasteriser, 640 × 320).
+        body: a body spec file; overrides ``env`` (``coadapt/Body-v0`` requires it).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 60}
@@ -79,9 +91,11 @@ class CoadaptEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         design: Optional[DesignLike] = None,
         design_in_obs: bool = False,
         render_mode: Optional[str] = None,
+        body: Optional[Union[str, "os.PathLike[str]"]] = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r}; expected None or 'rgb_array'")
+        env = _body(env, body)
         xi = None if design is None else [float(x) for x in np.asarray(design, np.float64).ravel()]
         self._core = core.Env(env, xi, design_in_obs)
         self.env_name = env
@@ -91,7 +105,8 @@ class CoadaptEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.design_space = design_space(env)
         #: Limb names, in the order of ξ.
         self.design_names = design_names(env)
-        self.observation_space = _observation_space(env, design_in_obs)
+        robot_dim = self._core.obs_dim - (len(self.design_names) if design_in_obs else 0)
+        self.observation_space = _observation_space(env, robot_dim, design_in_obs)
         self.action_space = _action_space(self._core.action_dim)
         self.dt = self._core.dt
         # Playback at the simulated rate (Gymnasium reads this for videos).
@@ -121,7 +136,7 @@ class CoadaptEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return self._core.reset(episode_seed), self._info(self._core.instabilities)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """One step of 0.0165 s: ``(obs, reward, terminated, truncated, info)``; ``info`` holds
+        """One step of :attr:`dt` seconds: ``(obs, reward, terminated, truncated, info)``; ``info`` holds
         the design and the count of unstable episodes."""
         obs, reward, terminated, truncated, instabilities = self._core.step(np.ascontiguousarray(action, np.float32))
         return obs, reward, terminated, truncated, self._info(instabilities)
@@ -152,7 +167,7 @@ class DesignBatchEnv(VectorEnv):
     vectorization_mode="vector_entry_point", designs=…)`` or directly.
 
     Args:
-        env: the body's name.
+        env: the body's name, or a path to a body spec.
         designs: ``(N, design_dim)`` designs, one per body (or ``None`` with ``num_envs``: the
             unscaled body N times).
         num_envs: N, when ``designs`` is ``None``.
@@ -160,7 +175,8 @@ class DesignBatchEnv(VectorEnv):
         copy: return copies of the result arrays (as ``SyncVectorEnv(copy=True)``); without it
             each step overwrites the arrays the previous one returned.
         max_episode_steps: the time limit ``make_vec`` passes from the registration; the
-            bodies truncate at their own 1000 steps, so only that (or ``None``) is accepted.
+            bodies truncate at their own limit, so only that (or ``None``) is accepted.
+        body: a body spec file; overrides ``env`` (``coadapt/Body-v0`` requires it).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -173,7 +189,9 @@ class DesignBatchEnv(VectorEnv):
         design_in_obs: bool = False,
         copy: bool = True,
         max_episode_steps: Optional[int] = None,
+        body: Optional[Union[str, "os.PathLike[str]"]] = None,
     ) -> None:
+        env = _body(env, body)
         if designs is None:
             if num_envs is None:
                 raise ValueError("give designs (one row per body) or num_envs")
@@ -189,7 +207,8 @@ class DesignBatchEnv(VectorEnv):
         self.num_envs = self._core.num_envs
         self.design_in_obs = design_in_obs
         self.copy = copy
-        self.single_observation_space = _observation_space(env, design_in_obs)
+        robot_dim = self._core.obs_dim - len(design_names(env))
+        self.single_observation_space = _observation_space(env, robot_dim, design_in_obs)
         self.single_action_space = _action_space(self._core.action_dim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

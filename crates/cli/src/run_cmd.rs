@@ -3,6 +3,7 @@
 use coadapt::progress::{RunProgress, View};
 use coadapt::session::{self, Session};
 use coadapt::{Config, RunError};
+use coadapt_env::EnvKind;
 use signal_hook::consts::{SIGINT, SIGTERM};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -21,6 +22,10 @@ pub struct RunArgs {
     /// Seed of the run; overrides the config's `seed`.
     #[arg(long)]
     seed: Option<u64>,
+    /// Body: a shipped one (half-cheetah, half-cheetah-gym, walker2d, walker2d-luck, hopper,
+    /// ant) or a path to a body spec (`my-robot.toml`); overrides the config's `env`.
+    #[arg(long)]
+    env: Option<String>,
     /// Run directory to create.
     #[arg(long, default_value = "runs/cpu-seed0")]
     out: PathBuf,
@@ -187,18 +192,26 @@ fn write_report(run_dir: &std::path::Path) {
 
 fn open_session(args: &RunArgs) -> Result<Session, CliError> {
     let load = |name: &str| Config::load(name).map_err(|e| CliError::Usage(e.into()));
-    let with_seed = |mut cfg: Config| {
+    let env = match &args.env {
+        Some(text) => Some(text.parse::<EnvKind>().map_err(|e| CliError::Usage(anyhow::Error::from(e).context("invalid --env")))?),
+        None => None,
+    };
+    let with_overrides = |mut cfg: Config| {
         cfg.seed = args.seed.unwrap_or(cfg.seed);
+        if let Some(env) = &env {
+            cfg.env = env.clone();
+        }
         cfg
     };
     Ok(match &args.resume {
-        None => session::start(with_seed(load(args.config.as_deref().unwrap_or("cpu"))?), &args.out)?,
+        None => session::start(with_overrides(load(args.config.as_deref().unwrap_or("cpu"))?), &args.out)?,
         Some(dir) => {
-            // What was given is compared with the run's config; --seed alone changes its seed.
-            let requested = match (&args.config, args.seed) {
-                (None, None) => None,
-                (Some(name), _) => Some(with_seed(load(name)?)),
-                (None, Some(_)) => Some(with_seed(session::saved_config(dir)?)),
+            // What was given is compared with the run's config; --seed or --env alone change
+            // the run's own.
+            let requested = match (&args.config, args.seed.is_some() || env.is_some()) {
+                (None, false) => None,
+                (Some(name), _) => Some(with_overrides(load(name)?)),
+                (None, true) => Some(with_overrides(session::saved_config(dir)?)),
             };
             session::resume(dir, requested, args.force)?
         }

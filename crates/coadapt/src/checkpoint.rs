@@ -30,6 +30,7 @@ use crate::fsio::{crc32c, replace_dir, sync_dir, write_atomic};
 use crate::guard::GuardState;
 use crate::rundir::{BestDesign, DesignRecord, LogLengths, RunDir};
 use crate::state::{RunState, Streams};
+use coadapt_env::EnvKind;
 use coadapt_nn::{Matrix, NamedTensor, TensorMap, from_safetensors_bytes, to_safetensors_bytes};
 use coadapt_sac::{ReplayBuffers, Sac, StartStates};
 use serde::{Deserialize, Serialize};
@@ -283,7 +284,7 @@ pub fn load_latest(dir: &mut RunDir, cfg: &ValidConfig) -> Result<Option<RunStat
     let Some(((state, logs, best_policy), damaged)) = newest(&root, |path| load(path, cfg))? else { return Ok(None) };
     dir.verify_results(&state.history, &logs)?;
     if let (Some(best), Some(policy)) = (&state.best, best_policy) {
-        restore_best(dir, best, &policy)?;
+        restore_best(dir, best, &policy, cfg.env())?;
     }
     for (bad, why) in &damaged {
         set_aside(&root, bad)?;
@@ -565,21 +566,24 @@ fn read_listed(path: &Path, manifest: &Manifest, names: &[&str]) -> Result<Vec<V
         .collect()
 }
 
-/// Saves the best design so far and the policy that reached it under `best/`.
-pub fn save_best(dir: &RunDir, best: &BestDesign, ind: &Sac) -> Result<(), RunError> {
+/// Saves the best design so far under `best/`: the policy that reached it, the design, and
+/// the body's MJCF model at that design.
+pub fn save_best(dir: &RunDir, best: &BestDesign, ind: &Sac, env: &EnvKind) -> Result<(), RunError> {
     refuse_non_finite("best/policy.safetensors", &ind.policy.named_tensors("policy"))?;
     ind.save_policy(&dir.path("best/policy.safetensors"), &best.xi)?;
-    write_best_design(dir, best)
+    write_best_design(dir, best, env)
 }
 
 /// Puts `best/` back as a checkpoint held it: its best design and that policy's file bytes.
-fn restore_best(dir: &RunDir, best: &BestDesign, policy: &[u8]) -> Result<(), RunError> {
+fn restore_best(dir: &RunDir, best: &BestDesign, policy: &[u8], env: &EnvKind) -> Result<(), RunError> {
     dir.write("best/policy.safetensors", policy)?;
-    write_best_design(dir, best)
+    write_best_design(dir, best, env)
 }
 
-fn write_best_design(dir: &RunDir, best: &BestDesign) -> Result<(), RunError> {
+/// `best/design.json` and `best/body.xml`, the model a user can simulate elsewhere or build.
+fn write_best_design(dir: &RunDir, best: &BestDesign, env: &EnvKind) -> Result<(), RunError> {
     let json = serde_json::to_vec_pretty(best).expect("best design always serializes");
+    dir.write("best/body.xml", env.mjcf(&best.xi)?.as_bytes())?;
     dir.write("best/design.json", &json)?;
     Ok(())
 }
@@ -704,7 +708,7 @@ mod tests {
         );
         assert!(err.to_string().contains("tensor `policy.fc0.weight` holds NaN"), "{err}");
         let best = BestDesign { index: 0, episode: 0, eval_return: 1.0, xi: vec![1.0; 6] };
-        let err = save_best(&dir, &best, &s.ind).unwrap_err();
+        let err = save_best(&dir, &best, &s.ind, cfg.env()).unwrap_err();
         assert!(matches!(&err, RunError::NonFinite { file: "best/policy.safetensors", .. }), "{err}");
         assert!(!dir.path("best/policy.safetensors").exists(), "no NaN policy on disk");
 

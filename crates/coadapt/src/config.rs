@@ -13,7 +13,6 @@ use coadapt_sac::{CriticDropout, EnsembleParams, QPrimeParams, ReplayParams, Sac
 use serde::{Deserialize, Serialize};
 
 mod inherit;
-pub(crate) use inherit::merge;
 
 /// A whole co-adaptation run: one body, one method, one seed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -174,8 +173,8 @@ impl ValidConfig {
     }
 
     /// The body.
-    pub fn env(&self) -> EnvKind {
-        self.config.env
+    pub fn env(&self) -> &EnvKind {
+        &self.config.env
     }
 
     /// The checked design budget.
@@ -249,6 +248,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("trust-region-alternate", include_str!("../../../configs/trust-region-alternate.toml")),
     ("bo", include_str!("../../../configs/bo.toml")),
     ("bo-hybrid", include_str!("../../../configs/bo-hybrid.toml")),
+    ("walker-sac", include_str!("../../../configs/walker-sac.toml")),
     ("paper/baseline", include_str!("../../../configs/paper/baseline.toml")),
     ("paper/qprime-p0.2", include_str!("../../../configs/paper/qprime-p0.2.toml")),
     ("paper/qprime-p0", include_str!("../../../configs/paper/qprime-p0.toml")),

@@ -102,7 +102,8 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
             for (m, l) in members.iter_mut().zip(losses) {
                 let episode = m.state.episode;
                 (m.state.episode, m.state.global_episode) = (episode + 1, m.state.global_episode + 1);
-                run::record_episode(&mut m.dir, &mut m.state, episode, eval_return, l, sps, instabilities)?;
+                let log = run::EpisodeLog { episode, eval_return, losses: l, steps, sps, instabilities };
+                run::record_episode(&mut m.dir, &mut m.state, cfg.env(), log)?;
             }
             obs.episode_finished(index, members[0].state.episode - 1, eval_return);
             // A stop in the design's last episode waits for its end-of-design steps below.

@@ -9,7 +9,7 @@ use crate::losses::{CriticLosses, EpisodeLosses};
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
 use crate::state::{RunState, Streams, robust_eval_seeds};
 use coadapt_design::{DesignChoice, Observed, Phase, estimate_at, sample_rows};
-use coadapt_env::Env;
+use coadapt_env::{Env, EnvKind};
 use coadapt_nn::Matrix;
 use coadapt_sac::{Batch, Losses, PolicySample, ReplayBuffers, Sac, Transition};
 use rand::RngCore;
@@ -81,7 +81,8 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             let sps = steps as f32 / t0.elapsed().as_secs_f32();
             let episode = s.episode;
             (s.episode, s.global_episode) = (episode + 1, s.global_episode + 1);
-            record_episode(dir, &mut s, episode, eval_return, losses, sps, env.instabilities() - unstable_before)?;
+            let log = EpisodeLog { episode, eval_return, losses, steps, sps, instabilities: env.instabilities() - unstable_before };
+            record_episode(dir, &mut s, cfg.env(), log)?;
             obs.episode_finished(index, episode, eval_return);
             // A stop in the design's last episode waits for its end-of-design steps below.
             if s.episode < episodes && obs.stop_requested() {
@@ -465,23 +466,35 @@ pub(crate) fn robust_return(cfg: &ValidConfig, env: &mut dyn Env, ind: &Sac, act
     Ok((!seeds.is_empty()).then(|| total / seeds.len() as f32))
 }
 
-/// Logs episode `episode` of the current design, just counted: its return in the design's
-/// history, metrics (at the run's new episode count), and the best policy so far.
-pub(crate) fn record_episode(
-    dir: &mut RunDir,
-    s: &mut RunState,
-    episode: usize,
-    eval_return: f32,
-    losses: Option<EpisodeLosses>,
-    sps: f32,
-    instabilities: u64,
-) -> Result<(), RunError> {
+/// What one finished episode of the current design logs.
+pub(crate) struct EpisodeLog {
+    /// The episode's number within its design.
+    pub episode: usize,
+    /// Return of the deterministic evaluation episode.
+    pub eval_return: f32,
+    /// Mean losses of its updates, if any ran.
+    pub losses: Option<EpisodeLosses>,
+    /// Environment steps the episode took (fewer than `designs.steps_per_episode` where it
+    /// terminated).
+    pub steps: usize,
+    /// Environment steps per second.
+    pub sps: f32,
+    /// Unstable episodes during it.
+    pub instabilities: u64,
+}
+
+/// Logs episode `log.episode` of the current design, just counted: its return in the design's
+/// history, metrics (at the run's new episode count), and the best design so far (its policy
+/// and `env`'s model at it).
+pub(crate) fn record_episode(dir: &mut RunDir, s: &mut RunState, env: &EnvKind, log: EpisodeLog) -> Result<(), RunError> {
+    let EpisodeLog { episode, eval_return, losses, steps, sps, instabilities } = log;
     let index = s.history.len() - 1;
     let record = &mut s.history[index];
     record.returns.push(eval_return);
     let mut metrics = vec![
         ("charts/eval_return", eval_return),
         ("charts/sps", sps),
+        ("charts/steps", steps as f32),
         ("charts/design", index as f32),
         ("charts/instabilities", instabilities as f32),
     ];
@@ -493,7 +506,7 @@ pub(crate) fn record_episode(
     let improved = s.best.as_ref().is_none_or(|b| eval_return > b.eval_return);
     if improved {
         let best = BestDesign { index, episode, eval_return, xi: s.history[index].xi.clone() };
-        checkpoint::save_best(dir, &best, &s.ind)?;
+        checkpoint::save_best(dir, &best, &s.ind, env)?;
         s.best = Some(best);
     }
     Ok(())

@@ -6,7 +6,7 @@
 //!                          last and robust return
 //! DIR/metrics.jsonl        one JSON object per episode (losses/*, charts/*, design/*)
 //! DIR/tb/                  TensorBoard scalars
-//! DIR/best/                the best design so far (design.json) and its policy (policy.safetensors)
+//! DIR/best/                the best design so far (design.json), its MJCF model (body.xml) and its policy (policy.safetensors)
 //! DIR/checkpoints/         resumable state, see crate::checkpoint
 //! DIR/DONE                 written last: the run finished
 //! ```

@@ -30,12 +30,12 @@ set.designs.total = 4
 #[test]
 fn expansion_is_row_major_over_methods_envs_seeds() {
     let sweep = sweep(GRID).unwrap();
-    let got: Vec<(usize, &str, EnvKind, u64)> = sweep.runs().iter().map(|r| (r.index, r.method.as_str(), r.env, r.seed)).collect();
+    let got: Vec<(usize, &str, EnvKind, u64)> = sweep.runs().iter().map(|r| (r.index, r.method.as_str(), r.env.clone(), r.seed)).collect();
     let mut want = Vec::new();
     for method in ["baseline", "ratio-2"] {
         for env in [EnvKind::HalfCheetah, EnvKind::Walker2d] {
             for seed in [3, 7] {
-                want.push((want.len(), method, env, seed));
+                want.push((want.len(), method, env.clone(), seed));
             }
         }
     }
@@ -47,9 +47,9 @@ fn task_index_maps_to_run_and_back() {
     let sweep = sweep(GRID).unwrap();
     for (k, run) in sweep.runs().iter().enumerate() {
         assert_eq!(sweep.task(k).unwrap(), run);
-        assert_eq!(sweep.index_of(&run.method, run.env, run.seed), Some(k));
+        assert_eq!(sweep.index_of(&run.method, &run.env, run.seed), Some(k));
     }
-    assert_eq!(sweep.index_of("baseline", EnvKind::Walker2d, 5), None);
+    assert_eq!(sweep.index_of("baseline", &EnvKind::Walker2d, 5), None);
     let err = sweep.task(8).unwrap_err();
     assert!(matches!(err, SweepError::TaskIndex { index: 8, count: 8 }), "{err}");
     assert!(err.to_string().contains("0..=7"), "{err}");
@@ -101,7 +101,7 @@ fn seed_count_means_zero_to_n_and_env_defaults_to_the_config_s() {
         "#,
     )
     .unwrap();
-    let runs: Vec<(EnvKind, u64)> = sweep.runs().iter().map(|r| (r.env, r.seed)).collect();
+    let runs: Vec<(EnvKind, u64)> = sweep.runs().iter().map(|r| (r.env.clone(), r.seed)).collect();
     assert_eq!(runs, vec![(EnvKind::Walker2d, 0), (EnvKind::Walker2d, 1), (EnvKind::Walker2d, 2)]);
 }
 
@@ -132,7 +132,7 @@ fn invalid_sweeps_name_the_field() {
         (&format!("seeds = [1, 2, 1]\n{method}"), "seeds = 1: appears twice"),
         (&format!("seeds = 1\nenvs = []\n{method}"), "envs"),
         (&format!("seeds = 1\nenvs = [\"walker2d\", \"walker2d\"]\n{method}"), "envs = walker2d"),
-        (&format!("seeds = 1\nenvs = [\"ant\"]\n{method}"), "ant"),
+        (&format!("seeds = 1\nenvs = [\"spider\"]\n{method}"), "spider"),
         (&format!("seeds = 1\n{method}{method}"), "methods.name = m: appears twice"),
         ("seeds = 1\n[[methods]]\nname = \"a/b\"\nconfig = \"smoke\"\n", "methods[0].name"),
         ("seeds = 1\n[[methods]]\nname = \"..\"\nconfig = \"smoke\"\n", "methods[0].name"),

@@ -15,7 +15,7 @@ fn actions(n: usize, dim: usize) -> Vec<f32> {
 fn single_env(c: &mut Criterion) {
     let mut group = c.benchmark_group("env_step");
     group.throughput(Throughput::Elements(1));
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::SHIPPED {
         let mut env = kind.build();
         let table = actions(1000, env.action_dim());
         let mut obs = env.reset(0);
@@ -40,7 +40,7 @@ fn vec_env(c: &mut Criterion) {
     for n in [1usize, 2, 16, 64] {
         let presets = EnvKind::HalfCheetah.presets();
         let designs: Vec<Vec<f32>> = (0..n).map(|i| presets[i % presets.len()].clone()).collect();
-        let mut envs = VecEnv::with_designs(EnvKind::HalfCheetah, &designs).unwrap();
+        let mut envs = VecEnv::with_designs(&EnvKind::HalfCheetah, &designs).unwrap();
         let table = actions(1000, n * 6);
         let mut obs = vec![0.0; n * envs.obs_dim()];
         envs.reset(&vec![0; n], &mut obs).unwrap();
@@ -63,7 +63,7 @@ fn vec_env(c: &mut Criterion) {
 
 fn design_change(c: &mut Criterion) {
     let mut group = c.benchmark_group("design_change_and_reset");
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::SHIPPED {
         let presets = kind.presets();
         let mut env = kind.build();
         let mut k = 0;

@@ -99,6 +99,26 @@ pub enum EnvError {
         what: &'static str,
     },
     /// An unknown env name.
-    #[error("unknown env {0:?}; expected one of: half-cheetah, half-cheetah-gym, walker2d")]
+    #[error(
+        "unknown env {0:?}; expected a shipped body (half-cheetah, half-cheetah-gym, walker2d, walker2d-luck, hopper, ant) or a path to a body spec ending in .toml"
+    )]
     UnknownEnv(String),
+    /// A body spec file that cannot be read.
+    #[error("cannot read body spec {file}: {reason}")]
+    SpecRead {
+        /// The spec file.
+        file: String,
+        /// Why (the operating system's error).
+        reason: String,
+    },
+    /// A body spec with a bad field.
+    #[error("body spec {file}: `{field}`: {reason}")]
+    Spec {
+        /// The spec file (or shipped body) it is about.
+        file: String,
+        /// The field, as a TOML path (`design[0].bounds`).
+        field: String,
+        /// What is wrong and what is allowed.
+        reason: String,
+    },
 }

@@ -1,47 +1,46 @@
 //! coadapt-env: design-parametrised MuJoCo bodies for co-adaptation.
 //!
+//! A body is data ([`spec`]): a TOML spec beside an MJCF model at the default design, naming
+//! the design values ξ, their bounds and the attributes each scales, the start pose, the reward
+//! and the termination. The shipped bodies (`bodies/*.toml`, compiled in) and a user's own
+//! spec files are both an [`EnvKind`].
+//!
 //! - [`DesignSpace`]: names and bounds of the limb scale factors ξ.
 //! - [`Env`]: Gymnasium-style `reset`/`step`/`set_design`, observations ending with ξ.
-//! - [`HalfCheetah`] (the seed's joint ranges), [`HalfCheetahGym`] (Gymnasium's), [`Walker2d`]: MuJoCo
-//!   models rebuilt from a templated MJCF per design.
+//! - [`BodyEnv`]: any validated [`Body`], its MuJoCo model rebuilt from the template per design
+//!   (well under a millisecond; a design change requires a reset).
 //! - [`VecEnv`]: N envs stepped together, in parallel.
 //! - [`rollout`]: run a policy closure and keep frames and returns; [`render`] draws them as
 //!   SVG, animated SVG, GIF or PNG without OpenGL.
 //!
-//! Timing (both bodies): one step = 4 MuJoCo substeps of 0.004125 s = 0.0165 s, episodes of
-//! 1000 steps. Observation (17 + 6): 6 joint angles scaled to [-1, 1] between their limits,
-//! 6 joint speeds × 0.1, torso x-velocity, pitch rate, torso z-velocity, pitch, torso height,
-//! then ξ. Reward: max(torso x-velocity / 10, 0) (the walker: only while healthy).
-//!
-//! Reset (seeded, deterministic): the cheetah's joint angles are uniform in (−0.5, 0.5) rad and
-//! the body is put at rest on the ground as a rigid whole (see [`HalfCheetah`]'s `init_state`);
-//! the walker starts standing with Gymnasium's ±0.005 noise and terminates when its torso
-//! height or pitch leave Gymnasium's healthy range, the height range scaled by the standing
-//! height of the design ([`walker2d::healthy_z`]). A design change recompiles the model from
-//! its MJCF template (well under a millisecond) and requires a reset.
+//! Observation: the hinge angles scaled to [−1, 1] between their limits, the hinge speeds
+//! × 0.1, the root (planar: x-velocity, pitch rate, z-velocity, pitch, height; free: linear and
+//! angular velocity, orientation, height), then ξ. Resets are seeded and deterministic.
 #![warn(missing_docs)]
 
+mod body_env;
+pub mod check;
 mod design;
 mod env;
 mod error;
-pub mod half_cheetah;
 mod kind;
-pub mod planar;
+mod pose;
 pub mod render;
 mod rollout;
+pub mod spec;
+mod spec_check;
 mod team;
+mod template;
 mod vec_env;
-pub mod walker2d;
 
+pub use body_env::BodyEnv;
 pub use design::DesignSpace;
 pub use env::{Capsule, Env, Frame, Step, Transition};
 pub use error::EnvError;
-pub use half_cheetah::{HalfCheetah, HalfCheetahGym};
-pub use kind::EnvKind;
-pub use planar::PlanarEnv;
+pub use kind::{EnvKind, SpecFile};
 pub use rollout::{Rollout, random_policy, rollout};
+pub use spec::{Body, BodySpec};
 pub use vec_env::VecEnv;
-pub use walker2d::Walker2d;
 
 /// Routes MuJoCo's own messages (such as "Nan, Inf or huge value in QACC") to the [`log`]
 /// crate, instead of stdout and a `MUJOCO_LOG.TXT` in the working directory. Call it once at

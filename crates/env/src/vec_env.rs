@@ -69,7 +69,7 @@ impl VecEnv {
     }
 
     /// One env of `kind` per design.
-    pub fn with_designs(kind: EnvKind, designs: &[Vec<f32>]) -> Result<Self, EnvError> {
+    pub fn with_designs(kind: &EnvKind, designs: &[Vec<f32>]) -> Result<Self, EnvError> {
         Self::new(designs.iter().map(|xi| kind.build_with(xi)).collect::<Result<_, _>>()?)
     }
 

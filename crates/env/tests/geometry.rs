@@ -1,9 +1,13 @@
 //! The compiled MuJoCo models have the geometry and mass the design asks for.
 
-use coadapt_env::{Env, HalfCheetah, HalfCheetahGym, Walker2d, half_cheetah, walker2d};
+use coadapt_env::{BodyEnv, Env, EnvKind};
 use mujoco_rs::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+fn env(kind: EnvKind, xi: &[f32]) -> BodyEnv {
+    BodyEnv::new(kind.body(), xi).unwrap()
+}
 
 fn id(model: &MjModel, kind: MjtObjBase, name: &str) -> usize {
     model.name_to_id(kind, name).unwrap_or_else(|| panic!("{name} not in model"))
@@ -29,9 +33,9 @@ fn cheetah_limbs_are_base_times_xi() {
     let geom_pos = [[0.1, -0.13], [-0.14, -0.07], [0.03, -0.097], [-0.07, -0.12], [0.065, -0.09], [0.045, -0.07]];
     let children = [("bshin", 0, [0.16, -0.25]), ("bfoot", 1, [-0.28, -0.14]), ("fshin", 3, [-0.14, -0.24]), ("ffoot", 4, [0.13, -0.18])];
     for xi in designs(0.8, 2.0) {
-        let env = HalfCheetah::new(&xi).unwrap();
-        let m = env.model();
-        for (i, name) in half_cheetah::LIMBS.iter().enumerate() {
+        let e = env(EnvKind::HalfCheetah, &xi);
+        let m = e.model();
+        for (i, name) in ["bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"].iter().enumerate() {
             let g = id(m, MjtObjBase::mjOBJ_GEOM, name);
             let s = xi[i] as f64;
             assert!(close(m.geom_size()[g][1], half[i] * s), "{name} half-length at {xi:?}");
@@ -54,8 +58,8 @@ fn cheetah_limbs_are_base_times_xi() {
 fn walker_limbs_are_base_times_xi() {
     let half = [0.225, 0.25, 0.1];
     for xi in designs(0.5, 1.5) {
-        let env = Walker2d::new(&xi).unwrap();
-        let m = env.model();
+        let e = env(EnvKind::Walker2d, &xi);
+        let m = e.model();
         for (side, suffix) in ["", "_left"].iter().enumerate() {
             let s: [f64; 3] = std::array::from_fn(|k| xi[3 * side + k] as f64);
             for (k, limb) in ["thigh", "leg", "foot"].iter().enumerate() {
@@ -79,7 +83,7 @@ fn walker_limbs_are_base_times_xi() {
 fn cheetah_masses_match_the_reference() {
     // Reference totals: 21.2 kg at ξ = 1, 19.3 at 0.8, 30.5 at 2 (density 1000, capsule volumes).
     for (x, kg) in [(1.0, 21.2), (0.8, 19.3), (2.0, 30.5)] {
-        let m = HalfCheetah::new(&[x; 6]).unwrap().total_mass();
+        let m = env(EnvKind::HalfCheetah, &[x; 6]).total_mass();
         assert!((m - kg).abs() < 0.05, "ξ = {x}: {m} kg, reference {kg}");
     }
 }
@@ -94,22 +98,21 @@ fn mass_grows_with_every_limb() {
             assert!(mass(&bigger) > mass(&base) + 0.1, "limb {i}");
         }
     };
-    check(0.8, 2.0, &|xi| HalfCheetah::new(xi).unwrap().total_mass());
-    check(0.5, 1.5, &|xi| Walker2d::new(xi).unwrap().total_mass());
+    check(0.8, 2.0, &|xi| env(EnvKind::HalfCheetah, xi).total_mass());
+    check(0.5, 1.5, &|xi| env(EnvKind::Walker2d, xi).total_mass());
 }
 
 #[test]
 fn torques_and_joint_limits_are_the_specified_ones() {
     // Gymnasium's limits, now the `half-cheetah-gym` variant's (the seed's are checked below).
-    let env = HalfCheetahGym::new(&[1.0; 6]).unwrap();
-    let gear: Vec<f64> = env.model().actuator_gear().iter().map(|g| g[0]).collect();
+    let e = env(EnvKind::HalfCheetahGym, &[1.0; 6]);
+    let gear: Vec<f64> = e.model().actuator_gear().iter().map(|g| g[0]).collect();
     assert_eq!(gear, [108.0, 81.0, 54.0, 81.0, 54.0, 27.0]);
-    assert_eq!(env.joint_ranges(), [[-0.52, 1.05], [-0.785, 0.785], [-0.4, 0.785], [-1.0, 0.7], [-1.2, 0.87], [-0.5, 0.5]]);
-    let walker = Walker2d::new(&[1.0; 6]).unwrap();
+    assert_eq!(e.joint_ranges(), [[-0.52, 1.05], [-0.785, 0.785], [-0.4, 0.785], [-1.0, 0.7], [-1.2, 0.87], [-0.5, 0.5]]);
+    let walker = env(EnvKind::Walker2d, &[1.0; 6]);
     let gear: Vec<f64> = walker.model().actuator_gear().iter().map(|g| g[0]).collect();
     assert_eq!(gear, [90.0, 45.0, 18.0, 90.0, 45.0, 18.0]);
-    assert_eq!(walker2d::TORQUES.to_vec(), gear);
-    assert!((walker.dt() - 0.0165).abs() < 1e-7 && (env.dt() - 0.0165).abs() < 1e-7);
+    assert!((walker.dt() - 0.0165).abs() < 1e-7 && (e.dt() - 0.0165).abs() < 1e-7);
 }
 
 /// Regression: `half-cheetah` had Gymnasium's joint ranges, not those of Luck et al.'s
@@ -121,8 +124,8 @@ fn cheetah_joint_ranges_are_the_seeds_and_gymnasiums_in_the_variant() {
     let seed = [[-0.52, 1.05], [-0.87, 0.87], [-0.87, 0.87], [-1.0, 0.007], [-1.22, 0.87], [-0.488, 0.488]];
     let gym = [[-0.52, 1.05], [-0.785, 0.785], [-0.4, 0.785], [-1.0, 0.7], [-1.2, 0.87], [-0.5, 0.5]];
     for xi in designs(0.8, 2.0) {
-        assert_eq!(HalfCheetah::new(&xi).unwrap().joint_ranges(), seed, "half-cheetah at {xi:?}");
-        assert_eq!(HalfCheetahGym::new(&xi).unwrap().joint_ranges(), gym, "half-cheetah-gym at {xi:?}");
+        assert_eq!(env(EnvKind::HalfCheetah, &xi).joint_ranges(), seed, "half-cheetah at {xi:?}");
+        assert_eq!(env(EnvKind::HalfCheetahGym, &xi).joint_ranges(), gym, "half-cheetah-gym at {xi:?}");
     }
     let kind: coadapt_env::EnvKind = "half-cheetah-gym".parse().unwrap();
     assert_eq!(kind, coadapt_env::EnvKind::HalfCheetahGym);

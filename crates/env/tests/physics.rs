@@ -1,10 +1,22 @@
 //! Real physics: limits, stability at the design bounds, determinism, reward and observation
 //! checked against MuJoCo's own quantities, resting pose, falling walker.
 
-use coadapt_env::{Env, EnvKind, HalfCheetah, PlanarEnv, Transition, VecEnv, Walker2d, planar::Body, random_policy, rollout, walker2d};
+use coadapt_env::{BodyEnv, Env, EnvKind, Transition, VecEnv, random_policy, rollout};
 use mujoco_rs::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+/// The cheetah (Luck et al.'s ranges) with design `xi`.
+fn cheetah(xi: &[f32]) -> BodyEnv {
+    BodyEnv::new(EnvKind::HalfCheetah.body(), xi).unwrap()
+}
+
+/// Every corner of a box of up to 6 dimensions, else 16 of them drawn from `rng`.
+fn corners(space: &coadapt_env::DesignSpace, rng: &mut ChaCha8Rng) -> Vec<Vec<f32>> {
+    use rand::seq::IteratorRandom;
+    let all = space.corners();
+    if space.dim() <= 6 { all } else { all.into_iter().choose_multiple(rng, 16) }
+}
 
 /// Runs `steps` random-action steps (resetting after each episode), calling `check` after each.
 fn run_random(env: &mut dyn Env, seed: u64, steps: usize, mut check: impl FnMut(&dyn Env, &[f32])) {
@@ -23,7 +35,7 @@ fn run_random(env: &mut dyn Env, seed: u64, steps: usize, mut check: impl FnMut(
 
 /// Torso (x-velocity, z-velocity, pitch, height) from MuJoCo's forward pass on a copy of the
 /// env's state, independent of the env's own bookkeeping.
-fn torso_state<B: Body>(env: &PlanarEnv<B>) -> (f64, f64, f64, f64) {
+fn torso_state(env: &BodyEnv) -> (f64, f64, f64, f64) {
     let mut d = env.model().make_data();
     d.qpos_mut().copy_from_slice(env.data().qpos());
     d.qvel_mut().copy_from_slice(env.data().qvel());
@@ -38,8 +50,8 @@ fn torso_state<B: Body>(env: &PlanarEnv<B>) -> (f64, f64, f64, f64) {
 #[test]
 fn joint_limits_hold_under_random_torques() {
     for xi in [[0.8f32; 6], [1.0; 6], [2.0; 6]] {
-        let mut env = HalfCheetah::new(&xi).unwrap();
-        let ranges = env.joint_ranges();
+        let mut env = cheetah(&xi);
+        let ranges = env.joint_ranges().to_vec();
         let mut worst = 0.0f64;
         let mut policy = random_policy(3);
         env.reset(3);
@@ -60,10 +72,10 @@ fn joint_limits_hold_under_random_torques() {
 
 #[test]
 fn random_torques_at_the_design_bounds_stay_finite() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::SHIPPED {
         let space = kind.design_space();
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let mut designs = space.corners();
+        let mut designs = corners(&space, &mut rng);
         designs.extend((0..4).map(|_| space.sample(&mut rng)));
         for (i, xi) in designs.iter().enumerate() {
             let mut env = kind.build_with(xi).unwrap();
@@ -77,7 +89,7 @@ fn random_torques_at_the_design_bounds_stay_finite() {
 
 #[test]
 fn same_seed_and_actions_give_the_same_trajectory() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::SHIPPED {
         let trajectory = |seed: u64| {
             let mut env = kind.build_with(&kind.presets()[1]).unwrap();
             let mut obs = vec![env.reset(seed)];
@@ -91,7 +103,7 @@ fn same_seed_and_actions_give_the_same_trajectory() {
 
 #[test]
 fn reward_is_forward_velocity_over_ten() {
-    let mut env = HalfCheetah::new(&[1.3; 6]).unwrap();
+    let mut env = cheetah(&[1.3; 6]);
     env.reset(1);
     let mut policy = random_policy(1);
     let (mut forward, mut backward) = (0, 0);
@@ -109,9 +121,9 @@ fn reward_is_forward_velocity_over_ten() {
 #[test]
 fn observation_layout_is_as_specified() {
     let xi = [1.2, 0.9, 1.7, 1.1, 1.4, 0.8];
-    let mut env = HalfCheetah::new(&xi).unwrap();
+    let mut env = cheetah(&xi);
     assert_eq!((env.obs_dim(), env.action_dim()), (23, 6));
-    let ranges = env.joint_ranges();
+    let ranges = env.joint_ranges().to_vec();
     run_random(&mut env, 2, 1, |_, _| {});
     let obs = env.step(&[0.3, -0.2, 0.5, -0.7, 0.1, 0.9]).unwrap().obs;
     let (qpos, qvel) = (env.data().qpos(), env.data().qvel());
@@ -134,7 +146,7 @@ fn observation_layout_is_as_specified() {
 #[test]
 fn reset_rests_the_cheetah_on_the_ground() {
     for (seed, xi) in [(0, [1.0f32; 6]), (1, [2.0; 6]), (2, [0.8; 6]), (3, [1.52, 1.07, 1.11, 1.97, 1.51, 0.99])] {
-        let mut env = HalfCheetah::new(&xi).unwrap();
+        let mut env = cheetah(&xi);
         let obs = env.reset(seed);
         assert!(obs[6..15].iter().all(|&v| v == 0.0), "velocities zero after reset");
         let frame = env.frame();
@@ -153,41 +165,71 @@ fn reset_rests_the_cheetah_on_the_ground() {
         // Joint angles are the sampled ones, in (−0.5, 0.5) and inside the limits.
         let angles = &env.data().qpos()[3..];
         assert!(angles.iter().all(|a| a.abs() <= 0.5));
-        assert!(angles.iter().zip(env.joint_ranges()).all(|(a, [lo, hi])| lo <= *a && *a <= hi));
+        assert!(angles.iter().zip(env.joint_ranges()).all(|(a, &[lo, hi])| lo <= *a && *a <= hi));
     }
 }
 
 #[test]
 fn walker_terminates_when_it_falls() {
-    for xi in [[1.0f32; 6], [0.5; 6], [1.5; 6]] {
-        let mut env = Walker2d::new(&xi).unwrap();
-        env.reset(0);
-        let [zlo, _] = walker2d::healthy_z(&xi);
-        let mut steps = 0;
-        let last = loop {
-            // Torque the hips forward and the knees: the walker tips and falls.
-            let step = env.step(&[0.5, 0.0, 0.0, 0.5, 0.0, 0.0]).unwrap();
-            steps += 1;
-            if step.terminated || step.truncated {
-                break step;
+    let default = BodyEnv::new(EnvKind::Walker2d.body(), &[1.0; 6]).unwrap();
+    for kind in [EnvKind::Walker2d, EnvKind::Walker2dLuck] {
+        for xi in [[1.0f32; 6], [0.5; 6], [1.5; 6]] {
+            let mut env = BodyEnv::new(kind.body(), &xi).unwrap();
+            env.reset(0);
+            let [zlo, _] = env.healthy_z().unwrap();
+            let mut steps = 0;
+            let last = loop {
+                // Torque the hips forward and the knees: the walker tips and falls.
+                let step = env.step(&[0.5, 0.0, 0.0, 0.5, 0.0, 0.0]).unwrap();
+                steps += 1;
+                if step.terminated || step.truncated {
+                    break step;
+                }
+            };
+            assert!(last.terminated && !last.truncated, "{kind} {xi:?}: fell, so terminated, not truncated");
+            assert!(steps < 300, "{kind} {xi:?}: took {steps} steps to fall");
+            if kind == EnvKind::Walker2dLuck {
+                assert_eq!(last.reward, 0.0, "Luck's reward: nothing once unhealthy");
             }
-        };
-        assert!(last.terminated && !last.truncated, "{xi:?}: fell, so terminated, not truncated");
-        assert!(steps < 300, "{xi:?}: took {steps} steps to fall");
-        assert_eq!(last.reward, 0.0, "no reward once unhealthy");
-        let (z, pitch) = (last.obs[16] as f64, last.obs[15] as f64);
-        assert!(z <= zlo || pitch.abs() >= 1.0, "{xi:?}: terminated at z {z}, pitch {pitch}");
-        assert!(matches!(env.step(&[0.0; 6]), Err(coadapt_env::EnvError::NeedsReset)));
+            let (z, pitch) = (last.obs[16] as f64, last.obs[15] as f64);
+            assert!(z <= zlo || pitch.abs() >= 1.0, "{kind} {xi:?}: terminated at z {z}, pitch {pitch}");
+            assert!(matches!(env.step(&[0.0; 6]), Err(coadapt_env::EnvError::NeedsReset)));
+        }
     }
-    // Standing still is healthy; the range scales with the standing height.
-    assert_eq!(walker2d::healthy_z(&[1.0; 6]), [0.8, 2.0]);
-    let short = walker2d::healthy_z(&[0.5; 6]);
-    assert!((short[0] - 0.8 * walker2d::standing_height(&[0.5; 6]) / 1.25).abs() < 1e-12);
+    // Gymnasium's walker stands at 1.25 m; the healthy range scales with the standing height.
+    assert!((default.standing_height() - 1.25).abs() < 1e-12, "{}", default.standing_height());
+    assert_eq!(default.healthy_z(), Some([0.8, 2.0]));
+    let short = BodyEnv::new(EnvKind::Walker2d.body(), &[0.5; 6]).unwrap();
+    assert!((short.standing_height() - (0.2 + 0.5 * (0.45 + 0.5) + 0.1)).abs() < 1e-12);
+    assert!((short.healthy_z().unwrap()[0] - 0.8 * short.standing_height() / 1.25).abs() < 1e-12);
+}
+
+/// The walker's default reward is Gymnasium's Walker2d-v5: (x after − x before) / dt + 1 while
+/// healthy − 1e-3·|a|², checked against MuJoCo's root position.
+#[test]
+fn walker_reward_is_gymnasiums() {
+    let mut env = BodyEnv::new(EnvKind::Walker2d.body(), &[1.1, 0.9, 1.2, 1.0, 1.3, 0.8]).unwrap();
+    env.reset(3);
+    let mut policy = random_policy(3);
+    let mut action = [0.0; 6];
+    let dt = env.dt() as f64;
+    for _ in 0..40 {
+        policy(&[], &mut action);
+        let x_before = env.data().qpos()[0];
+        let step = env.step(&action).unwrap();
+        let ctrl: f64 = action.iter().map(|a| (*a as f64).powi(2)).sum();
+        let bonus = if step.terminated { 0.0 } else { 1.0 };
+        let expected = (env.data().qpos()[0] - x_before) / dt + bonus - 1e-3 * ctrl;
+        assert!((step.reward as f64 - expected).abs() < 1e-5, "reward {} vs {expected}", step.reward);
+        if step.terminated {
+            break;
+        }
+    }
 }
 
 #[test]
 fn cheetah_episodes_last_exactly_1000_steps() {
-    let mut env = HalfCheetah::new(&[1.0; 6]).unwrap();
+    let mut env = cheetah(&[1.0; 6]);
     let mut run = rollout(&mut env, 4, 2000, random_policy(4)).unwrap();
     assert_eq!(run.steps(), 1000);
     assert!(run.truncated && !run.terminated);
@@ -201,14 +243,14 @@ fn cheetah_episodes_last_exactly_1000_steps() {
 #[test]
 fn design_change_leaves_no_trace() {
     let (a, b) = ([1.0f32; 6], [2.0f32, 0.8, 1.5, 1.9, 0.9, 1.2]);
-    let trajectory = |env: &mut HalfCheetah| {
+    let trajectory = |env: &mut BodyEnv| {
         let mut obs = vec![env.reset(9)];
         run_random(env, 9, 200, |_, o| obs.push(o.to_vec()));
         obs
     };
-    let mut fresh = HalfCheetah::new(&a).unwrap();
+    let mut fresh = cheetah(&a);
     let expected = trajectory(&mut fresh);
-    let mut env = HalfCheetah::new(&a).unwrap();
+    let mut env = cheetah(&a);
     trajectory(&mut env);
     env.set_design(&b).unwrap();
     assert_eq!(env.design(), &b);
@@ -225,10 +267,10 @@ fn design_change_leaves_no_trace() {
 
 #[test]
 fn vec_env_equals_independent_envs() {
-    for kind in EnvKind::ALL {
+    for kind in EnvKind::SHIPPED {
         let designs = kind.presets();
         let seeds: Vec<u64> = (0..designs.len() as u64).collect();
-        let mut vec_env = VecEnv::with_designs(kind, &designs).unwrap();
+        let mut vec_env = VecEnv::with_designs(&kind, &designs).unwrap();
         let mut singles: Vec<Box<dyn Env>> = designs.iter().map(|xi| kind.build_with(xi).unwrap()).collect();
         let (od, ad, n) = (vec_env.obs_dim(), vec_env.action_dim(), vec_env.len());
         let mut obs = vec![0.0; n * od];
@@ -277,7 +319,7 @@ fn a_split_vec_env_with_autoreset_equals_independent_envs() {
     let n = 35;
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let designs: Vec<Vec<f32>> = (0..n).map(|_| kind.design_space().sample(&mut rng)).collect();
-    let mut vec_env = VecEnv::with_designs(kind, &designs).unwrap();
+    let mut vec_env = VecEnv::with_designs(&kind, &designs).unwrap();
     let mut singles: Vec<Box<dyn Env>> = designs.iter().map(|xi| kind.build_with(xi).unwrap()).collect();
     let (od, ad) = (vec_env.obs_dim(), vec_env.action_dim());
     let mut obs = vec![0.0; n * od];

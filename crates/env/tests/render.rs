@@ -1,13 +1,13 @@
 //! Drawings: SVG structure, decodable PNG/GIF that show the body, output by extension.
 
-use coadapt_env::{Env, EnvKind, HalfCheetah, random_policy, render, rollout};
+use coadapt_env::{EnvKind, random_policy, render, rollout};
 
 /// Colours of the torso and the two legs (render's palette).
 const BODY: [[u8; 3]; 3] = [[55, 70, 90], [208, 140, 70], [80, 140, 195]];
 
 fn cheetah_rollout(steps: usize) -> coadapt_env::Rollout {
-    let mut env = HalfCheetah::new(&[1.2; 6]).unwrap();
-    rollout(&mut env, 1, steps, random_policy(1)).unwrap()
+    let mut env = EnvKind::HalfCheetah.build_with(&[1.2; 6]).unwrap();
+    rollout(env.as_mut(), 1, steps, random_policy(1)).unwrap()
 }
 
 #[test]
@@ -61,7 +61,7 @@ fn gif_has_one_frame_per_shown_step_and_shows_the_body() {
 
 #[test]
 fn png_frame_and_strobe_decode_and_show_the_body() {
-    let mut env = HalfCheetah::new(&[1.0; 6]).unwrap();
+    let mut env = EnvKind::HalfCheetah.build_with(&[1.0; 6]).unwrap();
     env.reset(0);
     let frame_png = render::frame_png(&env.frame()).unwrap();
     let strobe = render::rollout_png(&cheetah_rollout(100)).unwrap();

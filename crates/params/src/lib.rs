@@ -86,6 +86,20 @@ impl<P> Deref for Valid<P> {
     }
 }
 
+/// Overrides `base` with `over`, table by table: a table merges key by key, any other value
+/// (arrays included) replaces. Config and body-spec inheritance (`base = …`) and a sweep's
+/// `set` merge this way.
+pub fn merge_tables(base: &mut toml::Table, over: &toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(key), value) {
+            (Some(toml::Value::Table(inner)), toml::Value::Table(over_inner)) => merge_tables(inner, over_inner),
+            _ => {
+                base.insert(key.clone(), value.clone());
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,14 +33,14 @@ impl BatchEnv {
     #[new]
     fn new(env: &str, designs: PyReadonlyArray2<'_, f32>) -> PyResult<Self> {
         let kind = env_kind(env).map_err(env_error)?;
-        let envs = VecEnv::with_designs(kind, &rows(&designs)?).map_err(env_error)?;
+        let envs = VecEnv::with_designs(&kind, &rows(&designs)?).map_err(env_error)?;
         Ok(Self { kind, batch: Mutex::new(Batch { envs, needs_reset: true }) })
     }
 
-    /// The env's serialised name.
+    /// The body's name (a shipped body's, or the `name` of its spec file).
     #[getter]
-    fn name(&self) -> &'static str {
-        self.kind.name()
+    fn name(&self) -> String {
+        self.kind.name().to_string()
     }
 
     /// Number of bodies N.

@@ -1,15 +1,16 @@
 //! One body as a Python object: the core of `coadapt.envs.CoadaptEnv`.
 
 use crate::errors::{env_error, not_contiguous};
-use coadapt_env::{Env, EnvError, EnvKind, random_policy, render, rollout};
+use coadapt_env::{BodyEnv, Env, EnvError, EnvKind, random_policy, render, rollout};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArrayDyn};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use std::sync::{Mutex, MutexGuard};
 
-/// The env kind whose serialised name (as in a config's `env = "…"`) is `name`.
+/// The body `name` names as a config's `env = "…"` does: a shipped body's name or a path to a
+/// spec file (whose errors name the bad field).
 pub fn env_kind(name: &str) -> Result<EnvKind, EnvError> {
-    serde_json::from_value(serde_json::Value::String(name.to_string())).map_err(|_| EnvError::UnknownEnv(name.to_string()))
+    name.parse()
 }
 
 /// Locks `env`; a panic in an earlier call (raised in Python as `PanicException`) leaves the
@@ -44,10 +45,10 @@ impl PyEnv {
         Ok(Self { kind, obs_len, env: Mutex::new(env) })
     }
 
-    /// The env's serialised name.
+    /// The body's name (a shipped body's, or the `name` of its spec file).
     #[getter]
-    fn name(&self) -> &'static str {
-        self.kind.name()
+    fn name(&self) -> String {
+        self.kind.name().to_string()
     }
 
     /// Observation length (robot values, then ξ unless made `with_design=False`).
@@ -175,3 +176,21 @@ pub fn random_rollout<'py>(
         PyArray1::from_vec(py, run.rewards),
     ))
 }
+
+/// The MJCF model of body `env` with `design`, as MuJoCo compiles it for the env.
+#[pyfunction]
+pub fn mjcf(env: &str, design: Vec<f32>) -> PyResult<String> {
+    env_kind(env).and_then(|k| k.mjcf(&design)).map_err(env_error)
+}
+
+/// The geometry of body `env`'s compiled model at `design`: per geom `(size, pos)`, per body
+/// `(pos, mass)`, in model order (for checking an exported MJCF against the env).
+#[pyfunction]
+pub fn geometry(env: &str, design: Vec<f32>) -> PyResult<Geometry> {
+    let env = env_kind(env).and_then(|k| BodyEnv::new(k.body(), &design)).map_err(env_error)?;
+    let m = env.model();
+    Ok((m.geom_size().to_vec(), m.geom_pos().to_vec(), m.body_pos().to_vec(), m.body_mass().to_vec()))
+}
+
+/// Geom sizes and positions, body positions and masses.
+type Geometry = (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<f64>);

@@ -23,6 +23,8 @@ fn _coadapt(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policy::PyPolicy>()?;
     m.add_function(wrap_pyfunction!(env::design_space, m)?)?;
     m.add_function(wrap_pyfunction!(env::random_rollout, m)?)?;
+    m.add_function(wrap_pyfunction!(env::mjcf, m)?)?;
+    m.add_function(wrap_pyfunction!(env::geometry, m)?)?;
     m.add_function(wrap_pyfunction!(run::run, m)?)?;
     m.add_function(wrap_pyfunction!(run::resume, m)?)?;
     m.add_function(wrap_pyfunction!(run::load_config, m)?)?;

@@ -75,7 +75,7 @@ pub fn methods(runs: &[RunData]) -> Vec<Method<'_>> {
         match out.iter_mut().find(|m| m.env == cfg.env && m.name == cfg.name) {
             Some(m) => m.runs.push(run),
             None => out.push(Method {
-                env: cfg.env,
+                env: cfg.env.clone(),
                 name: cfg.name.clone(),
                 label: cfg.name.clone(),
                 color: PALETTE[out.len() % PALETTE.len()],
@@ -95,7 +95,7 @@ pub fn envs(methods: &[Method<'_>]) -> Vec<EnvKind> {
     let mut envs: Vec<EnvKind> = Vec::new();
     for m in methods {
         if !envs.contains(&m.env) {
-            envs.push(m.env);
+            envs.push(m.env.clone());
         }
     }
     envs

@@ -74,7 +74,7 @@ pub(super) fn resolve(text: &str, origin: Origin) -> Result<Config, ConfigError>
     let mut merged = toml::Table::new();
     for layer in layers.iter().rev() {
         let table: toml::Table = toml::from_str(&layer.own).map_err(|e| layer.origin.error(one_line(&e, &layer.own)))?;
-        merge(&mut merged, &table);
+        coadapt_params::merge_tables(&mut merged, &table);
     }
     serde_path_to_error::deserialize(toml::Value::Table(merged)).map_err(|e| attribute(&layers, e))
 }
@@ -196,17 +196,4 @@ fn attribute(layers: &[Layer], e: serde_path_to_error::Error<toml::de::Error>) -
         did_you_mean(inner.message()),
         names.join(" <- ")
     ))
-}
-
-/// Overrides `base` with `over`, table by table: a table merges key by key, any other value
-/// replaces. Config inheritance and a sweep's `set` merge this way.
-pub(crate) fn merge(base: &mut toml::Table, over: &toml::Table) {
-    for (key, value) in over {
-        match (base.get_mut(key), value) {
-            (Some(toml::Value::Table(inner)), toml::Value::Table(over_inner)) => merge(inner, over_inner),
-            _ => {
-                base.insert(key.clone(), value.clone());
-            }
-        }
-    }
 }

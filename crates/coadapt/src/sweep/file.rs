@@ -1,7 +1,7 @@
 //! The sweep file: methods, bodies, seeds and overrides, checked and expanded into runs.
 
 use super::{Run, Sweep, SweepError};
-use crate::config::{Config, ConfigError, merge};
+use crate::config::{Config, ConfigError};
 use coadapt_env::EnvKind;
 use coadapt_params::Invalid;
 use serde::Deserialize;
@@ -96,12 +96,12 @@ impl SweepFile {
         let mut runs = Vec::new();
         for method in &self.methods {
             let base_cfg = method.resolve(base, &self.set)?;
-            let envs = self.envs.clone().unwrap_or_else(|| vec![base_cfg.env]);
+            let envs = self.envs.clone().unwrap_or_else(|| vec![base_cfg.env.clone()]);
             for env in envs {
                 for &seed in &seeds {
-                    let config = Config { env, seed, ..base_cfg.clone() };
+                    let config = Config { env: env.clone(), seed, ..base_cfg.clone() };
                     config.clone().check().map_err(|source| SweepError::Method { method: method.name.clone(), source })?;
-                    runs.push(Run { index: runs.len(), method: method.name.clone(), env, seed, config });
+                    runs.push(Run { index: runs.len(), method: method.name.clone(), env: env.clone(), seed, config });
                 }
             }
         }
@@ -131,8 +131,8 @@ impl MethodSpec {
         let toml::Value::Table(mut table) = toml::Value::try_from(&cfg).expect("a Config always serializes") else {
             unreachable!("a Config serializes to a table")
         };
-        merge(&mut table, shared);
-        merge(&mut table, &self.set);
+        coadapt_params::merge_tables(&mut table, shared);
+        coadapt_params::merge_tables(&mut table, &self.set);
         let mut cfg: Config = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| err(ConfigError::Parse(format!("set: {}", e.to_string().trim_end()))))?;

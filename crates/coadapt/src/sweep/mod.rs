@@ -248,7 +248,7 @@ impl Sweep {
     }
 
     /// The task index of the run of `method` on `env` with `seed`, if the sweep has it.
-    pub fn index_of(&self, method: &str, env: EnvKind, seed: u64) -> Option<usize> {
-        self.runs.iter().position(|r| r.method == method && r.env == env && r.seed == seed)
+    pub fn index_of(&self, method: &str, env: &EnvKind, seed: u64) -> Option<usize> {
+        self.runs.iter().position(|r| r.method == method && &r.env == env && r.seed == seed)
     }
 }

@@ -61,10 +61,10 @@ fn distance(a: &[f64], b: &[f64]) -> f64 {
 
 /// Per body: one row per method and kind of choice, then every repeat.
 pub fn tables(ctx: &Ctx<'_>) -> Vec<Item> {
-    ctx.envs().into_iter().flat_map(|env| env_tables(ctx, env)).map(Item::Table).collect()
+    ctx.envs().into_iter().flat_map(|env| env_tables(ctx, &env)).map(Item::Table).collect()
 }
 
-fn env_tables(ctx: &Ctx<'_>, env: EnvKind) -> Vec<Table> {
+fn env_tables(ctx: &Ctx<'_>, env: &EnvKind) -> Vec<Table> {
     let space = env.design_space();
     let methods = ctx.methods_of(env);
     let per_run: Vec<(&Method<'_>, &str, Vec<Choice>)> =

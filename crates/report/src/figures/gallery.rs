@@ -28,7 +28,7 @@ pub fn items(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
 }
 
 fn gallery(ctx: &Ctx<'_>, run: &RunData) -> Result<Item, ReportError> {
-    let env_kind = run.config.as_ref().expect("usable runs have a config").env;
+    let env_kind = &run.config.as_ref().expect("usable runs have a config").env;
     let mut env = env_kind.build();
     let mut pictures = Vec::new();
     let mut skipped = Vec::new();
@@ -80,7 +80,7 @@ fn animation(ctx: &Ctx<'_>, method: &Method<'_>) -> Result<Item, ReportError> {
         return Ok(Item::NotAvailable(format!("{}: no run has best/design.json and best/policy.safetensors", method.label)));
     };
     let cfg = run.config.as_ref().expect("a method's runs have a config");
-    let played = match play(cfg.env, &run.path("best/policy.safetensors"), cfg.designs.steps_per_episode) {
+    let played = match play(&cfg.env, &run.path("best/policy.safetensors"), cfg.designs.steps_per_episode) {
         Ok(r) => r,
         Err(why) => {
             return Ok(Item::NotAvailable(format!("{}: animation of {} not available: {why}", method.label, run.label)));
@@ -113,7 +113,7 @@ fn animation(ctx: &Ctx<'_>, method: &Method<'_>) -> Result<Item, ReportError> {
 }
 
 /// One deterministic episode of the saved policy on the design saved with it.
-fn play(kind: EnvKind, policy_path: &std::path::Path, steps: usize) -> Result<coadapt_env::Rollout, String> {
+fn play(kind: &EnvKind, policy_path: &std::path::Path, steps: usize) -> Result<coadapt_env::Rollout, String> {
     let (policy, xi) = Policy::load(policy_path).map_err(|e| e.to_string())?;
     let mut env: Box<dyn Env> = kind.build_with(&xi).map_err(|e| e.to_string())?;
     if policy.obs_dim() != env.obs_dim() || policy.act_dim() != env.action_dim() {

@@ -37,8 +37,8 @@ impl<'a> Ctx<'a> {
     }
 
     /// The methods on `env`.
-    pub fn methods_of(&self, env: EnvKind) -> Vec<&Method<'a>> {
-        self.methods.iter().filter(|m| m.env == env).collect()
+    pub fn methods_of(&self, env: &EnvKind) -> Vec<&Method<'a>> {
+        self.methods.iter().filter(|m| &m.env == env).collect()
     }
 
     /// Runs with a config (those the figures can use), in the order found.

@@ -17,7 +17,7 @@ const HALF_WIDTH_SHARE: f64 = 0.1;
 
 /// Per body with a baseline and another method: one row per other method.
 pub fn tables(ctx: &Ctx<'_>) -> Vec<Item> {
-    ctx.envs().into_iter().filter_map(|env| table(ctx, env)).map(Item::Table).collect()
+    ctx.envs().into_iter().filter_map(|env| table(ctx, &env)).map(Item::Table).collect()
 }
 
 /// The baseline of `env`'s methods: the one named by `--baseline` (or `baseline`).
@@ -26,7 +26,7 @@ fn baseline<'m, 'a>(ctx: &Ctx<'a>, methods: &[&'m Method<'a>]) -> Option<&'m Met
     methods.iter().copied().find(|m| m.name == name)
 }
 
-fn table(ctx: &Ctx<'_>, env: EnvKind) -> Option<Table> {
+fn table(ctx: &Ctx<'_>, env: &EnvKind) -> Option<Table> {
     let methods = ctx.methods_of(env);
     let base = baseline(ctx, &methods)?;
     let others: Vec<&Method<'_>> = methods.iter().copied().filter(|m| m.name != base.name).collect();

@@ -22,7 +22,7 @@ const DEFAULT_THRESHOLD_SHARE: f64 = 0.8;
 /// Section 1: per body, the reward of each design and the best-so-far curve.
 pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
     let mut items = Vec::new();
-    for env in ctx.envs() {
+    for env in &ctx.envs() {
         let methods = ctx.methods_of(env);
         items.push(Item::Figure(reward_per_design(ctx, env, &methods)?));
         items.push(Item::Figure(best_so_far_figure(ctx, env, &methods)?));
@@ -35,7 +35,7 @@ pub fn figures(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
 /// return: the best evaluation during its training (the seed's measure, a maximum of noisy
 /// single episodes) and the mean of the deterministic episodes after it. None when no design
 /// has a robust return (runs written before it, or `designs.robust_evals = 0`).
-fn measures_table(env: EnvKind, methods: &[&Method<'_>]) -> Option<Table> {
+fn measures_table(env: &EnvKind, methods: &[&Method<'_>]) -> Option<Table> {
     let rows: Vec<Vec<String>> = methods
         .iter()
         .filter_map(|m| {
@@ -70,7 +70,7 @@ fn measures_table(env: EnvKind, methods: &[&Method<'_>]) -> Option<Table> {
     })
 }
 
-fn reward_per_design(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
+fn reward_per_design(ctx: &Ctx<'_>, env: &EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
     let pick = ctx.opts.reward;
     let mut chart = Chart::new(format!("Reward per design evaluation ({env})"), 860.0, 420.0)
         .labels("design evaluation", format!("{} evaluation return of the design", pick.word()))
@@ -116,7 +116,7 @@ fn reward_per_design(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Re
     )
 }
 
-fn best_so_far_figure(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
+fn best_so_far_figure(ctx: &Ctx<'_>, env: &EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
     let mut chart = Chart::new(format!("Best so far ({env})"), 860.0, 420.0).labels("design evaluation", "best reward so far").integer_x();
     for m in methods {
         let curves = m.best_so_far(ctx.opts.reward);
@@ -135,7 +135,7 @@ fn best_so_far_figure(ctx: &Ctx<'_>, env: EnvKind, methods: &[&Method<'_>]) -> R
     ctx.out.chart(&format!("best-so-far-{}", slug(env.name())), &chart.to_svg(), chart_title("Best so far", env), caption)
 }
 
-fn chart_title(what: &str, env: EnvKind) -> String {
+fn chart_title(what: &str, env: &EnvKind) -> String {
     format!("{what} — {env}")
 }
 
@@ -146,11 +146,11 @@ pub fn runs_by_method(methods: &[&Method<'_>]) -> String {
 
 /// Section 2: per body, one row per method.
 pub fn summary_tables(ctx: &Ctx<'_>) -> Vec<Item> {
-    ctx.envs().into_iter().map(|env| Item::Table(summary_table(ctx, env))).collect()
+    ctx.envs().into_iter().map(|env| Item::Table(summary_table(ctx, &env))).collect()
 }
 
 /// The threshold of a body: the user's, or a share of the median final best-so-far of its runs.
-pub fn threshold(ctx: &Ctx<'_>, env: EnvKind) -> (f64, String) {
+pub fn threshold(ctx: &Ctx<'_>, env: &EnvKind) -> (f64, String) {
     if let Some(t) = ctx.opts.threshold {
         return (t, "given with --threshold".into());
     }
@@ -167,7 +167,7 @@ pub fn threshold(ctx: &Ctx<'_>, env: EnvKind) -> (f64, String) {
     )
 }
 
-fn summary_table(ctx: &Ctx<'_>, env: EnvKind) -> Table {
+fn summary_table(ctx: &Ctx<'_>, env: &EnvKind) -> Table {
     let (threshold, why) = threshold(ctx, env);
     let mut header = vec!["method".to_string(), "complete runs".to_string()];
     header.extend(CHECKPOINTS.iter().map(|k| format!("best so far @{k}")));
@@ -274,8 +274,8 @@ mod tests {
         let method =
             |name: &str, r| Method { env: EnvKind::HalfCheetah, name: name.into(), label: name.into(), color: "#000", runs: vec![r] };
         let (a, b) = (method("baseline", &run), method("other", &bare));
-        let table = measures_table(EnvKind::HalfCheetah, &[&a, &b]).unwrap();
+        let table = measures_table(&EnvKind::HalfCheetah, &[&a, &b]).unwrap();
         assert_eq!(table.rows, [["baseline", "3", &num(2.0), &num(1.5), &num(0.5), "0.50"].map(String::from)]);
-        assert!(measures_table(EnvKind::HalfCheetah, &[&b]).is_none());
+        assert!(measures_table(&EnvKind::HalfCheetah, &[&b]).is_none());
     }
 }

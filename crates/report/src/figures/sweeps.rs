@@ -81,7 +81,7 @@ pub fn find_sweeps<'a>(runs: impl IntoIterator<Item = &'a RunData>) -> Vec<Sweep
         let flat = flatten(cfg);
         match classes.iter_mut().find(|(env, f, _)| *env == cfg.env && *f == flat) {
             Some(class) => class.2.push(run),
-            None => classes.push((cfg.env, flat, vec![run])),
+            None => classes.push((cfg.env.clone(), flat, vec![run])),
         }
     }
     let keys: BTreeSet<&String> = classes.iter().flat_map(|(_, f, _)| f.keys()).collect();
@@ -194,7 +194,7 @@ fn mean_rewards(runs: &[&RunData], pick: RewardPick) -> Vec<Option<f64>> {
 /// Fig. 4.7: reward per design of each value minus that of the baseline.
 fn drop_against_baseline(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Item, ReportError> {
     let baseline: Vec<&RunData> =
-        ctx.methods_of(sweep.env).iter().filter(|m| m.name == "baseline").flat_map(|m| m.runs.iter().copied()).collect();
+        ctx.methods_of(&sweep.env).iter().filter(|m| m.name == "baseline").flat_map(|m| m.runs.iter().copied()).collect();
     let (reference, reference_name) = if baseline.is_empty() {
         let first = &sweep.points[0];
         (first.runs.clone(), format!("the runs with {} = {} (no run named \"baseline\" on {})", sweep.key, first.value, sweep.env))
