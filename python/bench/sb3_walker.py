@@ -93,8 +93,8 @@ def coadapt_curve(binary: str, seed: int, root: Path) -> list[dict]:
     out = root / f"coadapt-seed-{seed}"
     subprocess.run([binary, "run", "--config", "configs/walker-sac.toml", "--seed", str(seed), "--out", str(out), "--quiet", "--no-report"], check=True)
     rows, steps, updates = [], 0, 0
-    for episode, line in enumerate((out / "metrics.jsonl").read_text().splitlines()):
-        m = json.loads(line)
+    episodes = [m for m in map(json.loads, (out / "metrics.jsonl").read_text().splitlines()) if "charts/eval_return" in m]
+    for episode, m in enumerate(episodes):
         steps += int(m["charts/steps"])
         updates += UPDATES if episode >= WARMUP_EPISODES else 0
         rows.append({"seed": seed, "learner": "coadapt", "episode": episode, "env_steps": steps, "updates": updates, "eval_return": m["charts/eval_return"]})
