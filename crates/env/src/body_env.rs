@@ -1,6 +1,6 @@
 //! [`BodyEnv`]: any validated [`Body`] as a Gymnasium-style env.
 
-use crate::pose::{self, body_geoms, first_joint};
+use crate::pose::{self, body_geoms};
 use crate::spec::{Body, Forward, Root};
 use crate::spec_check::clearance;
 use crate::{Capsule, DesignSpace, Env, EnvError, Frame, Transition};
@@ -97,7 +97,7 @@ impl BodyEnv {
 
     /// Reads what depends on the design back from the freshly compiled model.
     fn measure(&mut self) {
-        let first = first_joint(self.body.root);
+        let first = self.body.root.joints();
         self.ranges = self.data.model().jnt_range()[first..].to_vec();
         self.geoms = body_geoms(self.data.model());
         self.height = pose::standing_height(&mut self.data, self.body.root, clearance(&self.body.spec.start));

@@ -85,10 +85,10 @@ impl EnvKind {
     /// The validated body: parsed once per process for a shipped one.
     pub fn body(&self) -> Arc<Body> {
         static BODIES: [OnceLock<Arc<Body>>; 6] = [const { OnceLock::new() }; 6];
-        let Some(index) = Self::SHIPPED.iter().position(|k| k == self) else {
-            let EnvKind::File(file) = self else { unreachable!("every other kind is shipped") };
+        if let EnvKind::File(file) = self {
             return file.body.clone();
-        };
+        }
+        let index = Self::SHIPPED.iter().position(|k| k == self).expect("every other kind is shipped");
         BODIES[index]
             .get_or_init(|| {
                 let file = format!("{}.toml", self.name());

@@ -28,7 +28,7 @@ fn lowest_point(model: &MjModel, data: &MjData<Box<MjModel>>, g: usize) -> f64 {
 /// its lowest point `clearance` above the ground. Leaves `data` reset.
 pub(crate) fn standing_height(data: &mut MjData<Box<MjModel>>, root: Root, clearance: f64) -> f64 {
     data.reset();
-    let (z0, joints) = (data.model().qpos0()[root.z()], data.model().ffi().njnt as usize - first_joint(root));
+    let (z0, joints) = (data.model().qpos0()[root.z()], data.model().ffi().njnt as usize - root.joints());
     set_pose(data, root, z0, &vec![0.0; joints]);
     data.kinematics();
     let model = data.model();
@@ -41,7 +41,7 @@ pub(crate) fn standing_height(data: &mut MjData<Box<MjModel>>, root: Root, clear
 
 /// Draws an episode's start into the freshly reset `data`: qpos and qvel, deterministic in `rng`.
 pub(crate) fn init_state(start: &StartSpec, root: Root, height: f64, data: &mut MjData<Box<MjModel>>, rng: &mut ChaCha8Rng) {
-    let joints = data.model().ffi().njnt as usize - first_joint(root);
+    let joints = data.model().ffi().njnt as usize - root.joints();
     match start {
         StartSpec::Stand { noise, .. } => {
             let mut draw = uniform(rng, *noise);
@@ -77,19 +77,11 @@ fn drop(model: &MjModel, d: &DropHeight) -> f64 {
     d.factor * longest
 }
 
-/// First non-root joint.
-pub(crate) fn first_joint(root: Root) -> usize {
-    match root {
-        Root::Planar => 3,
-        Root::Free => 1,
-    }
-}
-
 /// The root at the model's own pose with height `z` (pitch 0 for a planar root, the model's
 /// orientation for a free one), the joint angles `angles` clipped to their limits, all
 /// velocities zero.
 fn set_pose(data: &mut MjData<Box<MjModel>>, root: Root, z: f64, angles: &[f64]) {
-    let first = first_joint(root);
+    let first = root.joints();
     let ranges: Vec<[f64; 2]> = data.model().jnt_range()[first..].to_vec();
     let qpos0: Vec<f64> = data.model().qpos0()[..root.nq()].to_vec();
     let qpos = data.qpos_mut();

@@ -229,6 +229,14 @@ pub enum Root {
 }
 
 impl Root {
+    /// MuJoCo joints the root takes (the first non-root joint's index).
+    pub fn joints(self) -> usize {
+        match self {
+            Root::Planar => 3,
+            Root::Free => 1,
+        }
+    }
+
     /// qpos entries of the root.
     pub fn nq(self) -> usize {
         match self {

@@ -169,7 +169,7 @@ fn layout(model: &MjModel) -> Result<(Root, usize), FieldError> {
             "the root must be a free joint, or slide x (axis 1 0 0), slide z (0 0 1) and hinge y (0 1 0) in that order",
         ));
     };
-    let first = crate::pose::first_joint(root);
+    let first = root.joints();
     let njnt = ffi.njnt as usize;
     for (j, (kind, limited)) in types.iter().zip(model.jnt_limited()).enumerate().skip(first) {
         let name = model.id_to_name(MjtObjBase::mjOBJ_JOINT, j).unwrap_or("(unnamed)").to_string();
