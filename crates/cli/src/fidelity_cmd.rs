@@ -2,6 +2,7 @@
 //! of each does? (see [`coadapt::fidelity`]).
 
 use crate::run_cmd::{CliError, stop_signal, watch_signals};
+use coadapt::config::Budget;
 use coadapt::fidelity::{self, DesignFidelity, DesignStore, FIT, FidelityParams, RANKED_BY};
 use coadapt::progress::{RunProgress, View};
 use coadapt::{Config, RunError, RunState, checkpoint, session};
@@ -25,7 +26,8 @@ pub struct FidelityArgs {
     /// Random designs measured after the presets.
     #[arg(long, default_value_t = FidelityParams::default().random)]
     random: usize,
-    /// The long training is this many times the protocol's `designs.episodes`.
+    /// The long training is this many times the protocol's `designs.episodes` (and its
+    /// `designs.min_steps`).
     #[arg(long, default_value_t = FidelityParams::default().factor)]
     factor: usize,
     /// Output folder: `presets/` (the preset phase, a run directory; a stopped one resumes,
@@ -51,8 +53,10 @@ pub fn run(args: &FidelityArgs) -> Result<ExitCode, CliError> {
         return Ok(stopped(&args.out));
     };
     let designs = fidelity::designs(&protocol, &params);
-    let (short, long) = (protocol.designs().episodes, params.factor * protocol.designs().episodes);
-    println!("training {} designs for {long} episodes each (measured after {short} and {long}), two at a time", designs.len());
+    let short = fidelity::chosen_budget(&protocol);
+    let long = short.times(params.factor);
+    let versus = versus(short, long);
+    println!("training {} designs for {long} each (measured after {versus}), two at a time", designs.len());
     let total = designs.len();
     let store = DesignStore::new(&args.out, &protocol, params.factor);
     let done = |i: usize, d: &DesignFidelity, kept: bool| {
@@ -63,7 +67,7 @@ pub fn run(args: &FidelityArgs) -> Result<ExitCode, CliError> {
     };
     let rho = fidelity::write(&args.out, &protocol, &params, &measured)?;
     let show = |r: Option<f64>| r.map_or("– (too few distinct returns)".into(), |r| format!("{r:.3}"));
-    println!("Spearman rank correlation, {short} vs {long} episodes per design, over {total} designs:");
+    println!("Spearman rank correlation, {versus} per design, over {total} designs:");
     println!("  {RANKED_BY} during training (the comparison ranks by it): {}", show(rho.best));
     println!(
         "  beside it, the robust return (mean of {} evaluations after training): {}",
@@ -76,6 +80,15 @@ pub fn run(args: &FidelityArgs) -> Result<ExitCode, CliError> {
         args.out.join("fidelity.csv").display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// "24 vs 96 episodes", or "5 episodes and 10000 steps vs 20 episodes and 40000 steps" where
+/// the budget has a minimum of steps.
+fn versus(short: Budget, long: Budget) -> String {
+    match short.min_steps {
+        0 => format!("{} vs {} episodes", short.episodes, long.episodes),
+        _ => format!("{short} vs {long}"),
+    }
 }
 
 /// The config `--config` or `--sweep` names, at `--seed`.
@@ -107,10 +120,7 @@ fn protocol_config(args: &FidelityArgs) -> Result<Config, CliError> {
 /// (it checkpointed).
 fn preset_phase(cfg: &Config, dir: &Path, quiet: bool) -> Result<Option<RunState>, CliError> {
     let mut presets = cfg.clone();
-    presets.designs.total = presets.designs.presets;
-    // Never read before the first chosen design: protocols that differ only in the chosen
-    // designs' budget share one preset phase.
-    presets.designs.episodes = presets.designs.episodes_init;
+    presets.designs = presets.designs.preset_phase();
     presets.name = format!("{}-presets", cfg.name);
     if dir.join("DONE").exists() {
         let valid = presets.clone().check().map_err(RunError::from)?;

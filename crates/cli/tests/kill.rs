@@ -276,7 +276,7 @@ fn sigkill_at_random_moments_then_resume_is_bit_identical() {
     let startup = startup_time(&config, &reference, &dir);
 
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
-    let total_episodes: u64 = (0..cfg.designs.total).map(|i| cfg.designs.episodes_for(i) as u64).sum();
+    let total_episodes: u64 = (0..cfg.designs.total).map(|i| cfg.designs.for_design(i).episodes as u64).sum();
     let log = dir.join("killed.log");
     let (mut kills, mut attempts) = (0, 0);
     let mut landed: BTreeMap<Phase, usize> = BTreeMap::new();

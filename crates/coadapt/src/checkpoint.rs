@@ -44,6 +44,10 @@ struct Progress {
     streams: Streams,
     history: Vec<DesignRecord>,
     episode: usize,
+    /// Absent in checkpoints written before `designs.min_steps` existed (only read where a
+    /// config sets it or counts updates per step, which such a run's cannot).
+    #[serde(default)]
+    design_steps: usize,
     global_episode: u64,
     best: Option<BestDesign>,
     design_states: Matrix,
@@ -107,10 +111,10 @@ pub fn save(dir: &mut RunDir, cfg: &ValidConfig, s: &mut RunState) -> Result<(),
     rotate(&root, cfg.checkpoint().keep)
 }
 
-/// Every episode of the newest design is done (the loop's own boundary test; a save after an
-/// interrupt or a rollback can land there too, and then rewrites the same snapshot).
+/// Every episode and step of the newest design is done (the loop's own boundary test; a save
+/// after an interrupt or a rollback can land there too, and then rewrites the same snapshot).
 fn at_design_boundary(cfg: &ValidConfig, s: &RunState) -> bool {
-    !s.history.is_empty() && s.episode >= cfg.designs().episodes_for(s.history.len() - 1)
+    !s.history.is_empty() && s.design_finished(cfg)
 }
 
 /// Folder name of the snapshot after `designs` designs.
@@ -152,6 +156,7 @@ fn encode(s: &RunState, logs: LogLengths) -> Result<Vec<(&'static str, Vec<u8>)>
         streams: s.streams.clone(),
         history: s.history.clone(),
         episode: s.episode,
+        design_steps: s.design_steps,
         global_episode: s.global_episode,
         best: s.best.clone(),
         design_states: s.design_states.clone(),
@@ -490,6 +495,7 @@ fn decode(path: &Path, files: &[Vec<u8>], cfg: &ValidConfig) -> Result<(RunState
     state.streams = progress.streams;
     state.history = progress.history;
     state.episode = progress.episode;
+    state.design_steps = progress.design_steps;
     state.global_episode = progress.global_episode;
     state.best = progress.best;
     state.design_states = progress.design_states;
@@ -512,8 +518,12 @@ fn check_progress(p: &Progress, cfg: &ValidConfig, obs_dim: usize) -> Result<(),
         }
         space.check(&record.xi).map_err(|e| format!("design {i}: {e}"))?;
     }
-    if p.episode != current.returns.len() || p.episode > cfg.designs().episodes_for(p.history.len() - 1) {
+    let budget = cfg.designs().for_design(p.history.len() - 1);
+    if p.episode != current.returns.len() || p.episode > budget.most_episodes() {
         return Err(format!("episode {} of design {} does not fit its {} returns", p.episode, current.index, current.returns.len()));
+    }
+    if p.design_steps > p.episode * cfg.designs().steps_per_episode {
+        return Err(format!("{} steps in {} episodes of at most {} steps", p.design_steps, p.episode, cfg.designs().steps_per_episode));
     }
     let episodes: usize = p.history.iter().map(|r| r.returns.len()).sum();
     if p.global_episode != episodes as u64 {
@@ -747,11 +757,12 @@ mod tests {
     fn a_state_json_that_does_not_fit_the_config_is_refused() {
         let cfg = smoke();
         type Damage = fn(&mut RunState);
-        let damages: [(Damage, &str); 4] = [
+        let damages: [(Damage, &str); 5] = [
             (|s| s.history[0].xi.truncate(3), "design 0: "),
             (|s| s.history[0].xi[2] = 9.0, "design 0: "),
             (|s| s.global_episode += 1, "global episode"),
             (|s| s.history[0].index = 4, "design 0 has index 4"),
+            (|s| s.design_steps = 101, "101 steps in 2 episodes of at most 50 steps"),
         ];
         for (damage, expected) in damages {
             let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[]);

@@ -63,19 +63,92 @@ pub struct DesignBudget {
     pub episodes: usize,
     /// First episodes of every design that only collect data, with no updates (reference: 3).
     pub initial_episodes: usize,
+    /// Environment steps each preset design trains for at least (0 = no minimum, the
+    /// reference): its training goes on past `episodes_init` episodes until its episodes have
+    /// taken this many steps. A budget in episodes alone gives a body whose episodes end early
+    /// (a walker that falls) few steps to learn from. At most `episodes_init` ×
+    /// `steps_per_episode` × 1000.
+    pub min_steps_init: usize,
+    /// Environment steps each chosen design trains for at least, as `min_steps_init` (0 = no
+    /// minimum, the reference). At most `episodes` × `steps_per_episode` × 1000.
+    pub min_steps: usize,
     /// Environment steps per episode (reference: 1000). At least 1, at most the body's episode
     /// length (1000 for every body), where it truncates.
     pub steps_per_episode: usize,
-    /// Individual SAC updates after each training episode (reference: 1000).
+    /// Individual SAC updates after each training episode (reference: 1000); with `updates =
+    /// "per-step"`, per `steps_per_episode` steps collected.
     pub ind_updates: usize,
-    /// Population SAC updates after each training episode (reference: 250).
+    /// Population SAC updates after each training episode (reference: 250); with `updates =
+    /// "per-step"`, per `steps_per_episode` steps collected.
     pub pop_updates: usize,
+    /// What `ind_updates` and `pop_updates` count per: "per-episode" (the reference, Luck et
+    /// al.'s: that many after every training episode, however short) or "per-step" (that many
+    /// per `steps_per_episode` steps, so an episode that ends early is followed by its share,
+    /// the remainders carried within the design: the update-to-data ratio stays fixed, as in
+    /// Stable-Baselines3's `train_freq`/`gradient_steps`). An episode that runs its full length
+    /// gets the same updates under both.
+    pub updates: UpdateSchedule,
     /// Deterministic evaluation episodes after each design's last training episode (0 to 1000);
     /// their mean is the design's `robust_return` in `designs.csv`, a steadier measure than the
     /// best of its per-episode evaluations. Every design of a run starts them from the same K
     /// reset seeds (common random numbers), drawn from a stream of their own, so they change
     /// nothing else in the run. 0 = none.
     pub robust_evals: usize,
+}
+
+/// What the per-episode update counts of [`DesignBudget`] count per.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UpdateSchedule {
+    /// `ind_updates` and `pop_updates` after every training episode.
+    #[default]
+    PerEpisode,
+    /// `ind_updates` and `pop_updates` per `steps_per_episode` steps collected.
+    PerStep,
+}
+
+/// How long one design trains: at least `episodes` episodes, and on until they took at least
+/// `min_steps` environment steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Budget {
+    /// Training episodes at least.
+    pub episodes: usize,
+    /// Environment steps at least (0 = none).
+    pub min_steps: usize,
+}
+
+impl std::fmt::Display for Budget {
+    /// "32 episodes", or "32 episodes and 10000 steps" with a minimum of steps.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} episodes", self.episodes)?;
+        if self.min_steps > 0 {
+            write!(f, " and {} steps", self.min_steps)?;
+        }
+        Ok(())
+    }
+}
+
+impl Budget {
+    /// Whether a design that trained `episodes` episodes of `steps` steps in all is done.
+    pub fn reached(&self, episodes: usize, steps: usize) -> bool {
+        episodes >= self.episodes && steps >= self.min_steps
+    }
+
+    /// The budget `factor` times as long (the fidelity protocol's long training).
+    pub fn times(&self, factor: usize) -> Self {
+        Self { episodes: factor * self.episodes, min_steps: factor * self.min_steps }
+    }
+
+    /// The fewest episodes it can take, at `steps_per_episode` steps each (a body whose
+    /// episodes end early takes more): the progress bar's and the cost estimate's count.
+    pub fn least_episodes(&self, steps_per_episode: usize) -> usize {
+        self.episodes.max(self.min_steps.div_ceil(steps_per_episode))
+    }
+
+    /// The most episodes it can take (every episode at least one step).
+    pub fn most_episodes(&self) -> usize {
+        self.episodes.max(self.min_steps)
+    }
 }
 
 /// Checkpointing.
@@ -115,9 +188,12 @@ impl Default for DesignBudget {
             episodes_init: 300,
             episodes: 100,
             initial_episodes: 3,
+            min_steps_init: 0,
+            min_steps: 0,
             steps_per_episode: 1000,
             ind_updates: 1000,
             pop_updates: 250,
+            updates: UpdateSchedule::PerEpisode,
             robust_evals: 5,
         }
     }
@@ -249,6 +325,7 @@ pub const PRESETS: &[(&str, &str)] = &[
     ("bo", include_str!("../../../configs/bo.toml")),
     ("bo-hybrid", include_str!("../../../configs/bo-hybrid.toml")),
     ("walker-sac", include_str!("../../../configs/walker-sac.toml")),
+    ("walker-sac-steps", include_str!("../../../configs/walker-sac-steps.toml")),
     ("paper/baseline", include_str!("../../../configs/paper/baseline.toml")),
     ("paper/qprime-p0.2", include_str!("../../../configs/paper/qprime-p0.2.toml")),
     ("paper/qprime-p0", include_str!("../../../configs/paper/qprime-p0.toml")),
@@ -377,6 +454,9 @@ fn edit_distance(a: &str, b: &str) -> usize {
 const MAX_DESIGNS: usize = 100_000;
 const MAX_EPISODES: usize = 1_000_000;
 const MAX_ROBUST_EVALS: usize = 1000;
+/// A design's minimum steps are at most this many times its episodes' full length: a walker
+/// that falls at once takes a few steps an episode, and a design must still end.
+const MAX_STEPS_FACTOR: usize = 1000;
 
 impl DesignBudget {
     /// `n_presets`: the body's preset designs; `episode_steps`: the steps after which it ends
@@ -402,11 +482,82 @@ impl DesignBudget {
         at_least("designs.steps_per_episode", self.steps_per_episode, 1)?;
         at_most("designs.steps_per_episode", self.steps_per_episode, episode_steps, "the body's episode length")?;
         at_most("designs.initial_episodes", self.initial_episodes, self.episodes.min(self.episodes_init), "episodes per design")?;
+        let most_steps = |episodes: usize| episodes.saturating_mul(self.steps_per_episode).saturating_mul(MAX_STEPS_FACTOR);
+        at_most("designs.min_steps_init", self.min_steps_init, most_steps(self.episodes_init), "episodes_init × steps_per_episode × 1000")?;
+        at_most("designs.min_steps", self.min_steps, most_steps(self.episodes), "episodes × steps_per_episode × 1000")?;
         at_most("designs.robust_evals", self.robust_evals, MAX_ROBUST_EVALS, "a sane budget")
     }
 
-    /// Training episodes on the design at `index` (presets first).
-    pub fn episodes_for(&self, index: usize) -> usize {
-        if index < self.presets { self.episodes_init } else { self.episodes }
+    /// The budget of the preset phase alone: the presets, each as long as the run trains
+    /// them. Never read before the first chosen design: budgets that differ only in the chosen
+    /// designs' share one preset phase.
+    pub fn preset_phase(&self) -> Self {
+        Self { total: self.presets, episodes: self.episodes_init, min_steps: self.min_steps_init, ..self.clone() }
+    }
+
+    /// How long the design at `index` trains (presets first).
+    pub fn for_design(&self, index: usize) -> Budget {
+        match index < self.presets {
+            true => Budget { episodes: self.episodes_init, min_steps: self.min_steps_init },
+            false => Budget { episodes: self.episodes, min_steps: self.min_steps },
+        }
+    }
+
+    /// The individual and population updates after a training episode that took its design
+    /// from `before` to `after` environment steps (`updates`): per episode, the fixed counts;
+    /// per step, the counts' share of the steps, ⌊n·after/L⌋ − ⌊n·before/L⌋ for L =
+    /// `steps_per_episode`, so that the design's total is ⌊n·steps/L⌋ with nothing stored.
+    pub fn updates_after(&self, before: usize, after: usize) -> (usize, usize) {
+        let length = self.steps_per_episode as u128;
+        let share = |n: usize| match self.updates {
+            UpdateSchedule::PerEpisode => n,
+            UpdateSchedule::PerStep => ((n as u128 * after as u128) / length - (n as u128 * before as u128) / length) as usize,
+        };
+        (share(self.ind_updates), share(self.pop_updates))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Per step, an episode's updates are its share of the counts per `steps_per_episode`
+    /// steps, the remainders carried: over a design the total is ⌊n·steps/L⌋ whatever the
+    /// episodes' lengths, and a full-length episode gets the per-episode count exactly.
+    #[test]
+    fn updates_per_step_add_up_over_a_design() {
+        let budget = DesignBudget {
+            steps_per_episode: 50,
+            ind_updates: 10,
+            pop_updates: 3,
+            updates: UpdateSchedule::PerStep,
+            ..DesignBudget::default()
+        };
+        let lengths = [7, 13, 50, 1, 29, 50, 3];
+        let (mut steps, mut total) = (0, (0, 0));
+        for n in lengths {
+            let (ind, pop) = budget.updates_after(steps, steps + n);
+            if n == 50 {
+                assert_eq!((ind, pop), (10, 3), "a full-length episode after {steps} steps");
+            }
+            (steps, total) = (steps + n, (total.0 + ind, total.1 + pop));
+        }
+        assert_eq!(total, (10 * steps / 50, 3 * steps / 50));
+        assert_eq!(budget.updates_after(0, 4), (0, 0), "4 steps earn no update of 10 per 50 yet");
+        let per_episode = DesignBudget { updates: UpdateSchedule::PerEpisode, ..budget };
+        assert_eq!(per_episode.updates_after(0, 4), (10, 3));
+    }
+
+    /// A budget with a minimum of steps: done at the first point where both counts are met;
+    /// at most one episode per step, at least one full-length episode per `L` steps.
+    #[test]
+    fn a_budget_needs_its_episodes_and_its_steps() {
+        let b = Budget { episodes: 3, min_steps: 120 };
+        assert!(!b.reached(2, 500) && !b.reached(5, 119) && b.reached(3, 120));
+        assert_eq!((b.least_episodes(50), b.most_episodes()), (3, 120));
+        assert_eq!(Budget { episodes: 1, min_steps: 120 }.least_episodes(50), 3);
+        assert_eq!(b.times(4), Budget { episodes: 12, min_steps: 480 });
+        assert_eq!(b.to_string(), "3 episodes and 120 steps");
+        assert_eq!(Budget { episodes: 3, min_steps: 0 }.to_string(), "3 episodes");
     }
 }

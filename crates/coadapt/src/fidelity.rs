@@ -17,7 +17,7 @@
 //! keeps its finished designs and the next call trains only the rest.
 
 use crate::RunError;
-use crate::config::ValidConfig;
+use crate::config::{Budget, ValidConfig};
 use crate::fsio::write_atomic;
 use crate::run::{Acting, collect_episode, evaluate, individual_updates, robust_return, start_individual};
 use crate::rundir::best_return;
@@ -151,11 +151,16 @@ pub struct DesignStore {
 
 impl DesignStore {
     /// The store of the measurement of `cfg`'s budget, `factor` times longer, under `out`
-    /// (`out/designs/<short>-<long>/`). The preset phase pins everything else a design's
-    /// training reads, and the design vector is checked on load.
+    /// (`out/designs/<short>-<long>/`, each as episodes, or `<episodes>e<steps>s` with a
+    /// minimum of steps). The preset phase pins everything else a design's training reads
+    /// (the update schedule too), and the design vector is checked on load.
     pub fn new(out: &Path, cfg: &ValidConfig, factor: usize) -> Self {
-        let short = cfg.designs().episodes;
-        Self { dir: out.join("designs").join(format!("{short}-{}", factor * short)) }
+        let short = chosen_budget(cfg);
+        let name = |b: Budget| match b.min_steps {
+            0 => b.episodes.to_string(),
+            steps => format!("{}e{steps}s", b.episodes),
+        };
+        Self { dir: out.join("designs").join(format!("{}-{}", name(short), name(short.times(factor)))) }
     }
 
     fn path(&self, i: usize) -> PathBuf {
@@ -197,16 +202,18 @@ fn train_design(
     start_individual(&base.pop, &base.critics, &mut ind, &mut buffers, xi)?;
     let (mut streams, mut env, mut acting, mut batch) = (base.streams.clone(), cfg.env().build(), Acting::default(), Batch::default());
     env.set_design(xi)?;
-    let budget = cfg.designs().episodes;
-    let mut returns = Vec::with_capacity(factor * budget);
-    let mut short = None;
-    for episode in 0..factor * budget {
-        collect_episode(cfg, env.as_mut(), &ind, &mut buffers, &mut streams, &mut acting)?;
-        if episode >= cfg.designs().initial_episodes {
-            individual_updates(cfg, &mut ind, &mut batch, &mut streams.ind, &buffers)?;
+    let budget = chosen_budget(cfg);
+    let mut returns = Vec::with_capacity(factor * budget.episodes);
+    let (mut short, mut steps) = (None, 0);
+    while !budget.times(factor).reached(returns.len(), steps) {
+        let taken = collect_episode(cfg, env.as_mut(), &ind, &mut buffers, &mut streams, &mut acting)?;
+        let (ind_updates, _) = cfg.designs().updates_after(steps, steps + taken);
+        steps += taken;
+        if returns.len() >= cfg.designs().initial_episodes {
+            individual_updates(ind_updates, &mut ind, &mut batch, &mut streams.ind, &buffers)?;
         }
         returns.push(evaluate(cfg, env.as_mut(), &ind, streams.env.next_u64(), &mut acting)?);
-        if episode + 1 == budget {
+        if short.is_none() && budget.reached(returns.len(), steps) {
             short = Some(Returns { best: best_return(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? });
         }
         if stop() {
@@ -221,6 +228,12 @@ fn train_design(
         _ => Returns { best: best_return(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? },
     };
     Ok(Some(DesignFidelity { origin, xi: xi.to_vec(), returns, short, long }))
+}
+
+/// The protocol's budget for a chosen design: what the short training of every measured
+/// design is (presets included: the loop would train any of them so after the presets).
+pub fn chosen_budget(cfg: &ValidConfig) -> Budget {
+    cfg.designs().for_design(cfg.designs().presets)
 }
 
 /// The rank correlation at which a protocol is fit to compare design-selection methods.
@@ -296,7 +309,10 @@ pub fn write(out: &Path, cfg: &ValidConfig, params: &FidelityParams, designs: &[
         "designs": designs.len(),
         "short_episodes": cfg.designs().episodes,
         "long_episodes": params.factor * cfg.designs().episodes,
+        "short_min_steps": cfg.designs().min_steps,
+        "long_min_steps": params.factor * cfg.designs().min_steps,
         "ind_updates": cfg.designs().ind_updates,
+        "updates": cfg.designs().updates,
         "robust_evals": cfg.designs().robust_evals,
         "fidelity": params,
     });

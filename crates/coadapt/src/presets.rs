@@ -16,7 +16,7 @@ use crate::checkpoint;
 use crate::config::Config;
 use crate::guard;
 use crate::losses::EpisodeLosses;
-use crate::run::{self, Acting, Batches, CriticSet, Observer};
+use crate::run::{self, Acting, Batches, CriticSet, Observer, Updates};
 use crate::session::Session;
 use crate::state::RunState;
 use crate::{RunError, ValidConfig};
@@ -36,7 +36,7 @@ pub fn preset_phase(cfg: &Config) -> Option<Config> {
     phase.name = String::new();
     phase.method = SelectionParams::default();
     phase.q_prime = None;
-    (phase.designs.total, phase.designs.episodes) = (phase.designs.presets, phase.designs.episodes_init);
+    phase.designs = phase.designs.preset_phase();
     Some(phase)
 }
 
@@ -79,15 +79,15 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
         }
         let index = members[0].state.history.len() - 1;
         env.set_design(&members[0].state.history[index].xi)?;
-        let episodes = cfg.designs().episodes_for(index);
-        obs.design_started(&members[0].state.history[index], episodes, members[0].state.episode);
-        while members[0].state.episode < episodes {
+        obs.design_started(&members[0].state.history[index], cfg.designs().for_design(index), members[0].state.episode);
+        while !members[0].state.design_finished(&cfg) {
             let t0 = Instant::now();
             let unstable_before = env.instabilities();
             let s = &mut members[0].state;
             let steps = run::collect_episode(&cfg, env.as_mut(), &s.ind, &mut s.buffers, &mut s.streams, &mut acting)?;
+            let updates = s.count_steps(&cfg, steps);
             let losses = if s.episode >= cfg.designs().initial_episodes {
-                train_members(&cfg, members, &mut batches)?.into_iter().map(Some).collect()
+                train_members(members, &mut batches, updates)?.into_iter().map(Some).collect()
             } else {
                 vec![None; members.len()]
             };
@@ -105,14 +105,14 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
                 let log = run::EpisodeLog { episode, eval_return, losses: l, steps, sps, instabilities };
                 run::record_episode(&mut m.dir, &mut m.state, cfg.env(), log)?;
             }
-            obs.episode_finished(index, members[0].state.episode - 1, eval_return);
+            obs.episode_finished(index, members[0].state.episode - 1, steps, eval_return);
             // A stop in the design's last episode waits for its end-of-design steps below.
-            if members[0].state.episode < episodes && obs.stop_requested() {
+            if !members[0].state.design_finished(&cfg) && obs.stop_requested() {
                 save_all(members)?;
                 return Err(RunError::Interrupted { dir: members[0].dir.root().to_path_buf() });
             }
             let every = cfg.checkpoint().every_episodes;
-            if every > 0 && members[0].state.episode.is_multiple_of(every) && members[0].state.episode < episodes {
+            if every > 0 && members[0].state.episode.is_multiple_of(every) && !members[0].state.design_finished(&cfg) {
                 save_all(members)?;
             }
         }
@@ -131,10 +131,10 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
 
 /// One episode's updates of the lead's SAC networks, with every member's critics trained on
 /// the same population batches: each member's losses (the lead's SAC losses, its own critics').
-fn train_members(cfg: &ValidConfig, members: &mut [Session], batches: &mut Batches) -> Result<Vec<EpisodeLosses>, RunError> {
+fn train_members(members: &mut [Session], batches: &mut Batches, updates: Updates) -> Result<Vec<EpisodeLosses>, RunError> {
     let (lead, rest) = members.split_first_mut().expect("at least two members");
     let mut others: Vec<CriticSet<'_>> = rest.iter_mut().map(|m| (&mut m.state.critics, &mut m.state.streams.critics)).collect();
-    let (own, others) = run::train_with(cfg, &mut lead.state, batches, &mut others)?;
+    let (own, others) = run::train_with(&mut lead.state, batches, updates, &mut others)?;
     let each = others.into_iter().map(|critics| EpisodeLosses { critics, ..own.clone() });
     Ok(std::iter::once(own.clone()).chain(each).collect())
 }
@@ -159,7 +159,8 @@ fn check_shareable(members: &[Session]) -> Result<(), Shared> {
             return Err(not(format!("{name} trains other presets than {}", lead.cfg.get().name)));
         }
         let (a, b) = (&m.state, &lead.state);
-        let same_point = (a.history.len(), a.episode, a.global_episode) == (b.history.len(), b.episode, b.global_episode);
+        let same_point = (a.history.len(), a.episode, a.design_steps, a.global_episode)
+            == (b.history.len(), b.episode, b.design_steps, b.global_episode);
         let same_streams = [&a.streams.env, &a.streams.explore, &a.streams.ind, &a.streams.pop]
             == [&b.streams.env, &b.streams.explore, &b.streams.ind, &b.streams.pop];
         if !same_point || !same_streams {
@@ -178,11 +179,13 @@ fn divergence(members: &[Session], losses: &[Option<EpisodeLosses>]) -> Option<S
 }
 
 /// `to` takes what the lead's collecting, training and evaluating changed: the SAC networks,
-/// the buffers and the streams those steps read. Its critics were trained in place.
+/// the buffers, the design's step count and the streams those steps read. Its critics were
+/// trained in place.
 fn take_training(to: &mut RunState, lead: &RunState) {
     to.pop.clone_from(&lead.pop);
     to.ind.clone_from(&lead.ind);
     to.buffers.clone_from(&lead.buffers);
+    to.design_steps = lead.design_steps;
     let (s, l) = (&mut to.streams, &lead.streams);
     (s.env, s.explore, s.ind, s.pop) = (l.env.clone(), l.explore.clone(), l.ind.clone(), l.pop.clone());
 }

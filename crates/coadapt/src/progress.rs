@@ -7,6 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
+use crate::config::Budget;
 use crate::run::Observer;
 use crate::rundir::DesignRecord;
 use crate::session::Session;
@@ -56,7 +57,8 @@ impl<S: FnMut() -> bool> RunProgress<S> {
     /// says how far it is every [`DEFAULT_EVERY`].
     pub fn new(session: &Session, view: View, stop: S) -> Self {
         let budget = session.cfg.designs();
-        let total: usize = (0..budget.total).map(|i| budget.episodes_for(i)).sum();
+        // At least: a body whose episodes end early takes more of them for its minimum steps.
+        let total: usize = (0..budget.total).map(|i| budget.for_design(i).least_episodes(budget.steps_per_episode)).sum();
         let done: usize = session.state.history.iter().map(|r| r.returns.len()).sum();
         let bar = if view == View::Bar { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
         bar.set_style(
@@ -128,17 +130,22 @@ fn duration_text(seconds: f64) -> String {
 }
 
 impl<S: FnMut() -> bool> Observer for RunProgress<S> {
-    fn design_started(&mut self, record: &DesignRecord, episodes: usize, episode: usize) {
+    fn design_started(&mut self, record: &DesignRecord, budget: Budget, episode: usize) {
         // Numbered from 1, as designs.csv and the report number designs.
         let (number, total, kind) = (record.index + 1, self.total_designs, record.kind.as_str());
         self.bar.set_prefix(format!("design {number}/{total} ({kind})"));
         let xi: Vec<String> = record.xi.iter().map(|x| format!("{x:.2}")).collect();
         let resuming = if episode > 0 { format!(", resuming at {episode}") } else { String::new() };
-        self.line(format!("design {number}/{total} {kind} [{}] by {}: {episodes} episodes{resuming}", xi.join(","), record.objective));
+        self.line(format!("design {number}/{total} {kind} [{}] by {}: {budget}{resuming}", xi.join(","), record.objective));
     }
 
-    fn episode_finished(&mut self, design: usize, _episode: usize, eval_return: f32) {
+    fn episode_finished(&mut self, design: usize, _episode: usize, _steps: usize, eval_return: f32) {
         self.done += 1;
+        if self.done > self.total {
+            // Short episodes: a design's minimum steps took more of them than the least count.
+            self.total = self.done;
+            self.bar.set_length(self.total);
+        }
         self.bar.inc(1);
         self.bar.set_message(format!("eval return {eval_return:.1}"));
         if self.view == View::Lines && self.last_line.elapsed() >= self.every {

@@ -2,7 +2,7 @@
 
 use crate::RunError;
 use crate::checkpoint;
-use crate::config::ValidConfig;
+use crate::config::{Budget, ValidConfig};
 use crate::critics::uncertainty_source;
 use crate::guard::{self, GuardAction, GuardState};
 use crate::losses::{CriticLosses, EpisodeLosses};
@@ -17,10 +17,10 @@ use std::time::Instant;
 
 /// What the loop reports while it runs (progress bars, logs); `()` ignores everything.
 pub trait Observer {
-    /// A design was chosen and training on it starts (or resumes at `episode`).
-    fn design_started(&mut self, _record: &DesignRecord, _episodes: usize, _episode: usize) {}
-    /// One training episode and its evaluation finished.
-    fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {}
+    /// A design was chosen and training on it for `budget` starts (or resumes at `episode`).
+    fn design_started(&mut self, _record: &DesignRecord, _budget: Budget, _episode: usize) {}
+    /// One training episode of `steps` environment steps and its evaluation finished.
+    fn episode_finished(&mut self, _design: usize, _episode: usize, _steps: usize, _eval_return: f32) {}
     /// A design's training and its robust evaluation finished, and the design boundary's
     /// checkpoint is written.
     fn design_finished(&mut self, _record: &DesignRecord) {}
@@ -54,16 +54,16 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
         }
         let index = s.history.len() - 1;
         env.set_design(&s.history[index].xi)?;
-        let episodes = cfg.designs().episodes_for(index);
-        obs.design_started(&s.history[index], episodes, s.episode);
-        while s.episode < episodes {
+        obs.design_started(&s.history[index], cfg.designs().for_design(index), s.episode);
+        while !s.design_finished(cfg) {
             log::debug!("design {}, episode {}", index + 1, s.episode + 1);
             let t0 = Instant::now();
             // Per episode, not the env's running count: a resumed run starts a fresh env.
             let unstable_before = env.instabilities();
             let steps = collect_episode(cfg, env.as_mut(), &s.ind, &mut s.buffers, &mut s.streams, &mut acting)?; // lines 10–13
+            let updates = s.count_steps(cfg, steps);
             let losses = if s.episode >= cfg.designs().initial_episodes {
-                Some(train(cfg, &mut s, &mut batches)?) // lines 14–15
+                Some(train(&mut s, &mut batches, updates)?) // lines 14–15
             } else {
                 None
             };
@@ -83,13 +83,13 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             (s.episode, s.global_episode) = (episode + 1, s.global_episode + 1);
             let log = EpisodeLog { episode, eval_return, losses, steps, sps, instabilities: env.instabilities() - unstable_before };
             record_episode(dir, &mut s, cfg.env(), log)?;
-            obs.episode_finished(index, episode, eval_return);
+            obs.episode_finished(index, episode, steps, eval_return);
             // A stop in the design's last episode waits for its end-of-design steps below.
-            if s.episode < episodes && obs.stop_requested() {
+            if !s.design_finished(cfg) && obs.stop_requested() {
                 checkpoint::save(dir, cfg, &mut s)?;
                 return Err(RunError::Interrupted { dir: dir.root().to_path_buf() });
             }
-            if cfg.checkpoint().every_episodes > 0 && s.episode.is_multiple_of(cfg.checkpoint().every_episodes) && s.episode < episodes {
+            if cfg.checkpoint().every_episodes > 0 && s.episode.is_multiple_of(cfg.checkpoint().every_episodes) && !s.design_finished(cfg) {
                 checkpoint::save(dir, cfg, &mut s)?;
             }
         }
@@ -261,7 +261,7 @@ pub(crate) fn start_design(s: &mut RunState, choice: DesignChoiceRecord) -> Resu
         robust_return: None,
     });
     s.design_states = choice.states;
-    s.episode = 0;
+    (s.episode, s.design_steps) = (0, 0);
     Ok(())
 }
 
@@ -346,14 +346,18 @@ pub(crate) struct Batches {
     pop: Batch,
 }
 
-/// Alg. 2 lines 14–15 (Alg. 4 line 15 with Q′): `ind_updates` individual and `pop_updates`
-/// population SAC updates (π_pop's loss reads an ensemble member when the config says so),
+/// How many SAC updates follow one training episode: individual, population.
+pub(crate) type Updates = (usize, usize);
+
+/// Alg. 2 lines 14–15 (Alg. 4 line 15 with Q′): `updates` individual and population SAC
+/// updates (`designs.ind_updates`, `pop_updates` per episode or per step; π_pop's loss reads
+/// an ensemble member when the config says so),
 /// each population update followed by the extra critics' update on the same batch (their noise
 /// from their own stream). The two sides touch disjoint networks and read the same buffers, so
 /// they run on two cores at once, each with its own random stream (the result does not depend
 /// on timing).
-fn train(cfg: &ValidConfig, s: &mut RunState, batches: &mut Batches) -> Result<EpisodeLosses, RunError> {
-    let (losses, _) = train_with(cfg, s, batches, &mut [])?;
+fn train(s: &mut RunState, batches: &mut Batches, updates: Updates) -> Result<EpisodeLosses, RunError> {
+    let (losses, _) = train_with(s, batches, updates, &mut [])?;
     Ok(losses)
 }
 
@@ -365,9 +369,9 @@ pub(crate) type CriticSet<'a> = (&'a mut crate::PopCritics, &'a mut rand_chacha:
 /// same π_pop, each from its own stream, exactly as that set's own run would; returns their
 /// losses too.
 pub(crate) fn train_with(
-    cfg: &ValidConfig,
     s: &mut RunState,
     batches: &mut Batches,
+    (ind_updates, pop_updates): Updates,
     others: &mut [CriticSet<'_>],
 ) -> Result<(EpisodeLosses, Vec<CriticLosses>), RunError> {
     let buffers = &s.buffers;
@@ -375,10 +379,10 @@ pub(crate) fn train_with(
     let mut critic_sum = CriticLosses::default();
     let mut other_sums = vec![CriticLosses::default(); others.len()];
     let (ind, pop) = rayon::join(
-        || individual_updates(cfg, &mut s.ind, &mut batches.ind, &mut s.streams.ind, buffers),
+        || individual_updates(ind_updates, &mut s.ind, &mut batches.ind, &mut s.streams.ind, buffers),
         || {
             updates(
-                cfg.designs().pop_updates,
+                pop_updates,
                 &mut s.pop,
                 &mut batches.pop,
                 &mut s.streams.pop,
@@ -394,28 +398,21 @@ pub(crate) fn train_with(
             )
         },
     );
-    let k = cfg.designs().pop_updates.max(1) as f32;
+    let k = pop_updates.max(1) as f32;
     let others = other_sums.into_iter().map(|sum| sum.scaled(k)).collect();
     Ok((EpisodeLosses { ind: ind?, pop: pop?, critics: critic_sum.scaled(k) }, others))
 }
 
-/// The individual side of [`train`]: `designs.ind_updates` SAC updates of `ind` on batches of
-/// the individual buffer (with its population share).
+/// The individual side of [`train`]: `n` SAC updates of `ind` on batches of the individual
+/// buffer (with its population share).
 pub(crate) fn individual_updates(
-    cfg: &ValidConfig,
+    n: usize,
     ind: &mut Sac,
     batch: &mut Batch,
     rng: &mut rand_chacha::ChaCha8Rng,
     buffers: &ReplayBuffers,
 ) -> Result<Losses, RunError> {
-    updates(
-        cfg.designs().ind_updates,
-        ind,
-        batch,
-        rng,
-        |rng, batch| buffers.individual_batch(rng, batch),
-        |sac, batch, rng| sac.update(batch, rng),
-    )
+    updates(n, ind, batch, rng, |rng, batch| buffers.individual_batch(rng, batch), |sac, batch, rng| sac.update(batch, rng))
 }
 
 /// `n` updates (`update`: SAC's, and whatever trains on the same batch) of `sac` on batches
@@ -513,8 +510,17 @@ pub(crate) fn record_episode(dir: &mut RunDir, s: &mut RunState, env: &EnvKind, 
 }
 
 impl RunState {
-    /// True when the current design has had all its episodes (or no design started yet).
+    /// True when the current design has had all its episodes and steps (or no design started
+    /// yet).
     pub(crate) fn design_finished(&self, cfg: &ValidConfig) -> bool {
-        self.history.is_empty() || self.episode >= cfg.designs().episodes_for(self.history.len() - 1)
+        self.history.is_empty() || cfg.designs().for_design(self.history.len() - 1).reached(self.episode, self.design_steps)
+    }
+
+    /// Counts an episode of `steps` steps on the current design; returns the updates that
+    /// follow it (if it is past the design's collect-only episodes).
+    pub(crate) fn count_steps(&mut self, cfg: &ValidConfig, steps: usize) -> Updates {
+        let before = self.design_steps;
+        self.design_steps += steps;
+        cfg.designs().updates_after(before, self.design_steps)
     }
 }

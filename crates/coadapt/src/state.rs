@@ -79,6 +79,8 @@ pub struct RunState {
     pub history: Vec<DesignRecord>,
     /// Training episodes done on the current design.
     pub episode: usize,
+    /// Environment steps its training episodes took (`designs.min_steps`, per-step updates).
+    pub design_steps: usize,
     /// Training episodes done in the whole run (the x axis of the metrics).
     pub global_episode: u64,
     /// Best evaluation so far.
@@ -116,6 +118,7 @@ impl RunState {
             streams: Streams::new(cfg.seed()),
             history: Vec::new(),
             episode: 0,
+            design_steps: 0,
             global_episode: 0,
             best: None,
             design_states: Matrix::default(),

@@ -19,7 +19,7 @@ fn smoke() -> Config {
 struct StopAfter(usize);
 
 impl coadapt::Observer for StopAfter {
-    fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {
+    fn episode_finished(&mut self, _design: usize, _episode: usize, _steps: usize, _eval_return: f32) {
         self.0 = self.0.saturating_sub(1);
     }
     fn stop_requested(&mut self) -> bool {

@@ -15,10 +15,20 @@ fn smoke() -> Config {
     cfg
 }
 
-/// The state at the end of the preset phase, as `coadapt fidelity` trains it.
-fn preset_phase(out: &std::path::Path) -> RunState {
-    let mut presets = smoke();
-    presets.designs.total = presets.designs.presets;
+/// The walker on the smoke budget, its designs trained for a minimum of steps with updates
+/// per step (its random policy falls within 50 steps, so the episodes alone would be short).
+fn walker_min_steps() -> Config {
+    let mut cfg = smoke();
+    cfg.env = coadapt_env::EnvKind::Walker2d;
+    (cfg.designs.min_steps_init, cfg.designs.min_steps) = (400, 250);
+    cfg.designs.updates = coadapt::config::UpdateSchedule::PerStep;
+    cfg
+}
+
+/// The state at the end of `cfg`'s preset phase, as `coadapt fidelity` trains it.
+fn preset_phase(cfg: &Config, out: &std::path::Path) -> RunState {
+    let mut presets = cfg.clone();
+    presets.designs = presets.designs.preset_phase();
     common::run_to_end(presets, out)
 }
 
@@ -33,11 +43,25 @@ fn measure_all(cfg: &coadapt::ValidConfig, base: &RunState, designs: &[(Origin, 
 /// the long one only trains on from there. Twice the same gives the same.
 #[test]
 fn the_short_training_is_the_loops_training_of_that_design() {
+    short_training_is_the_loops(smoke());
+}
+
+/// The same where a design's budget is a minimum of steps with updates per step: the short
+/// training ends where the loop's does, however many episodes that took.
+#[test]
+fn the_short_training_is_the_loops_under_a_minimum_of_steps() {
+    let run = short_training_is_the_loops(walker_min_steps());
+    let chosen = &run.history[walker_min_steps().designs.presets];
+    assert!(chosen.returns.len() > walker_min_steps().designs.episodes, "the steps, not the episodes, ended the design");
+}
+
+/// Asserts the claim above for `cfg`; returns the loop's run.
+fn short_training_is_the_loops(config: Config) -> RunState {
     let (full, phase) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let run = common::run_to_end(smoke(), full.path());
-    let cfg = smoke().check().unwrap();
+    let run = common::run_to_end(config.clone(), full.path());
+    let cfg = config.clone().check().unwrap();
     let chosen = &run.history[cfg.designs().presets];
-    let base = preset_phase(phase.path());
+    let base = preset_phase(&config, phase.path());
     let designs = [(Origin::Random, chosen.xi.clone())];
     // A new store for each call, so that the second one trains again.
     let measure = || {
@@ -46,13 +70,15 @@ fn the_short_training_is_the_loops_training_of_that_design() {
     };
     let measured = measure();
     let d = &measured[0];
-    let episodes = cfg.designs().episodes;
-    assert_eq!(d.returns.len(), 3 * episodes);
+    let episodes = chosen.returns.len();
+    let long = if cfg.designs().min_steps == 0 { 3 * episodes } else { d.returns.len().max(3 * cfg.designs().episodes) };
+    assert_eq!(d.returns.len(), long, "3 times the episodes, or as many as 3 times the steps took");
     assert_eq!(d.returns[..episodes], chosen.returns[..], "the short training is the loop's");
     assert_eq!(d.short.robust, chosen.robust_return);
     assert_eq!(d.short.best, chosen.best());
     assert_eq!(d.long.best, d.returns.iter().copied().fold(f32::NAN, f32::max));
     assert_eq!(measure(), measured, "reproducible");
+    run
 }
 
 /// The fixed set is the run's presets, then random designs inside the bounds, the same for
@@ -70,7 +96,7 @@ fn the_design_set_is_fixed_by_the_seed_and_a_stop_keeps_nothing() {
     assert_eq!(set, fidelity::designs(&cfg, &params));
     assert_ne!(set[1], set[2]);
     let phase = tempfile::tempdir().unwrap();
-    let base = preset_phase(phase.path());
+    let base = preset_phase(&smoke(), phase.path());
     let out = tempfile::tempdir().unwrap();
     let store = DesignStore::new(out.path(), &cfg, 2);
     assert_eq!(fidelity::measure(&cfg, &base, &set[..1], 2, &store, &|_, _, _| (), &|| true).unwrap(), None);
@@ -85,7 +111,7 @@ fn a_stopped_measurement_keeps_its_finished_designs() {
     let cfg = smoke().check().unwrap();
     let set = fidelity::designs(&cfg, &fidelity::FidelityParams { random: 3, factor: 2 });
     let (phase, whole, parts) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let base = preset_phase(phase.path());
+    let base = preset_phase(&smoke(), phase.path());
     let expected = measure_all(&cfg, &base, &set, whole.path());
     let store = DesignStore::new(parts.path(), &cfg, 2);
     let finished = AtomicUsize::new(0);

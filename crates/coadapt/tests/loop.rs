@@ -173,7 +173,7 @@ struct StopAfter {
 }
 
 impl coadapt::Observer for StopAfter {
-    fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {
+    fn episode_finished(&mut self, _design: usize, _episode: usize, _steps: usize, _eval_return: f32) {
         self.seen += 1;
     }
     fn stop_requested(&mut self) -> bool {
@@ -184,7 +184,12 @@ impl coadapt::Observer for StopAfter {
 /// Runs `smoke(6)` in `cut`, stopped after `after` episodes; asserts it resumes at
 /// `(designs, episode)`, runs it to its end and asserts it equals the run from scratch in `full`.
 fn stop_and_resume(full: &std::path::Path, cut: &std::path::Path, after: usize, resumes_at: (usize, usize)) {
-    let s = session::start(smoke(6), cut).unwrap();
+    stop_and_resume_run(smoke(6), full, cut, after, resumes_at);
+}
+
+/// [`stop_and_resume`] of a run of `cfg`.
+fn stop_and_resume_run(cfg: Config, full: &std::path::Path, cut: &std::path::Path, after: usize, resumes_at: (usize, usize)) {
+    let s = session::start(cfg, cut).unwrap();
     let (cfg, mut dir, state) = (s.cfg, s.dir, s.state);
     let err = coadapt::run(&cfg, &mut dir, state, &mut StopAfter { after, seen: 0 }).err().expect("stops");
     assert!(matches!(err, coadapt::RunError::Interrupted { .. }), "{err}");
@@ -223,4 +228,88 @@ fn a_stop_in_a_designs_last_episode_finishes_the_design_first() {
         let cut = tempfile::tempdir().unwrap();
         stop_and_resume(full.path(), cut.path(), after, at);
     }
+}
+
+/// The walker on the smoke budget with a minimum of steps per design and updates per step:
+/// its random policy falls within 50 steps, and a preset's 400 steps take at least 8 episodes
+/// where its budget is 3 (a chosen design's 250, at least 5 where it is 2).
+fn walker_min_steps(seed: u64) -> Config {
+    let mut cfg = smoke(seed);
+    cfg.env = coadapt_env::EnvKind::Walker2d;
+    (cfg.designs.min_steps_init, cfg.designs.min_steps) = (400, 250);
+    cfg.designs.updates = coadapt::config::UpdateSchedule::PerStep;
+    cfg
+}
+
+/// Steps of each training episode of a run, per design, from its metrics.
+fn steps_per_design(dir: &std::path::Path) -> Vec<Vec<usize>> {
+    let mut designs: Vec<Vec<usize>> = Vec::new();
+    for line in common::metrics_without_timing(dir) {
+        let (Some(design), Some(steps)) = (line.get("charts/design"), line.get("charts/steps")) else { continue };
+        let (design, steps) = (design.as_f64().unwrap() as usize, steps.as_f64().unwrap() as usize);
+        designs.resize_with(designs.len().max(design + 1), Vec::new);
+        designs[design].push(steps);
+    }
+    designs
+}
+
+/// A design trains on past its episodes until they took its minimum of steps, and stops at the
+/// first episode that reaches both.
+#[test]
+fn a_design_trains_until_its_minimum_of_steps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = walker_min_steps(1);
+    let state = common::run_to_end(cfg.clone(), tmp.path());
+    let steps = steps_per_design(tmp.path());
+    assert_eq!(steps.len(), cfg.designs.total);
+    for (index, (design, record)) in steps.iter().zip(&state.history).enumerate() {
+        let budget = cfg.designs.for_design(index);
+        let total: usize = design.iter().sum();
+        assert_eq!(design.len(), record.returns.len());
+        assert!(budget.reached(design.len(), total), "design {index}: {design:?}");
+        assert!(!budget.reached(design.len() - 1, total - design.last().unwrap()), "design {index} went on past its budget: {design:?}");
+        assert!(design.len() > budget.episodes, "design {index}: the steps must have decided, {design:?}");
+    }
+}
+
+/// Runs `cfg` with updates per episode, then per step, each in a directory of its own.
+fn under_both_schedules(cfg: &Config) -> [tempfile::TempDir; 2] {
+    use coadapt::config::UpdateSchedule;
+    [UpdateSchedule::PerEpisode, UpdateSchedule::PerStep].map(|updates| {
+        let (dir, mut cfg) = (tempfile::tempdir().unwrap(), cfg.clone());
+        cfg.designs.updates = updates;
+        common::run_to_end(cfg, dir.path());
+        dir
+    })
+}
+
+/// Where every episode runs its full length (the cheetah never ends one early), updates per
+/// step are the updates per episode: the same run, bit for bit.
+#[test]
+fn updates_per_step_are_per_episode_where_episodes_run_full_length() {
+    let [a, b] = under_both_schedules(&smoke(2));
+    for name in ["designs.csv", "best/policy.safetensors"] {
+        assert_eq!(common::read(a.path(), name), common::read(b.path(), name), "{name}");
+    }
+    assert_eq!(common::metrics_without_timing(a.path()), common::metrics_without_timing(b.path()));
+}
+
+/// Where episodes end early the schedules differ: per step, a 20-step episode of a 50-step
+/// budget is followed by 2/5 of the updates, so the walker's run is another run.
+#[test]
+fn updates_per_step_change_a_run_whose_episodes_end_early() {
+    let [a, b] = under_both_schedules(&walker_min_steps(3));
+    assert_ne!(common::read(a.path(), "best/policy.safetensors"), common::read(b.path(), "best/policy.safetensors"));
+}
+
+/// A stop past a design's episodes but short of its steps checkpoints there (its step count
+/// with it); the resumed run ends the design where the uninterrupted one does, bit for bit.
+#[test]
+fn a_stop_short_of_a_designs_minimum_of_steps_resumes_exactly() {
+    let (full, cut) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let state = common::run_to_end(walker_min_steps(6), full.path());
+    let first = state.history[0].returns.len();
+    let after = first - 1;
+    assert!(after > walker_min_steps(6).designs.episodes_init, "the stop must fall past the preset's episodes: {first}");
+    stop_and_resume_run(walker_min_steps(6), full.path(), cut.path(), after, (1, after));
 }

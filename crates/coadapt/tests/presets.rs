@@ -30,7 +30,7 @@ struct StopAfter {
 }
 
 impl Observer for StopAfter {
-    fn episode_finished(&mut self, _design: usize, _episode: usize, _eval_return: f32) {
+    fn episode_finished(&mut self, _design: usize, _episode: usize, _steps: usize, _eval_return: f32) {
         self.seen += 1;
     }
     fn stop_requested(&mut self) -> bool {

@@ -402,11 +402,13 @@ fn figure_sweeps_log_divergences_and_paper_compare_is_at_the_paper_budget() {
 /// The extrapolation of `--estimate`, on a made-up calibration: a budget of 3 designs (1 preset
 /// of 4 episodes, then 2 of 3; 1 collect-only episode each), a checkpoint every 2 episodes, 5
 /// swarm iterations. Alternate 1:1 with a random exploration searches only the first chosen
-/// design; ucb/lcb search both.
+/// design; ucb/lcb search both. A minimum of steps counts episodes as long as the
+/// calibration's (25 steps).
 #[test]
 fn the_estimate_extrapolates_a_calibration_to_the_budget() {
     use coadapt::sweep::Calibration;
-    let cal = Calibration { collect_episode_s: 1.0, train_episode_s: 10.0, checkpoint_s: 100.0, search_iteration_s: 1000.0 };
+    let cal =
+        Calibration { collect_episode_s: 1.0, train_episode_s: 10.0, checkpoint_s: 100.0, episode_steps: 25.0, search_iteration_s: 1000.0 };
     let mut cfg = Config::load("smoke").unwrap();
     (cfg.designs.total, cfg.designs.presets, cfg.designs.episodes_init, cfg.designs.episodes, cfg.designs.initial_episodes) =
         (3, 1, 4, 3, 1);
@@ -423,6 +425,9 @@ fn the_estimate_extrapolates_a_calibration_to_the_budget() {
     assert_eq!(hours(&cfg), 73.0 + 300.0 + 10000.0);
     // The preset phase: the preset's 31 s of episodes and its boundary's checkpoint.
     assert_eq!((cal.preset_hours(&cfg) * 3600.0 * 1e6).round() / 1e6, 31.0 + 100.0);
+    // 240 steps of 25-step episodes: 10 episodes (1 + 9·10) for each chosen design.
+    cfg.designs.min_steps = 240;
+    assert_eq!(hours(&cfg), 31.0 + 2.0 * 91.0 + 300.0 + 10000.0);
 }
 
 /// Runs share their presets when body, seed and preset phase are equal: another selection

@@ -392,7 +392,7 @@ fn check_budget(cfg: &Config, designs: &[DesignRecord], done: bool, problems: &m
         problems.push(format!("{} of {total} designs in designs.csv {how}", designs.len()));
     }
     for d in designs {
-        let want = cfg.designs.episodes_for(d.index);
+        let want = cfg.designs.for_design(d.index).episodes;
         if d.returns.len() < want {
             problems.push(format!("design {}: {} of {want} episodes", d.index + 1, d.returns.len()));
         }

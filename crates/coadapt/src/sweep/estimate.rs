@@ -9,7 +9,7 @@
 //! times are wall clock on one thread: on a loaded machine (other jobs sharing the cores) the
 //! estimate is high by about the load's share, so calibrate on a quiet one.
 
-use crate::config::Config;
+use crate::config::{Budget, Config};
 use crate::rundir::DesignRecord;
 use crate::{Observer, RunError, session};
 use coadapt_design::Phase;
@@ -29,6 +29,9 @@ pub struct Calibration {
     pub train_episode_s: f64,
     /// A design boundary without a search: the design's assessment and its checkpoint.
     pub checkpoint_s: f64,
+    /// Mean environment steps of the calibration's episodes: `designs.steps_per_episode`, or
+    /// fewer for a body whose episodes end early.
+    pub episode_steps: f64,
     /// One swarm iteration of a design search (all particles scored once).
     pub search_iteration_s: f64,
 }
@@ -52,8 +55,12 @@ impl Calibration {
     }
 
     /// Design `index`'s collect-only and training episodes and its checkpoints, in seconds.
+    /// Its episodes are counted as long as the calibration's: where they end early a minimum
+    /// of steps takes more of them. Episodes grow as a policy learns to stay up, so with
+    /// updates per episode the estimate is high; per step, their number matters little.
     fn design_seconds(&self, cfg: &Config, index: usize) -> f64 {
-        let episodes = cfg.designs.episodes_for(index);
+        let budget = cfg.designs.for_design(index);
+        let episodes = budget.episodes.max((budget.min_steps as f64 / self.episode_steps.max(1.0)).ceil() as usize);
         let collect = cfg.designs.initial_episodes.min(episodes);
         let inner_checkpoints = episodes.saturating_sub(1).checked_div(cfg.checkpoint.every_episodes).unwrap_or(0);
         collect as f64 * self.collect_episode_s
@@ -95,6 +102,7 @@ fn calibration_config(cfg: &Config) -> Config {
     cal.designs.presets = presets;
     cal.designs.total = presets + 1;
     (cal.designs.episodes_init, cal.designs.episodes, cal.designs.initial_episodes) = (2, 2, 1);
+    (cal.designs.min_steps_init, cal.designs.min_steps) = (0, 0);
     cal.checkpoint.every_episodes = 0;
     cal.method.pso.iterations = cfg.method.pso.iterations.min(CALIBRATION_ITERATIONS);
     cal.method.pso.early_stop = None;
@@ -115,24 +123,33 @@ fn time_pieces(cal: Config, scratch: &Path) -> Result<Calibration, RunError> {
         Err(e) => return Err(e),
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let collect: Vec<f64> = clock.episodes.iter().filter(|(_, episode, _)| *episode == 0).map(|e| e.2).collect();
-    let train: Vec<f64> = clock.episodes.iter().filter(|(_, episode, _)| *episode == 1).map(|e| e.2).collect();
+    let of = |episode: usize, f: fn(&Lap) -> f64| -> Vec<f64> { clock.episodes.iter().filter(|l| l.episode == episode).map(f).collect() };
+    let (collect, train) = (of(0, |l| l.seconds), of(1, |l| l.seconds));
     // Boundaries in order: after each preset but the last, then the one that searched.
     let (search_boundary, checkpoints) = clock.boundaries.split_last().map_or((0.0, &[][..]), |(last, rest)| (*last, rest));
     let checkpoint_s = if checkpoints.is_empty() { 0.0 } else { mean(checkpoints) };
     Ok(Calibration {
         collect_episode_s: mean(&collect),
         train_episode_s: mean(&train),
+        episode_steps: mean(&clock.episodes.iter().map(|l| l.steps as f64).collect::<Vec<_>>()),
         checkpoint_s,
         search_iteration_s: (search_boundary - checkpoint_s).max(0.0) / cfg.method().pso.iterations as f64,
     })
 }
 
-/// The loop's progress, timed: `(design, episode, seconds)` per episode and the seconds of
-/// each design boundary (from a design's last episode to the next design's start).
+/// One timed episode of the calibration.
+struct Lap {
+    /// Its number within its design (0: collect-only, 1: training).
+    episode: usize,
+    steps: usize,
+    seconds: f64,
+}
+
+/// The loop's progress, timed: a [`Lap`] per episode and the seconds of each design boundary
+/// (from a design's last episode to the next design's start).
 struct Clock {
     last: Instant,
-    episodes: Vec<(usize, usize, f64)>,
+    episodes: Vec<Lap>,
     boundaries: Vec<f64>,
     last_design: usize,
     stop: bool,
@@ -148,7 +165,7 @@ impl Clock {
 }
 
 impl Observer for Clock {
-    fn design_started(&mut self, record: &DesignRecord, _episodes: usize, _episode: usize) {
+    fn design_started(&mut self, record: &DesignRecord, _budget: Budget, _episode: usize) {
         let seconds = self.lap();
         if record.index > 0 {
             self.boundaries.push(seconds);
@@ -157,9 +174,9 @@ impl Observer for Clock {
         self.stop = record.index == self.last_design;
     }
 
-    fn episode_finished(&mut self, design: usize, episode: usize, _eval_return: f32) {
+    fn episode_finished(&mut self, _design: usize, episode: usize, steps: usize, _eval_return: f32) {
         let seconds = self.lap();
-        self.episodes.push((design, episode, seconds));
+        self.episodes.push(Lap { episode, steps, seconds });
     }
 
     fn stop_requested(&mut self) -> bool {
