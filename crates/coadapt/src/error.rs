@@ -37,6 +37,19 @@ pub enum RunError {
         /// The lines that differ.
         diff: String,
     },
+    /// Resuming a run whose body spec (or its model) changed since the run started.
+    #[error(
+        "the body {body} is not the one the run in {dir} was started with ({file} there differs; it holds the run's own): \
+         restore the spec, or start a new run (--force resumes anyway)"
+    )]
+    BodyChanged {
+        /// The run directory.
+        dir: PathBuf,
+        /// The record that differs, `body/spec.toml` or `body/model.xml`.
+        file: String,
+        /// The body as the config names it.
+        body: String,
+    },
     /// The run directory cannot be used.
     #[error(transparent)]
     RunDir(#[from] rundir::RunDirError),
@@ -141,6 +154,7 @@ impl RunError {
             self,
             Self::Config(_)
                 | Self::ConfigChanged { .. }
+                | Self::BodyChanged { .. }
                 | Self::RunDir(rundir::RunDirError::Finished(_) | rundir::RunDirError::Unfinished(_))
         )
     }

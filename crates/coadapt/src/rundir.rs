@@ -2,6 +2,8 @@
 //!
 //! ```text
 //! DIR/config.toml          the resolved config (every field)
+//! DIR/body/                the body trained: its spec, base merged (spec.toml), and its model
+//!                          at the default design (model.xml); a resume checks them
 //! DIR/designs.csv          one row per design: kind, ξ, μ/σ at selection, eval returns, best,
 //!                          last and robust return
 //! DIR/metrics.jsonl        one JSON object per episode (losses/*, charts/*, design/*)

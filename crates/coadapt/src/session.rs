@@ -18,13 +18,51 @@ pub struct Session {
     pub state: RunState,
 }
 
-/// Starts a new run of `cfg` in `out`, writing the resolved config first.
+/// Starts a new run of `cfg` in `out`, writing the resolved config and the body first.
 pub fn start(cfg: Config, out: &Path) -> Result<Session, RunError> {
     let cfg = cfg.check()?;
     let dir = RunDir::create(out)?;
     dir.write("config.toml", cfg.get().to_toml().as_bytes())?;
+    write_body(&dir, &cfg)?;
     let state = RunState::new(&cfg);
     Ok(Session { cfg, dir, state })
+}
+
+/// The body a run trains, as its directory records it: the spec with its `base` merged
+/// (`body/spec.toml`) and the model at the default design (`body/model.xml`). The config names
+/// a spec by path (or a shipped body by name), so a spec edited after the start would make a
+/// resumed run another run; these copies let a resume tell.
+const BODY_FILES: [&str; 2] = ["body/spec.toml", "body/model.xml"];
+
+/// The texts of [`BODY_FILES`] for `cfg`'s body.
+fn body_texts(cfg: &ValidConfig) -> Result<[String; 2], RunError> {
+    let env = cfg.env();
+    let spec = toml::to_string_pretty(&env.body().spec).expect("a body spec always serializes");
+    Ok([spec, env.mjcf(env.design_space().default_design())?])
+}
+
+/// Writes [`BODY_FILES`] for `cfg`.
+fn write_body(dir: &RunDir, cfg: &ValidConfig) -> Result<(), RunError> {
+    for (name, text) in BODY_FILES.iter().zip(body_texts(cfg)?) {
+        dir.write(name, text.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// On resume: the body must be the one the run started with. A run directory written before
+/// the body was recorded gets its record now; with `force` a changed body is recorded anew.
+fn check_body(run_dir: &Path, dir: &RunDir, cfg: &ValidConfig, force: bool) -> Result<(), RunError> {
+    let texts = body_texts(cfg)?;
+    for (name, text) in BODY_FILES.iter().zip(&texts) {
+        let path = run_dir.join(name);
+        match std::fs::read_to_string(&path) {
+            Ok(saved) if saved == *text || force => {}
+            Ok(_) => return Err(RunError::BodyChanged { dir: run_dir.to_path_buf(), file: name.to_string(), body: cfg.env().source() }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(RunError::io(&path, e)),
+        }
+    }
+    write_body(dir, cfg)
 }
 
 /// Resumes the run in `run_dir` from its newest usable checkpoint (or from the start, when it
@@ -46,6 +84,7 @@ pub fn resume(run_dir: &Path, requested: Option<Config>, force: bool) -> Result<
         None => saved.check()?,
     };
     let mut dir = RunDir::open(run_dir)?;
+    check_body(run_dir, &dir, &cfg, force)?;
     let state = match checkpoint::load_latest(&mut dir, &cfg)? {
         Some(state) => state,
         None => {

@@ -313,3 +313,49 @@ fn a_stop_short_of_a_designs_minimum_of_steps_resumes_exactly() {
     assert!(after > walker_min_steps(6).designs.episodes_init, "the stop must fall past the preset's episodes: {first}");
     stop_and_resume_run(walker_min_steps(6), full.path(), cut.path(), after, (1, after));
 }
+
+/// Bug: a config names a spec file by path, and a spec edited after a run started made its
+/// resumed run another run, silently. The run directory now records the body (`body/`), and
+/// a resume with another spec or model is refused (exit 2) naming the record that differs;
+/// with the spec restored it resumes; every shipped body records and reads back.
+#[test]
+fn resuming_after_the_body_spec_changed_is_refused() {
+    let bodies = tempfile::tempdir().unwrap();
+    let examples = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/bodies");
+    for file in ["crawler.toml", "crawler.xml"] {
+        std::fs::copy(examples.join(file), bodies.path().join(file)).unwrap();
+    }
+    let spec = bodies.path().join("crawler.toml");
+    let mut cfg = smoke(1);
+    cfg.env = coadapt_env::EnvKind::from_spec(&spec).unwrap();
+    cfg.designs.total = 1;
+    let run = tempfile::tempdir().unwrap();
+    common::run_to_end(cfg, run.path());
+    std::fs::remove_file(run.path().join("DONE")).unwrap();
+    let original = std::fs::read_to_string(&spec).unwrap();
+    let xml = bodies.path().join("crawler.xml");
+    let model = std::fs::read_to_string(&xml).unwrap();
+    for (file, edit) in [("body/spec.toml", &spec), ("body/model.xml", &xml)] {
+        let text = std::fs::read_to_string(edit).unwrap();
+        let changed = if edit == &spec {
+            text.replace("ctrl_cost = 0.01", "ctrl_cost = 0.02")
+        } else {
+            text.replace("density=\"500\"", "density=\"600\"")
+        };
+        assert_ne!(changed, text, "the edit of {file} must change something");
+        std::fs::write(edit, changed).unwrap();
+        let err = session::resume(run.path(), None, false).err().expect("refused");
+        assert!(err.is_usage() && err.to_string().contains(file), "{err}");
+        std::fs::write(&spec, &original).unwrap();
+        std::fs::write(&xml, &model).unwrap();
+    }
+    assert!(session::resume(run.path(), None, false).is_ok(), "the spec restored, the run resumes");
+    for kind in coadapt_env::EnvKind::SHIPPED {
+        let (dir, mut cfg) = (tempfile::tempdir().unwrap(), smoke(1));
+        cfg.env = kind.clone();
+        drop(session::start(cfg, dir.path()).unwrap());
+        let model = String::from_utf8(common::read(dir.path(), "body/model.xml")).unwrap();
+        assert_eq!(model, kind.mjcf(kind.design_space().default_design()).unwrap(), "{kind}");
+        assert!(session::resume(dir.path(), None, false).is_ok(), "{kind}");
+    }
+}
