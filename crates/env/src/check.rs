@@ -2,7 +2,6 @@
 
 use crate::{EnvError, EnvKind, random_policy};
 use rand::SeedableRng;
-use rand::seq::IteratorRandom;
 use rand_chacha::ChaCha8Rng;
 
 /// Random steps per checked design.
@@ -30,15 +29,10 @@ pub fn designs(kind: &EnvKind) -> Vec<(String, Vec<f32>)> {
     let space = kind.design_space();
     let centre: Vec<f32> = space.lower().iter().zip(space.upper()).map(|(lo, hi)| (lo + hi) / 2.0).collect();
     let mut out = vec![("default".to_string(), space.default_design().to_vec()), ("centre".to_string(), centre)];
-    let corners = space.corners();
-    let chosen: Vec<usize> = if corners.len() <= MAX_CORNERS {
-        (0..corners.len()).collect()
-    } else {
-        let mut picked = (0..corners.len()).choose_multiple(&mut ChaCha8Rng::seed_from_u64(0), MAX_CORNERS);
-        picked.sort_unstable();
-        picked
-    };
-    out.extend(chosen.into_iter().map(|k| (format!("corner {k}"), corners[k].clone())));
+    let mut corners = space.corner_sample(MAX_CORNERS, &mut ChaCha8Rng::seed_from_u64(0));
+    corners.sort_by_key(|(mask, _)| *mask);
+    let label = |mask: Option<usize>| mask.map_or("random corner".to_string(), |k| format!("corner {k}"));
+    out.extend(corners.into_iter().map(|(mask, xi)| (label(mask), xi)));
     out
 }
 

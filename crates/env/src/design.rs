@@ -123,10 +123,22 @@ impl DesignSpace {
         self.lower.iter().zip(&self.upper).map(|(&lo, &hi)| rng.random_range(lo..=hi)).collect()
     }
 
-    /// The 2^dim corners of the box, lower bound first (bit i set = upper bound on limb i).
-    pub fn corners(&self) -> Vec<Vec<f32>> {
-        (0..1usize << self.dim())
-            .map(|mask| (0..self.dim()).map(|i| if mask >> i & 1 == 1 { self.upper[i] } else { self.lower[i] }).collect())
-            .collect()
+    /// Up to `k` distinct corners of the box, each with its mask (bit i set = value i at its
+    /// upper bound): all 2^dim of them in mask order where there are at most `k`, else `k`
+    /// masks drawn by `rng` (Floyd's sampling: the corners are never enumerated, which a body
+    /// with 30 design values could not afford). From 64 values on a mask no longer fits, and
+    /// the `k` corners are drawn bit by bit, without a mask (distinct all but surely).
+    pub fn corner_sample<R: Rng + ?Sized>(&self, k: usize, rng: &mut R) -> Vec<(Option<usize>, Vec<f32>)> {
+        let at_mask = |mask: usize| self.corner_where(|i| mask >> i & 1 == 1);
+        match u32::try_from(self.dim()).ok().and_then(|d| 1usize.checked_shl(d)) {
+            Some(n) if n <= k => (0..n).map(|mask| (Some(mask), at_mask(mask))).collect(),
+            Some(n) => rand::seq::index::sample(rng, n, k).into_iter().map(|mask| (Some(mask), at_mask(mask))).collect(),
+            None => (0..k).map(|_| (None, self.corner_where(|_| rng.random::<bool>()))).collect(),
+        }
+    }
+
+    /// The corner with value i at its upper bound where `upper(i)`, else at its lower.
+    fn corner_where(&self, mut upper: impl FnMut(usize) -> bool) -> Vec<f32> {
+        (0..self.dim()).map(|i| if upper(i) { self.upper[i] } else { self.lower[i] }).collect()
     }
 }

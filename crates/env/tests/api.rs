@@ -1,6 +1,7 @@
 //! Clear errors for bad designs and actions, clipping, registry names and presets.
 
 use coadapt_env::{BodyEnv, DesignSpace, Env, EnvError, EnvKind, VecEnv};
+use rand::SeedableRng;
 
 fn cheetah(xi: &[f32]) -> Result<BodyEnv, EnvError> {
     BodyEnv::new(EnvKind::HalfCheetah.body(), xi)
@@ -34,7 +35,20 @@ fn design_space_checks_its_own_definition() {
     assert!(matches!(DesignSpace::new(&["a"], &[0.0, 1.0], &[1.0], &[0.5]), Err(EnvError::InvalidSpace { field, .. }) if field == "lower"));
     assert!(DesignSpace::uniform(&["a"], 0.0, 1.0, 2.0).is_err());
     let space = DesignSpace::uniform(&["a", "b", "c"], 0.8, 2.0, 1.0).unwrap();
-    assert_eq!(space.corners().len(), 8);
+    let corners = space.corner_sample(8, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0));
+    assert_eq!(corners.len(), 8);
+    assert_eq!(corners[5], (Some(5), vec![2.0, 0.8, 2.0]), "mask 0b101: a and c at their upper bounds");
+    // A body of 30 values has 2^30 corners, and one of 70 more than a mask holds: a sample of
+    // them is drawn without enumerating them, each value at one of its bounds, all distinct.
+    for dim in [30, 70] {
+        let space = DesignSpace::uniform(&vec!["v"; dim], 0.5, 1.5, 1.0).unwrap();
+        let sample = space.corner_sample(1024, &mut rand_chacha::ChaCha8Rng::seed_from_u64(1));
+        assert_eq!(sample.len(), 1024);
+        assert!(sample.iter().all(|(mask, xi)| mask.is_some() == (dim < 64) && xi.iter().all(|&v| v == 0.5 || v == 1.5)));
+        let distinct: std::collections::BTreeSet<Vec<u32>> =
+            sample.iter().map(|(_, xi)| xi.iter().map(|v| v.to_bits()).collect()).collect();
+        assert_eq!(distinct.len(), 1024, "{dim} values");
+    }
     let mut xi = vec![0.0, 1.0, 9.0];
     space.clip(&mut xi);
     assert_eq!(xi, [0.8, 1.0, 2.0]);

@@ -17,7 +17,7 @@ fn id(model: &MjModel, kind: MjtObjBase, name: &str) -> usize {
 fn designs(lower: f32, upper: f32) -> Vec<Vec<f32>> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let space = coadapt_env::DesignSpace::uniform(&["a"; 6], lower, upper, lower).unwrap();
-    let mut all = space.corners();
+    let mut all: Vec<Vec<f32>> = space.corner_sample(64, &mut rng).into_iter().map(|(_, xi)| xi).collect();
     all.extend((0..20).map(|_| space.sample(&mut rng)));
     all
 }

@@ -13,9 +13,8 @@ fn cheetah(xi: &[f32]) -> BodyEnv {
 
 /// Every corner of a box of up to 6 dimensions, else 16 of them drawn from `rng`.
 fn corners(space: &coadapt_env::DesignSpace, rng: &mut ChaCha8Rng) -> Vec<Vec<f32>> {
-    use rand::seq::IteratorRandom;
-    let all = space.corners();
-    if space.dim() <= 6 { all } else { all.into_iter().choose_multiple(rng, 16) }
+    let k = if space.dim() <= 6 { 64 } else { 16 };
+    space.corner_sample(k, rng).into_iter().map(|(_, xi)| xi).collect()
 }
 
 /// Runs `steps` random-action steps (resetting after each episode), calling `check` after each.

@@ -117,9 +117,7 @@ pub fn panel(cfg: &ValidConfig, rollouts: usize) -> Panel {
     let space = cfg.env().design_space();
     let mut rng = stream(cfg.seed(), PANEL_STREAM);
     let mut designs: Vec<Vec<f32>> = (0..PANEL_UNIFORM).map(|_| space.sample(&mut rng)).collect();
-    let corners = space.corners();
-    let picked = rand::seq::index::sample(&mut rng, corners.len(), PANEL_CORNERS.min(corners.len()));
-    designs.extend(picked.iter().map(|i| corners[i].clone()));
+    designs.extend(space.corner_sample(PANEL_CORNERS, &mut rng).into_iter().map(|(_, xi)| xi));
     let corner = (0..designs.len()).map(|i| i >= PANEL_UNIFORM).collect();
     let reset_seeds = (0..rollouts).map(|_| rng.next_u64()).collect();
     Panel { designs, corner, reset_seeds, noise: rng }
