@@ -49,7 +49,7 @@ enum AnalyzeCommand {
     /// R fixed reset seeds whose first states are the start states μ averages over
     /// (RUN/surrogate_panel.csv, RUN/surrogate_summary.csv: Spearman ρ, error, error against
     /// the distance to the nearest seen design, corners against interior). With --train N, N
-    /// panel designs trained for `designs.episodes` from the newest checkpoint
+    /// panel designs trained for a chosen design's budget from the newest checkpoint
     /// (RUN/surrogate_trained.csv). Cost: 40 × R episodes of physics per analysed snapshot,
     /// every body stepped together with one batched policy pass per step: with the defaults
     /// (R = 4, every snapshot) ~3 s a snapshot at the `cpu` protocol's size, 50 s for its 15
@@ -67,7 +67,7 @@ enum AnalyzeCommand {
         #[arg(long, default_value_t = 1, value_name = "K")]
         every: usize,
         /// Train N panel designs (spread over the last snapshot's zero-shot ranking) for the
-        /// run's `designs.episodes` each, two at a time; 0: none. A stopped call keeps the
+        /// run's budget of a chosen design each, two at a time; 0: none. A stopped call keeps the
         /// finished ones in RUN/surrogate_trained/ and the next trains only the rest.
         #[arg(long, default_value_t = 0, value_name = "N")]
         train: usize,

@@ -132,6 +132,7 @@ fn preset_phase(cfg: &Config, dir: &Path, quiet: bool) -> Result<Option<RunState
                 dir.display()
             )));
         }
+        session::verify_body(dir, &valid)?;
         let state = checkpoint::read_state(dir, &valid)?;
         return Ok(Some(state.ok_or(RunError::NoUsableCheckpoint(format!("{}: finished without a checkpoint", dir.display())))?));
     }

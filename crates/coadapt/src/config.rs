@@ -139,12 +139,6 @@ impl Budget {
         Self { episodes: factor * self.episodes, min_steps: factor * self.min_steps }
     }
 
-    /// The fewest episodes it can take, at `steps_per_episode` steps each (a body whose
-    /// episodes end early takes more): the progress bar's and the cost estimate's count.
-    pub fn least_episodes(&self, steps_per_episode: usize) -> usize {
-        self.episodes.max(self.min_steps.div_ceil(steps_per_episode))
-    }
-
     /// The most episodes it can take (every episode at least one step).
     pub fn most_episodes(&self) -> usize {
         self.episodes.max(self.min_steps)
@@ -506,7 +500,8 @@ impl DesignBudget {
     /// The individual and population updates after a training episode that took its design
     /// from `before` to `after` environment steps (`updates`): per episode, the fixed counts;
     /// per step, the counts' share of the steps, ⌊n·after/L⌋ − ⌊n·before/L⌋ for L =
-    /// `steps_per_episode`, so that the design's total is ⌊n·steps/L⌋ with nothing stored.
+    /// `steps_per_episode`, so that the shares add up to ⌊n·steps/L⌋ with nothing stored (the
+    /// loop runs none after the collect-only episodes: their shares are dropped).
     pub fn updates_after(&self, before: usize, after: usize) -> (usize, usize) {
         let length = self.steps_per_episode as u128;
         let share = |n: usize| match self.updates {
@@ -548,14 +543,13 @@ mod tests {
         assert_eq!(per_episode.updates_after(0, 4), (10, 3));
     }
 
-    /// A budget with a minimum of steps: done at the first point where both counts are met;
-    /// at most one episode per step, at least one full-length episode per `L` steps.
+    /// A budget with a minimum of steps: done at the first point where both counts are met,
+    /// after at most one episode per step.
     #[test]
     fn a_budget_needs_its_episodes_and_its_steps() {
         let b = Budget { episodes: 3, min_steps: 120 };
         assert!(!b.reached(2, 500) && !b.reached(5, 119) && b.reached(3, 120));
-        assert_eq!((b.least_episodes(50), b.most_episodes()), (3, 120));
-        assert_eq!(Budget { episodes: 1, min_steps: 120 }.least_episodes(50), 3);
+        assert_eq!(b.most_episodes(), 120);
         assert_eq!(b.times(4), Budget { episodes: 12, min_steps: 480 });
         assert_eq!(b.to_string(), "3 episodes and 120 steps");
         assert_eq!(Budget { episodes: 3, min_steps: 0 }.to_string(), "3 episodes");

@@ -6,8 +6,9 @@
 //! From one preset phase (the protocol's own, trained once), every design of a fixed set (the
 //! run's presets, then random ones) is trained as the loop trains a chosen design: the
 //! individual networks copied from the population, the individual buffer emptied, then
-//! `factor` × `designs.episodes` episodes with the protocol's updates and evaluations. The
-//! first `designs.episodes` of them are exactly the protocol's training of that design (the
+//! `factor` × its budget (`designs.episodes`, and `designs.min_steps` where it has a minimum
+//! of steps) with the protocol's updates and evaluations. The episodes up to the first that
+//! meets the budget are exactly the protocol's training of that design (the
 //! longer training only goes on from there, every stream where the loop has it), so one
 //! training gives both the short and the long returns. The population networks are not
 //! updated: nothing a design's returns depend on reads them after the copy. Every design starts
@@ -35,7 +36,8 @@ use std::path::{Path, PathBuf};
 pub struct FidelityParams {
     /// Random designs (uniform in the design space) measured after the presets (0 to 1000).
     pub random: usize,
-    /// The long training is this many times the protocol's `designs.episodes` (2 to 100).
+    /// The long training is this many times the protocol's budget for a chosen design (2 to
+    /// 100): its `designs.episodes` and its `designs.min_steps`.
     pub factor: usize,
 }
 
@@ -91,9 +93,12 @@ pub struct DesignFidelity {
     pub xi: Vec<f32>,
     /// Evaluation return after each of the long training's episodes.
     pub returns: Vec<f32>,
-    /// After the protocol's `designs.episodes`.
+    /// Environment steps of each of them (absent from designs saved before it was kept).
+    #[serde(default)]
+    pub steps: Vec<usize>,
+    /// After the protocol's budget for a chosen design.
     pub short: Returns,
-    /// After `factor` × `designs.episodes`.
+    /// After `factor` × that budget.
     pub long: Returns,
 }
 
@@ -188,7 +193,7 @@ impl DesignStore {
     }
 }
 
-/// The loop's training of one chosen design (individual side), `factor` × `designs.episodes`
+/// The loop's training of one chosen design (individual side), `factor` × its budget
 /// episodes long, with both measures after the short and the long budget.
 fn train_design(
     cfg: &ValidConfig,
@@ -203,12 +208,13 @@ fn train_design(
     let (mut streams, mut env, mut acting, mut batch) = (base.streams.clone(), cfg.env().build(), Acting::default(), Batch::default());
     env.set_design(xi)?;
     let budget = chosen_budget(cfg);
-    let mut returns = Vec::with_capacity(factor * budget.episodes);
+    let (mut returns, mut episode_steps) = (Vec::with_capacity(factor * budget.episodes), Vec::new());
     let (mut short, mut steps) = (None, 0);
     while !budget.times(factor).reached(returns.len(), steps) {
         let taken = collect_episode(cfg, env.as_mut(), &ind, &mut buffers, &mut streams, &mut acting)?;
         let (ind_updates, _) = cfg.designs().updates_after(steps, steps + taken);
         steps += taken;
+        episode_steps.push(taken);
         if returns.len() >= cfg.designs().initial_episodes {
             individual_updates(ind_updates, &mut ind, &mut batch, &mut streams.ind, &buffers)?;
         }
@@ -227,7 +233,7 @@ fn train_design(
         1 => short,
         _ => Returns { best: best_return(&returns), robust: robust_return(cfg, env.as_mut(), &ind, &mut acting)? },
     };
-    Ok(Some(DesignFidelity { origin, xi: xi.to_vec(), returns, short, long }))
+    Ok(Some(DesignFidelity { origin, xi: xi.to_vec(), returns, steps: episode_steps, short, long }))
 }
 
 /// The protocol's budget for a chosen design: what the short training of every measured

@@ -30,10 +30,11 @@ impl CriticLosses {
 /// Losses averaged over one episode's updates.
 #[derive(Clone, Debug, Default)]
 pub struct EpisodeLosses {
-    /// Individual networks.
-    pub ind: Losses,
-    /// Population networks.
-    pub pop: Losses,
+    /// Individual networks; none where that side ran no update (with updates per step, a short
+    /// episode's share can round to 0).
+    pub ind: Option<Losses>,
+    /// Population networks; none where they ran no update.
+    pub pop: Option<Losses>,
     /// The population's extra critics (Q′, ensemble), when the run has them.
     pub critics: CriticLosses,
 }
@@ -62,20 +63,19 @@ pub struct LossMetric {
 
 impl EpisodeLosses {
     /// Every value the episode logs under `losses/` and `charts/`: the individual then the
-    /// population networks' SAC losses, the extra critics' losses, and the mean Q values.
+    /// population networks' SAC losses, the extra critics' losses, and the mean Q values; a
+    /// side that ran no update logs nothing (not zeros).
     pub fn metrics(&self) -> Vec<LossMetric> {
         use MetricKind::{CriticLoss, PolicyLoss, QMean};
         let m = |name, value, kind| LossMetric { name, value, kind };
-        let mut metrics = vec![
-            m("losses/q1", self.ind.q1, CriticLoss),
-            m("losses/q2", self.ind.q2, CriticLoss),
-            m("losses/policy", self.ind.policy, PolicyLoss),
-            m("losses/pop_q1", self.pop.q1, CriticLoss),
-            m("losses/pop_q2", self.pop.q2, CriticLoss),
-            m("losses/pop_policy", self.pop.policy, PolicyLoss),
-        ];
+        let sac = |l: Option<Losses>, [q1, q2, policy]: [&'static str; 3]| {
+            l.into_iter().flat_map(move |l| [m(q1, l.q1, CriticLoss), m(q2, l.q2, CriticLoss), m(policy, l.policy, PolicyLoss)])
+        };
+        let mut metrics: Vec<LossMetric> = sac(self.ind, ["losses/q1", "losses/q2", "losses/policy"]).collect();
+        metrics.extend(sac(self.pop, ["losses/pop_q1", "losses/pop_q2", "losses/pop_policy"]));
         metrics.extend(self.critics.0.iter().map(|&(name, value)| m(name, value, CriticLoss)));
-        metrics.extend([m("charts/q1_mean", self.ind.q1_mean, QMean), m("charts/pop_q1_mean", self.pop.q1_mean, QMean)]);
+        metrics.extend(self.ind.iter().map(|l| m("charts/q1_mean", l.q1_mean, QMean)));
+        metrics.extend(self.pop.iter().map(|l| m("charts/pop_q1_mean", l.q1_mean, QMean)));
         metrics
     }
 }

@@ -1,7 +1,8 @@
 //! What a user watches while a run trains, the same from the CLI and from Python: a bar over
 //! all training episodes of the run with one line per design as it starts and as it finishes,
 //! or, where no terminal shows a bar (a pipe, `nohup`, `sbatch`), those lines and one every few
-//! minutes with the episode count and the ETA.
+//! minutes with the episode count and the ETA. A run whose designs train for a minimum of
+//! steps counts env steps instead: how many episodes that takes is only known as they end.
 
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
@@ -35,16 +36,52 @@ impl View {
     }
 }
 
+/// What the progress counts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Unit {
+    /// Training episodes (a budget in episodes).
+    Episodes,
+    /// Environment steps of the training episodes (a budget with a minimum of steps).
+    Steps,
+}
+
+impl Unit {
+    fn plural(self) -> &'static str {
+        match self {
+            Unit::Episodes => "episodes",
+            Unit::Steps => "steps",
+        }
+    }
+
+    fn singular(self) -> &'static str {
+        match self {
+            Unit::Episodes => "episode",
+            Unit::Steps => "step",
+        }
+    }
+
+    /// What a design of `budget` counts: its episodes, or its steps (its minimum, or its
+    /// episodes at full length where that is more).
+    fn of(self, budget: Budget, steps_per_episode: usize) -> u64 {
+        match self {
+            Unit::Episodes => budget.episodes as u64,
+            Unit::Steps => budget.min_steps.max(budget.episodes * steps_per_episode) as u64,
+        }
+    }
+}
+
 /// The progress [`Observer`] of a run; `stop` is asked after every episode whether the run
 /// should checkpoint and return (a signal arrived).
 pub struct RunProgress<S> {
     bar: ProgressBar,
     view: View,
+    unit: Unit,
     total_designs: usize,
-    /// Training episodes of the whole run, and those done (the resumed ones included).
+    /// Training episodes (or steps) of the whole run, and those done (the resumed ones
+    /// included; a finished design counts as its budget).
     total: u64,
     done: u64,
-    /// When this process started training, and the episodes done then (the ETA's rate is this
+    /// When this process started training, and the count done then (the ETA's rate is this
     /// process's own: a resumed run's earlier episodes took no time here).
     started: (Instant, u64),
     every: Duration,
@@ -57,28 +94,27 @@ impl<S: FnMut() -> bool> RunProgress<S> {
     /// says how far it is every [`DEFAULT_EVERY`].
     pub fn new(session: &Session, view: View, stop: S) -> Self {
         let budget = session.cfg.designs();
-        // At least: a body whose episodes end early takes more of them for its minimum steps.
-        let total: usize = (0..budget.total).map(|i| budget.for_design(i).least_episodes(budget.steps_per_episode)).sum();
-        let done: usize = session.state.history.iter().map(|r| r.returns.len()).sum();
-        let bar = if view == View::Bar { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
+        let unit = if budget.min_steps > 0 || budget.min_steps_init > 0 { Unit::Steps } else { Unit::Episodes };
+        let design = |i: usize| unit.of(budget.for_design(i), budget.steps_per_episode);
+        let total: u64 = (0..budget.total).map(design).sum();
+        let done = match unit {
+            Unit::Episodes => session.state.history.iter().map(|r| r.returns.len() as u64).sum(),
+            // The finished designs' steps are not kept: each counts as its budget.
+            Unit::Steps => match session.state.history.len() {
+                0 => 0,
+                n if session.state.design_finished(&session.cfg) => (0..n).map(design).sum(),
+                n => (0..n - 1).map(design).sum::<u64>() + session.state.design_steps as u64,
+            },
+        };
+        let bar = if view == View::Bar { ProgressBar::new(total) } else { ProgressBar::hidden() };
         bar.set_style(
-            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} episodes, ETA {eta} | {msg}")
+            ProgressStyle::with_template(&format!("{{prefix}} [{{bar:30}}] {{pos}}/{{len}} {}, ETA {{eta}} | {{msg}}", unit.plural()))
                 .expect("valid template")
                 .progress_chars("=> "),
         );
-        bar.set_position(done as u64);
+        bar.set_position(done);
         let now = Instant::now();
-        Self {
-            bar,
-            view,
-            total_designs: budget.total,
-            total: total as u64,
-            done: done as u64,
-            started: (now, done as u64),
-            every: DEFAULT_EVERY,
-            last_line: now,
-            stop,
-        }
+        Self { bar, view, unit, total_designs: budget.total, total, done, started: (now, done), every: DEFAULT_EVERY, last_line: now, stop }
     }
 
     /// The same, saying how far the run is every `every` in the line view (0: after every
@@ -102,7 +138,7 @@ impl<S: FnMut() -> bool> RunProgress<S> {
         }
     }
 
-    /// "episode 120/300 (40%), design 6/15, eval return 310.2, ETA 12m 5s".
+    /// "episode 120/300 (40%), design 6/15, eval return 310.2, ETA 12m 5s" (or "step …").
     fn count_line(&self, design: usize, eval_return: f32) -> String {
         let (t0, done0) = self.started;
         let rate = (self.done - done0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
@@ -110,7 +146,8 @@ impl<S: FnMut() -> bool> RunProgress<S> {
         let eta = if rate > 0.0 { duration_text(left / rate) } else { "?".into() };
         let percent = 100 * self.done / self.total.max(1);
         format!(
-            "episode {}/{} ({percent}%), design {}/{}, eval return {eval_return:.1}, ETA {eta}",
+            "{} {}/{} ({percent}%), design {}/{}, eval return {eval_return:.1}, ETA {eta}",
+            self.unit.singular(),
             self.done,
             self.total,
             design + 1,
@@ -139,14 +176,18 @@ impl<S: FnMut() -> bool> Observer for RunProgress<S> {
         self.line(format!("design {number}/{total} {kind} [{}] by {}: {budget}{resuming}", xi.join(","), record.objective));
     }
 
-    fn episode_finished(&mut self, design: usize, _episode: usize, _steps: usize, eval_return: f32) {
-        self.done += 1;
+    fn episode_finished(&mut self, design: usize, _episode: usize, steps: usize, eval_return: f32) {
+        let count = match self.unit {
+            Unit::Episodes => 1,
+            Unit::Steps => steps as u64,
+        };
+        self.done += count;
         if self.done > self.total {
-            // Short episodes: a design's minimum steps took more of them than the least count.
+            // A design's last episode ran past its minimum of steps.
             self.total = self.done;
             self.bar.set_length(self.total);
         }
-        self.bar.inc(1);
+        self.bar.inc(count);
         self.bar.set_message(format!("eval return {eval_return:.1}"));
         if self.view == View::Lines && self.last_line.elapsed() >= self.every {
             self.line(self.count_line(design, eval_return));
@@ -167,7 +208,32 @@ impl<S: FnMut() -> bool> Observer for RunProgress<S> {
 
 #[cfg(test)]
 mod tests {
-    use super::duration_text;
+    use super::*;
+
+    /// The progress of a fresh run of `cfg` (no bar shown).
+    fn progress(cfg: crate::Config) -> (tempfile::TempDir, RunProgress<fn() -> bool>) {
+        let dir = tempfile::tempdir().unwrap();
+        let session = crate::session::start(cfg, dir.path()).unwrap();
+        let progress = RunProgress::new(&session, View::Hidden, (|| false) as fn() -> bool);
+        (dir, progress)
+    }
+
+    /// A budget in episodes counts episodes (smoke: 3 + 2 + 2); one with a minimum of steps
+    /// counts steps, each design as its minimum or its episodes at full length where that is
+    /// more (a preset's 400 steps, then 2 chosen designs of max(50, 2 × 50) = 100).
+    #[test]
+    fn a_minimum_of_steps_is_counted_in_steps() {
+        let (_dir, mut p) = progress(crate::Config::load("smoke").unwrap());
+        p.episode_finished(0, 0, 50, 1.0);
+        assert!(p.count_line(0, 1.0).starts_with("episode 1/7 (14%)"), "{}", p.count_line(0, 1.0));
+        let mut cfg = crate::Config::load("smoke").unwrap();
+        (cfg.designs.min_steps_init, cfg.designs.min_steps) = (400, 50);
+        let (_dir, mut p) = progress(cfg);
+        p.episode_finished(0, 0, 37, 1.0);
+        assert!(p.count_line(0, 1.0).starts_with("step 37/600 (6%)"), "{}", p.count_line(0, 1.0));
+        p.episode_finished(0, 1, 600, 1.0);
+        assert_eq!((p.done, p.total), (637, 637), "a count past the total raises it");
+    }
 
     #[test]
     fn durations_read_as_hours_minutes_or_seconds() {

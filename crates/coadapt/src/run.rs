@@ -411,12 +411,12 @@ pub(crate) fn individual_updates(
     batch: &mut Batch,
     rng: &mut rand_chacha::ChaCha8Rng,
     buffers: &ReplayBuffers,
-) -> Result<Losses, RunError> {
+) -> Result<Option<Losses>, RunError> {
     updates(n, ind, batch, rng, |rng, batch| buffers.individual_batch(rng, batch), |sac, batch, rng| sac.update(batch, rng))
 }
 
 /// `n` updates (`update`: SAC's, and whatever trains on the same batch) of `sac` on batches
-/// drawn by `sample`; returns the mean SAC losses.
+/// drawn by `sample`; returns the mean SAC losses (none for no update).
 fn updates(
     n: usize,
     sac: &mut Sac,
@@ -424,7 +424,10 @@ fn updates(
     rng: &mut rand_chacha::ChaCha8Rng,
     mut sample: impl FnMut(&mut rand_chacha::ChaCha8Rng, &mut Batch) -> Result<(), coadapt_sac::SacError>,
     mut update: impl FnMut(&mut Sac, &Batch, &mut rand_chacha::ChaCha8Rng) -> Losses,
-) -> Result<Losses, RunError> {
+) -> Result<Option<Losses>, RunError> {
+    if n == 0 {
+        return Ok(None);
+    }
     let mut sum = Losses::default();
     for _ in 0..n {
         sample(rng, batch)?;
@@ -432,8 +435,8 @@ fn updates(
         (sum.q1, sum.q2, sum.policy) = (sum.q1 + l.q1, sum.q2 + l.q2, sum.policy + l.policy);
         (sum.q1_mean, sum.log_pi) = (sum.q1_mean + l.q1_mean, sum.log_pi + l.log_pi);
     }
-    let k = n.max(1) as f32;
-    Ok(Losses { q1: sum.q1 / k, q2: sum.q2 / k, policy: sum.policy / k, q1_mean: sum.q1_mean / k, log_pi: sum.log_pi / k })
+    let k = n as f32;
+    Ok(Some(Losses { q1: sum.q1 / k, q2: sum.q2 / k, policy: sum.policy / k, q1_mean: sum.q1_mean / k, log_pi: sum.log_pi / k }))
 }
 
 /// One deterministic episode of the individual policy from the reset `seed`; its return is the

@@ -6,6 +6,7 @@ use crate::config::{Config, ValidConfig};
 use crate::fsio::write_atomic;
 use crate::rundir::{LogLengths, RunDir};
 use crate::state::RunState;
+use coadapt_env::BodySpec;
 use std::path::Path;
 
 /// A run ready to go: its checked config, its directory and the state to continue from.
@@ -49,25 +50,30 @@ fn write_body(dir: &RunDir, cfg: &ValidConfig) -> Result<(), RunError> {
     Ok(())
 }
 
-/// On resume: the body must be the one the run started with. A run directory written before
-/// the body was recorded gets its record now; with `force` a changed body is recorded anew.
-fn check_body(run_dir: &Path, dir: &RunDir, cfg: &ValidConfig, force: bool) -> Result<(), RunError> {
-    let texts = body_texts(cfg)?;
-    for (name, text) in BODY_FILES.iter().zip(&texts) {
-        let path = run_dir.join(name);
-        match std::fs::read_to_string(&path) {
-            Ok(saved) if saved == *text || force => {}
-            Ok(_) => return Err(RunError::BodyChanged { dir: run_dir.to_path_buf(), file: name.to_string(), body: cfg.env().source() }),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(RunError::io(&path, e)),
-        }
+/// The body of `cfg` must be the one the run in `run_dir` started with: the same spec (read
+/// back and compared as data, so that a change of TOML formatting does not count) and the
+/// same model text. Passes for a run directory written before the body was recorded.
+pub fn verify_body(run_dir: &Path, cfg: &ValidConfig) -> Result<(), RunError> {
+    let [spec, model] = body_texts(cfg)?;
+    let current = &cfg.env().body().spec;
+    check_record(run_dir, cfg, BODY_FILES[0], |saved| saved == spec || toml::from_str::<BodySpec>(saved).is_ok_and(|s| &s == current))?;
+    check_record(run_dir, cfg, BODY_FILES[1], |saved| saved == model)
+}
+
+/// The body record `name` of `run_dir` must pass `same`; a missing one passes.
+fn check_record(run_dir: &Path, cfg: &ValidConfig, name: &str, same: impl Fn(&str) -> bool) -> Result<(), RunError> {
+    let path = run_dir.join(name);
+    match std::fs::read_to_string(&path) {
+        Ok(saved) if same(&saved) => Ok(()),
+        Ok(_) => Err(RunError::BodyChanged { dir: run_dir.to_path_buf(), file: name.to_string(), body: cfg.env().source() }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(RunError::io(&path, e)),
     }
-    write_body(dir, cfg)
 }
 
 /// Resumes the run in `run_dir` from its newest usable checkpoint (or from the start, when it
 /// stopped before the first one). `requested` is the config the user passed, if any: it must
-/// equal the run's own unless `force`.
+/// equal the run's own, and the body the one it started with ([`verify_body`]), unless `force`.
 pub fn resume(run_dir: &Path, requested: Option<Config>, force: bool) -> Result<Session, RunError> {
     let saved = saved_config(run_dir)?;
     let cfg = match requested {
@@ -84,7 +90,12 @@ pub fn resume(run_dir: &Path, requested: Option<Config>, force: bool) -> Result<
         None => saved.check()?,
     };
     let mut dir = RunDir::open(run_dir)?;
-    check_body(run_dir, &dir, &cfg, force)?;
+    if !force {
+        verify_body(run_dir, &cfg)?;
+    }
+    // A directory written before the body was recorded gets its record now; with `force` a
+    // changed body is recorded anew.
+    write_body(&dir, &cfg)?;
     let state = match checkpoint::load_latest(&mut dir, &cfg)? {
         Some(state) => state,
         None => {

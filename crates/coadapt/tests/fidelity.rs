@@ -71,8 +71,12 @@ fn short_training_is_the_loops(config: Config) -> RunState {
     let measured = measure();
     let d = &measured[0];
     let episodes = chosen.returns.len();
-    let long = if cfg.designs().min_steps == 0 { 3 * episodes } else { d.returns.len().max(3 * cfg.designs().episodes) };
-    assert_eq!(d.returns.len(), long, "3 times the episodes, or as many as 3 times the steps took");
+    // Each training ends at the first episode that meets its budget: the short one where the
+    // loop's did, the long one at 3 times the budget.
+    let budget = coadapt::fidelity::chosen_budget(&cfg);
+    let ends = |b: coadapt::config::Budget| (1..=d.steps.len()).find(|&k| b.reached(k, d.steps[..k].iter().sum()));
+    assert_eq!(d.steps.len(), d.returns.len());
+    assert_eq!((ends(budget), ends(budget.times(3))), (Some(episodes), Some(d.returns.len())));
     assert_eq!(d.returns[..episodes], chosen.returns[..], "the short training is the loop's");
     assert_eq!(d.short.robust, chosen.robust_return);
     assert_eq!(d.short.best, chosen.best());

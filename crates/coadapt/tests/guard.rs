@@ -66,15 +66,15 @@ fn a_run_that_keeps_diverging_stops_after_max_rollbacks() {
 #[test]
 fn non_finite_and_exploding_values_are_divergences() {
     let params = GuardParams::default();
-    let healthy = EpisodeLosses::default();
+    let healthy = EpisodeLosses { ind: Some(Default::default()), pop: Some(Default::default()), ..Default::default() };
     assert_eq!(guard::check(&params, &healthy), None);
     type Poison = fn(&mut EpisodeLosses);
     let cases: [(Poison, &str); 5] = [
-        (|l| l.pop.q1 = f32::NAN, "losses/pop_q1"),
-        (|l| l.ind.q2 = 2e4, "losses/q2"),
-        (|l| l.ind.policy = f32::INFINITY, "losses/policy"),
+        (|l| l.pop.as_mut().unwrap().q1 = f32::NAN, "losses/pop_q1"),
+        (|l| l.ind.as_mut().unwrap().q2 = 2e4, "losses/q2"),
+        (|l| l.ind.as_mut().unwrap().policy = f32::INFINITY, "losses/policy"),
         (|l| l.critics = coadapt::CriticLosses(vec![("losses/q_prime", f32::NAN)]), "losses/q_prime"),
-        (|l| l.pop.q1_mean = -1e6, "charts/pop_q1_mean"),
+        (|l| l.pop.as_mut().unwrap().q1_mean = -1e6, "charts/pop_q1_mean"),
     ];
     for (poison, what) in cases {
         let mut l = healthy.clone();

@@ -350,6 +350,11 @@ fn resuming_after_the_body_spec_changed_is_refused() {
         std::fs::write(&xml, &model).unwrap();
     }
     assert!(session::resume(run.path(), None, false).is_ok(), "the spec restored, the run resumes");
+    // The record is compared as data: another TOML layout of the same spec is the same body.
+    let record = run.path().join("body/spec.toml");
+    let spec_text = std::fs::read_to_string(&record).unwrap();
+    std::fs::write(&record, format!("# laid out anew\n\n{spec_text}")).unwrap();
+    assert!(session::resume(run.path(), None, false).is_ok(), "a layout change is no change");
     for kind in coadapt_env::EnvKind::SHIPPED {
         let (dir, mut cfg) = (tempfile::tempdir().unwrap(), smoke(1));
         cfg.env = kind.clone();
@@ -358,4 +363,21 @@ fn resuming_after_the_body_spec_changed_is_refused() {
         assert_eq!(model, kind.mjcf(kind.design_space().default_design()).unwrap(), "{kind}");
         assert!(session::resume(dir.path(), None, false).is_ok(), "{kind}");
     }
+}
+
+/// Bug: with updates per step, a short episode whose share of the population updates rounds
+/// to 0 logged `losses/pop_*` of 0, as if the critics fitted perfectly. A side that runs no
+/// update now logs nothing. 1 population update per 50 steps: a walker episode of 10–40 steps
+/// that crosses no multiple of 50 gets none.
+#[test]
+fn a_side_with_no_updates_logs_no_losses() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = walker_min_steps(4);
+    cfg.designs.pop_updates = 1;
+    common::run_to_end(cfg, tmp.path());
+    let trained: Vec<serde_json::Value> =
+        common::metrics_without_timing(tmp.path()).into_iter().filter(|m| m.get("losses/q1").is_some()).collect();
+    let with_pop = trained.iter().filter(|m| m.get("losses/pop_q1").is_some()).count();
+    assert!(with_pop > 0 && with_pop < trained.len(), "{with_pop} of {} trained episodes log population losses", trained.len());
+    assert!(trained.iter().all(|m| m.get("losses/pop_q1").is_none_or(|v| v.as_f64() != Some(0.0))));
 }

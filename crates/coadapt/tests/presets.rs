@@ -7,6 +7,17 @@ use coadapt::presets::{self, Shared};
 use coadapt::{Config, Observer, RunError, session};
 use std::path::Path;
 
+/// A change to every member's config: none, or [`walker_min_steps`].
+type Edit = fn(&mut Config);
+
+/// The walker with a minimum of steps (200 a preset: at least 4 of its episodes of up to 50
+/// steps, more as it falls) and updates per step.
+fn walker_min_steps(cfg: &mut Config) {
+    cfg.env = coadapt_env::EnvKind::Walker2d;
+    (cfg.designs.min_steps_init, cfg.designs.min_steps) = (200, 100);
+    cfg.designs.updates = coadapt::config::UpdateSchedule::PerStep;
+}
+
 /// The three methods of the CPU comparison at smoke size: 2 presets of 3 episodes (a
 /// checkpoint every 2 episodes), then 2 chosen designs.
 fn member(name: &str) -> Config {
@@ -43,7 +54,19 @@ impl Observer for StopAfter {
 /// scratch: designs (μ and σ included), every metric, the best policy and the last checkpoint.
 #[test]
 fn a_forked_run_ends_as_the_same_run_from_scratch() {
-    fork_and_compare(from_scratch().path(), 4);
+    fork_and_compare(from_scratch(|_| {}).path(), 4, |_| {});
+}
+
+/// The same where a preset trains for a minimum of steps: the stop after 4 episodes falls past
+/// the first preset's 3 episodes, short of its steps.
+#[test]
+fn a_forked_run_with_a_minimum_of_steps_ends_as_from_scratch() {
+    let scratch = from_scratch(walker_min_steps);
+    let csv = String::from_utf8(common::read(&scratch.path().join("baseline"), "designs.csv")).unwrap();
+    let column = csv.lines().next().unwrap().split(',').position(|c| c == "episodes").unwrap();
+    let first: usize = csv.lines().nth(1).unwrap().split(',').nth(column).unwrap().parse().unwrap();
+    assert!(first > 4, "the first preset took {first} episodes: the stop must fall inside it");
+    fork_and_compare(scratch.path(), 4, walker_min_steps);
 }
 
 /// Bug: a stop in a preset's last episode checkpointed before the end-of-design steps, so the
@@ -51,28 +74,37 @@ fn a_forked_run_ends_as_the_same_run_from_scratch() {
 /// Q′'s assessment draws, shifting its later designs). The stop now comes after them.
 #[test]
 fn a_fork_stopped_in_a_presets_last_episode_ends_as_from_scratch() {
-    let scratch = from_scratch();
+    let scratch = from_scratch(|_| {});
     let episodes = member("baseline").designs.episodes_init;
     // The first preset's last episode, and the last preset's (the phase's last).
     for after in [episodes, 2 * episodes] {
-        fork_and_compare(scratch.path(), after);
+        fork_and_compare(scratch.path(), after, |_| {});
     }
 }
 
-/// Each of [`METHODS`] run alone from scratch, in a folder of its name.
-fn from_scratch() -> tempfile::TempDir {
+/// Each of [`METHODS`] (its config edited by `edit`) run alone from scratch, in a folder of
+/// its name.
+fn from_scratch(edit: Edit) -> tempfile::TempDir {
     let scratch = tempfile::tempdir().unwrap();
     for name in METHODS {
-        common::run_to_end(member(name), &scratch.path().join(name));
+        common::run_to_end(edited(name, edit), &scratch.path().join(name));
     }
     scratch
 }
 
+/// [`member`] `name`, edited.
+fn edited(name: &str, edit: Edit) -> Config {
+    let mut cfg = member(name);
+    edit(&mut cfg);
+    cfg
+}
+
 /// Trains the presets of [`METHODS`] shared, stopped after `after` episodes and resumed, then
 /// each run alone to its end, and asserts each equals its run from scratch in `scratch`.
-fn fork_and_compare(scratch: &Path, after: usize) {
+fn fork_and_compare(scratch: &Path, after: usize, edit: Edit) {
     let shared = tempfile::tempdir().unwrap();
-    let mut members: Vec<session::Session> = METHODS.iter().map(|n| session::start(member(n), &shared.path().join(n)).unwrap()).collect();
+    let mut members: Vec<session::Session> =
+        METHODS.iter().map(|n| session::start(edited(n, edit), &shared.path().join(n)).unwrap()).collect();
     let stopped = presets::run_shared(&mut members, &mut StopAfter { after, seen: 0 });
     assert!(matches!(stopped, Err(RunError::Interrupted { .. })), "{stopped:?}");
     drop(members);
@@ -87,7 +119,7 @@ fn fork_and_compare(scratch: &Path, after: usize) {
     } else {
         assert_eq!(rest, Shared::Past("baseline".into()));
     }
-    assert!(members.iter().all(|m| m.state.history.len() == 2 && m.state.episode == 3), "stops after the last preset");
+    assert!(members.iter().all(|m| m.state.history.len() == 2 && m.state.episode >= 3), "stops after the last preset");
     drop(members);
 
     for name in METHODS {

@@ -125,8 +125,8 @@ impl DesignSpace {
 
     /// Up to `k` distinct corners of the box, each with its mask (bit i set = value i at its
     /// upper bound): all 2^dim of them in mask order where there are at most `k`, else `k`
-    /// masks drawn by `rng` (Floyd's sampling: the corners are never enumerated, which a body
-    /// with 30 design values could not afford). From 64 values on a mask no longer fits, and
+    /// masks drawn by `rng` (rand's `index::sample`, Floyd's or rejection sampling: the
+    /// corners are never enumerated, which a body with 30 design values could not afford). From 64 values on a mask no longer fits, and
     /// the `k` corners are drawn bit by bit, without a mask (distinct all but surely).
     pub fn corner_sample<R: Rng + ?Sized>(&self, k: usize, rng: &mut R) -> Vec<(Option<usize>, Vec<f32>)> {
         let at_mask = |mask: usize| self.corner_where(|i| mask >> i & 1 == 1);

@@ -15,7 +15,7 @@
 //!    zero-shot value, the error against the distance to the nearest design the snapshot had
 //!    seen, and corners against the interior (`surrogate_panel.csv`, `surrogate_summary.csv`).
 //! 3. **Zero-shot against trained** ([`SurrogateParams::train`]): some panel designs trained
-//!    for the protocol's `designs.episodes` from the newest checkpoint, as the fidelity
+//!    for the protocol's budget of a chosen design from the newest checkpoint, as the fidelity
 //!    protocol trains a design (`surrogate_trained.csv`): is the zero-shot value the target a
 //!    design search should rank by?
 //!
@@ -76,7 +76,7 @@ pub struct SurrogateParams {
     /// Analyse the snapshots after every k-th design (design counts divisible by k) and the
     /// last one (at least 1).
     pub every: usize,
-    /// Panel designs to train from the newest checkpoint for `designs.episodes` each (0: none;
+    /// Panel designs to train from the newest checkpoint for a chosen design's budget each (0: none;
     /// else 3 to the panel's 40), spread over the zero-shot ranking of the last snapshot.
     pub train: usize,
 }
@@ -510,6 +510,7 @@ fn train_panel(
     n: usize,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<Trained, RunError> {
+    crate::session::verify_body(run_dir, cfg)?;
     let base = checkpoint::read_state(run_dir, cfg)?.ok_or_else(|| RunError::corrupt(run_dir, "no checkpoint to train from"))?;
     if base.history.len() != at.designs_seen || !base.design_finished(cfg) {
         let why = format!(

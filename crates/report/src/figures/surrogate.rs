@@ -247,7 +247,7 @@ fn trained_table(ctx: &Ctx<'_>) -> Option<Table> {
     (!rows.is_empty()).then(|| Table {
         title: "Zero-shot value against trained returns".into(),
         caption: "Per run analysed with `--train N`: N panel designs, spread over π_pop's zero-shot ranking at the snapshot, \
-                  each trained from that design boundary for the run's designs.episodes as the loop trains a chosen design; \
+                  each trained from that design boundary for the run's budget of a chosen design, as the loop trains one; \
                   Spearman ρ of the zero-shot value (discounted, or the undiscounted return) against the trained design's \
                   robust and best returns (surrogate_trained.csv). High ρ: ranking designs by π_pop's zero-shot value is \
                   ranking them by what training on them gives."
