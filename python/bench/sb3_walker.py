@@ -73,12 +73,12 @@ def evaluate(model, env: gymnasium.Env, seed: int) -> float:
     return total
 
 
-def sb3_curve(seed: int, budget: str) -> list[dict]:
+def sb3_curve(seed: int, budget: str, threads: int) -> list[dict]:
     """One SB3 run: a row per episode (env steps and updates so far, evaluation return)."""
     import torch
     from stable_baselines3 import SAC
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(threads)
     env = gymnasium.make("coadapt/Walker2d-v0")
     eval_env = gymnasium.make("coadapt/Walker2d-v0")
     model = SAC(
@@ -127,10 +127,21 @@ def coadapt_curve(binary: str, seed: int, root: Path, budget: str) -> list[dict]
     return rows
 
 
+def write_rows(rows: list[dict], out: Path) -> None:
+    """The rows as CSV at ``out``, written to a temp file and renamed into place."""
+    tmp = out.with_suffix(out.suffix + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["learner", "seed", "episode", "env_steps", "updates", "eval_return"])
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(out)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--budget", choices=sorted(CONFIGS), default="episodes", help="60 episodes of 240 updates, or 20 000 steps of one update each")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (the episodes run of walker-sb3.md used 2; beside other work 1 is faster)")
     parser.add_argument("--coadapt", default="target/release/coadapt", help="the coadapt binary")
     parser.add_argument("--out", default="docs/results/walker-sb3.csv")
     args = parser.parse_args()
@@ -138,11 +149,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for seed in args.seeds:
             rows += coadapt_curve(args.coadapt, seed, Path(tmp), args.budget)
-            rows += sb3_curve(seed, args.budget)
-    with open(args.out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["learner", "seed", "episode", "env_steps", "updates", "eval_return"])
-        writer.writeheader()
-        writer.writerows(rows)
+            rows += sb3_curve(seed, args.budget, args.threads)
+            write_rows(rows, Path(args.out))  # after every seed: a stopped bench keeps them
     # Windows of episodes, or of env steps so far: each point lies behind the same experience.
     key, windows = ("episode", ((0, 20), (20, 40), (40, 60))) if args.budget == "episodes" else ("env_steps", ((0, 5000), (5000, 10_000), (10_000, 15_000), (15_000, 10**9)))
     for learner in ("coadapt", "sb3"):
