@@ -260,7 +260,28 @@ fn a_design_trains_until_its_minimum_of_steps() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = walker_min_steps(1);
     let state = common::run_to_end(cfg.clone(), tmp.path());
-    let steps = steps_per_design(tmp.path());
+    each_design_ends_at_its_budget(&cfg, &state, tmp.path());
+}
+
+/// A divergence rolled back inside a design with a minimum of steps (Adam at lr 50, as in
+/// `tests/guard.rs`; 2 collect-only episodes, so that the checkpoint it goes back to is from
+/// before any update): the checkpoint brings the design's step count back with it, so every
+/// design still ends at the first episode that meets its budget.
+#[test]
+fn a_rollback_under_a_minimum_of_steps_keeps_the_designs_count() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = walker_min_steps(5);
+    (cfg.checkpoint.every_episodes, cfg.designs.initial_episodes) = (1, 2);
+    (cfg.sac.q_lr, cfg.sac.policy_lr, cfg.guard.lr_factor) = (50.0, 50.0, 1e-4);
+    let state = common::run_to_end(cfg.clone(), tmp.path());
+    assert!(state.guard.rollbacks >= 1, "the critics did not diverge at lr 50?");
+    each_design_ends_at_its_budget(&cfg, &state, tmp.path());
+}
+
+/// Asserts that each design of the run in `dir` ended at the first episode that met its
+/// budget, and that the steps decided (more episodes than its `episodes`).
+fn each_design_ends_at_its_budget(cfg: &Config, state: &coadapt::RunState, dir: &std::path::Path) {
+    let steps = steps_per_design(dir);
     assert_eq!(steps.len(), cfg.designs.total);
     for (index, (design, record)) in steps.iter().zip(&state.history).enumerate() {
         let budget = cfg.designs.for_design(index);
