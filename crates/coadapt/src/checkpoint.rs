@@ -522,8 +522,11 @@ fn check_progress(p: &Progress, cfg: &ValidConfig, obs_dim: usize) -> Result<(),
     if p.episode != current.returns.len() || p.episode > budget.most_episodes() {
         return Err(format!("episode {} of design {} does not fit its {} returns", p.episode, current.index, current.returns.len()));
     }
-    if p.design_steps > p.episode * cfg.designs().steps_per_episode {
-        return Err(format!("{} steps in {} episodes of at most {} steps", p.design_steps, p.episode, cfg.designs().steps_per_episode));
+    // Every episode takes one step at least, checked where the run reads the steps (an older
+    // checkpoint of a run that reads none kept 0 of them).
+    let least = if cfg.designs().counts_steps() { p.episode } else { 0 };
+    if !(least..=p.episode * cfg.designs().steps_per_episode).contains(&p.design_steps) {
+        return Err(format!("{} steps in {} episodes of 1 to {} steps", p.design_steps, p.episode, cfg.designs().steps_per_episode));
     }
     let episodes: usize = p.history.iter().map(|r| r.returns.len()).sum();
     if p.global_episode != episodes as u64 {
@@ -762,7 +765,7 @@ mod tests {
             (|s| s.history[0].xi[2] = 9.0, "design 0: "),
             (|s| s.global_episode += 1, "global episode"),
             (|s| s.history[0].index = 4, "design 0 has index 4"),
-            (|s| s.design_steps = 101, "101 steps in 2 episodes of at most 50 steps"),
+            (|s| s.design_steps = 101, "101 steps in 2 episodes of 1 to 50 steps"),
         ];
         for (damage, expected) in damages {
             let (_tmp, mut dir, mut s) = run_with_checkpoints(&cfg, &[]);
@@ -772,6 +775,30 @@ mod tests {
             write_checkpoint_dir(&dir.path("checkpoints"), "ckpt-000002", &files).unwrap();
             let err = load_latest(&mut dir, &cfg).err().expect("refused").to_string();
             assert!(err.contains("state.json: corrupt") && err.contains(expected), "{expected}: {err}");
+        }
+    }
+
+    /// A run that reads its designs' steps (here: updates per step) refuses a checkpoint whose
+    /// episodes took fewer steps than there are episodes; a run that reads none takes the 0
+    /// steps of a checkpoint written before they were kept.
+    #[test]
+    fn too_few_steps_are_refused_only_where_the_run_reads_them() {
+        let per_episode = smoke();
+        let mut per_step = per_episode.get().clone();
+        per_step.designs.updates = crate::config::UpdateSchedule::PerStep;
+        let per_step = per_step.check().unwrap();
+        for (cfg, steps, refused) in [(&per_episode, 0, false), (&per_step, 0, true), (&per_step, 1, true), (&per_step, 2, false)] {
+            let (_tmp, mut dir, mut s) = run_with_checkpoints(cfg, &[]);
+            set_episodes(&mut s, cfg, 2);
+            s.design_steps = steps;
+            let files = encode(&s, LogLengths::default()).unwrap();
+            write_checkpoint_dir(&dir.path("checkpoints"), "ckpt-000002", &files).unwrap();
+            match load_latest(&mut dir, cfg) {
+                Err(err) => {
+                    assert!(refused && err.to_string().contains(&format!("{steps} steps in 2 episodes of 1 to 50")), "{steps}: {err}")
+                }
+                Ok(state) => assert!(!refused && state.is_some_and(|s| s.design_steps == steps), "{steps} steps taken"),
+            }
         }
     }
 

@@ -489,6 +489,13 @@ impl DesignBudget {
         Self { total: self.presets, episodes: self.episodes_init, min_steps: self.min_steps_init, ..self.clone() }
     }
 
+    /// Whether the run reads the steps its designs took: a minimum of steps or updates per
+    /// step. A run that reads none may resume from a checkpoint written before the steps were
+    /// kept (which reads 0 of them).
+    pub fn counts_steps(&self) -> bool {
+        self.min_steps > 0 || self.min_steps_init > 0 || self.updates == UpdateSchedule::PerStep
+    }
+
     /// How long the design at `index` trains (presets first).
     pub fn for_design(&self, index: usize) -> Budget {
         match index < self.presets {

@@ -24,7 +24,7 @@ pub fn start(cfg: Config, out: &Path) -> Result<Session, RunError> {
     let cfg = cfg.check()?;
     let dir = RunDir::create(out)?;
     dir.write("config.toml", cfg.get().to_toml().as_bytes())?;
-    write_body(&dir, &cfg)?;
+    write_body(&dir, &body_texts(&cfg)?)?;
     let state = RunState::new(&cfg);
     Ok(Session { cfg, dir, state })
 }
@@ -42,9 +42,9 @@ fn body_texts(cfg: &ValidConfig) -> Result<[String; 2], RunError> {
     Ok([spec, env.mjcf(env.design_space().default_design())?])
 }
 
-/// Writes [`BODY_FILES`] for `cfg`.
-fn write_body(dir: &RunDir, cfg: &ValidConfig) -> Result<(), RunError> {
-    for (name, text) in BODY_FILES.iter().zip(body_texts(cfg)?) {
+/// Writes [`BODY_FILES`] with their `texts`.
+fn write_body(dir: &RunDir, texts: &[String; 2]) -> Result<(), RunError> {
+    for (name, text) in BODY_FILES.iter().zip(texts) {
         dir.write(name, text.as_bytes())?;
     }
     Ok(())
@@ -54,10 +54,16 @@ fn write_body(dir: &RunDir, cfg: &ValidConfig) -> Result<(), RunError> {
 /// back and compared as data, so that a change of TOML formatting does not count) and the
 /// same model text. Passes for a run directory written before the body was recorded.
 pub fn verify_body(run_dir: &Path, cfg: &ValidConfig) -> Result<(), RunError> {
-    let [spec, model] = body_texts(cfg)?;
+    check_body(run_dir, cfg, &body_texts(cfg)?)
+}
+
+/// [`verify_body`] against `cfg`'s body rendered as `texts` ([`body_texts`]).
+fn check_body(run_dir: &Path, cfg: &ValidConfig, [spec, model]: &[String; 2]) -> Result<(), RunError> {
     let current = &cfg.env().body().spec;
-    check_record(run_dir, cfg, BODY_FILES[0], |saved| saved == spec || toml::from_str::<BodySpec>(saved).is_ok_and(|s| &s == current))?;
-    check_record(run_dir, cfg, BODY_FILES[1], |saved| saved == model)
+    check_record(run_dir, cfg, BODY_FILES[0], |saved| {
+        saved == spec.as_str() || toml::from_str::<BodySpec>(saved).is_ok_and(|s| &s == current)
+    })?;
+    check_record(run_dir, cfg, BODY_FILES[1], |saved| saved == model.as_str())
 }
 
 /// The body record `name` of `run_dir` must pass `same`; a missing one passes.
@@ -90,12 +96,14 @@ pub fn resume(run_dir: &Path, requested: Option<Config>, force: bool) -> Result<
         None => saved.check()?,
     };
     let mut dir = RunDir::open(run_dir)?;
+    // Rendered once, for the check and the record alike.
+    let body = body_texts(&cfg)?;
     if !force {
-        verify_body(run_dir, &cfg)?;
+        check_body(run_dir, &cfg, &body)?;
     }
     // A directory written before the body was recorded gets its record now; with `force` a
     // changed body is recorded anew.
-    write_body(&dir, &cfg)?;
+    write_body(&dir, &body)?;
     let state = match checkpoint::load_latest(&mut dir, &cfg)? {
         Some(state) => state,
         None => {
