@@ -9,6 +9,18 @@ pub const RESAMPLES: usize = 10_000;
 /// Seed of every bootstrap in the report: the same runs give the same intervals.
 pub const BOOTSTRAP_SEED: u64 = 0x5eed;
 
+/// The least-squares line y = a + b·x through the finite points, as (a, b); `None` without two
+/// distinct x.
+pub fn fit_line(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let finite: Vec<(f64, f64)> = points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite()).collect();
+    let n = finite.len() as f64;
+    let (mx, my) = (finite.iter().map(|p| p.0).sum::<f64>() / n, finite.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxx: f64 = finite.iter().map(|(x, _)| (x - mx).powi(2)).sum();
+    let sxy: f64 = finite.iter().map(|(x, y)| (x - mx) * (y - my)).sum();
+    // Distinct x give sxx > 0 by far more than rounding; equal ones give exactly 0.
+    (sxx > 0.0).then(|| (my - sxy / sxx * mx, sxy / sxx))
+}
+
 /// Mean and sample standard deviation (n − 1; 0 for one value) of the finite values.
 pub fn mean_std(values: &[f64]) -> Option<(f64, f64)> {
     let finite: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
@@ -47,6 +59,12 @@ pub fn bootstrap_mean_ci(values: &[f64], level: f64, resamples: usize, seed: u64
     means.sort_by(f64::total_cmp);
     let tail = (1.0 - level) / 2.0;
     Some(Interval { mean, lo: quantile(&means, tail), hi: quantile(&means, 1.0 - tail), n })
+}
+
+/// Nearest-rank quantile of sorted values: one of them, so that +∞ among them stays +∞ (where
+/// interpolating would give NaN).
+pub fn quantile_nearest(sorted: &[f64], q: f64) -> f64 {
+    sorted[(q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64).round() as usize]
 }
 
 /// Linear-interpolation quantile of sorted values (numpy's default).
@@ -189,6 +207,15 @@ pub fn seeds_for_half_width(sd: f64, half_width: f64) -> Option<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The line through points on y = 2 − 0.5x, and none through points of one x.
+    #[test]
+    fn a_line_is_fitted_through_distinct_x_only() {
+        let (a, b) = fit_line(&[(0.0, 2.0), (2.0, 1.0), (4.0, 0.0), (f64::NAN, 7.0)]).unwrap();
+        assert!((a - 2.0).abs() < 1e-12 && (b + 0.5).abs() < 1e-12, "{a} {b}");
+        assert_eq!(fit_line(&[(1.0, 2.0), (1.0, 3.0)]), None);
+        assert_eq!(quantile_nearest(&[1.0, 2.0, f64::INFINITY], 0.975), f64::INFINITY);
+    }
 
     /// 40 spread-out paired differences (mean 12.69, sd 21.31; 27 positive, 13 negative), not a
     /// constant shift, whose bootstrap interval would collapse to a point. Against values that

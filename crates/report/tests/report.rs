@@ -259,7 +259,8 @@ fn sections_without_data_say_not_available() {
 /// Section 9 shows the surrogate analysis's numbers, recomputed here from its files and from
 /// designs.csv: the pooled ρ of μ at selection against the robust return over the chosen
 /// designs of all three runs, ρ after the last design of the panel, corners and interior, the
-/// trained designs; the runs without the analysis are named.
+/// trend of ρ with the training data, the trained designs; the runs without the analysis are
+/// named.
 #[test]
 fn the_surrogate_section_holds_the_analysis_numbers() {
     let f = fixture();
@@ -290,6 +291,25 @@ fn the_surrogate_section_holds_the_analysis_numbers() {
     let corner = csv.lines().find(|l| l.starts_with("3,") && l.contains(",deterministic-q,corner,")).unwrap();
     let mean_error = num(at(corner, "mean_error").parse().unwrap());
     assert!(section.lines().any(|l| l.starts_with("| deterministic-q | corner | 8 |") && l.contains(&mean_error)), "{section}");
+    // The trend of ρ with data: the least-squares line of ρ against ln of the episodes before
+    // each snapshot (the file's global episode), its gain per doubling and its first and last ρ.
+    let points: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .filter(|l| l.contains(",deterministic-q,all,"))
+        .filter_map(|l| Some((at(l, "global_episode").parse::<f64>().ok()?.ln(), at(l, "rho_discounted").parse::<f64>().ok()?)))
+        .collect();
+    assert!(points.len() >= 2, "{csv}");
+    let n = points.len() as f64;
+    let (mx, my) = (points.iter().map(|p| p.0).sum::<f64>() / n, points.iter().map(|p| p.1).sum::<f64>() / n);
+    let slope = points.iter().map(|(x, y)| (x - mx) * (y - my)).sum::<f64>() / points.iter().map(|(x, _)| (x - mx).powi(2)).sum::<f64>();
+    let trend = format!(
+        "| baseline | deterministic-q | 1 | {:+.2} | {:+.2} | {:+.3} |",
+        points[0].1,
+        points[points.len() - 1].1,
+        slope * std::f64::consts::LN_2
+    );
+    assert!(section.contains(&trend) && section.contains("| – (1 run) |"), "{trend} not in {section}");
     let trained = read(&run.join("surrogate_trained.csv"));
     assert_eq!(trained.lines().count(), 4, "3 trained designs: {trained}");
     assert!(section.contains("| baseline/half-cheetah/seed-0 | 3 | 3 |"), "{section}");

@@ -3,7 +3,8 @@
 //! of choice, and its calibration scatter. From `coadapt analyze surrogate`'s files (runs that
 //! have them): ρ of each surrogate's μ against π_pop's zero-shot value on the held-out panel
 //! per snapshot, the error against the distance to the nearest seen design, corners against
-//! the interior, and the zero-shot value against trained returns.
+//! the interior, the trend of ρ with the training data, and the zero-shot value against trained
+//! returns.
 
 use super::Ctx;
 use crate::ReportError;
@@ -15,12 +16,14 @@ use crate::stats::mean_std;
 use coadapt::DesignKind;
 use coadapt::analysis::surrogate::{TrainedRho, chosen_pairs, chosen_rho};
 
+mod trend;
+
 /// The kinds of choice the chosen designs are split by (`None`: both).
 const KINDS: [(&str, Option<DesignKind>); 3] =
     [("chosen", None), ("explore", Some(DesignKind::Explore)), ("exploit", Some(DesignKind::Exploit))];
 
 /// Section 9: the pooled table and each method's calibration scatter, then each analysed run's
-/// figures and tables, the trained designs, and the runs not analysed (never dropped silently).
+/// figures and tables, the trend of ρ with data, the trained designs, and the runs not analysed (never dropped silently).
 pub fn items(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
     let mut items: Vec<Item> = pooled_table(ctx).into_iter().map(Item::Table).collect();
     for method in &ctx.methods {
@@ -37,6 +40,7 @@ pub fn items(ctx: &Ctx<'_>) -> Result<Vec<Item>, ReportError> {
             _ => not_analysed.push(run.label.as_str()),
         }
     }
+    items.extend(trend::table(&ctx.methods).map(Item::Table));
     items.extend(trained_table(ctx).map(Item::Table));
     if !items.is_empty() && !not_analysed.is_empty() {
         items.push(Item::NotAvailable(format!(
