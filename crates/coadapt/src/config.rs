@@ -508,7 +508,8 @@ impl DesignBudget {
     /// from `before` to `after` environment steps (`updates`): per episode, the fixed counts;
     /// per step, the counts' share of the steps, ⌊n·after/L⌋ − ⌊n·before/L⌋ for L =
     /// `steps_per_episode`, so that the shares add up to ⌊n·steps/L⌋ with nothing stored (the
-    /// loop runs none after the collect-only episodes: their shares are dropped).
+    /// loop runs none after the collect-only episodes: their whole shares are dropped, and the
+    /// fraction they leave goes to the first trained episode).
     pub fn updates_after(&self, before: usize, after: usize) -> (usize, usize) {
         let length = self.steps_per_episode as u128;
         let share = |n: usize| match self.updates {

@@ -119,7 +119,9 @@ fn fork_and_compare(scratch: &Path, after: usize, edit: Edit) {
     } else {
         assert_eq!(rest, Shared::Past("baseline".into()));
     }
-    assert!(members.iter().all(|m| m.state.history.len() == 2 && m.state.episode >= 3), "stops after the last preset");
+    // The last preset has had its budget (3 episodes, and its steps where it has a minimum).
+    let finished = |m: &session::Session| m.cfg.designs().for_design(1).reached(m.state.episode, m.state.design_steps);
+    assert!(members.iter().all(|m| m.state.history.len() == 2 && finished(m)), "stops after the last preset");
     drop(members);
 
     for name in METHODS {

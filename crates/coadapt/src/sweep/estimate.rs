@@ -57,7 +57,9 @@ impl Calibration {
     /// Design `index`'s collect-only and training episodes and its checkpoints, in seconds.
     /// Its episodes are counted as long as the calibration's: where they end early a minimum
     /// of steps takes more of them. Episodes grow as a policy learns to stay up, so with
-    /// updates per episode the estimate is high; per step, their number matters little.
+    /// updates per episode the estimate is high. Per step under a minimum of steps, their
+    /// number matters little; per step without one, longer episodes bring more updates and the
+    /// estimate is low.
     fn design_seconds(&self, cfg: &Config, index: usize) -> f64 {
         let budget = cfg.designs.for_design(index);
         let episodes = budget.episodes.max((budget.min_steps as f64 / self.episode_steps.max(1.0)).ceil() as usize);
