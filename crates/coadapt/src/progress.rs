@@ -77,10 +77,14 @@ pub struct RunProgress<S> {
     view: View,
     unit: Unit,
     total_designs: usize,
-    /// Training episodes (or steps) of the whole run, and those done (the resumed ones
-    /// included; a finished design counts as its budget).
-    total: u64,
+    /// Each design's count of training episodes (or steps): its budget ([`Unit::of`]) until it
+    /// has finished, then what it took (a design finished before a resume in steps keeps its
+    /// budget: its steps are not kept).
+    plan: Vec<u64>,
+    /// The count done in the whole run (the resumed designs included), and in the design in
+    /// training.
     done: u64,
+    design_done: u64,
     /// When this process started training, and the count done then (the ETA's rate is this
     /// process's own: a resumed run's earlier episodes took no time here).
     started: (Instant, u64),
@@ -96,7 +100,12 @@ impl<S: FnMut() -> bool> RunProgress<S> {
         let budget = session.cfg.designs();
         let unit = if budget.min_steps > 0 || budget.min_steps_init > 0 { Unit::Steps } else { Unit::Episodes };
         let design = |i: usize| unit.of(budget.for_design(i), budget.steps_per_episode);
-        let total: u64 = (0..budget.total).map(design).sum();
+        let plan: Vec<u64> = (0..budget.total).map(design).collect();
+        let design_done = match unit {
+            _ if session.state.design_finished(&session.cfg) => 0,
+            Unit::Episodes => session.state.episode as u64,
+            Unit::Steps => session.state.design_steps as u64,
+        };
         let done = match unit {
             Unit::Episodes => session.state.history.iter().map(|r| r.returns.len() as u64).sum(),
             // The finished designs' steps are not kept: each counts as its budget.
@@ -106,6 +115,7 @@ impl<S: FnMut() -> bool> RunProgress<S> {
                 n => (0..n - 1).map(design).sum::<u64>() + session.state.design_steps as u64,
             },
         };
+        let total = plan.iter().sum();
         let bar = if view == View::Bar { ProgressBar::new(total) } else { ProgressBar::hidden() };
         bar.set_style(
             ProgressStyle::with_template(&format!("{{prefix}} [{{bar:30}}] {{pos}}/{{len}} {}, ETA {{eta}} | {{msg}}", unit.plural()))
@@ -114,7 +124,27 @@ impl<S: FnMut() -> bool> RunProgress<S> {
         );
         bar.set_position(done);
         let now = Instant::now();
-        Self { bar, view, unit, total_designs: budget.total, total, done, started: (now, done), every: DEFAULT_EVERY, last_line: now, stop }
+        Self {
+            bar,
+            view,
+            unit,
+            total_designs: budget.total,
+            plan,
+            done,
+            design_done,
+            started: (now, done),
+            every: DEFAULT_EVERY,
+            last_line: now,
+            stop,
+        }
+    }
+
+    /// The count of the whole run while `design` trains: the designs before it as they
+    /// finished, this one's budget (or its count where it ran past), the rest's budgets.
+    fn total(&self, design: usize) -> u64 {
+        let before: u64 = self.plan[..design].iter().sum();
+        let after: u64 = self.plan[design + 1..].iter().sum();
+        before + self.plan[design].max(self.design_done) + after
     }
 
     /// The same, saying how far the run is every `every` in the line view (0: after every
@@ -142,14 +172,15 @@ impl<S: FnMut() -> bool> RunProgress<S> {
     fn count_line(&self, design: usize, eval_return: f32) -> String {
         let (t0, done0) = self.started;
         let rate = (self.done - done0) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
-        let left = self.total.saturating_sub(self.done) as f64;
+        let total = self.total(design);
+        let left = total.saturating_sub(self.done) as f64;
         let eta = if rate > 0.0 { duration_text(left / rate) } else { "?".into() };
-        let percent = 100 * self.done / self.total.max(1);
+        let percent = 100 * self.done / total.max(1);
         format!(
             "{} {}/{} ({percent}%), design {}/{}, eval return {eval_return:.1}, ETA {eta}",
             self.unit.singular(),
             self.done,
-            self.total,
+            total,
             design + 1,
             self.total_designs
         )
@@ -173,6 +204,10 @@ impl<S: FnMut() -> bool> Observer for RunProgress<S> {
         self.bar.set_prefix(format!("design {number}/{total} ({kind})"));
         let xi: Vec<String> = record.xi.iter().map(|x| format!("{x:.2}")).collect();
         let resuming = if episode > 0 { format!(", resuming at {episode}") } else { String::new() };
+        if episode == 0 {
+            // A resumed design's count so far came from its checkpoint.
+            self.design_done = 0;
+        }
         self.line(format!("design {number}/{total} {kind} [{}] by {}: {budget}{resuming}", xi.join(","), record.objective));
     }
 
@@ -181,12 +216,9 @@ impl<S: FnMut() -> bool> Observer for RunProgress<S> {
             Unit::Episodes => 1,
             Unit::Steps => steps as u64,
         };
-        self.done += count;
-        if self.done > self.total {
-            // A design's last episode ran past its minimum of steps.
-            self.total = self.done;
-            self.bar.set_length(self.total);
-        }
+        (self.done, self.design_done) = (self.done + count, self.design_done + count);
+        // A design's last episode may run past its minimum of steps.
+        self.bar.set_length(self.total(design));
         self.bar.inc(count);
         self.bar.set_message(format!("eval return {eval_return:.1}"));
         if self.view == View::Lines && self.last_line.elapsed() >= self.every {
@@ -196,6 +228,9 @@ impl<S: FnMut() -> bool> Observer for RunProgress<S> {
     }
 
     fn design_finished(&mut self, record: &DesignRecord) {
+        // What it took, where its budget counted more (episodes that ended early) or less.
+        self.plan[record.index] = self.design_done;
+        self.bar.set_length(self.total(record.index));
         let robust = record.robust_return.map_or("–".into(), |r| format!("{r:.1}"));
         let (number, total, kind) = (record.index + 1, self.total_designs, record.kind.as_str());
         self.line(format!("finished design {number}/{total} {kind}: best {:.1}, robust {robust}", record.best()));
@@ -232,7 +267,57 @@ mod tests {
         p.episode_finished(0, 0, 37, 1.0);
         assert!(p.count_line(0, 1.0).starts_with("step 37/600 (6%)"), "{}", p.count_line(0, 1.0));
         p.episode_finished(0, 1, 600, 1.0);
-        assert_eq!((p.done, p.total), (637, 637), "a count past the total raises it");
+        assert_eq!((p.done, p.total(0)), (637, 837), "a design past its budget raises the total by its excess");
+    }
+
+    /// Where a design's budget counts more than it took (episodes at full length that ended
+    /// early), the total falls to what it took once it finishes, so the bar ends full; a design
+    /// resumed inside counts from its checkpoint's steps.
+    #[test]
+    fn a_finished_design_counts_what_it_took() {
+        let mut cfg = crate::Config::load("smoke").unwrap();
+        (cfg.designs.min_steps_init, cfg.designs.min_steps) = (400, 50);
+        let (_dir, mut p) = progress(cfg);
+        let record = |index| DesignRecord {
+            index,
+            kind: crate::DesignKind::Explore,
+            objective: "random".into(),
+            xi: vec![1.0; 6],
+            mu: None,
+            sigma: None,
+            mu_after: None,
+            sigma_after: None,
+            returns: Vec::new(),
+            robust_return: None,
+        };
+        let budget = Budget { episodes: 2, min_steps: 50 };
+        p.design_started(&record(0), budget, 0);
+        p.episode_finished(0, 0, 400, 1.0);
+        p.design_finished(&record(0));
+        p.design_started(&record(1), budget, 0);
+        p.episode_finished(1, 0, 30, 1.0);
+        assert_eq!(p.total(1), 600, "design 1 still counts its 2 × 50 steps");
+        p.episode_finished(1, 1, 30, 1.0);
+        p.design_finished(&record(1));
+        assert_eq!((p.done, p.total(1)), (460, 560), "design 1 took 60 of its 100");
+        p.design_started(&record(2), budget, 0);
+        p.episode_finished(2, 0, 50, 1.0);
+        p.episode_finished(2, 1, 50, 1.0);
+        p.design_finished(&record(2));
+        assert_eq!((p.done, p.total(2)), (560, 560), "the bar ends full");
+
+        // Resumed after one episode of 30 steps in the preset: 370 to go, past its start.
+        let mut cfg = crate::Config::load("smoke").unwrap();
+        (cfg.designs.min_steps_init, cfg.designs.min_steps) = (400, 50);
+        let dir = tempfile::tempdir().unwrap();
+        let mut session = crate::session::start(cfg, dir.path()).unwrap();
+        (session.state.history, session.state.episode, session.state.design_steps) =
+            (vec![DesignRecord { returns: vec![1.0], ..record(0) }], 1, 30);
+        let mut p = RunProgress::new(&session, View::Hidden, (|| false) as fn() -> bool);
+        p.design_started(&record(0), Budget { episodes: 3, min_steps: 400 }, 1);
+        p.episode_finished(0, 1, 370, 1.0);
+        p.design_finished(&record(0));
+        assert_eq!((p.done, p.total(0)), (400, 600), "the preset took its 400 steps");
     }
 
     #[test]
