@@ -278,18 +278,7 @@ mod tests {
         let mut cfg = crate::Config::load("smoke").unwrap();
         (cfg.designs.min_steps_init, cfg.designs.min_steps) = (400, 50);
         let (_dir, mut p) = progress(cfg);
-        let record = |index| DesignRecord {
-            index,
-            kind: crate::DesignKind::Explore,
-            objective: "random".into(),
-            xi: vec![1.0; 6],
-            mu: None,
-            sigma: None,
-            mu_after: None,
-            sigma_after: None,
-            returns: Vec::new(),
-            robust_return: None,
-        };
+        let record = |index| DesignRecord::new(index, crate::DesignKind::Explore, "random", vec![1.0; 6]);
         let budget = Budget { episodes: 2, min_steps: 50 };
         p.design_started(&record(0), budget, 0);
         p.episode_finished(0, 0, 400, 1.0);

@@ -77,6 +77,24 @@ pub struct DesignRecord {
 }
 
 impl DesignRecord {
+    /// Design `index` as it starts: chosen as `kind` by `objective`, with no estimate and no
+    /// episode yet.
+    pub fn new(index: usize, kind: DesignKind, objective: impl Into<String>, xi: Vec<f32>) -> Self {
+        let objective = objective.into();
+        Self {
+            index,
+            kind,
+            objective,
+            xi,
+            mu: None,
+            sigma: None,
+            mu_after: None,
+            sigma_after: None,
+            returns: Vec::new(),
+            robust_return: None,
+        }
+    }
+
     /// Best evaluation return on this design (NaN before the first episode).
     pub fn best(&self) -> f32 {
         best_return(&self.returns)

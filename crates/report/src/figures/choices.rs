@@ -142,18 +142,7 @@ mod tests {
     use super::*;
 
     fn record(index: usize, kind: DesignKind, xi: &[f32]) -> DesignRecord {
-        DesignRecord {
-            index,
-            kind,
-            objective: String::new(),
-            xi: xi.to_vec(),
-            mu: None,
-            sigma: None,
-            mu_after: None,
-            sigma_after: None,
-            returns: Vec::new(),
-            robust_return: None,
-        }
+        DesignRecord::new(index, kind, "", xi.to_vec())
     }
 
     /// On [0.8, 2]²: the all-2.0 corner chosen twice is a repeat of the first time, at
