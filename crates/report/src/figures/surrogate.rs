@@ -229,36 +229,87 @@ fn groups_table(run: &RunData, a: &SurrogateAnalysis) -> Table {
     }
 }
 
-/// Per run with trained panel designs: ρ of the zero-shot value against the trained returns.
+/// Per run with trained panel designs: ρ of the zero-shot value against the trained returns,
+/// then their mean over the runs (a few designs a run give each ρ a wide spread).
 fn trained_table(ctx: &Ctx<'_>) -> Option<Table> {
-    let rows: Vec<Vec<String>> = ctx
+    let per_run: Vec<(&RunData, usize, usize, TrainedRho)> = ctx
         .usable_runs()
         .filter_map(|run| {
             let trained = &run.surrogate.as_ref()?.trained;
             let first = trained.first()?;
             let column = |f: fn(&SurrogateTrainedRow) -> f64| trained.iter().map(f).collect::<Vec<f64>>();
             let rho = TrainedRho::of(&column(|t| t.zero_shot), &column(|t| t.zero_shot_return), &column(|t| t.best), &column(|t| t.robust));
-            Some(vec![
-                run.label.clone(),
-                first.snapshot.to_string(),
-                trained.len().to_string(),
-                rho_cell(rho.discounted_robust),
-                rho_cell(rho.discounted_best),
-                rho_cell(rho.undiscounted_robust),
-            ])
+            Some((run, first.snapshot, trained.len(), rho))
         })
         .collect();
+    let picks: [fn(&TrainedRho) -> Option<f64>; 3] = [|r| r.discounted_robust, |r| r.discounted_best, |r| r.undiscounted_robust];
+    let mut rows: Vec<Vec<String>> = per_run
+        .iter()
+        .map(|(run, snapshot, designs, rho)| {
+            let mut row = vec![run.label.clone(), snapshot.to_string(), designs.to_string()];
+            row.extend(picks.map(|pick| rho_cell(pick(rho))));
+            row
+        })
+        .collect();
+    if per_run.len() > 1 {
+        let mean = |pick: fn(&TrainedRho) -> Option<f64>| {
+            let rhos: Vec<f64> = per_run.iter().filter_map(|(.., rho)| pick(rho)).collect();
+            format!("{} (of {})", rho_cell(mean_std(&rhos).map(|(mean, _)| mean)), rhos.len())
+        };
+        let designs: usize = per_run.iter().map(|(_, _, designs, _)| designs).sum();
+        let mut row = vec![format!("mean of the {} runs", per_run.len()), "–".into(), designs.to_string()];
+        row.extend(picks.map(mean));
+        rows.push(row);
+    }
     (!rows.is_empty()).then(|| Table {
         title: "Zero-shot value against trained returns".into(),
         caption: "Per run analysed with `--train N`: N panel designs, spread over π_pop's zero-shot ranking at the snapshot, \
                   each trained from that design boundary for the run's budget of a chosen design, as the loop trains one; \
                   Spearman ρ of the zero-shot value (discounted, or the undiscounted return) against the trained design's \
-                  robust and best returns (surrogate_trained.csv). High ρ: ranking designs by π_pop's zero-shot value is \
-                  ranking them by what training on them gives."
+                  robust and best returns (surrogate_trained.csv), and with several runs the mean of each ρ over them. High \
+                  ρ: ranking designs by π_pop's zero-shot value is ranking them by what training on them gives."
             .into(),
         header: ["run", "after design", "designs", "ρ zero-shot vs robust", "ρ zero-shot vs best", "ρ zero-shot return vs robust"]
             .map(String::from)
             .to_vec(),
         rows,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::figures::with_rewards;
+
+    /// A run whose 4 trained designs' zero-shot values rank their robust returns as `robust`
+    /// does (zero-shot 1, 2, 3, 4; best returns in the zero-shot order).
+    fn trained(label: &str, seed: u64, robust: [f64; 4]) -> RunData {
+        let mut run = with_rewards(label, |c| c.seed = seed, &[1.0, 2.0, 3.0]);
+        let row = |(i, robust): (usize, f64)| SurrogateTrainedRow {
+            snapshot: 3,
+            zero_shot: i as f64,
+            zero_shot_return: i as f64,
+            best: i as f64,
+            robust,
+        };
+        run.surrogate = Some(SurrogateAnalysis { trained: robust.into_iter().enumerate().map(row).collect(), ..Default::default() });
+        run
+    }
+
+    /// Each run's ρ, then their mean: ρ +1 and +0.8 (one swap of neighbours in 4) average to
+    /// +0.90 over 2 runs and 8 designs.
+    #[test]
+    fn the_trained_table_gives_each_runs_rho_and_their_mean() {
+        let runs = vec![trained("a/seed-0", 0, [1.0, 2.0, 3.0, 4.0]), trained("a/seed-1", 1, [1.0, 3.0, 2.0, 4.0])];
+        let tmp = tempfile::tempdir().unwrap();
+        let out = crate::page::Writer::new(tmp.path()).unwrap();
+        let opts = crate::ReportOptions::default();
+        let ctx = Ctx { runs: &runs, methods: crate::group::methods(&runs), opts: &opts, out: &out };
+        let table = trained_table(&ctx).unwrap();
+        let cells = |row: &[String]| row[3..].to_vec();
+        assert_eq!(cells(&table.rows[0]), ["+1.00", "+1.00", "+1.00"]);
+        assert_eq!(cells(&table.rows[1]), ["+0.80", "+1.00", "+0.80"].map(String::from));
+        assert_eq!(table.rows[2][..3], ["mean of the 2 runs", "–", "8"].map(String::from));
+        assert_eq!(cells(&table.rows[2]), ["+0.90 (of 2)", "+1.00 (of 2)", "+0.90 (of 2)"].map(String::from));
+    }
 }
