@@ -7,7 +7,7 @@
 use super::sources;
 use crate::group::Method;
 use crate::load::{RunData, SurrogateAnalysis};
-use crate::page::{Table, num};
+use crate::page::Table;
 use crate::stats::{BOOTSTRAP_SEED, RESAMPLES, fit_line, mean_std, quantile_nearest};
 use coadapt::DesignKind;
 use rand::{Rng, SeedableRng};
@@ -124,11 +124,11 @@ impl Budgets {
     }
 }
 
-/// A count that may be far past the data: in powers of ten from a million on.
+/// A count that may be far past the data: whole, and in powers of ten from a million on.
 fn count(v: f64) -> String {
     match v >= 1e6 {
         true => format!("{v:.1e}"),
-        false => num(v),
+        false => format!("{v:.0}"),
     }
 }
 
