@@ -504,6 +504,15 @@ impl DesignBudget {
         }
     }
 
+    /// Counts an episode of `taken` steps into its design's `steps`, and returns the updates
+    /// that follow it ([`Self::updates_after`]): the one count of the loop, the shared presets
+    /// and the fidelity check's trainings.
+    pub fn count_episode(&self, steps: &mut usize, taken: usize) -> (usize, usize) {
+        let before = *steps;
+        *steps += taken;
+        self.updates_after(before, *steps)
+    }
+
     /// The individual and population updates after a training episode that took its design
     /// from `before` to `after` environment steps (`updates`): per episode, the fixed counts;
     /// per step, the counts' share of the steps, ⌊n·after/L⌋ − ⌊n·before/L⌋ for L =

@@ -212,8 +212,7 @@ fn train_design(
     let (mut short, mut steps) = (None, 0);
     while !budget.times(factor).reached(returns.len(), steps) {
         let taken = collect_episode(cfg, env.as_mut(), &ind, &mut buffers, &mut streams, &mut acting)?;
-        let (ind_updates, _) = cfg.designs().updates_after(steps, steps + taken);
-        steps += taken;
+        let (ind_updates, _) = cfg.designs().count_episode(&mut steps, taken);
         episode_steps.push(taken);
         if returns.len() >= cfg.designs().initial_episodes {
             individual_updates(ind_updates, &mut ind, &mut batch, &mut streams.ind, &buffers)?;

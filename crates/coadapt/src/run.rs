@@ -522,8 +522,6 @@ impl RunState {
     /// Counts an episode of `steps` steps on the current design; returns the updates that
     /// follow it (if it is past the design's collect-only episodes).
     pub(crate) fn count_steps(&mut self, cfg: &ValidConfig, steps: usize) -> Updates {
-        let before = self.design_steps;
-        self.design_steps += steps;
-        cfg.designs().updates_after(before, self.design_steps)
+        cfg.designs().count_episode(&mut self.design_steps, steps)
     }
 }
