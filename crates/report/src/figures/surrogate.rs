@@ -122,10 +122,10 @@ fn group_rows<'a>(a: &'a SurrogateAnalysis, group: &str) -> impl Iterator<Item =
     a.summary.iter().filter(move |r| r.group == group)
 }
 
-/// The surrogates of an analysis, in the order of its file.
-fn sources(a: &SurrogateAnalysis) -> Vec<&str> {
+/// The surrogates of some analyses, each once, in the order of their files.
+fn sources<'a>(analyses: impl IntoIterator<Item = &'a SurrogateAnalysis>) -> Vec<&'a str> {
     let mut names: Vec<&str> = Vec::new();
-    for r in &a.summary {
+    for r in analyses.into_iter().flat_map(|a| &a.summary) {
         if !names.contains(&r.source.as_str()) {
             names.push(&r.source);
         }
@@ -140,7 +140,7 @@ fn rho_figure(ctx: &Ctx<'_>, run: &RunData, a: &SurrogateAnalysis) -> Result<Fig
         Chart::new(&title, 760.0, 380.0).labels("designs seen (snapshot)", "Spearman ρ over the panel").y_range(-1.0, 1.0).integer_x();
     chart.hline(0.0, "#999999", Dash::Dotted);
     let mut parts = Vec::new();
-    for (i, source) in sources(a).into_iter().enumerate() {
+    for (i, source) in sources([a]).into_iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
         let rows: Vec<&SurrogateSummaryRow> = group_rows(a, "all").filter(|r| r.source == source).collect();
         let line =
@@ -171,7 +171,7 @@ fn error_figure(ctx: &Ctx<'_>, run: &RunData, a: &SurrogateAnalysis) -> Result<F
     let title = format!("Surrogate error against distance to the nearest seen design — {}", run.label);
     let mut chart = Chart::new(&title, 760.0, 400.0).labels("distance to the nearest seen design (unit box)", "μ − zero-shot value");
     chart.hline(0.0, "#999999", Dash::Dotted);
-    for (i, source) in sources(a).into_iter().enumerate() {
+    for (i, source) in sources([a]).into_iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
         for (corner, shape) in [(false, Shape::Circle), (true, Shape::Square)] {
             let pts = a.panel.iter().filter(|p| p.source == source && p.corner == corner).map(|p| [p.nearest_seen, p.mu - p.zero_shot]);
@@ -195,7 +195,7 @@ fn error_figure(ctx: &Ctx<'_>, run: &RunData, a: &SurrogateAnalysis) -> Result<F
 fn groups_table(run: &RunData, a: &SurrogateAnalysis) -> Table {
     let last = a.summary.iter().map(|r| r.snapshot).max().unwrap_or(0);
     let mut rows = Vec::new();
-    for source in sources(a) {
+    for source in sources([a]) {
         for group in ["all", "corner", "interior"] {
             let of: Vec<&SurrogateSummaryRow> = group_rows(a, group).filter(|r| r.source == source).collect();
             let Some(at_last) = of.iter().find(|r| r.snapshot == last) else { continue };

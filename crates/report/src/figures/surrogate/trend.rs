@@ -148,13 +148,7 @@ pub fn table(methods: &[Method<'_>]) -> Option<Table> {
         let analysed: Vec<(&RunData, &SurrogateAnalysis)> =
             m.runs.iter().filter_map(|r| Some((*r, r.surrogate.as_ref().filter(|a| !a.summary.is_empty())?))).collect();
         let Some(budgets) = Budgets::of(m) else { continue };
-        let mut names: Vec<&str> = Vec::new();
-        for name in analysed.iter().flat_map(|(_, a)| sources(a)) {
-            if !names.contains(&name) {
-                names.push(name);
-            }
-        }
-        for source in names {
+        for source in sources(analysed.iter().map(|(_, a)| *a)) {
             let runs: Vec<Vec<(f64, f64)>> = analysed.iter().map(|(r, a)| points(r, a, source)).filter(|p| !p.is_empty()).collect();
             let Some(ci) = TrendCi::of(&runs) else { continue };
             let mean_rho = |rhos: Vec<f64>| mean_std(&rhos).map(|(mean, _)| mean);
