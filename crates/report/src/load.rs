@@ -61,6 +61,8 @@ pub struct SsvAnalysis {
 pub struct SurrogateSummaryRow {
     /// The snapshot's design count.
     pub snapshot: usize,
+    /// The training episodes behind the snapshot (every design before it, presets included).
+    pub global_episode: u64,
     /// The surrogate (`deterministic-q`, `q-prime`, …).
     pub source: String,
     /// `all`, `corner` or `interior`.
@@ -690,19 +692,20 @@ fn optional_field(text: &str, what: &str) -> Result<Option<f64>, String> {
 
 /// Parses `surrogate_summary.csv`.
 pub fn parse_surrogate_summary(text: &str) -> Result<Vec<SurrogateSummaryRow>, String> {
-    let columns = ["snapshot", "source", "group", "n", "rho_discounted", "rho_return", "mean_error", "mean_abs_error"];
+    let columns = ["snapshot", "global_episode", "source", "group", "n", "rho_discounted", "rho_return", "mean_error", "mean_abs_error"];
     csv_columns(text, &columns)?
         .into_iter()
         .map(|f| {
             Ok(SurrogateSummaryRow {
                 snapshot: field(f[0], columns[0])?,
-                source: f[1].to_string(),
-                group: f[2].to_string(),
-                n: field(f[3], columns[3])?,
-                rho_discounted: optional_field(f[4], columns[4])?,
-                rho_return: optional_field(f[5], columns[5])?,
-                mean_error: field(f[6], columns[6])?,
-                mean_abs_error: field(f[7], columns[7])?,
+                global_episode: field(f[1], columns[1])?,
+                source: f[2].to_string(),
+                group: f[3].to_string(),
+                n: field(f[4], columns[4])?,
+                rho_discounted: optional_field(f[5], columns[5])?,
+                rho_return: optional_field(f[6], columns[6])?,
+                mean_error: field(f[7], columns[7])?,
+                mean_abs_error: field(f[8], columns[8])?,
             })
         })
         .collect()
@@ -863,6 +866,7 @@ mod tests {
             rows,
             [SurrogateSummaryRow {
                 snapshot: 3,
+                global_episode: 7,
                 source: "q-prime".into(),
                 group: "corner".into(),
                 n: 8,
@@ -872,7 +876,7 @@ mod tests {
                 mean_abs_error: 0.5,
             }]
         );
-        assert!(parse_surrogate_summary("snapshot,source\n1,x\n").unwrap_err().contains("no column `group`"));
+        assert!(parse_surrogate_summary("snapshot,global_episode,source\n1,20,x\n").unwrap_err().contains("no column `group`"));
         assert!(parse_surrogate_summary(&text[..text.len() - 5]).unwrap_err().contains("line 2"));
         let trained = "snapshot,panel,corner,zero_shot_discounted,zero_shot_return,best_return,robust_return\n15,7,false,0.5,1.5,2,\n";
         let row = &parse_surrogate_trained(trained).unwrap()[0];

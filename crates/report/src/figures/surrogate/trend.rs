@@ -17,15 +17,14 @@ use rand_chacha::ChaCha8Rng;
 pub const RHO_TARGET: f64 = 0.8;
 
 /// One run's panel ρ (all 40 designs, against the zero-shot discounted value) of `source`, as
-/// (ln of the training episodes behind the snapshot, ρ), in snapshot order.
-fn points(run: &RunData, a: &SurrogateAnalysis, source: &str) -> Vec<(f64, f64)> {
+/// (ln of the training episodes behind the snapshot, ρ), in snapshot order. The episodes are
+/// the analysis's own record of the snapshot, not a sum over `designs.csv`, whose damaged rows
+/// the loader skips.
+fn points(a: &SurrogateAnalysis, source: &str) -> Vec<(f64, f64)> {
     a.summary
         .iter()
         .filter(|r| r.group == "all" && r.source == source)
-        .filter_map(|r| {
-            let episodes: usize = run.designs.iter().take(r.snapshot).map(|d| d.returns.len()).sum();
-            Some(((episodes as f64).ln(), r.rho_discounted?)).filter(|&(x, _)| x.is_finite())
-        })
+        .filter_map(|r| Some(((r.global_episode as f64).ln(), r.rho_discounted?)).filter(|&(x, _)| x.is_finite()))
         .collect()
 }
 
@@ -50,10 +49,11 @@ impl Trend {
     }
 
     /// The training episodes at which the line reaches [`RHO_TARGET`]; +∞ where ρ does not
-    /// rise with data.
+    /// rise with data, and [`f64::MAX`] where it rises too slowly for the count to be a
+    /// number (so that it still sorts below "never").
     pub fn episodes_to_target(&self) -> f64 {
         match self.slope > 0.0 {
-            true => ((RHO_TARGET - self.intercept) / self.slope).exp(),
+            true => ((RHO_TARGET - self.intercept) / self.slope).exp().min(f64::MAX),
             false => f64::INFINITY,
         }
     }
@@ -70,6 +70,8 @@ pub struct TrendCi {
     /// 95 % interval of [`Trend::episodes_to_target`] (+∞ at the top when more than 2.5 % of
     /// the resamples had ρ not rising).
     pub episodes: (f64, f64),
+    /// The resamples the intervals rest on: those with two distinct x to fit a line to.
+    pub fitted: usize,
 }
 
 impl TrendCi {
@@ -93,12 +95,13 @@ impl TrendCi {
         slopes.sort_by(f64::total_cmp);
         episodes.sort_by(f64::total_cmp);
         let ci = |v: &[f64]| (quantile_nearest(v, 0.025), quantile_nearest(v, 0.975));
-        Some(Self { trend, per_doubling: ci(&slopes), episodes: ci(&episodes) })
+        Some(Self { trend, per_doubling: ci(&slopes), episodes: ci(&episodes), fitted: slopes.len() })
     }
 }
 
 /// How a method's training episodes add up to designs: its presets' episodes, and the mean
-/// episodes of a chosen design, over its runs.
+/// episodes of a chosen design, over its finished runs (an unfinished run's last design is
+/// still short of its budget).
 struct Budgets {
     presets: f64,
     preset_episodes: f64,
@@ -107,14 +110,15 @@ struct Budgets {
 
 impl Budgets {
     fn of(m: &Method<'_>) -> Option<Self> {
-        let mean_of = |f: &dyn Fn(&RunData) -> f64| mean_std(&m.runs.iter().map(|r| f(r)).collect::<Vec<_>>()).map(|(mean, _)| mean);
+        let finished: Vec<&RunData> = m.runs.iter().copied().filter(|r| r.is_complete()).collect();
+        let mean_of = |f: &dyn Fn(&RunData) -> f64| mean_std(&finished.iter().map(|r| f(r)).collect::<Vec<_>>()).map(|(mean, _)| mean);
         let episodes = |r: &RunData, preset: bool| {
             r.designs.iter().filter(|d| (d.kind == DesignKind::Preset) == preset).map(|d| d.returns.len() as f64).collect::<Vec<_>>()
         };
         Some(Self {
             presets: mean_of(&|r| episodes(r, true).len() as f64)?,
             preset_episodes: mean_of(&|r| episodes(r, true).iter().sum())?,
-            per_chosen: mean_std(&m.runs.iter().flat_map(|r| episodes(r, false)).collect::<Vec<_>>())?.0,
+            per_chosen: mean_std(&finished.iter().flat_map(|r| episodes(r, false)).collect::<Vec<_>>())?.0,
         })
     }
 
@@ -134,32 +138,46 @@ fn count(v: f64) -> String {
 
 /// Episodes as a cell, with the designs they make for the method.
 fn episodes_cell(episodes: f64, budgets: &Budgets) -> String {
-    match episodes.is_finite() {
-        true => format!("{} (≈ {} designs)", count(episodes), count(budgets.designs(episodes))),
-        false => "never (ρ does not rise)".into(),
+    if episodes == f64::INFINITY {
+        "never (ρ does not rise)".into()
+    } else if episodes == f64::MAX {
+        format!("beyond {} (ρ rises too slowly to count)", count(f64::MAX))
+    } else {
+        format!("{} (≈ {} designs)", count(episodes), count(budgets.designs(episodes)))
     }
 }
+
+/// The fewest runs a bootstrap over runs gives an interval for: two runs have only three
+/// distinct resamples.
+const MIN_RUNS_FOR_INTERVAL: usize = 3;
 
 /// Per method and surrogate: the panel ρ at the first and last analysed snapshot, its trend
 /// per doubling of the training data, and the data at which the trend reaches [`RHO_TARGET`].
 pub fn table(methods: &[Method<'_>]) -> Option<Table> {
     let mut rows = Vec::new();
     for m in methods {
-        let analysed: Vec<(&RunData, &SurrogateAnalysis)> =
-            m.runs.iter().filter_map(|r| Some((*r, r.surrogate.as_ref().filter(|a| !a.summary.is_empty())?))).collect();
+        let analysed: Vec<&SurrogateAnalysis> =
+            m.runs.iter().filter_map(|r| r.surrogate.as_ref().filter(|a| !a.summary.is_empty())).collect();
         let Some(budgets) = Budgets::of(m) else { continue };
-        for source in sources(analysed.iter().map(|(_, a)| *a)) {
-            let runs: Vec<Vec<(f64, f64)>> = analysed.iter().map(|(r, a)| points(r, a, source)).filter(|p| !p.is_empty()).collect();
+        for source in sources(analysed.iter().copied()) {
+            let runs: Vec<Vec<(f64, f64)>> = analysed.iter().map(|a| points(a, source)).filter(|p| !p.is_empty()).collect();
             let Some(ci) = TrendCi::of(&runs) else { continue };
             let mean_rho = |rhos: Vec<f64>| mean_std(&rhos).map(|(mean, _)| mean);
             let first = mean_rho(runs.iter().filter_map(|p| p.first()).map(|p| p.1).collect());
             let last = mean_rho(runs.iter().filter_map(|p| p.last()).map(|p| p.1).collect());
-            // Resampling one run gives that run back: no interval.
-            let (slope_ci, episodes_ci) = match runs.len() {
-                1 => (String::new(), "– (1 run)".into()),
-                _ => (
+            let (slope_ci, episodes_ci) = match runs.len() >= MIN_RUNS_FOR_INTERVAL {
+                false => (String::new(), format!("– ({} run{})", runs.len(), if runs.len() == 1 { "" } else { "s" })),
+                true => (
                     format!(" [{:+.3}, {:+.3}]", ci.per_doubling.0, ci.per_doubling.1),
-                    format!("{} – {}", episodes_cell(ci.episodes.0, &budgets), episodes_cell(ci.episodes.1, &budgets)),
+                    format!(
+                        "{} – {}{}",
+                        episodes_cell(ci.episodes.0, &budgets),
+                        episodes_cell(ci.episodes.1, &budgets),
+                        match ci.fitted < RESAMPLES {
+                            true => format!(" ({} of {RESAMPLES} resamples had a line to fit)", ci.fitted),
+                            false => String::new(),
+                        }
+                    ),
                 ),
             };
             rows.push(vec![
@@ -182,9 +200,10 @@ pub fn table(methods: &[Method<'_>]) -> Option<Table> {
              first and last analysed snapshot; then the line ρ = a + b·ln(E) fitted to every snapshot of every run, E the \
              training episodes of the designs before the snapshot (presets included), so that runs of other per-design \
              budgets add points along the same axis. Its gain per doubling of E, and the E at which it reaches \
-             ρ = {RHO_TARGET}, in designs of the method's budget (its presets, then its mean episodes per chosen design). \
-             Intervals: 95 % percentile bootstrap over the runs ({RESAMPLES} resamples, fixed seed); \"never\" where the \
-             resamples' ρ did not rise. A line in ln E is an assumption (ρ cannot pass 1, so it bends before then): \
+             ρ = {RHO_TARGET}, in designs of the method's budget (its presets, then its mean episodes per chosen design \
+             over its finished runs). Intervals: 95 % percentile bootstrap over the runs ({RESAMPLES} resamples, fixed \
+             seed; from {MIN_RUNS_FOR_INTERVAL} runs on); an end is \"never\" where more than 2.5 % of the resamples \
+             (the upper end) or more than 97.5 % (the lower) gave a line that does not rise. A line in ln E is an assumption (ρ cannot pass 1, so it bends before then): \
              read E as an order of magnitude, far past the data it is extrapolated from."
         ),
         header: ["method", "surrogate", "runs", "ρ first", "ρ last", "ρ per doubling of E", "E for ρ = 0.8", "95 % interval of E"]
@@ -197,6 +216,61 @@ pub fn table(methods: &[Method<'_>]) -> Option<Table> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::figures::with_rewards;
+    use crate::load::SurrogateSummaryRow;
+
+    /// A finished run (3 designs of 2 episodes in `designs.csv`) whose analysis gives ρ = ln(E)/10
+    /// at snapshots 1 to 3 behind E = 20, 40 and 80 episodes: E its own, not designs.csv's sum.
+    fn analysed(seed: u64) -> RunData {
+        let mut run = with_rewards(&format!("m/seed-{seed}"), |c| c.seed = seed, &[1.0, 2.0, 3.0]);
+        let row = |(k, episodes): (usize, u64)| SurrogateSummaryRow {
+            snapshot: k + 1,
+            global_episode: episodes,
+            source: "deterministic-q".into(),
+            group: "all".into(),
+            n: 40,
+            rho_discounted: Some((episodes as f64).ln() / 10.0),
+            rho_return: None,
+            mean_error: 0.0,
+            mean_abs_error: 0.0,
+        };
+        let summary = [20, 40, 80].into_iter().enumerate().map(row).collect();
+        run.surrogate = Some(SurrogateAnalysis { summary, ..Default::default() });
+        run
+    }
+
+    /// Bug: the trend summed each snapshot's E from `designs.csv` (here 2, 4, 6 episodes, and a
+    /// damaged row would have been skipped), not the analysis's `global_episode` (20, 40, 80):
+    /// the gain per doubling is ln 2 / 10 only on the analysis's E.
+    #[test]
+    fn the_trend_reads_each_snapshots_episodes_from_the_analysis() {
+        let runs: Vec<RunData> = (0..3).map(analysed).collect();
+        let table = table(&crate::group::methods(&runs)).unwrap();
+        assert_eq!(table.rows.len(), 1, "{:?}", table.rows);
+        assert!(table.rows[0][5].starts_with(&format!("{:+.3} [", std::f64::consts::LN_2 / 10.0)), "{:?}", table.rows[0]);
+    }
+
+    /// Two runs have only three distinct resamples: the table gives no interval from fewer
+    /// than three runs.
+    #[test]
+    fn fewer_than_three_runs_get_no_interval() {
+        let runs: Vec<RunData> = (0..2).map(analysed).collect();
+        let table = table(&crate::group::methods(&runs)).unwrap();
+        assert_eq!(table.rows[0][7], "– (2 runs)");
+        assert!(!table.rows[0][5].contains('['), "{:?}", table.rows[0]);
+    }
+
+    /// Bug: a rising ρ too slow for `exp` (ρ = 0.2 + 0.0008·ln E reaches 0.8 at E = e⁷⁵⁰) read
+    /// "never (ρ does not rise)" beside its positive gain per doubling.
+    #[test]
+    fn a_rho_that_rises_too_slowly_to_count_is_not_never() {
+        let slow = Trend { intercept: 0.2, slope: 0.0008 };
+        assert_eq!(slow.episodes_to_target(), f64::MAX);
+        assert!(slow.episodes_to_target() < Trend { intercept: 0.2, slope: -0.1 }.episodes_to_target());
+        let budgets = Budgets { presets: 5.0, preset_episodes: 100.0, per_chosen: 32.0 };
+        assert!(episodes_cell(slow.episodes_to_target(), &budgets).starts_with("beyond 1.8e308"), "{}", episodes_cell(f64::MAX, &budgets));
+        assert_eq!(episodes_cell(f64::INFINITY, &budgets), "never (ρ does not rise)");
+    }
 
     /// Points on ρ = −0.4 + 0.1·ln E (noise of ±0.02 alternating): the fit finds the line, and
     /// ρ = 0.8 at E = e¹² ≈ 162 755 episodes.
