@@ -151,6 +151,22 @@ fn episodes_cell(episodes: f64, budgets: &Budgets) -> String {
 /// distinct resamples.
 const MIN_RUNS_FOR_INTERVAL: usize = 3;
 
+/// The intervals' cells of a trend over `runs` runs: the slope's (appended to the slope) and
+/// the episodes'; none from fewer than [`MIN_RUNS_FOR_INTERVAL`] runs.
+fn interval_cells(ci: &TrendCi, runs: usize, budgets: &Budgets) -> (String, String) {
+    if runs < MIN_RUNS_FOR_INTERVAL {
+        return (String::new(), format!("– ({runs} run{})", if runs == 1 { "" } else { "s" }));
+    }
+    let fitted = match ci.fitted < RESAMPLES {
+        true => format!(" ({} of {RESAMPLES} resamples had a line to fit)", ci.fitted),
+        false => String::new(),
+    };
+    (
+        format!(" [{:+.3}, {:+.3}]", ci.per_doubling.0, ci.per_doubling.1),
+        format!("{} – {}{fitted}", episodes_cell(ci.episodes.0, budgets), episodes_cell(ci.episodes.1, budgets)),
+    )
+}
+
 /// Per method and surrogate: the panel ρ at the first and last analysed snapshot, its trend
 /// per doubling of the training data, and the data at which the trend reaches [`RHO_TARGET`].
 pub fn table(methods: &[Method<'_>]) -> Option<Table> {
@@ -165,21 +181,7 @@ pub fn table(methods: &[Method<'_>]) -> Option<Table> {
             let mean_rho = |rhos: Vec<f64>| mean_std(&rhos).map(|(mean, _)| mean);
             let first = mean_rho(runs.iter().filter_map(|p| p.first()).map(|p| p.1).collect());
             let last = mean_rho(runs.iter().filter_map(|p| p.last()).map(|p| p.1).collect());
-            let (slope_ci, episodes_ci) = match runs.len() >= MIN_RUNS_FOR_INTERVAL {
-                false => (String::new(), format!("– ({} run{})", runs.len(), if runs.len() == 1 { "" } else { "s" })),
-                true => (
-                    format!(" [{:+.3}, {:+.3}]", ci.per_doubling.0, ci.per_doubling.1),
-                    format!(
-                        "{} – {}{}",
-                        episodes_cell(ci.episodes.0, &budgets),
-                        episodes_cell(ci.episodes.1, &budgets),
-                        match ci.fitted < RESAMPLES {
-                            true => format!(" ({} of {RESAMPLES} resamples had a line to fit)", ci.fitted),
-                            false => String::new(),
-                        }
-                    ),
-                ),
-            };
+            let (slope_ci, episodes_ci) = interval_cells(&ci, runs.len(), &budgets);
             rows.push(vec![
                 m.label.clone(),
                 source.to_string(),
@@ -203,8 +205,9 @@ pub fn table(methods: &[Method<'_>]) -> Option<Table> {
              ρ = {RHO_TARGET}, in designs of the method's budget (its presets, then its mean episodes per chosen design \
              over its finished runs). Intervals: 95 % percentile bootstrap over the runs ({RESAMPLES} resamples, fixed \
              seed; from {MIN_RUNS_FOR_INTERVAL} runs on); an end is \"never\" where more than 2.5 % of the resamples \
-             (the upper end) or more than 97.5 % (the lower) gave a line that does not rise. A line in ln E is an assumption (ρ cannot pass 1, so it bends before then): \
-             read E as an order of magnitude, far past the data it is extrapolated from."
+             (the upper end) or more than 97.5 % (the lower) gave a line that does not rise. A line in ln E is an \
+             assumption (ρ cannot pass 1, so it bends before then): read E as an order of magnitude, far past the data \
+             it is extrapolated from."
         ),
         header: ["method", "surrogate", "runs", "ρ first", "ρ last", "ρ per doubling of E", "E for ρ = 0.8", "95 % interval of E"]
             .map(String::from)
