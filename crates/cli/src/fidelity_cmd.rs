@@ -2,8 +2,8 @@
 //! of each does? (see [`coadapt::fidelity`]).
 
 use crate::run_cmd::{CliError, stop_signal, watch_signals};
-use coadapt::config::Budget;
-use coadapt::fidelity::{self, DesignFidelity, DesignStore, FIT, FidelityParams, RANKED_BY};
+use coadapt::config::{Budget, Score};
+use coadapt::fidelity::{self, DesignFidelity, DesignStore, FIT, FidelityParams};
 use coadapt::progress::{RunProgress, View};
 use coadapt::{Config, RunError, RunState, checkpoint, session};
 use coadapt_params::Check;
@@ -60,23 +60,24 @@ pub fn run(args: &FidelityArgs) -> Result<ExitCode, CliError> {
     let total = designs.len();
     let store = DesignStore::new(&args.out, &protocol, params.factor);
     let done = |i: usize, d: &DesignFidelity, kept: bool| {
-        println!("{}{}", design_line(i, total, d), if kept { " (kept from an earlier call)" } else { "" });
+        println!("{}{}", design_line(i, total, d, short), if kept { " (kept from an earlier call)" } else { "" });
     };
     let Some(measured) = fidelity::measure(&protocol, &base, &designs, params.factor, &store, &done, &|| stop_signal() != 0)? else {
         return Ok(stopped(&args.out));
     };
     let rho = fidelity::write(&args.out, &protocol, &params, &measured)?;
     let show = |r: Option<f64>| r.map_or("– (too few distinct returns)".into(), |r| format!("{r:.3}"));
+    let score = protocol.designs().score;
+    let ranks_by = |measure: Score| if measure == score { " (the comparison ranks by it)" } else { "" };
     println!("Spearman rank correlation, {versus} per design, over {total} designs:");
-    println!("  {RANKED_BY} during training (the comparison ranks by it): {}", show(rho.best));
+    for measure in [Score::Best, Score::Median] {
+        println!("  {} during training{}: {}", measure.describe(), ranks_by(measure), show(rho.of_score(measure)));
+    }
+    println!("  the robust return (mean of {} evaluations after training): {}", protocol.designs().robust_evals, show(rho.robust));
     println!(
-        "  beside it, the robust return (mean of {} evaluations after training): {}",
-        protocol.designs().robust_evals,
-        show(rho.robust)
-    );
-    println!(
-        "{} on the {RANKED_BY} (fit at ρ >= {FIT} on it; the robust return's ρ does not decide); results in {}",
-        if rho.fit() { "fit" } else { "not fit" },
+        "{} on the {} (its designs.score; fit at ρ >= {FIT} on it, the other ρs do not decide); results in {}",
+        if rho.fit(score) { "fit" } else { "not fit" },
+        score.describe(),
         args.out.join("fidelity.csv").display()
     );
     Ok(ExitCode::SUCCESS)
@@ -158,17 +159,21 @@ fn stopped(out: &Path) -> ExitCode {
     ExitCode::from(128 + stop_signal() as u8)
 }
 
-/// "design 3/15 (preset) [ξ]: best 240.1 -> 310.2, robust 200.4 -> 290.0".
-fn design_line(i: usize, total: usize, d: &DesignFidelity) -> String {
-    let robust = |r: Option<f32>| r.map_or("–".into(), |r| format!("{r:.1}"));
+/// "design 3/15 (preset) [ξ]: best 240.1 -> 310.2, median 120.0 -> 180.5, robust 200.4 -> 290.0"
+/// for a design whose short training was `short`.
+fn design_line(i: usize, total: usize, d: &DesignFidelity, short: Budget) -> String {
+    let value = |r: Option<f32>| r.map_or("–".into(), |r| format!("{r:.1}"));
+    let medians = d.medians(short);
     format!(
-        "design {}/{total} ({}) [{}]: best {:.1} -> {:.1}, robust {} -> {}",
+        "design {}/{total} ({}) [{}]: best {:.1} -> {:.1}, median {} -> {}, robust {} -> {}",
         i + 1,
         d.origin.as_str(),
         d.xi.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(","),
         d.short.best,
         d.long.best,
-        robust(d.short.robust),
-        robust(d.long.robust)
+        value(medians.map(|m| m.0)),
+        value(medians.map(|m| m.1)),
+        value(d.short.robust),
+        value(d.long.robust)
     )
 }

@@ -17,10 +17,11 @@ pub struct ReportArgs {
     /// best-so-far of all runs of a body).
     #[arg(long)]
     threshold: Option<f64>,
-    /// Which evaluation return stands for a design: its best, its last, or its robust return
-    /// (the mean of the deterministic episodes after its training).
-    #[arg(long, value_enum, default_value_t = Reward::Best)]
-    reward: Reward,
+    /// Which evaluation return stands for a design: its best, its last, its robust return (the
+    /// mean of the deterministic episodes after its training) or its median (default: the
+    /// runs' `designs.score`, the best unless every run ranks by the median).
+    #[arg(long, value_enum)]
+    reward: Option<Reward>,
     /// Start states each point of the μ/σ maps is averaged over, drawn from the run's start
     /// states (default: the seed's 256; 32, as the `cpu` preset's design search uses, is faster).
     #[arg(long, value_name = "N", default_value_t = coadapt_report::MAP_STATES,
@@ -45,15 +46,19 @@ enum Reward {
     Final,
     /// The mean of the deterministic episodes after its training (`designs.robust_evals`).
     Robust,
+    /// The median of its evaluation returns over its training episodes (`designs.score =
+    /// "median"`).
+    Median,
 }
 
 /// Runs `coadapt report` and prints the path of `index.html`.
 pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
-    let reward = match args.reward {
+    let reward = args.reward.map(|reward| match reward {
         Reward::Best => RewardPick::Best,
         Reward::Final => RewardPick::Final,
         Reward::Robust => RewardPick::Robust,
-    };
+        Reward::Median => RewardPick::Median,
+    });
     let opts = ReportOptions {
         threshold: args.threshold,
         reward,

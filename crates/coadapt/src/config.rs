@@ -94,6 +94,42 @@ pub struct DesignBudget {
     /// reset seeds (common random numbers), drawn from a stream of their own, so they change
     /// nothing else in the run. 0 = none.
     pub robust_evals: usize,
+    /// The measure a design is ranked by, the protocol's score: what `coadapt fidelity` judges
+    /// a protocol on, what the design rules that read the history observe, and the report's
+    /// headline. "best" (the reference): the best of its per-episode evaluation returns (the
+    /// rules observe its `robust_return`, or the best without one). "median": the median of
+    /// them, for a body whose single evaluations are a lottery (a walker that falls scores
+    /// ~1000 on the one episode it stands to the time limit).
+    pub score: Score,
+}
+
+/// The measure a design is ranked by ([`DesignBudget::score`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Score {
+    /// The best of the design's per-episode evaluation returns (Luck et al.'s measure).
+    #[default]
+    Best,
+    /// The median of them: steady where one lucky episode is far above the rest.
+    Median,
+}
+
+impl Score {
+    /// The score of a design that got the evaluation `returns` (NaN without any).
+    pub fn of(self, returns: &[f32]) -> f32 {
+        match self {
+            Self::Best => crate::rundir::best_return(returns),
+            Self::Median => crate::rundir::median_return(returns),
+        }
+    }
+
+    /// What it ranks by, in words ("best evaluation return").
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Best => "best evaluation return",
+            Self::Median => "median evaluation return",
+        }
+    }
 }
 
 /// What the per-episode update counts of [`DesignBudget`] count per.
@@ -143,6 +179,16 @@ impl Budget {
     pub fn most_episodes(&self) -> usize {
         self.episodes.max(self.min_steps)
     }
+
+    /// How many of the episodes that took `steps` steps each it trained for: the first count
+    /// that reaches it (`None` when they all fall short).
+    pub fn episodes_in(&self, steps: &[usize]) -> Option<usize> {
+        let mut taken = 0;
+        (1..=steps.len()).find(|&k| {
+            taken += steps[k - 1];
+            self.reached(k, taken)
+        })
+    }
 }
 
 /// Checkpointing.
@@ -189,6 +235,7 @@ impl Default for DesignBudget {
             pop_updates: 250,
             updates: UpdateSchedule::PerEpisode,
             robust_evals: 5,
+            score: Score::Best,
         }
     }
 }

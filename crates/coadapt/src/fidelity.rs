@@ -18,10 +18,10 @@
 //! keeps its finished designs and the next call trains only the rest.
 
 use crate::RunError;
-use crate::config::{Budget, ValidConfig};
+use crate::config::{Budget, Score, ValidConfig};
 use crate::fsio::write_atomic;
 use crate::run::{Acting, collect_episode, evaluate, individual_updates, robust_return, start_individual};
-use crate::rundir::best_return;
+use crate::rundir::{best_return, median_return};
 use crate::state::{RunState, stream};
 use coadapt_params::{Check, Invalid, at_least, at_most};
 use coadapt_sac::Batch;
@@ -75,7 +75,9 @@ impl Origin {
     }
 }
 
-/// The two measures of one design after one length of training.
+/// The two measures of one design after one length of training that need it played: its
+/// median evaluation return is read from [`DesignFidelity::returns`] (see
+/// [`DesignFidelity::medians`]), so that designs saved before it was measured have it too.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Returns {
     /// The best evaluation return during the training (the seed's measure).
@@ -241,13 +243,21 @@ pub fn chosen_budget(cfg: &ValidConfig) -> Budget {
     cfg.designs().for_design(cfg.designs().presets)
 }
 
+impl DesignFidelity {
+    /// The median evaluation return after the short training (its first episodes, up to the
+    /// first that met `short`) and after the long one (all of them); `None` where the
+    /// episodes' steps were not kept and the short budget has a minimum of steps.
+    pub fn medians(&self, short: Budget) -> Option<(f32, f32)> {
+        let episodes = match short.min_steps {
+            0 => Some(short.episodes.min(self.returns.len())),
+            _ => short.episodes_in(&self.steps),
+        }?;
+        Some((median_return(&self.returns[..episodes]), median_return(&self.returns)))
+    }
+}
+
 /// The rank correlation at which a protocol is fit to compare design-selection methods.
 pub const FIT: f64 = 0.8;
-
-/// The measure a comparison ranks methods by, and so the one a protocol's fitness is judged
-/// on: the best evaluation return during a design's training (the seed's measure and the
-/// comparison's headline). The robust return's ρ is reported beside it, never instead of it.
-pub const RANKED_BY: &str = "best evaluation return";
 
 /// The rank correlations of one measured set: short against long training, per measure.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -256,45 +266,61 @@ pub struct Fidelity {
     pub best: Option<f64>,
     /// Spearman ρ of the robust returns.
     pub robust: Option<f64>,
+    /// Spearman ρ of the median evaluation returns.
+    pub median: Option<f64>,
 }
 
 impl Fidelity {
-    /// Both correlations of `designs`.
-    pub fn of(designs: &[DesignFidelity]) -> Self {
+    /// The three correlations of `designs`, whose short training was `short`.
+    pub fn of(designs: &[DesignFidelity], short: Budget) -> Self {
         let column = |f: fn(&Returns) -> Option<f32>, long: bool| -> Vec<f64> {
             designs.iter().map(|d| f(if long { &d.long } else { &d.short }).map_or(f64::NAN, f64::from)).collect()
         };
         let rho = |f: fn(&Returns) -> Option<f32>| spearman(&column(f, false), &column(f, true));
-        Self { best: rho(|r| Some(r.best)), robust: rho(|r| r.robust) }
+        let medians: Vec<(f64, f64)> =
+            designs.iter().map(|d| d.medians(short).map_or((f64::NAN, f64::NAN), |(s, l)| (f64::from(s), f64::from(l)))).collect();
+        let (short_medians, long_medians): (Vec<f64>, Vec<f64>) = medians.into_iter().unzip();
+        Self { best: rho(|r| Some(r.best)), robust: rho(|r| r.robust), median: spearman(&short_medians, &long_medians) }
+    }
+
+    /// The correlation of the measure `score` ranks by.
+    pub fn of_score(&self, score: Score) -> Option<f64> {
+        match score {
+            Score::Best => self.best,
+            Score::Median => self.median,
+        }
     }
 
     /// Whether the protocol is fit to compare methods: ρ ≥ [`FIT`] on the measure the
-    /// comparison ranks by ([`RANKED_BY`], the best return). A high robust ρ alone does not
+    /// comparison ranks by (its `designs.score`). A high ρ on another measure alone does not
     /// make it fit: that is not the measure the comparison's verdict reads.
-    pub fn fit(&self) -> bool {
-        self.best.is_some_and(|rho| rho >= FIT)
+    pub fn fit(&self, score: Score) -> bool {
+        self.of_score(score).is_some_and(|rho| rho >= FIT)
     }
 }
 
-/// `fidelity.csv`: one row per design, its measures after the short and the long training and
-/// every evaluation return (`;`-separated).
-pub fn csv(designs: &[DesignFidelity]) -> String {
+/// `fidelity.csv`: one row per design (whose short training was `short`), its measures after
+/// the short and the long training and every evaluation return (`;`-separated).
+pub fn csv(designs: &[DesignFidelity], short: Budget) -> String {
     let dim = designs.first().map_or(0, |d| d.xi.len());
     let mut out = String::from("design,origin");
     (0..dim).for_each(|i| out.push_str(&format!(",xi_{i}")));
-    out.push_str(",best_short,robust_short,best_long,robust_long,returns\n");
+    out.push_str(",best_short,robust_short,best_long,robust_long,median_short,median_long,returns\n");
     let opt = |v: Option<f32>| v.map_or(String::new(), |v| v.to_string());
     for (i, d) in designs.iter().enumerate() {
         let xi: String = d.xi.iter().map(|x| format!(",{x}")).collect();
         let returns: Vec<String> = d.returns.iter().map(f32::to_string).collect();
+        let medians = d.medians(short);
         out.push_str(&format!(
-            "{},{}{xi},{},{},{},{},{}\n",
+            "{},{}{xi},{},{},{},{},{},{},{}\n",
             i + 1,
             d.origin.as_str(),
             d.short.best,
             opt(d.short.robust),
             d.long.best,
             opt(d.long.robust),
+            opt(medians.map(|m| m.0)),
+            opt(medians.map(|m| m.1)),
             returns.join(";")
         ));
     }
@@ -304,13 +330,17 @@ pub fn csv(designs: &[DesignFidelity]) -> String {
 /// Writes `protocol.toml` (the resolved config measured), `fidelity.csv` and `fidelity.json`
 /// (the correlations, the budgets and the parameters) into `out`, each atomically.
 pub fn write(out: &Path, cfg: &ValidConfig, params: &FidelityParams, designs: &[DesignFidelity]) -> Result<Fidelity, RunError> {
-    let fidelity = Fidelity::of(designs);
+    let short = chosen_budget(cfg);
+    let fidelity = Fidelity::of(designs, short);
+    let score = cfg.designs().score;
     let summary = serde_json::json!({
         "spearman_best": fidelity.best,
         "spearman_robust": fidelity.robust,
-        "ranked_by": RANKED_BY,
+        "spearman_median": fidelity.median,
+        "score": score,
+        "ranked_by": score.describe(),
         "fit_at": FIT,
-        "fit": fidelity.fit(),
+        "fit": fidelity.fit(score),
         "designs": designs.len(),
         "short_episodes": cfg.designs().episodes,
         "long_episodes": params.factor * cfg.designs().episodes,
@@ -323,7 +353,7 @@ pub fn write(out: &Path, cfg: &ValidConfig, params: &FidelityParams, designs: &[
     });
     let files = [
         ("protocol.toml", cfg.get().to_toml().into_bytes()),
-        ("fidelity.csv", csv(designs).into_bytes()),
+        ("fidelity.csv", csv(designs, short).into_bytes()),
         ("fidelity.json", format!("{summary:#}\n").into_bytes()),
     ];
     for (name, bytes) in files {
@@ -389,13 +419,35 @@ mod tests {
 
     /// Bug: `coadapt fidelity` called a protocol fit when either ρ was ≥ 0.8, so a protocol
     /// whose robust return ranked well but whose best return (the measure the comparison ranks
-    /// by) did not was called fit. Now only the best return's ρ decides.
+    /// by) did not was called fit. Now only the ρ of the protocol's score decides.
     #[test]
-    fn fit_is_judged_on_the_best_return_alone() {
-        let fit = |best, robust| Fidelity { best, robust }.fit();
-        assert!(fit(Some(0.96), Some(0.70)));
-        assert!(fit(Some(FIT), None));
-        assert!(!fit(Some(0.79), Some(0.99)), "a robust ρ alone must not make a protocol fit");
-        assert!(!fit(None, Some(0.95)));
+    fn fit_is_judged_on_the_protocols_score_alone() {
+        let fit = |best, robust, median, score| Fidelity { best, robust, median }.fit(score);
+        assert!(fit(Some(0.96), Some(0.70), Some(0.1), Score::Best));
+        assert!(fit(Some(FIT), None, None, Score::Best));
+        assert!(!fit(Some(0.79), Some(0.99), Some(0.99), Score::Best), "another ρ alone must not make a protocol fit");
+        assert!(!fit(None, Some(0.95), None, Score::Best));
+        assert!(fit(Some(0.41), Some(0.09), Some(0.85), Score::Median));
+        assert!(!fit(Some(0.95), Some(0.95), Some(0.5), Score::Median), "the median's ρ decides under the median score");
+    }
+
+    /// The median measures the short training's episodes alone: with a minimum of steps, the
+    /// episodes up to the first that met it (here 2 episodes of 60 steps reach 2 and 100
+    /// steps after the second), and all of them for the long one.
+    #[test]
+    fn the_short_median_reads_the_episodes_of_the_short_budget() {
+        let design = |steps: Vec<usize>| DesignFidelity {
+            origin: Origin::Random,
+            xi: vec![1.0],
+            returns: vec![10.0, 30.0, 1000.0, 20.0, 25.0],
+            steps,
+            short: Returns { best: 30.0, robust: None },
+            long: Returns { best: 1000.0, robust: None },
+        };
+        let short = Budget { episodes: 2, min_steps: 100 };
+        assert_eq!(design(vec![60; 5]).medians(short), Some((20.0, 25.0)));
+        assert_eq!(design(vec![20, 20, 60, 60, 60]).medians(short), Some((30.0, 25.0)), "3 episodes to reach 100 steps");
+        assert_eq!(design(Vec::new()).medians(short), None, "no steps kept: the short end is unknown");
+        assert_eq!(design(Vec::new()).medians(Budget { episodes: 3, min_steps: 0 }), Some((30.0, 25.0)));
     }
 }

@@ -2,7 +2,7 @@
 
 use crate::RunError;
 use crate::checkpoint;
-use crate::config::{Budget, ValidConfig};
+use crate::config::{Budget, Score, ValidConfig};
 use crate::critics::uncertainty_source;
 use crate::guard::{self, GuardAction, GuardState};
 use crate::losses::{CriticLosses, EpisodeLosses};
@@ -177,7 +177,7 @@ pub(crate) fn choose_next_design(cfg: &ValidConfig, s: &mut RunState) -> Result<
     let space = cfg.env().design_space();
     let bounds: Vec<(f32, f32)> = space.lower().iter().zip(space.upper()).map(|(&l, &u)| (l, u)).collect();
     let step = index - cfg.designs().presets;
-    let history: Vec<Observed> = s.history.iter().map(observed).collect();
+    let history: Vec<Observed> = s.history.iter().map(|record| observed(record, cfg.designs().score)).collect();
     let choice: DesignChoice = cfg.selection().select_design(step, source.as_mut(), &bounds, &pool, &history, &mut s.streams.design)?;
     Ok(DesignChoiceRecord {
         kind: match choice.phase {
@@ -223,11 +223,16 @@ pub(crate) fn assess_trained_design(cfg: &ValidConfig, s: &mut RunState) -> Resu
     Ok(())
 }
 
-/// A trained design as the rules that read the history see it: ξ and its robust return (the
-/// policy a user takes away), or its best evaluation return where the run measures no robust
-/// return (`designs.robust_evals = 0`).
-fn observed(record: &DesignRecord) -> Observed {
-    Observed { xi: record.xi.clone(), value: record.robust_return.unwrap_or_else(|| record.best()) }
+/// A trained design as the rules that read the history see it: ξ and, under the reference
+/// score, its robust return (the policy a user takes away), or its best evaluation return
+/// where the run measures no robust return (`designs.robust_evals = 0`); under the median
+/// score, its median evaluation return (the protocol's steady measure).
+fn observed(record: &DesignRecord, score: Score) -> Observed {
+    let value = match score {
+        Score::Best => record.robust_return.unwrap_or_else(|| record.best()),
+        Score::Median => score.of(&record.returns),
+    };
+    Observed { xi: record.xi.clone(), value }
 }
 
 /// A chosen design with what the run directory logs about its choice.
@@ -523,5 +528,25 @@ impl RunState {
     /// follow it (if it is past the design's collect-only episodes).
     pub(crate) fn count_steps(&mut self, cfg: &ValidConfig, steps: usize) -> Updates {
         cfg.designs().count_episode(&mut self.design_steps, steps)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The rules that read the history see, under the reference score, a design's robust
+    /// return (its best without one), and under the median score the median of its evaluation
+    /// returns, robust return or not.
+    #[test]
+    fn the_rules_observe_the_protocols_score() {
+        let mut record = DesignRecord::new(0, DesignKind::Preset, "preset", vec![1.0]);
+        record.returns = vec![150.0, 1000.0, 140.0];
+        assert_eq!(observed(&record, Score::Best).value, 1000.0, "no robust return: the best");
+        assert_eq!(observed(&record, Score::Median).value, 150.0);
+        record.robust_return = Some(90.0);
+        assert_eq!(observed(&record, Score::Best).value, 90.0);
+        assert_eq!(observed(&record, Score::Median).value, 150.0);
+        assert_eq!(observed(&record, Score::Median).xi, [1.0]);
     }
 }

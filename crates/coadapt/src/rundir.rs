@@ -106,6 +106,20 @@ pub(crate) fn best_return(returns: &[f32]) -> f32 {
     returns.iter().copied().fold(f32::NAN, f32::max)
 }
 
+/// The median of `returns`, the mean of the middle two for an even count (NaN when there are
+/// none; a NaN return sorts above every number, as `f32::total_cmp` orders them).
+pub fn median_return(returns: &[f32]) -> f32 {
+    let mut sorted = returns.to_vec();
+    sorted.sort_by(f32::total_cmp);
+    let n = sorted.len();
+    match n {
+        0 => f32::NAN,
+        _ if n % 2 == 1 => sorted[n / 2],
+        // In f64: the mean of two f32s is exact there before the one rounding back.
+        _ => ((f64::from(sorted[n / 2 - 1]) + f64::from(sorted[n / 2])) / 2.0) as f32,
+    }
+}
+
 /// The best design of the run so far, as written to `best/design.json`, where it is numbered
 /// from 1 (`"design"`), as in `designs.csv` and the CLI.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -544,6 +558,16 @@ pub fn designs_csv(history: &[DesignRecord]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The median of an odd count is its middle value, of an even count the mean of the middle
+    /// two, whatever the order; none gives NaN. A walker's one lucky stand does not move it.
+    #[test]
+    fn the_median_return_is_the_middle_of_the_sorted_returns() {
+        assert_eq!(median_return(&[150.0, 1000.0, 140.0]), 150.0);
+        assert_eq!(median_return(&[20.0, 10.0, 1000.0, 30.0]), 25.0);
+        assert_eq!(median_return(&[7.5]), 7.5);
+        assert!(median_return(&[]).is_nan());
+    }
 
     #[test]
     fn a_finished_run_is_never_reopened() {

@@ -31,6 +31,7 @@ pub mod stats;
 
 pub use load::{RewardPick, RunData};
 
+use coadapt::config::Score;
 use coadapt::fsio::write_atomic;
 use figures::Ctx;
 use page::{Item, Section, Table, Writer};
@@ -45,8 +46,9 @@ pub struct ReportOptions {
     /// Reward threshold of the "designs to reach" column; `None`: 80 % of the median final
     /// best-so-far of all runs of the body.
     pub threshold: Option<f64>,
-    /// Which evaluation return stands for a design.
-    pub reward: RewardPick,
+    /// Which evaluation return stands for a design; `None`: the runs' `designs.score` (the
+    /// median where every run with a config ranks by it, else the best).
+    pub reward: Option<RewardPick>,
     /// Also write the summary to this file (e.g. `docs/results/cpu-compare.md`), its figure
     /// links relative to the file's folder, which must hold `out`.
     pub markdown: Option<PathBuf>,
@@ -59,7 +61,7 @@ pub struct ReportOptions {
 
 impl Default for ReportOptions {
     fn default() -> Self {
-        Self { threshold: None, reward: RewardPick::default(), markdown: None, map_states: MAP_STATES, baseline: None }
+        Self { threshold: None, reward: None, markdown: None, map_states: MAP_STATES, baseline: None }
     }
 }
 
@@ -132,7 +134,8 @@ pub fn generate(inputs: &[PathBuf], out: &Path, opts: &ReportOptions) -> Result<
     let methods = group::methods(&loaded.runs);
     check_baseline(opts, &methods)?;
     let writer = Writer::new(out)?;
-    let ctx = Ctx { runs: &loaded.runs, methods, opts, out: &writer };
+    let reward = opts.reward.unwrap_or_else(|| scored_by(&loaded.runs));
+    let ctx = Ctx { runs: &loaded.runs, methods, opts, reward, out: &writer };
     let sections = sections(&ctx, &loaded.missing)?;
     let (title, intro) = ("coadapt report", intro(&ctx, inputs));
     let index = out.join("index.html");
@@ -150,6 +153,14 @@ pub fn generate(inputs: &[PathBuf], out: &Path, opts: &ReportOptions) -> Result<
         missing: loaded.missing.len(),
         figures: sections.iter().map(|s| s.figures().count()).sum(),
     })
+}
+
+/// The measure the runs rank designs by, where the user names none: the median where every
+/// run with a config says `designs.score = "median"`, else the best (the reference).
+fn scored_by(runs: &[RunData]) -> RewardPick {
+    let mut scores = runs.iter().filter_map(|r| r.config.as_ref().map(|c| c.designs.score)).peekable();
+    let median = scores.peek().is_some() && scores.all(|s| s == Score::Median);
+    if median { RewardPick::Median } else { RewardPick::Best }
 }
 
 /// The prefix of the Markdown file's links into `out` (`out` relative to the file's folder).
@@ -188,7 +199,7 @@ fn intro(ctx: &Ctx<'_>, inputs: &[PathBuf]) -> String {
         ctx.runs.len(),
         ctx.methods.len(),
         inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "),
-        ctx.opts.reward.word()
+        ctx.reward.word()
     );
     if let Some(warning) = mixed_arithmetic(ctx) {
         text.push(' ');

@@ -177,8 +177,8 @@ impl RunData {
         self.config.as_ref().map_or("?", |c| c.name.as_str())
     }
 
-    /// The reward of each design: its best, final or robust evaluation return (NaN when it has
-    /// none).
+    /// The reward of each design: its best, final, robust or median evaluation return (NaN
+    /// when it has none).
     pub fn rewards(&self, pick: RewardPick) -> Vec<f64> {
         self.designs.iter().map(|d| pick.of(d)).collect()
     }
@@ -200,6 +200,9 @@ pub enum RewardPick {
     /// The mean of the deterministic episodes after its training, from the run's fixed reset
     /// seeds (`designs.robust_evals`; NaN in runs without them).
     Robust,
+    /// The median of its evaluation returns over its training episodes (`designs.score =
+    /// "median"`: steady where one lucky episode is far above the rest).
+    Median,
 }
 
 impl RewardPick {
@@ -210,6 +213,7 @@ impl RewardPick {
             Self::Best => returns.iter().copied().filter(|r| r.is_finite()).map(f64::from).fold(f64::NAN, f64::max),
             Self::Final => returns.last().map_or(f64::NAN, |&r| f64::from(r)),
             Self::Robust => design.robust_return.map_or(f64::NAN, f64::from),
+            Self::Median => f64::from(coadapt::rundir::median_return(returns)),
         }
     }
 
@@ -219,6 +223,7 @@ impl RewardPick {
             Self::Best => "best",
             Self::Final => "final",
             Self::Robust => "robust",
+            Self::Median => "median",
         }
     }
 }

@@ -202,6 +202,51 @@ fn two_methods(name: &str, method: &str, shift: f64) -> (PathBuf, PathBuf) {
     (root, sweep)
 }
 
+/// Where every run ranks designs by the median (`designs.score = "median"`) and the user names
+/// no `--reward`, the report's rewards are each design's median evaluation return: the summary's
+/// "best so far @last" is the mean over seeds of the best design median, recomputed here from
+/// designs.csv's `returns`; `--reward best` still gives the best.
+#[test]
+fn the_report_ranks_by_the_runs_score_unless_told_otherwise() {
+    let (root, sweep) = two_methods("report-median", "shifted", 0.0);
+    for entry in walk_configs(&sweep) {
+        let config = read(&entry);
+        assert!(config.contains("score = \"best\"\n"), "the resolved config names its score: {config}");
+        std::fs::write(&entry, config.replace("score = \"best\"\n", "score = \"median\"\n")).unwrap();
+    }
+    let median_of = |seed: u64| -> f64 {
+        let csv = read(&sweep.join(format!("baseline/half-cheetah/seed-{seed}/designs.csv")));
+        let returns: Vec<Vec<f32>> = column(&csv, "returns").iter().map(|c| c.split(';').map(|v| v.parse().unwrap()).collect()).collect();
+        returns.iter().map(|r| f64::from(coadapt::rundir::median_return(r))).fold(f64::MIN, f64::max)
+    };
+    let last_cell = |opts: &ReportOptions, name: &str| -> String {
+        let report = generate(std::slice::from_ref(&sweep), &root.join(name), opts).unwrap();
+        let summary = read(&report.summary);
+        let table = summary.split("Summary — ").nth(1).unwrap_or_else(|| panic!("no summary table: {summary}"));
+        let row = table.lines().find(|l| l.starts_with("| baseline |")).unwrap_or_else(|| panic!("{summary}"));
+        row.split(" | ").nth(4).unwrap().to_string()
+    };
+    let median = (median_of(0) + median_of(1)) / 2.0;
+    let by_score = last_cell(&ReportOptions::default(), "by-score");
+    assert!(by_score.starts_with(&format!("{} [", num(median))), "@last {by_score} vs mean median {median}");
+    let best = last_cell(&ReportOptions { reward: Some(coadapt_report::RewardPick::Best), ..ReportOptions::default() }, "by-best");
+    assert_ne!(best, by_score, "--reward best reads the best return");
+}
+
+/// Every config.toml below `dir`.
+fn walk_configs(dir: &Path) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            found.extend(walk_configs(&path));
+        } else if path.file_name().is_some_and(|n| n == "config.toml") {
+            found.push(path);
+        }
+    }
+    found
+}
+
 /// The paired table leads section 2: a method whose every return is the baseline's + 10 on
 /// the same seeds differs by exactly +10 at every best-so-far column, wins on every seed
 /// (sign test: 2 of 2, p = 0.5) and needs the fewest seeds (its differences do not vary).

@@ -19,8 +19,9 @@ use crate::sources::Uncertainty;
 use coadapt_nn::Matrix;
 use rand_chacha::ChaCha8Rng;
 
-/// A design evaluated so far and the return it reached (its robust return where the run
-/// measures one, else its best evaluation return): what the rules that read the history see.
+/// A design evaluated so far and the return it reached (the run's choice of measure: its
+/// robust return where the run measures one, else its best evaluation return, or the median of
+/// its evaluation returns): what the rules that read the history see.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Observed {
     /// The design ξ.

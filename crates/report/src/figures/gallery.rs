@@ -38,7 +38,7 @@ fn gallery(ctx: &Ctx<'_>, run: &RunData) -> Result<Item, ReportError> {
             continue;
         }
         env.reset(RESET_SEED);
-        let reward = ctx.opts.reward.of(d);
+        let reward = ctx.reward.of(d);
         let title = format!("design {} ({}), reward {}", d.index + 1, d.kind.as_str(), num(reward));
         let name = format!("gallery/{}/design-{:03}.svg", slug(&run.label), d.index + 1);
         let file = ctx.out.file(&name, frame_svg(&env.frame(), &title).as_bytes())?;
@@ -54,7 +54,7 @@ fn gallery(ctx: &Ctx<'_>, run: &RunData) -> Result<Item, ReportError> {
             "Every design of run {} in the order it was evaluated, drawn by the env's renderer at rest after a reset \
              (seed {RESET_SEED}), with its kind and its {} evaluation return.{}",
             run.label,
-            ctx.opts.reward.word(),
+            ctx.reward.word(),
             problems(&skipped)
         ),
         pictures,

@@ -14,7 +14,7 @@ pub mod sweeps;
 
 use crate::ReportOptions;
 use crate::group::{Method, envs};
-use crate::load::RunData;
+use crate::load::{RewardPick, RunData};
 use crate::page::Writer;
 use coadapt_env::EnvKind;
 
@@ -26,6 +26,8 @@ pub struct Ctx<'a> {
     pub methods: Vec<Method<'a>>,
     /// The user's options.
     pub opts: &'a ReportOptions,
+    /// Which evaluation return stands for a design: the user's `reward`, or the runs' score.
+    pub reward: RewardPick,
     /// The output folder.
     pub out: &'a Writer,
 }

@@ -60,7 +60,7 @@ fn table(ctx: &Ctx<'_>, env: &EnvKind) -> Option<Table> {
 }
 
 fn row(ctx: &Ctx<'_>, base: &Method<'_>, m: &Method<'_>, measures: &[Measure], total: usize, threshold: f64) -> Vec<String> {
-    let pick = ctx.opts.reward;
+    let pick = ctx.reward;
     let (base_curves, curves) = (base.best_so_far_by_seed(pick), m.best_so_far_by_seed(pick));
     let pairs: Vec<(&[f64], &[f64])> = curves
         .iter()

@@ -71,7 +71,7 @@ fn measures_table(env: &EnvKind, methods: &[&Method<'_>]) -> Option<Table> {
 }
 
 fn reward_per_design(ctx: &Ctx<'_>, env: &EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
-    let pick = ctx.opts.reward;
+    let pick = ctx.reward;
     let mut chart = Chart::new(format!("Reward per design evaluation ({env})"), 860.0, 420.0)
         .labels("design evaluation", format!("{} evaluation return of the design", pick.word()))
         .integer_x();
@@ -119,7 +119,7 @@ fn reward_per_design(ctx: &Ctx<'_>, env: &EnvKind, methods: &[&Method<'_>]) -> R
 fn best_so_far_figure(ctx: &Ctx<'_>, env: &EnvKind, methods: &[&Method<'_>]) -> Result<crate::page::Figure, ReportError> {
     let mut chart = Chart::new(format!("Best so far ({env})"), 860.0, 420.0).labels("design evaluation", "best reward so far").integer_x();
     for m in methods {
-        let curves = m.best_so_far(ctx.opts.reward);
+        let curves = m.best_so_far(ctx.reward);
         let stats = mean_std_by_position(&curves);
         let rows = || stats.iter().enumerate().filter_map(|(i, s)| s.map(|s| (i as f64 + 1.0, s)));
         chart.band(rows().map(|(x, (mean, std, _))| [x, mean - std, mean + std]).collect(), m.color);
@@ -129,7 +129,7 @@ fn best_so_far_figure(ctx: &Ctx<'_>, env: &EnvKind, methods: &[&Method<'_>]) -> 
     let caption = format!(
         "Best so far: the highest {} reward among the designs evaluated up to each design; mean over seeds, band ±1 std. \
          Runs: {}.",
-        ctx.opts.reward.word(),
+        ctx.reward.word(),
         runs_by_method(methods)
     );
     ctx.out.chart(&format!("best-so-far-{}", slug(env.name())), &chart.to_svg(), chart_title("Best so far", env), caption)
@@ -154,8 +154,7 @@ pub fn threshold(ctx: &Ctx<'_>, env: &EnvKind) -> (f64, String) {
     if let Some(t) = ctx.opts.threshold {
         return (t, "given with --threshold".into());
     }
-    let finals: Vec<f64> =
-        ctx.methods_of(env).iter().flat_map(|m| m.best_so_far(ctx.opts.reward)).filter_map(|c| c.last().copied()).collect();
+    let finals: Vec<f64> = ctx.methods_of(env).iter().flat_map(|m| m.best_so_far(ctx.reward)).filter_map(|c| c.last().copied()).collect();
     let t = median(&finals).map_or(f64::NAN, |m| DEFAULT_THRESHOLD_SHARE * m);
     (
         t,
@@ -182,7 +181,7 @@ fn summary_table(ctx: &Ctx<'_>, env: &EnvKind) -> Table {
              designs, one unit per design (finished runs only). Designs to reach: the first design whose best so far is at \
              least the threshold {} ({why}), over the seeds that reached it. A percentile bootstrap cannot reach beyond the \
              seeds' own range, so with few seeds its interval is narrow: read n with it. Runs: {}.",
-            ctx.opts.reward.word(),
+            ctx.reward.word(),
             num(threshold),
             runs_by_method(&ctx.methods_of(env))
         ),
@@ -192,7 +191,7 @@ fn summary_table(ctx: &Ctx<'_>, env: &EnvKind) -> Table {
 }
 
 fn summary_row(ctx: &Ctx<'_>, m: &Method<'_>, threshold: f64) -> Vec<String> {
-    let curves = m.best_so_far(ctx.opts.reward);
+    let curves = m.best_so_far(ctx.reward);
     let total = m.total_designs();
     let values = |measure: Measure| -> Vec<f64> { curves.iter().filter_map(|c| measure.of(c, total, threshold)).collect() };
     let mut row = vec![m.label.clone(), m.completeness()];

@@ -304,7 +304,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let out = crate::page::Writer::new(tmp.path()).unwrap();
         let opts = crate::ReportOptions::default();
-        let ctx = Ctx { runs: &runs, methods: crate::group::methods(&runs), opts: &opts, out: &out };
+        let ctx = Ctx { runs: &runs, methods: crate::group::methods(&runs), opts: &opts, reward: crate::RewardPick::Best, out: &out };
         let table = trained_table(&ctx).unwrap();
         let cells = |row: &[String]| row[3..].to_vec();
         assert_eq!(cells(&table.rows[0]), ["+1.00", "+1.00", "+1.00"]);

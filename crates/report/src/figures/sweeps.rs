@@ -142,11 +142,11 @@ fn presets_per_rate(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Option<Item>, Re
     let x_of = |k: usize, p: &SweepPoint<'_>| if numeric { p.value.parse().expect("checked numeric") } else { k as f64 };
     let mut chart = Chart::new(format!("Reward on the presets per {}", sweep.key), 860.0, 420.0).labels(
         if numeric { sweep.key.clone() } else { format!("{} (values in the caption)", sweep.key) },
-        format!("{} reward of the preset", ctx.opts.reward.word()),
+        format!("{} reward of the preset", ctx.reward.word()),
     );
     for preset in 0..presets {
         let color = PALETTE[preset % PALETTE.len()];
-        let stats: Vec<[f64; 3]> = preset_stats(sweep, preset, ctx.opts.reward)
+        let stats: Vec<[f64; 3]> = preset_stats(sweep, preset, ctx.reward)
             .into_iter()
             .enumerate()
             .filter_map(|(k, s)| s.map(|(m, s)| [x_of(k, &sweep.points[k]), m, s]))
@@ -159,7 +159,7 @@ fn presets_per_rate(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Option<Item>, Re
     let caption = format!(
         "Mean {} evaluation return (±1 std over seeds) on each of the first {presets} preset designs, for each value of \
          {} ({}), as the seed's Fig. 4.5. Runs: {}.",
-        ctx.opts.reward.word(),
+        ctx.reward.word(),
         sweep.key,
         sweep
             .points
@@ -202,7 +202,7 @@ fn drop_against_baseline(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Item, Repor
         let labels = run_list(baseline.iter().map(|r| r.label.as_str()));
         (baseline, format!("the baseline ({labels})"))
     };
-    let reference = mean_rewards(&reference, ctx.opts.reward);
+    let reference = mean_rewards(&reference, ctx.reward);
     let mut chart = Chart::new(format!("Change in reward against the baseline per {}", sweep.key), 860.0, 420.0)
         .labels("design evaluation", "reward − baseline reward")
         .integer_x();
@@ -210,7 +210,7 @@ fn drop_against_baseline(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Item, Repor
     for (k, point) in sweep.points.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()];
         let diff: Vec<[f64; 2]> =
-            reward_change(&point.runs, &reference, ctx.opts.reward).into_iter().enumerate().map(|(i, d)| [i as f64 + 1.0, d]).collect();
+            reward_change(&point.runs, &reference, ctx.reward).into_iter().enumerate().map(|(i, d)| [i as f64 + 1.0, d]).collect();
         chart.line(diff.clone(), color, 1.8, Dash::Solid);
         chart.points(diff, color, Shape::Circle, 2.5);
         chart.legend(format!("{} = {}", sweep.key, point.value), color, Dash::Solid, Some(Shape::Circle));
@@ -218,7 +218,7 @@ fn drop_against_baseline(ctx: &Ctx<'_>, sweep: &Sweep<'_>) -> Result<Item, Repor
     let caption = format!(
         "Mean {} reward per design (over seeds) of each value of {} minus the mean reward of {reference_name} at the same \
          design; below 0 the setting loses reward, as the seed's Fig. 4.7. Runs: {}.",
-        ctx.opts.reward.word(),
+        ctx.reward.word(),
         sweep.key,
         sweep_runs(sweep)
     );
@@ -307,7 +307,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let out = crate::page::Writer::new(tmp.path()).unwrap();
         let opts = crate::ReportOptions::default();
-        let ctx = Ctx { runs: &runs, methods: crate::group::methods(&runs), opts: &opts, out: &out };
+        let ctx = Ctx { runs: &runs, methods: crate::group::methods(&runs), opts: &opts, reward: crate::RewardPick::Best, out: &out };
         let Some(Item::Figure(figure)) = presets_per_rate(&ctx, &sweep).unwrap() else { panic!("no figure") };
         assert!(figure.caption.contains("sac.dropout.p = 0.1: p0.1/0, p0.1/1"), "{}", figure.caption);
         let svg = std::fs::read_to_string(tmp.path().join(&figure.files[0])).unwrap();
