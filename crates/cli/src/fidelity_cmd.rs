@@ -73,6 +73,7 @@ pub fn run(args: &FidelityArgs) -> Result<ExitCode, CliError> {
     for measure in [Score::Best, Score::Median] {
         println!("  {} during training{}: {}", measure.describe(), ranks_by(measure), show(rho.of_score(measure)));
     }
+    println!("  the short median against the long training's later episodes alone (none shared): {}", show(rho.median_later));
     println!("  the robust return (mean of {} evaluations after training): {}", protocol.designs().robust_evals, show(rho.robust));
     println!(
         "{} on the {} (its designs.score; fit at ρ >= {FIT} on it, the other ρs do not decide); results in {}",
@@ -171,8 +172,8 @@ fn design_line(i: usize, total: usize, d: &DesignFidelity, short: Budget) -> Str
         d.xi.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(","),
         d.short.best,
         d.long.best,
-        value(medians.map(|m| m.0)),
-        value(medians.map(|m| m.1)),
+        value(medians.map(|m| m.short)),
+        value(medians.map(|m| m.long)),
         value(d.short.robust),
         value(d.long.robust)
     )

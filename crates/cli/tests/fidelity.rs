@@ -49,6 +49,21 @@ fn a_second_call_reuses_the_preset_phase_and_measures_the_same() {
     assert_eq!(read(&tmp.path().join("presets/metrics.jsonl")), presets_log, "the same preset phase");
     assert!(String::from_utf8_lossy(&third.stdout).contains("3 vs 6 episodes per design, over 2 designs"));
     assert_eq!(kept(&third), 0, "another budget trains its designs anew");
+    // A protocol that ranks by the median shares the preset phase and the designs of its
+    // budget, and is judged on the median's ρ.
+    let median = tmp.path().join("median.toml");
+    std::fs::write(&median, "base = \"smoke\"\n[designs]\nscore = \"median\"\n").unwrap();
+    let args = ["fidelity", "--config", median.to_str().unwrap(), "--random", "3", "--factor", "2", "--quiet", "--out"];
+    let fourth = Command::new(COADAPT).args(args).arg(tmp.path()).output().unwrap();
+    assert!(fourth.status.success(), "{}", String::from_utf8_lossy(&fourth.stderr));
+    let stdout = String::from_utf8_lossy(&fourth.stdout);
+    assert_eq!(kept(&fourth), 4, "the same budget's designs: {stdout}");
+    assert!(stdout.contains("median evaluation return during training (the comparison ranks by it)"), "{stdout}");
+    let json: serde_json::Value = serde_json::from_str(&read(&tmp.path().join("fidelity.json"))).unwrap();
+    assert_eq!((json["score"].as_str(), json["ranked_by"].as_str()), (Some("median"), Some("median evaluation return")));
+    assert_eq!(json["fit"].as_bool(), Some(json["spearman_median"].as_f64().is_some_and(|rho| rho >= 0.8)));
+    let header = read(&tmp.path().join("fidelity.csv")).lines().next().unwrap().to_string();
+    assert!(header.ends_with(",median_short,median_long,returns"), "{header}");
 }
 
 #[test]

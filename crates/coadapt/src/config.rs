@@ -531,9 +531,11 @@ impl DesignBudget {
 
     /// The budget of the preset phase alone: the presets, each as long as the run trains
     /// them. Never read before the first chosen design: budgets that differ only in the chosen
-    /// designs' share one preset phase.
+    /// designs' share one preset phase. The score too, which only ranks and observes trained
+    /// designs for the choices after the presets, is the reference's there.
     pub fn preset_phase(&self) -> Self {
-        Self { total: self.presets, episodes: self.episodes_init, min_steps: self.min_steps_init, ..self.clone() }
+        let (total, episodes, min_steps, score) = (self.presets, self.episodes_init, self.min_steps_init, Score::default());
+        Self { total, episodes, min_steps, score, ..self.clone() }
     }
 
     /// Whether the run reads the steps its designs took: a minimum of steps or updates per
@@ -579,6 +581,21 @@ impl DesignBudget {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Bug: a sweep that said `designs.score = "median"` had a preset phase of its own, so
+    /// `coadapt fidelity` refused the preset phase it had trained for the same protocol before
+    /// the score existed ("holds the preset phase of another config"). The presets are trained
+    /// before anything reads the score: every score shares one preset phase.
+    #[test]
+    fn the_score_does_not_split_the_preset_phase() {
+        let median = DesignBudget { score: Score::Median, ..DesignBudget::default() };
+        assert_eq!(median.preset_phase(), DesignBudget::default().preset_phase());
+        assert_ne!(
+            DesignBudget { min_steps_init: 10, ..median.clone() }.preset_phase(),
+            median.preset_phase(),
+            "what the presets read still counts"
+        );
+    }
 
     /// Per step, an episode's updates are its share of the counts per `steps_per_episode`
     /// steps, the remainders carried: over a design the total is ⌊n·steps/L⌋ whatever the

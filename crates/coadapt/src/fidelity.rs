@@ -76,8 +76,8 @@ impl Origin {
 }
 
 /// The two measures of one design after one length of training that need it played: its
-/// median evaluation return is read from [`DesignFidelity::returns`] (see
-/// [`DesignFidelity::medians`]), so that designs saved before it was measured have it too.
+/// median evaluation returns are read from [`DesignFidelity::returns`] (see
+/// [`DesignFidelity::medians`]), so that designs saved before they were measured have them too.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Returns {
     /// The best evaluation return during the training (the seed's measure).
@@ -243,16 +243,28 @@ pub fn chosen_budget(cfg: &ValidConfig) -> Budget {
     cfg.designs().for_design(cfg.designs().presets)
 }
 
+/// The median evaluation returns of one measured design.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Medians {
+    /// Of the short training: its first episodes, up to the first that met the short budget.
+    pub short: f32,
+    /// Of the long training: all of its episodes.
+    pub long: f32,
+    /// Of the long training's episodes after the short ones alone (NaN where there are none):
+    /// the long median shares the short one's episodes, this one shares none.
+    pub later: f32,
+}
+
 impl DesignFidelity {
-    /// The median evaluation return after the short training (its first episodes, up to the
-    /// first that met `short`) and after the long one (all of them); `None` where the
+    /// Its median evaluation returns, whose short training was `short`; `None` where the
     /// episodes' steps were not kept and the short budget has a minimum of steps.
-    pub fn medians(&self, short: Budget) -> Option<(f32, f32)> {
+    pub fn medians(&self, short: Budget) -> Option<Medians> {
         let episodes = match short.min_steps {
             0 => Some(short.episodes.min(self.returns.len())),
             _ => short.episodes_in(&self.steps),
         }?;
-        Some((median_return(&self.returns[..episodes]), median_return(&self.returns)))
+        let (first, rest) = self.returns.split_at(episodes);
+        Some(Medians { short: median_return(first), long: median_return(&self.returns), later: median_return(rest) })
     }
 }
 
@@ -268,19 +280,29 @@ pub struct Fidelity {
     pub robust: Option<f64>,
     /// Spearman ρ of the median evaluation returns.
     pub median: Option<f64>,
+    /// Spearman ρ of the short training's median against that of the long training's later
+    /// episodes alone ([`Medians::later`]): the part of `median` that their shared episodes do
+    /// not explain. Reported beside it; `median` decides.
+    pub median_later: Option<f64>,
 }
 
 impl Fidelity {
-    /// The three correlations of `designs`, whose short training was `short`.
+    /// The correlations of `designs`, whose short training was `short`.
     pub fn of(designs: &[DesignFidelity], short: Budget) -> Self {
         let column = |f: fn(&Returns) -> Option<f32>, long: bool| -> Vec<f64> {
             designs.iter().map(|d| f(if long { &d.long } else { &d.short }).map_or(f64::NAN, f64::from)).collect()
         };
         let rho = |f: fn(&Returns) -> Option<f32>| spearman(&column(f, false), &column(f, true));
-        let medians: Vec<(f64, f64)> =
-            designs.iter().map(|d| d.medians(short).map_or((f64::NAN, f64::NAN), |(s, l)| (f64::from(s), f64::from(l)))).collect();
-        let (short_medians, long_medians): (Vec<f64>, Vec<f64>) = medians.into_iter().unzip();
-        Self { best: rho(|r| Some(r.best)), robust: rho(|r| r.robust), median: spearman(&short_medians, &long_medians) }
+        let medians: Vec<Option<Medians>> = designs.iter().map(|d| d.medians(short)).collect();
+        let median_column =
+            |f: fn(&Medians) -> f32| -> Vec<f64> { medians.iter().map(|m| m.as_ref().map_or(f64::NAN, |m| f64::from(f(m)))).collect() };
+        let short_medians = median_column(|m| m.short);
+        Self {
+            best: rho(|r| Some(r.best)),
+            robust: rho(|r| r.robust),
+            median: spearman(&short_medians, &median_column(|m| m.long)),
+            median_later: spearman(&short_medians, &median_column(|m| m.later)),
+        }
     }
 
     /// The correlation of the measure `score` ranks by.
@@ -319,8 +341,8 @@ pub fn csv(designs: &[DesignFidelity], short: Budget) -> String {
             opt(d.short.robust),
             d.long.best,
             opt(d.long.robust),
-            opt(medians.map(|m| m.0)),
-            opt(medians.map(|m| m.1)),
+            opt(medians.map(|m| m.short)),
+            opt(medians.map(|m| m.long)),
             returns.join(";")
         ));
     }
@@ -337,6 +359,7 @@ pub fn write(out: &Path, cfg: &ValidConfig, params: &FidelityParams, designs: &[
         "spearman_best": fidelity.best,
         "spearman_robust": fidelity.robust,
         "spearman_median": fidelity.median,
+        "spearman_median_later": fidelity.median_later,
         "score": score,
         "ranked_by": score.describe(),
         "fit_at": FIT,
@@ -422,7 +445,7 @@ mod tests {
     /// by) did not was called fit. Now only the ρ of the protocol's score decides.
     #[test]
     fn fit_is_judged_on_the_protocols_score_alone() {
-        let fit = |best, robust, median, score| Fidelity { best, robust, median }.fit(score);
+        let fit = |best, robust, median, score| Fidelity { best, robust, median, median_later: Some(1.0) }.fit(score);
         assert!(fit(Some(0.96), Some(0.70), Some(0.1), Score::Best));
         assert!(fit(Some(FIT), None, None, Score::Best));
         assert!(!fit(Some(0.79), Some(0.99), Some(0.99), Score::Best), "another ρ alone must not make a protocol fit");
@@ -445,9 +468,10 @@ mod tests {
             long: Returns { best: 1000.0, robust: None },
         };
         let short = Budget { episodes: 2, min_steps: 100 };
-        assert_eq!(design(vec![60; 5]).medians(short), Some((20.0, 25.0)));
-        assert_eq!(design(vec![20, 20, 60, 60, 60]).medians(short), Some((30.0, 25.0)), "3 episodes to reach 100 steps");
-        assert_eq!(design(Vec::new()).medians(short), None, "no steps kept: the short end is unknown");
-        assert_eq!(design(Vec::new()).medians(Budget { episodes: 3, min_steps: 0 }), Some((30.0, 25.0)));
+        let medians = |steps, short| design(steps).medians(short).map(|m| (m.short, m.long, m.later));
+        assert_eq!(medians(vec![60; 5], short), Some((20.0, 25.0, 25.0)), "later: 1000, 20, 25");
+        assert_eq!(medians(vec![20, 20, 60, 60, 60], short), Some((30.0, 25.0, 22.5)), "3 episodes to reach 100 steps");
+        assert_eq!(medians(Vec::new(), short), None, "no steps kept: the short end is unknown");
+        assert_eq!(medians(Vec::new(), Budget { episodes: 3, min_steps: 0 }), Some((30.0, 25.0, 22.5)));
     }
 }
