@@ -35,7 +35,9 @@ fn a_piped_run_prints_design_and_progress_lines() {
         let row: Vec<&str> = row.split(',').collect();
         let number: f32 = row[column("best_return")].parse().unwrap();
         let robust: f32 = row[column("robust_return")].parse().unwrap();
-        let want = format!("finished design {}/3 {}: best {number:.1}, robust {robust:.1}", k + 1, row[column("kind")]);
+        let returns: Vec<f32> = row[column("returns")].split(';').map(|r| r.parse().unwrap()).collect();
+        let median = coadapt::rundir::median_return(&returns);
+        let want = format!("finished design {}/3 {}: best {number:.1}, median {median:.1}, robust {robust:.1}", k + 1, row[column("kind")]);
         assert_eq!(**line, want, "{stderr}");
     }
     // "episode 3/7 (42%), design 1/3, eval return -0.3, ETA 1s"; each after its design's start.

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use crate::config::Budget;
 use crate::run::Observer;
-use crate::rundir::DesignRecord;
+use crate::rundir::{DesignRecord, median_return};
 use crate::session::Session;
 
 /// How often the line view says how far the run is, by default.
@@ -233,7 +233,8 @@ impl<S: FnMut() -> bool> Observer for RunProgress<S> {
         self.bar.set_length(self.total(record.index));
         let robust = record.robust_return.map_or("–".into(), |r| format!("{r:.1}"));
         let (number, total, kind) = (record.index + 1, self.total_designs, record.kind.as_str());
-        self.line(format!("finished design {number}/{total} {kind}: best {:.1}, robust {robust}", record.best()));
+        let (best, median) = (record.best(), median_return(&record.returns));
+        self.line(format!("finished design {number}/{total} {kind}: best {best:.1}, median {median:.1}, robust {robust}"));
     }
 
     fn stop_requested(&mut self) -> bool {
