@@ -115,14 +115,6 @@ pub enum Score {
 }
 
 impl Score {
-    /// The score of a design that got the evaluation `returns` (NaN without any).
-    pub fn of(self, returns: &[f32]) -> f32 {
-        match self {
-            Self::Best => crate::rundir::best_return(returns),
-            Self::Median => crate::rundir::median_return(returns),
-        }
-    }
-
     /// What it ranks by, in words ("best evaluation return").
     pub fn describe(self) -> &'static str {
         match self {

@@ -6,7 +6,7 @@ use crate::config::{Budget, Score, ValidConfig};
 use crate::critics::uncertainty_source;
 use crate::guard::{self, GuardAction, GuardState};
 use crate::losses::{CriticLosses, EpisodeLosses};
-use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir};
+use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir, median_return};
 use crate::state::{RunState, Streams, robust_eval_seeds};
 use coadapt_design::{DesignChoice, Observed, Phase, estimate_at, sample_rows};
 use coadapt_env::{Env, EnvKind};
@@ -230,7 +230,7 @@ pub(crate) fn assess_trained_design(cfg: &ValidConfig, s: &mut RunState) -> Resu
 fn observed(record: &DesignRecord, score: Score) -> Observed {
     let value = match score {
         Score::Best => record.robust_return.unwrap_or_else(|| record.best()),
-        Score::Median => score.of(&record.returns),
+        Score::Median => median_return(&record.returns),
     };
     Observed { xi: record.xi.clone(), value }
 }
