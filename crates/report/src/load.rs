@@ -189,11 +189,11 @@ impl RunData {
     }
 }
 
-/// Which evaluation return stands for a design.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// Which evaluation return stands for a design (the report's default follows the runs'
+/// `designs.score`: see [`crate::ReportOptions::reward`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RewardPick {
     /// The best evaluation return over the design's training episodes (the seed's figures).
-    #[default]
     Best,
     /// The return after its last training episode.
     Final,
