@@ -164,13 +164,17 @@ pub fn run(args: &RunArgs) -> Result<ExitCode, CliError> {
     };
     progress.finish();
     if let Some(best) = &final_state.best {
+        // What it is the best by: under the median score its median, with its final policy.
+        let by = match best.median_return {
+            Some(median) => format!("median eval return {median:.2} (its final policy)"),
+            None => format!("eval return {:.2}", best.eval_return),
+        };
         // Numbered as the progress lines, designs.csv and the report number it: from 1.
         println!(
-            "best design {}/{} [{}] eval return {:.2}; policy in {}",
+            "best design {}/{} [{}] {by}; policy in {}",
             best.index + 1,
             cfg.designs().total,
             best.xi.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(","),
-            best.eval_return,
             dir.path("best/policy.safetensors").display()
         );
     }

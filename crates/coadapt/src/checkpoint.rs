@@ -720,7 +720,7 @@ mod tests {
             "{err}"
         );
         assert!(err.to_string().contains("tensor `policy.fc0.weight` holds NaN"), "{err}");
-        let best = BestDesign { index: 0, episode: 0, eval_return: 1.0, xi: vec![1.0; 6] };
+        let best = BestDesign { index: 0, episode: 0, eval_return: 1.0, xi: vec![1.0; 6], median_return: None };
         let err = save_best(&dir, &best, &s.ind, cfg.env()).unwrap_err();
         assert!(matches!(&err, RunError::NonFinite { file: "best/policy.safetensors", .. }), "{err}");
         assert!(!dir.path("best/policy.safetensors").exists(), "no NaN policy on disk");
@@ -813,7 +813,7 @@ mod tests {
         let record = &mut s.history[0];
         record.returns = vec![f32::NAN, f32::INFINITY, -1.5];
         (record.mu, record.sigma, record.mu_after, record.sigma_after) = (Some(f32::NEG_INFINITY), Some(f32::NAN), Some(0.25), None);
-        s.best = Some(BestDesign { index: 0, episode: 0, eval_return: f32::NAN, xi: record.xi.clone() });
+        s.best = Some(BestDesign { index: 0, episode: 0, eval_return: f32::NAN, xi: record.xi.clone(), median_return: None });
         dir.write_designs(&s.history).unwrap();
         save(&mut dir, &cfg, &mut s).unwrap();
         let loaded = load_latest(&mut dir, &cfg).unwrap().unwrap();

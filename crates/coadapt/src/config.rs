@@ -95,11 +95,13 @@ pub struct DesignBudget {
     /// nothing else in the run. 0 = none.
     pub robust_evals: usize,
     /// The measure a design is ranked by, the protocol's score: what `coadapt fidelity` judges
-    /// a protocol on, what the design rules that read the history observe, and the report's
-    /// headline. "best" (the reference): the best of its per-episode evaluation returns (the
-    /// rules observe its `robust_return`, or the best without one). "median": the median of
-    /// them, for a body whose single evaluations are a lottery (a walker that falls scores
-    /// ~1000 on the one episode it stands to the time limit).
+    /// a protocol on, what the design rules that read the history observe, the report's
+    /// headline and what `best/` holds. "best" (the reference): the best of its per-episode
+    /// evaluation returns (the rules observe its `robust_return`, or the best without one;
+    /// `best/` holds the policy of the run's best evaluation, saved as it is reached).
+    /// "median": the median of them, for a body whose single evaluations are a lottery (a
+    /// walker that falls scores ~1000 on the one episode it stands to the time limit); `best/`
+    /// holds the trained design of the highest median, with its final policy.
     pub score: Score,
 }
 
@@ -523,8 +525,9 @@ impl DesignBudget {
 
     /// The budget of the preset phase alone: the presets, each as long as the run trains
     /// them. Never read before the first chosen design: budgets that differ only in the chosen
-    /// designs' share one preset phase. The score too, which only ranks and observes trained
-    /// designs for the choices after the presets, is the reference's there.
+    /// designs' share one preset phase. The score too, which changes no training: it ranks and
+    /// observes trained designs for the choices after the presets, and each run keeps its own
+    /// `best/` by its own config's score (see `presets::run_shared`).
     pub fn preset_phase(&self) -> Self {
         let (total, episodes, min_steps, score) = (self.presets, self.episodes_init, self.min_steps_init, Score::default());
         Self { total, episodes, min_steps, score, ..self.clone() }

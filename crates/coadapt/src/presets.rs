@@ -103,7 +103,8 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
                 let episode = m.state.episode;
                 (m.state.episode, m.state.global_episode) = (episode + 1, m.state.global_episode + 1);
                 let log = run::EpisodeLog { episode, eval_return, losses: l, steps, sps, instabilities };
-                run::record_episode(&mut m.dir, &mut m.state, cfg.env(), log)?;
+                // The member's own config: its score decides its `best/` (the phase's is the reference's).
+                run::record_episode(&mut m.dir, &mut m.state, &m.cfg, log)?;
             }
             obs.episode_finished(index, members[0].state.episode - 1, steps, eval_return);
             // A stop in the design's last episode waits for its end-of-design steps below.
@@ -120,6 +121,7 @@ pub fn run_shared(members: &mut [Session], obs: &mut dyn Observer) -> Result<Sha
         for m in members.iter_mut() {
             m.state.history[index].robust_return = robust;
             run::assess_trained_design(&m.cfg, &mut m.state)?;
+            run::keep_if_best_median(&m.dir, &mut m.state, &m.cfg)?;
             m.dir.write_designs(&m.state.history)?;
         }
         save_all(members)?; // a design boundary

@@ -9,7 +9,7 @@ use crate::losses::{CriticLosses, EpisodeLosses};
 use crate::rundir::{BestDesign, DesignKind, DesignRecord, RunDir, median_return};
 use crate::state::{RunState, Streams, robust_eval_seeds};
 use coadapt_design::{DesignChoice, Observed, Phase, estimate_at, sample_rows};
-use coadapt_env::{Env, EnvKind};
+use coadapt_env::Env;
 use coadapt_nn::Matrix;
 use coadapt_sac::{Batch, Losses, PolicySample, ReplayBuffers, Sac, Transition};
 use rand::RngCore;
@@ -82,7 +82,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
             let episode = s.episode;
             (s.episode, s.global_episode) = (episode + 1, s.global_episode + 1);
             let log = EpisodeLog { episode, eval_return, losses, steps, sps, instabilities: env.instabilities() - unstable_before };
-            record_episode(dir, &mut s, cfg.env(), log)?;
+            record_episode(dir, &mut s, cfg, log)?;
             obs.episode_finished(index, episode, steps, eval_return);
             // A stop in the design's last episode waits for its end-of-design steps below.
             if !s.design_finished(cfg) && obs.stop_requested() {
@@ -96,6 +96,7 @@ pub fn run(cfg: &ValidConfig, dir: &mut RunDir, mut s: RunState, obs: &mut dyn O
         // The design's steadier measure, from the run's fixed reset seeds (no stream is read).
         s.history[index].robust_return = robust_return(cfg, env.as_mut(), &s.ind, &mut acting)?;
         assess_trained_design(cfg, &mut s)?;
+        keep_if_best_median(dir, &mut s, cfg)?;
         dir.write_designs(&s.history)?;
         checkpoint::save(dir, cfg, &mut s)?; // a design boundary
         obs.design_finished(&s.history[index]);
@@ -489,9 +490,9 @@ pub(crate) struct EpisodeLog {
 }
 
 /// Logs episode `log.episode` of the current design, just counted: its return in the design's
-/// history, metrics (at the run's new episode count), and the best design so far (its policy
-/// and `env`'s model at it).
-pub(crate) fn record_episode(dir: &mut RunDir, s: &mut RunState, env: &EnvKind, log: EpisodeLog) -> Result<(), RunError> {
+/// history, metrics (at the run's new episode count), and under the reference score the best
+/// design so far (its policy and the body's model at it).
+pub(crate) fn record_episode(dir: &mut RunDir, s: &mut RunState, cfg: &ValidConfig, log: EpisodeLog) -> Result<(), RunError> {
     let EpisodeLog { episode, eval_return, losses, steps, sps, instabilities } = log;
     let index = s.history.len() - 1;
     let record = &mut s.history[index];
@@ -508,12 +509,36 @@ pub(crate) fn record_episode(dir: &mut RunDir, s: &mut RunState, env: &EnvKind, 
     }
     dir.log_metrics(s.global_episode, &metrics)?;
     dir.write_designs(&s.history)?;
-    let improved = s.best.as_ref().is_none_or(|b| eval_return > b.eval_return);
-    if improved {
-        let best = BestDesign { index, episode, eval_return, xi: s.history[index].xi.clone() };
-        checkpoint::save_best(dir, &best, &s.ind, env)?;
+    if cfg.designs().score == Score::Best && s.best.as_ref().is_none_or(|b| eval_return > b.eval_return) {
+        let best = BestDesign { index, episode, eval_return, xi: s.history[index].xi.clone(), median_return: None };
+        checkpoint::save_best(dir, &best, &s.ind, cfg.env())?;
         s.best = Some(best);
     }
+    Ok(())
+}
+
+/// Under the median score, once a design is trained: it becomes `best/` when its median
+/// evaluation return beats the best design's, with its final policy (the one its robust
+/// return measured). Its median exists only now, and the policy of its one best evaluation
+/// is the lottery that the median is there to ignore.
+pub(crate) fn keep_if_best_median(dir: &RunDir, s: &mut RunState, cfg: &ValidConfig) -> Result<(), RunError> {
+    let Some(record) = s.history.last() else { return Ok(()) };
+    if cfg.designs().score != Score::Median || record.returns.is_empty() {
+        return Ok(());
+    }
+    let median = median_return(&record.returns);
+    if s.best.as_ref().is_some_and(|b| median <= median_return(&s.history[b.index].returns)) {
+        return Ok(());
+    }
+    let best = BestDesign {
+        index: record.index,
+        episode: record.returns.len() - 1,
+        eval_return: record.returns[record.returns.len() - 1],
+        xi: record.xi.clone(),
+        median_return: Some(median),
+    };
+    checkpoint::save_best(dir, &best, &s.ind, cfg.env())?;
+    s.best = Some(best);
     Ok(())
 }
 

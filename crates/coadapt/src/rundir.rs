@@ -134,6 +134,17 @@ pub struct BestDesign {
     pub eval_return: f32,
     /// The design vector ξ.
     pub xi: Vec<f32>,
+    /// Under `designs.score = "median"`, the median of the design's evaluation returns, which
+    /// made it the best (its policy is then its final one); absent under the reference score.
+    pub median_return: Option<f32>,
+}
+
+impl BestDesign {
+    /// The value it is the best by: its median return where it has one, else its evaluation
+    /// return.
+    pub fn score(&self) -> f32 {
+        self.median_return.unwrap_or(self.eval_return)
+    }
 }
 
 /// [`BestDesign`] as JSON: `design` numbers it from 1; files written before that numbered it
@@ -148,11 +159,14 @@ struct BestDesignJson {
     #[serde(with = "any_f32")]
     eval_return: f32,
     xi: Vec<f32>,
+    #[serde(default, skip_serializing_if = "Option::is_none", with = "any_f32::option")]
+    median_return: Option<f32>,
 }
 
 impl From<BestDesign> for BestDesignJson {
     fn from(b: BestDesign) -> Self {
-        Self { design: Some(b.index + 1), index: None, episode: b.episode, eval_return: b.eval_return, xi: b.xi }
+        let BestDesign { index, episode, eval_return, xi, median_return } = b;
+        Self { design: Some(index + 1), index: None, episode, eval_return, xi, median_return }
     }
 }
 
@@ -166,7 +180,7 @@ impl TryFrom<BestDesignJson> for BestDesign {
             (None, Some(index)) => index,
             (None, None) => return Err("missing field `design`".into()),
         };
-        Ok(Self { index, episode: j.episode, eval_return: j.eval_return, xi: j.xi })
+        Ok(Self { index, episode: j.episode, eval_return: j.eval_return, xi: j.xi, median_return: j.median_return })
     }
 }
 
@@ -684,7 +698,7 @@ mod tests {
     /// with `index` from 0, reads as the same design.
     #[test]
     fn best_design_json_numbers_from_1_and_reads_the_old_index() {
-        let best = BestDesign { index: 6, episode: 2, eval_return: 1.5, xi: vec![1.0, 2.0] };
+        let best = BestDesign { index: 6, episode: 2, eval_return: 1.5, xi: vec![1.0, 2.0], median_return: None };
         let json = serde_json::to_value(&best).unwrap();
         assert_eq!(json["design"], 7);
         assert!(json.get("index").is_none());
@@ -693,5 +707,19 @@ mod tests {
         assert_eq!(serde_json::from_str::<BestDesign>(old).unwrap(), best);
         let zero = r#"{"design": 0, "episode": 2, "eval_return": 1.5, "xi": [1.0, 2.0]}"#;
         assert!(serde_json::from_str::<BestDesign>(zero).unwrap_err().to_string().contains("numbered from 1"));
+    }
+
+    /// A best design kept by its median names that median (the value it is the best by); one
+    /// kept by its evaluation writes no such field.
+    #[test]
+    fn a_best_design_by_its_median_writes_and_reads_it() {
+        let by_median = BestDesign { index: 2, episode: 4, eval_return: 90.0, xi: vec![1.0], median_return: Some(150.0) };
+        let json = serde_json::to_value(&by_median).unwrap();
+        assert_eq!(json["median_return"], 150.0);
+        assert_eq!(serde_json::from_value::<BestDesign>(json).unwrap(), by_median);
+        assert_eq!(by_median.score(), 150.0);
+        let by_eval = BestDesign { median_return: None, ..by_median };
+        assert!(serde_json::to_value(&by_eval).unwrap().get("median_return").is_none());
+        assert_eq!(by_eval.score(), 90.0);
     }
 }

@@ -402,3 +402,44 @@ fn a_side_with_no_updates_logs_no_losses() {
     assert!(with_pop > 0 && with_pop < trained.len(), "{with_pop} of {} trained episodes log population losses", trained.len());
     assert!(trained.iter().all(|m| m.get("losses/pop_q1").is_none_or(|v| v.as_f64() != Some(0.0))));
 }
+
+/// Under `designs.score = "median"`, `best/` holds the trained design of the highest median
+/// evaluation return (the first of equals), named with that median, and its final policy: that
+/// policy, replayed from the run's robust reset seeds, scores the design's robust return.
+#[test]
+fn under_the_median_score_best_is_the_highest_median_design_with_its_final_policy() {
+    use coadapt::config::Score;
+    use coadapt::rundir::{BestDesign, median_return};
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = smoke(2);
+    cfg.designs.score = Score::Median;
+    let state = common::run_to_end(cfg.clone(), tmp.path());
+    let medians: Vec<f32> = state.history.iter().map(|r| median_return(&r.returns)).collect();
+    let top = (0..medians.len()).fold(0, |top, i| if medians[i] > medians[top] { i } else { top });
+    let best: BestDesign = serde_json::from_slice(&common::read(tmp.path(), "best/design.json")).unwrap();
+    let record = &state.history[top];
+    assert_eq!(best.index, top, "medians {medians:?}");
+    assert_eq!(best.median_return, Some(medians[top]));
+    assert_eq!((best.episode, best.eval_return), (record.returns.len() - 1, *record.returns.last().unwrap()));
+    assert_eq!(state.best.as_ref(), Some(&best), "the state holds what best/ says");
+
+    let (policy, xi) = coadapt_sac::Policy::load(&tmp.path().join("best/policy.safetensors")).unwrap();
+    assert_eq!(xi, record.xi);
+    let mut env = cfg.env.build_with(&xi).unwrap();
+    let seeds = coadapt::state::robust_eval_seeds(cfg.seed, cfg.designs.robust_evals);
+    let (mut obs, mut actions, mut scratch) = (coadapt_nn::Matrix::default(), coadapt_nn::Matrix::default(), Default::default());
+    let mut total = 0.0;
+    for &seed in &seeds {
+        let played = coadapt_env::rollout(env.as_mut(), seed, cfg.designs.steps_per_episode, |o, a| {
+            obs.resize(1, o.len());
+            obs.data.copy_from_slice(o);
+            policy.deterministic(&obs, &mut actions, &mut scratch);
+            a.copy_from_slice(&actions.data);
+        })
+        .unwrap();
+        total += played.episode_return;
+    }
+    let robust = record.robust_return.expect("smoke measures robust returns");
+    let replayed = total / seeds.len() as f32;
+    assert!((replayed - robust).abs() <= 1e-4 * robust.abs().max(1.0), "replayed {replayed}, robust return {robust}");
+}

@@ -7,8 +7,13 @@ use coadapt::presets::{self, Shared};
 use coadapt::{Config, Observer, RunError, session};
 use std::path::Path;
 
-/// A change to every member's config: none, or [`walker_min_steps`].
+/// A change to every member's config: none, [`walker_min_steps`] or [`median_score`].
 type Edit = fn(&mut Config);
+
+/// Designs ranked by their median evaluation return, which decides `best/` at each design's end.
+fn median_score(cfg: &mut Config) {
+    cfg.designs.score = coadapt::config::Score::Median;
+}
 
 /// The walker with a minimum of steps (200 a preset: at least 4 of its episodes of up to 50
 /// steps, more as it falls) and updates per step.
@@ -67,6 +72,39 @@ fn a_forked_run_with_a_minimum_of_steps_ends_as_from_scratch() {
     let first: usize = csv.lines().nth(1).unwrap().split(',').nth(column).unwrap().parse().unwrap();
     assert!(first > 4, "the first preset took {first} episodes: the stop must fall inside it");
     fork_and_compare(scratch.path(), 4, walker_min_steps);
+}
+
+/// The same under the median score.
+#[test]
+fn a_forked_run_under_the_median_score_ends_as_from_scratch() {
+    fork_and_compare(from_scratch(median_score).path(), 4, median_score);
+}
+
+/// Members whose scores differ share their presets (the score changes no training), and each
+/// keeps its `best/` by its own score, not the lead's: the lead (reference score) the policy
+/// of its best evaluation, the others the preset of the highest median, named with it.
+#[test]
+fn members_keep_best_by_their_own_score() {
+    let shared = tempfile::tempdir().unwrap();
+    let start = |(i, n): (usize, &&str)| {
+        let cfg = if i == 0 { member(n) } else { edited(n, median_score) };
+        session::start(cfg, &shared.path().join(n)).unwrap()
+    };
+    let mut members: Vec<session::Session> = METHODS.iter().enumerate().map(start).collect();
+    assert_eq!(presets::run_shared(&mut members, &mut ()).unwrap(), Shared::Done);
+    let best = |m: &session::Session| -> coadapt::rundir::BestDesign {
+        serde_json::from_slice(&common::read(m.dir.root(), "best/design.json")).unwrap()
+    };
+    let returns: Vec<&[f32]> = members[0].state.history.iter().map(|r| r.returns.as_slice()).collect();
+    let lead = best(&members[0]);
+    let top_eval = returns.iter().flat_map(|r| r.iter()).copied().fold(f32::NAN, f32::max);
+    assert_eq!((lead.eval_return, lead.median_return), (top_eval, None));
+    let medians: Vec<f32> = returns.iter().map(|r| coadapt::rundir::median_return(r)).collect();
+    let top = if medians[1] > medians[0] { 1 } else { 0 };
+    for m in &members[1..] {
+        let kept = best(m);
+        assert_eq!((kept.index, kept.median_return), (top, Some(medians[top])), "{}: medians {medians:?}", m.dir.root().display());
+    }
 }
 
 /// Bug: a stop in a preset's last episode checkpointed before the end-of-design steps, so the

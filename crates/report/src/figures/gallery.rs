@@ -7,6 +7,7 @@ use crate::ReportError;
 use crate::group::Method;
 use crate::load::RunData;
 use crate::page::{Figure, Gallery, Item, num, slug};
+use coadapt::rundir::BestDesign;
 use coadapt_env::render::{frame_svg, rollout_gif, rollout_svg};
 use coadapt_env::{Env, EnvKind, rollout};
 use coadapt_nn::Matrix;
@@ -65,18 +66,30 @@ fn problems(skipped: &[String]) -> String {
     if skipped.is_empty() { String::new() } else { format!(" Not drawn: {}.", skipped.join("; ")) }
 }
 
-/// The method's run with the best saved policy, and its evaluation return.
-fn best_run<'a>(method: &Method<'a>) -> Option<(&'a RunData, f32)> {
+/// The method's run with the best saved policy, by what `best/` was kept by (the run's score).
+fn best_run<'a>(method: &Method<'a>) -> Option<&'a RunData> {
     method
         .runs
         .iter()
-        .filter_map(|r| Some((*r, r.best.as_ref()?.eval_return)))
+        .filter_map(|r| Some((*r, r.best.as_ref()?.score())))
         .filter(|(r, _)| r.path("best/policy.safetensors").is_file())
         .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(run, _)| run)
+}
+
+/// How `best/`'s policy was saved, for a caption.
+fn saved_when(best: &BestDesign) -> String {
+    match best.median_return {
+        None => format!("the policy saved when it reached evaluation return {}", num(f64::from(best.eval_return))),
+        Some(median) => format!(
+            "its final policy, saved when its training ended with the run's highest median evaluation return, {}",
+            num(f64::from(median))
+        ),
+    }
 }
 
 fn animation(ctx: &Ctx<'_>, method: &Method<'_>) -> Result<Item, ReportError> {
-    let Some((run, eval_return)) = best_run(method) else {
+    let Some(run) = best_run(method) else {
         return Ok(Item::NotAvailable(format!("{}: no run has best/design.json and best/policy.safetensors", method.label)));
     };
     let cfg = run.config.as_ref().expect("a method's runs have a config");
@@ -95,15 +108,15 @@ fn animation(ctx: &Ctx<'_>, method: &Method<'_>) -> Result<Item, ReportError> {
     Ok(Item::Figure(Figure {
         title: format!("Best design in motion — {}", method.label),
         caption: format!(
-            "The best design of method {} (run {}, design {}, ξ = [{}]), driven by the policy saved when it reached \
-             evaluation return {} (best/policy.safetensors), acting deterministically (tanh of the mean), for one episode \
+            "The best design of method {} (run {}, design {}, ξ = [{}]), driven by {} (best/policy.safetensors), \
+             acting deterministically (tanh of the mean), for one episode \
              of {} steps from a reset with seed {RESET_SEED}: distance {:.2} m, return {} (another start state than the \
              evaluation's, so another return). GIF shown; an animated SVG is linked.",
             method.label,
             if run.is_complete() { run.label.clone() } else { format!("{}, a partial run", run.label) },
             best.index + 1,
             xi.join(", "),
-            num(f64::from(eval_return)),
+            saved_when(best),
             played.steps(),
             played.distance(),
             num(f64::from(played.episode_return))
