@@ -522,21 +522,18 @@ pub(crate) fn record_episode(dir: &mut RunDir, s: &mut RunState, cfg: &ValidConf
 /// return measured). Its median exists only now, and the policy of its one best evaluation
 /// is the lottery that the median is there to ignore.
 pub(crate) fn keep_if_best_median(dir: &RunDir, s: &mut RunState, cfg: &ValidConfig) -> Result<(), RunError> {
-    let Some(record) = s.history.last() else { return Ok(()) };
-    if cfg.designs().score != Score::Median || record.returns.is_empty() {
+    let record = s.history.last().expect("a design was trained");
+    // Every design trains at least one episode (`designs.episodes` >= 1).
+    let Some(&last) = record.returns.last() else { return Ok(()) };
+    if cfg.designs().score != Score::Median {
         return Ok(());
     }
     let median = median_return(&record.returns);
-    if s.best.as_ref().is_some_and(|b| median <= median_return(&s.history[b.index].returns)) {
+    if s.best.as_ref().is_some_and(|b| median <= b.score()) {
         return Ok(());
     }
-    let best = BestDesign {
-        index: record.index,
-        episode: record.returns.len() - 1,
-        eval_return: record.returns[record.returns.len() - 1],
-        xi: record.xi.clone(),
-        median_return: Some(median),
-    };
+    let (index, episode, xi) = (record.index, record.returns.len() - 1, record.xi.clone());
+    let best = BestDesign { index, episode, eval_return: last, xi, median_return: Some(median) };
     checkpoint::save_best(dir, &best, &s.ind, cfg.env())?;
     s.best = Some(best);
     Ok(())
